@@ -396,3 +396,42 @@ TEST(Contour, BlobsAndBubblesWithoutSamplesAreRemovedCavitiesKept) {
     const double expected = 4.0 / 3.0 * M_PI * (12.0 * 12.0 * 12.0 - 6.0 * 6.0 * 6.0);
     EXPECT_NEAR(r.volumeMm3, expected, 0.02 * expected);
 }
+
+TEST(Contour, SubsampledNearBandMatchesExactEvaluation) {
+    // Near the zero set f is evaluated on every other voxel and interpolated between (error
+    // d^2 |f''| / 8 with |f''| ~ 1/R): compare with f evaluated at every voxel.
+    const Vec3d c(0.3, -0.2, 0.1);
+    const double R = 12.0;
+    const PointSamples s = sphereSamples(c, R, 5000);
+    surface::PssParameters p;
+    p.support = 6.0;
+    p.hermite = 0.5;
+    const surface::PointSetSurface pss(s, p);
+    surface::ContourOptions fine, sub;
+    fine.voxelMm = sub.voxelMm = 0.5;
+    fine.maxNodeSpacingMm = 0.0;
+    sub.maxNodeSpacingMm = 1.0;
+    surface::ContourStats fineStats, subStats;
+    auto exact = surface::pssLevelSet(pss, s.points, fine, &fineStats);
+    auto fast = surface::pssLevelSet(pss, s.points, sub, &subStats);
+    EXPECT_LT(subStats.evaluations, fineStats.evaluations * 6 / 10)
+        << subStats.leaves << " " << fineStats.leaves << " " << subStats.activeVoxels << " "
+        << fineStats.activeVoxels;
+    auto acc = fast->getConstAccessor();
+    double maxDiff = 0.0;
+    std::size_t near = 0;
+    for (auto it = exact->cbeginValueOn(); it; ++it) {
+        if (std::abs(*it) > 0.6f) continue;
+        ++near;
+        maxDiff = std::max(maxDiff, double(std::abs(acc.getValue(it.getCoord()) - *it)));
+        // The exact band holds f itself.
+        if (near % 97 == 0) {
+            const Vec3d w = exact->indexToWorld(it.getCoord());
+            EXPECT_NEAR(*it, pss.evaluate(w).value, 1e-4);
+        }
+    }
+    EXPECT_GT(near, 10000u);
+    // 1 mm span on a 12 mm radius: 1 / (8 x 12) = 0.01 mm.
+    EXPECT_LT(maxDiff, 0.012);
+    EXPECT_NEAR(levelSetVolume(*fast), levelSetVolume(*exact), 1e-3 * levelSetVolume(*exact));
+}

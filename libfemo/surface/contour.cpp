@@ -36,32 +36,62 @@ openvdb::Coord keyLeaf(std::uint64_t key) {
                           int(((key >> 21) & mask) << 3) - (1 << 20),
                           int((key & mask) << 3) - (1 << 20));
 }
-/// Activate the voxels of every cell (2 x 2 x 2 voxels) whose corners change sign.
+/// Activate the voxels of every cell (2 x 2 x 2 voxels) whose corners change sign, so that
+/// volume-to-mesh (which visits active voxels) closes the surface everywhere. Per leaf, the signs
+/// of the leaf and a one-voxel shell around it are gathered once into a 10^3 array; every cell
+/// with a corner in the leaf (min corner in [-1, 7]^3) is tested there. A leaf activates its own
+/// voxels in place (only value masks change, so neighbours reading values concurrently are
+/// unaffected) and collects the shell voxels that lie in tiles; shell voxels in other leaves are
+/// activated by those leaves, which see the same cells.
 void activateCrossings(openvdb::FloatGrid& grid) {
-    openvdb::tree::LeafManager<const openvdb::FloatTree> leaves(grid.tree());
+    constexpr int P = kDim + 2;  // padded extent
+    openvdb::tree::LeafManager<openvdb::FloatTree> leaves(grid.tree());
     std::vector<std::vector<openvdb::Coord>> found(leaves.leafCount());
     tbb::parallel_for(
         leaves.leafRange(),
-        [&](const openvdb::tree::LeafManager<const openvdb::FloatTree>::LeafRange& range) {
-            openvdb::tree::ValueAccessor<const openvdb::FloatTree> acc(grid.tree());
+        [&](const openvdb::tree::LeafManager<openvdb::FloatTree>::LeafRange& range) {
+            openvdb::tree::ValueAccessor<const openvdb::FloatTree> acc(grid.constTree());
+            std::uint8_t neg[P][P][P], mark[P][P][P];
             for (auto leaf = range.begin(); leaf; ++leaf) {
+                const openvdb::Coord o = leaf->origin();
+                for (int i = 0; i < P; ++i)
+                    for (int j = 0; j < P; ++j)
+                        for (int k = 0; k < P; ++k) {
+                            const bool inner =
+                                i > 0 && j > 0 && k > 0 && i <= kDim && j <= kDim && k <= kDim;
+                            const float v = inner ? leaf->getValue(LeafT::coordToOffset(
+                                                        o.offsetBy(i - 1, j - 1, k - 1)))
+                                                  : acc.getValue(o.offsetBy(i - 1, j - 1, k - 1));
+                            neg[i][j][k] = v < 0.f;
+                            mark[i][j][k] = 0;
+                        }
+                bool anyMark = false;
+                for (int i = 0; i + 1 < P; ++i)
+                    for (int j = 0; j + 1 < P; ++j)
+                        for (int k = 0; k + 1 < P; ++k) {
+                            const int s = neg[i][j][k] + neg[i + 1][j][k] + neg[i][j + 1][k] +
+                                          neg[i + 1][j + 1][k] + neg[i][j][k + 1] +
+                                          neg[i + 1][j][k + 1] + neg[i][j + 1][k + 1] +
+                                          neg[i + 1][j + 1][k + 1];
+                            if (s == 0 || s == 8) continue;
+                            anyMark = true;
+                            for (int c = 0; c < 8; ++c)
+                                mark[i + (c & 1)][j + ((c >> 1) & 1)][k + ((c >> 2) & 1)] = 1;
+                        }
+                if (!anyMark) continue;
                 auto& out = found[leaf.pos()];
-                for (auto it = leaf->cbeginValueAll(); it; ++it) {
-                    const openvdb::Coord ijk = it.getCoord();
-                    const bool neg = *it < 0.f;
-                    // Cells having this voxel as a corner: neighbours in [-1, 1]^3.
-                    bool cross = false;
-                    for (int dx = -1; dx <= 1; ++dx)
-                        for (int dy = -1; dy <= 1; ++dy)
-                            for (int dz = -1; dz <= 1; ++dz) {
-                                const openvdb::Coord n = ijk.offsetBy(dx, dy, dz);
-                                if ((acc.getValue(n) < 0.f) == neg) continue;
-                                cross = true;
-                                // A tile voxel next to the leaf: activate it too.
-                                if (!acc.probeConstLeaf(n)) out.push_back(n);
-                            }
-                    if (cross && !it.isValueOn()) out.push_back(ijk);
-                }
+                for (int i = 0; i < P; ++i)
+                    for (int j = 0; j < P; ++j)
+                        for (int k = 0; k < P; ++k) {
+                            if (!mark[i][j][k]) continue;
+                            const openvdb::Coord ijk = o.offsetBy(i - 1, j - 1, k - 1);
+                            const bool inner =
+                                i > 0 && j > 0 && k > 0 && i <= kDim && j <= kDim && k <= kDim;
+                            if (inner)
+                                leaf->getValueMask().setOn(LeafT::coordToOffset(ijk));
+                            else if (!acc.probeConstLeaf(ijk))
+                                out.push_back(ijk);  // a tile voxel next to the leaf
+                        }
             }
         });
     auto acc = grid.getAccessor();
@@ -116,6 +146,7 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
     const double halfDiag = 0.5 * (kDim - 1) * std::sqrt(3.0) * v;
     const double tol = options.signToleranceMm;
     const openvdb::BoolGrid* mask = options.mask;
+    const bool subsample = 2.0 * v <= options.maxNodeSpacingMm;
     std::vector<LeafT*> leaves(keys.size(), nullptr);
     std::atomic<std::size_t> nEval{0}, nOut{0};
     std::atomic<bool> stop{false};
@@ -208,6 +239,78 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
                         leaf->setValueOff(off, f < 0 ? -float(band) : float(band));
                     }
                 };
+                // Exact f at voxel (i, j, k) of the leaf, over the samples of its octant.
+                auto exactAt = [&](int i, int j, int k, float& out) {
+                    const int sb = (i < 4 ? 0 : 4) + (j < 4 ? 0 : 2) + (k < 4 ? 0 : 1);
+                    if (!subReady[sb]) {
+                        const openvdb::Vec3d sc =
+                            origin.asVec3d() +
+                            openvdb::Vec3d(i < 4 ? 1.5 : 5.5, j < 4 ? 1.5 : 5.5, k < 4 ? 1.5 : 5.5);
+                        PointSetSurface::filter(cand, xform->indexToWorld(sc), h + subHalfDiag,
+                                                sub[sb]);
+                        subReady[sb] = true;
+                    }
+                    ++evals;
+                    const auto lv = surface.evaluate(
+                        xform->indexToWorld((origin + openvdb::Coord(i, j, k)).asVec3d()), sub[sb]);
+                    if (!lv.inDomain) ++outside;
+                    out = float(lv.value);
+                    return lv.inDomain;
+                };
+                // f'' per axis (value per voxel^2) along the lattice's central lines, 0 where
+                // the lattice left the domain.
+                double curv[3] = {0.0, 0.0, 0.0};
+                {
+                    const float m = lat[1][1][1];
+                    const float ends[3][2] = {{lat[0][1][1], lat[2][1][1]},
+                                              {lat[1][0][1], lat[1][2][1]},
+                                              {lat[1][1][0], lat[1][1][2]}};
+                    for (int ax = 0; ax < 3; ++ax) {
+                        const double d2 = (double(ends[ax][0]) - 2.0 * m + ends[ax][1]) /
+                                          (0.25 * (kDim - 1) * (kDim - 1));
+                        if (std::isfinite(d2)) curv[ax] = d2;
+                    }
+                }
+                // Nodes of the subsampled evaluation: leaf coordinates 0, 2, 4, 6, 7 per axis
+                // (all inside the leaf, so the octant blocks cover them); odd voxels 1, 3, 5 are
+                // the mean of their two neighbours per axis.
+                std::uint8_t nodeState[5][5][5] = {};  // 0 not evaluated, 1 value, 2 no value
+                float nodeValue[5][5][5];
+                auto node = [&](int i, int j, int k, float& out) {
+                    const int a = i == 7 ? 4 : i / 2, b = j == 7 ? 4 : j / 2,
+                              c = k == 7 ? 4 : k / 2;
+                    std::uint8_t& st = nodeState[a][b][c];
+                    if (st == 0) st = exactAt(i, j, k, nodeValue[a][b][c]) ? 1 : 2;
+                    out = nodeValue[a][b][c];
+                    return st == 1;
+                };
+                // 1: @a out holds f; -1: every node is outside the domain (so is the voxel, to
+                // within the node spacing); 0: some are, evaluate the voxel itself.
+                auto nodeInterpolate = [&](int i, int j, int k, float& out) {
+                    const bool oi = (i & 1) && i != 7, oj = (j & 1) && j != 7,
+                               ok = (k & 1) && k != 7;
+                    double sum = 0.0;
+                    int n = 0, missing = 0;
+                    for (int di = oi ? -1 : 0; di <= (oi ? 1 : 0); di += 2)
+                        for (int dj = oj ? -1 : 0; dj <= (oj ? 1 : 0); dj += 2)
+                            for (int dk = ok ? -1 : 0; dk <= (ok ? 1 : 0); dk += 2) {
+                                float v;
+                                ++n;
+                                if (!node(i + di, j + dj, k + dk, v)) {
+                                    ++missing;
+                                    continue;
+                                }
+                                sum += v;
+                            }
+                    if (missing) return missing == n ? -1 : 0;
+                    // Linear interpolation over a span d misses d^2 f'' / 8 per interpolated
+                    // axis (f convex outside a convex surface: it would shrink it); f'' per axis
+                    // from the lattice's second differences (f'' varies on the scale of the
+                    // surface's radius, far beyond the leaf).
+                    out = float(sum / n - 0.5 * ((oi ? curv[0] : 0.0) + (oj ? curv[1] : 0.0) +
+                                                 (ok ? curv[2] : 0.0)));
+                    return 1;
+                };
                 for (int i = 0; i < kDim; ++i)
                     for (int j = 0; j < kDim; ++j)
                         for (int k = 0; k < kDim; ++k) {
@@ -235,20 +338,18 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
                                 store(off, float(fi), true, ijk);
                                 continue;
                             }
-                            const int sb = a * 4 + b * 2 + c;
-                            if (!subReady[sb]) {
-                                const openvdb::Vec3d sc =
-                                    origin.asVec3d() +
-                                    openvdb::Vec3d(1.5 + 4 * a, 1.5 + 4 * b, 1.5 + 4 * c);
-                                PointSetSurface::filter(cand, xform->indexToWorld(sc),
-                                                        h + subHalfDiag, sub[sb]);
-                                subReady[sb] = true;
+                            // Near f's zero set: exact f at this voxel, or the interpolation
+                            // of exact f at the surrounding nodes.
+                            int nodes = 0;
+                            float fv = 0.f;
+                            if (subsample) {
+                                nodes = nodeInterpolate(i, j, k, fv);
+                                if (nodes == 1) {
+                                    store(off, fv, true, ijk);
+                                    continue;
+                                }
                             }
-                            const auto lv =
-                                surface.evaluate(xform->indexToWorld(ijk.asVec3d()), sub[sb]);
-                            ++evals;
-                            if (!lv.inDomain) {
-                                ++outside;
+                            if (nodes == -1 || !exactAt(i, j, k, fv)) {
                                 // Outside the domain: no surface here; the mask's sign, or the
                                 // lattice's sign if known.
                                 if (mask)
@@ -258,7 +359,7 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
                                                       known && fi < 0 ? -float(band) : float(band));
                                 continue;
                             }
-                            store(off, float(lv.value), true, ijk);
+                            store(off, fv, true, ijk);
                         }
                 if (any || mask) leaves[l] = leaf.release();
             }

@@ -6,9 +6,10 @@
 /// are candidates; f is evaluated at the leaf centre (a leaf farther from the surface than its
 /// half-diagonal plus the band is skipped), then on a 3 x 3 x 3 lattice of the leaf, whose
 /// trilinear interpolation tells which voxels can lie within the band. f is evaluated exactly
-/// at every voxel whose interpolated value lies within exactHalfWidth voxels of zero (or where
-/// the lattice left the domain); the other band voxels keep the interpolated value (f is smooth
-/// on the scale of the support, so the interpolation error is far below a voxel). Signs of the
+/// near every voxel whose interpolated value lies within exactHalfWidth voxels of zero (or where
+/// the lattice left the domain; see maxNodeSpacingMm); the other band voxels keep the
+/// interpolated value (f is smooth on the scale of the support, so the interpolation error is
+/// far below a voxel). Signs of the
 /// rest of the volume come from OpenVDB's signed flood fill. With a mask (ContourOptions::mask)
 /// the band is a closed shell around the mask's boundary, every voxel of it gets a sign that
 /// agrees with the mask far from the boundary, and the flood fill cannot leak through gaps: the
@@ -30,7 +31,13 @@ struct ContourOptions {
     double voxelMm = 0.5;          ///< level-set voxel size, mm, independent of the input's
     float halfWidthVoxels = 3.f;   ///< narrow-band half width, voxels (>= 3)
     float exactHalfWidth = 1.25f;  ///< voxels: f is evaluated exactly within this distance
-    double seedRadiusMm = 4.0;     ///< the zero crossing lies within this distance of a sample
+    /// Near the zero set, f is evaluated exactly on every other voxel (leaf coordinates 0, 2, 4,
+    /// 6, 7) and the voxels between get the mean of their two neighbours per axis, when that node
+    /// spacing (2 voxels) is at most this. The error of linear interpolation over a span d is
+    /// d^2 |f''| / 8, and |f''| is about the surface's curvature near the surface: 0.006 mm for
+    /// d = 1 mm on a 20 mm radius, far below the voxel. 0 = every voxel exactly.
+    double maxNodeSpacingMm = 1.0;
+    double seedRadiusMm = 4.0;  ///< the zero crossing lies within this distance of a sample
     /// The label mask (active = inside), any transform, or null. When given, it decides the sign
     /// wherever the PSS cannot: outside the PSS domain, and where f contradicts the mask's sign
     /// farther than @c signToleranceMm from f's zero set (a voxel farther than the label voxel's

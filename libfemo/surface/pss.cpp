@@ -12,7 +12,8 @@ namespace femo::surface {
 
 namespace {
 constexpr float kFar = 1e18f;  // padding position: far outside any support, finite when squared
-}
+constexpr int kPopCount4[16] = {0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4};
+}  // namespace
 
 void SampleBlock::clear() {
     px.clear(), py.clear(), pz.clear(), nx.clear(), ny.clear(), nz.clear(), a.clear();
@@ -85,6 +86,32 @@ PointSetSurface::Local PointSetSurface::evaluate(const openvdb::Vec3d& q,
     float n0x = 0.f, n0y = 0.f, n0z = 0.f;
     const float cosT = float(parameters_.normalCos);
     const bool compatible = cosT > -1.f;
+#if defined(__SSE2__)
+    if (compatible) {
+        // Nearest sample, four lanes at a time (padding entries are far away).
+        __m128 best = _mm_set1_ps(h2), bx = _mm_setzero_ps(), by = _mm_setzero_ps(),
+               bz = _mm_setzero_ps();
+        const __m128 Qx = _mm_set1_ps(qx), Qy = _mm_set1_ps(qy), Qz = _mm_set1_ps(qz);
+        for (std::size_t i = 0; i < n; i += 4) {
+            const __m128 dx = _mm_sub_ps(Qx, _mm_loadu_ps(&b.px[i])),
+                         dy = _mm_sub_ps(Qy, _mm_loadu_ps(&b.py[i])),
+                         dz = _mm_sub_ps(Qz, _mm_loadu_ps(&b.pz[i]));
+            const __m128 d2 =
+                _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz));
+            const __m128 closer = _mm_cmplt_ps(d2, best);
+            best = _mm_min_ps(d2, best);
+            bx = _mm_or_ps(_mm_and_ps(closer, _mm_loadu_ps(&b.nx[i])), _mm_andnot_ps(closer, bx));
+            by = _mm_or_ps(_mm_and_ps(closer, _mm_loadu_ps(&b.ny[i])), _mm_andnot_ps(closer, by));
+            bz = _mm_or_ps(_mm_and_ps(closer, _mm_loadu_ps(&b.nz[i])), _mm_andnot_ps(closer, bz));
+        }
+        alignas(16) float d[4], x[4], y[4], z[4];
+        _mm_store_ps(d, best), _mm_store_ps(x, bx), _mm_store_ps(y, by), _mm_store_ps(z, bz);
+        float m = h2;
+        for (int l = 0; l < 4; ++l) {
+            if (d[l] < m) m = d[l], n0x = x[l], n0y = y[l], n0z = z[l];
+        }
+    }
+#else
     if (compatible) {
         float best = h2;
         for (std::size_t i = 0; i < b.count; ++i) {
@@ -93,6 +120,7 @@ PointSetSurface::Local PointSetSurface::evaluate(const openvdb::Vec3d& q,
             if (d2 < best) best = d2, n0x = b.nx[i], n0y = b.ny[i], n0z = b.nz[i];
         }
     }
+#endif
 #if defined(__SSE2__)
     __m128 acc[10];
     for (auto& x : acc) x = _mm_setzero_ps();
@@ -114,7 +142,7 @@ PointSetSurface::Local PointSetSurface::evaluate(const openvdb::Vec3d& q,
         const __m128 in = _mm_and_ps(_mm_cmplt_ps(d2, H2), _mm_cmpgt_ps(agree, COS));
         const int m = _mm_movemask_ps(in);
         if (!m) continue;
-        count += __builtin_popcount(unsigned(m));
+        count += kPopCount4[m];  // bits of a 4-bit mask
         const __m128 t = _mm_min_ps(_mm_mul_ps(_mm_sqrt_ps(d2), IH), one);
         const __m128 u = _mm_sub_ps(one, t), u2 = _mm_mul_ps(u, u);
         const __m128 w = _mm_and_ps(
