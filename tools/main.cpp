@@ -1,5 +1,6 @@
 // The `femo` command: parses the subcommand, runs it, and turns every femo::Error into one
 // line `femo: error: <file>: <reason>` with exit status 1 (2 for bad usage). No stack traces.
+#include <malloc.h>
 #include <openvdb/openvdb.h>
 
 #include <algorithm>
@@ -36,6 +37,12 @@ std::vector<CommandEntry>& commandRegistry() {
 
 int main(int argc, char** argv) {
     using namespace femo::tools;
+    // Sparse grids and neighbour lists are built and freed by the million: keep freed memory in
+    // the process instead of returning it to the kernel and faulting it in again (measured: the
+    // 13 UFU surfaces of a 30 WG phantom, 18.2 s -> 16.3 s, system time 3.3 s -> 1.9 s).
+    mallopt(M_MMAP_THRESHOLD, 32 << 20);
+    mallopt(M_TRIM_THRESHOLD, 1 << 30);
+    mallopt(M_TOP_PAD, 64 << 20);
     openvdb::initialize();
     femo::Progress::installSignalHandler();
 

@@ -2,24 +2,23 @@
 
 #include <openvdb/tools/MeshToVolume.h>
 #include <openvdb/tools/VolumeToMesh.h>
+#include <tbb/parallel_sort.h>
 
 #include <algorithm>
 #include <cmath>
 #include <numeric>
-#include <unordered_map>
 
 #include "error.h"
 
 namespace femo {
 namespace {
 
-struct EdgeUse {
-    int count = 0;
-    int forward = 0;  // uses as (a -> b) with a < b
-};
-
-std::uint64_t edgeKey(std::uint32_t a, std::uint32_t b) {
-    return (static_cast<std::uint64_t>(std::min(a, b)) << 32) | std::max(a, b);
+/// One directed use of an edge: the undirected edge (smaller index in the high half) shifted
+/// left by one, the low bit set for a use as (a -> b) with a < b. Sorting these groups the uses
+/// of each edge (a hash map of a few million edges was the slowest part of the analysis).
+std::uint64_t edgeUse(std::uint32_t a, std::uint32_t b) {
+    const std::uint64_t key = (static_cast<std::uint64_t>(std::min(a, b)) << 32) | std::max(a, b);
+    return (key << 1) | (a < b ? 1u : 0u);
 }
 
 int findRoot(std::vector<std::uint32_t>& parent, std::uint32_t x) {
@@ -50,8 +49,8 @@ MeshReport analyzeMesh(const TriangleMesh& mesh) {
     MeshReport r;
     r.vertices = mesh.points.size();
     r.faces = mesh.triangles.size();
-    std::unordered_map<std::uint64_t, EdgeUse> edges;
-    edges.reserve(mesh.triangles.size() * 2);
+    std::vector<std::uint64_t> uses;
+    uses.reserve(mesh.triangles.size() * 3);
     std::vector<char> used(mesh.points.size(), 0);
     std::vector<std::uint32_t> parent(mesh.points.size());
     std::iota(parent.begin(), parent.end(), 0u);
@@ -68,21 +67,26 @@ MeshReport analyzeMesh(const TriangleMesh& mesh) {
         for (int k = 0; k < 3; ++k) {
             const std::uint32_t u = t[k], w = t[(k + 1) % 3];
             used[u] = 1;
-            EdgeUse& e = edges[edgeKey(u, w)];
-            ++e.count;
-            if (u < w) ++e.forward;
+            uses.push_back(edgeUse(u, w));
             const int ru = findRoot(parent, u), rw = findRoot(parent, w);
             if (ru != rw) parent[ru] = rw;
         }
     }
-    r.edges = edges.size();
-    for (const auto& [key, e] : edges) {
-        if (e.count == 1)
+    tbb::parallel_sort(uses.begin(), uses.end());
+    for (std::size_t i = 0; i < uses.size();) {
+        std::size_t j = i;
+        int forward = 0;
+        for (; j < uses.size() && (uses[j] >> 1) == (uses[i] >> 1); ++j)
+            forward += int(uses[j] & 1);
+        const std::size_t count = j - i;
+        ++r.edges;
+        if (count == 1)
             ++r.boundaryEdges;
-        else if (e.count > 2)
+        else if (count > 2)
             ++r.nonManifoldEdges;
-        else if (e.forward != 1)
+        else if (forward != 1)
             ++r.inconsistentEdges;
+        i = j;
     }
     std::size_t usedVertices = 0;
     for (std::size_t i = 0; i < used.size(); ++i) {

@@ -8,7 +8,9 @@
 
 #include <openvdb/util/NullInterrupter.h>
 
+#include <atomic>
 #include <chrono>
+#include <mutex>
 #include <string>
 
 #include "error.h"
@@ -40,6 +42,38 @@ class Progress : public openvdb::util::NullInterrupter {
     std::string task_;
     int lastPercent_ = -2;
     std::chrono::steady_clock::time_point started_, lastDraw_;
+};
+
+/// @brief Makes an interrupter safe to poll from many threads: calls to wasInterrupted() are
+/// serialised, start()/end() are dropped when @a forwardTasks is false (concurrent tasks would
+/// nest wrongly in a bar), and the percentage shown is the one set with setPercent() when it is
+/// not negative (a parallel loop's chunk index says nothing of the whole).
+class SerialInterrupter : public openvdb::util::NullInterrupter {
+  public:
+    explicit SerialInterrupter(openvdb::util::NullInterrupter* inner, bool forwardTasks = false)
+        : inner_(inner), forwardTasks_(forwardTasks) {}
+    void start(const char* name = nullptr) override {
+        if (inner_ && forwardTasks_) inner_->start(name);
+    }
+    void end() override {
+        if (inner_ && forwardTasks_) inner_->end();
+    }
+    bool wasInterrupted(int percent = -1) override {
+        if (!inner_) return false;
+        std::lock_guard<std::mutex> lock(mutex_);
+        const int fixed = percent_.load();
+        return inner_->wasInterrupted(fixed >= 0 ? fixed : percent);
+    }
+    /// @brief Percentage shown from now on (-1: the callers').
+    void setPercent(int percent) { percent_ = percent; }
+    /// @brief The wrapped interrupter, or null if none (then nothing needs wrapping).
+    openvdb::util::NullInterrupter* inner() const { return inner_; }
+
+  private:
+    openvdb::util::NullInterrupter* inner_;
+    bool forwardTasks_;
+    std::mutex mutex_;
+    std::atomic<int> percent_{-1};
 };
 
 /// @brief Throw femo::Interrupted if @a interrupter (may be null) reports an interruption.

@@ -95,8 +95,13 @@ void activateCrossings(openvdb::FloatGrid& grid) {
             }
         });
     auto acc = grid.getAccessor();
+    // Copy the value first: getValue() returns a reference into the node, and creating the leaf
+    // of a tile overwrites that slot with the child pointer before the value is read.
     for (const auto& v : found)
-        for (const auto& ijk : v) acc.setValueOn(ijk, acc.getValue(ijk));
+        for (const auto& ijk : v) {
+            const float value = acc.getValue(ijk);
+            acc.setValueOn(ijk, value);
+        }
 }
 }  // namespace
 
@@ -150,6 +155,8 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
     std::vector<LeafT*> leaves(keys.size(), nullptr);
     std::atomic<std::size_t> nEval{0}, nOut{0};
     std::atomic<bool> stop{false};
+    // Polled from worker threads: serialised, the tasks stay the caller's.
+    SerialInterrupter serial(interrupter, true);
     const float nan = std::numeric_limits<float>::quiet_NaN();
     const float fb = float(band) * 0.999f;  // magnitude of a mask-decided band value
     tbb::parallel_for(
@@ -157,7 +164,7 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
         [&](const tbb::blocked_range<std::size_t>& r) {
             if (stop) return;
             if (interrupter &&
-                interrupter->wasInterrupted(int(100.0 * double(r.begin()) / double(keys.size())))) {
+                serial.wasInterrupted(int(100.0 * double(r.begin()) / double(keys.size())))) {
                 stop = true;
                 return;
             }
@@ -222,8 +229,24 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
                 auto store = [&](openvdb::Index off, float f, bool known,
                                  const openvdb::Coord& ijk) {
                     if (mask) {
-                        const float s = maskSign(xform->indexToWorld(ijk.asVec3d()));
-                        if (!known || ((f < 0) != (s < 0) && std::abs(f) > tol)) {
+                        const openvdb::Coord c = mask->transform().worldToIndexCellCentered(
+                            xform->indexToWorld(ijk.asVec3d()));
+                        const bool in = macc->isValueOn(c);
+                        const float s = in ? -1.f : 1.f;
+                        // f may contradict the mask only near the mask's boundary: within the
+                        // tolerance of f's zero set, and in a label voxel with a neighbour (26)
+                        // of the other sign. Farther, the surface cannot be there (it passes
+                        // through boundary voxels): no fin or sheet grows past a thin layer's
+                        // rim, no hole opens deep inside.
+                        auto otherSignNear = [&] {
+                            for (int dx = -1; dx <= 1; ++dx)
+                                for (int dy = -1; dy <= 1; ++dy)
+                                    for (int dz = -1; dz <= 1; ++dz)
+                                        if (macc->isValueOn(c.offsetBy(dx, dy, dz)) != in)
+                                            return true;
+                            return false;
+                        };
+                        if (!known || ((f < 0) != in && (std::abs(f) > tol || !otherSignNear()))) {
                             leaf->setValueOn(off, s * fb);
                             any = true;
                             return;

@@ -21,10 +21,11 @@ SmoothingStats smoothByProjection(PointSamples& samples, const PssParameters& pa
     std::vector<int> steps(samples.size(), 0);
     std::vector<double> moved(samples.size(), 0.0);
     std::atomic<bool> stop{false};
+    SerialInterrupter serial(interrupter, true);  // polled from worker threads
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, samples.size(), 512),
                       [&](const tbb::blocked_range<std::size_t>& r) {
                           if (stop) return;
-                          if (interrupter && interrupter->wasInterrupted()) {
+                          if (interrupter && serial.wasInterrupted()) {
                               stop = true;
                               return;
                           }

@@ -7,6 +7,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <string>
@@ -97,7 +98,11 @@ openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask, const Pss
     // 1. Samples and PCA normals.
     SamplingOptions so;
     so.confidenceWeights = options.confidenceWeights;
-    PointSamples samples = sampleBoundary(mask, so);
+    PointSamples samples;
+    {
+        Task task(interrupter, "sampling", &report);
+        samples = sampleBoundary(mask, so);
+    }
     report.samples = samples.size();
     const std::size_t k = std::size_t(options.neighbours);
     if (samples.size() < k + 1) {
@@ -108,6 +113,7 @@ openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask, const Pss
     const openvdb::Vec2d spacing = spacingRange(mask.transform());
     if (options.removeOutliers) {
         // Islands: sample components smaller than k cannot carry a PCA normal of their own.
+        Task task(interrupter, "sample islands", &report);
         report.outliersRemoved += removeSmallComponents(samples, spacing[1] * 1.01 + 1e-6, k);
         if (samples.size() < k + 1) {
             throw InvalidInput("", "only " + std::to_string(samples.size()) +
@@ -162,7 +168,11 @@ openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask, const Pss
             throw InvalidInput("", "only " + std::to_string(samples.size()) +
                                        " samples in the surface's domain, fewer than k + 1");
         }
-        estimateNormals(samples, int(k));
+        // Normals of the smoothed samples: every outlier pass refits them on its surviving
+        // neighbourhood (the same k nearest, oriented the same way), so only without it.
+        if (!options.removeOutliers || options.outliers.iterations < 1) {
+            estimateNormals(samples, int(k));
+        }
     }
     if (options.removeOutliers) {
         Task task(interrupter, "outlier removal", &report);
@@ -209,6 +219,7 @@ openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask, const Pss
         }
         // Hole test: a band that does not separate inside from outside leaks in the flood fill,
         // and the enclosed volume no longer matches the mask's.
+        Task t3(interrupter, "hole test", &report);
         const double vol = femo::levelSetVolume(*grid) / 1000.0;
         const double ratio = report.maskVolumeMl > 0 ? vol / report.maskVolumeMl : 0.0;
         if (options.autoPoisson && (cs.activeVoxels == 0 || ratio < 0.7 || ratio > 1.4)) {
@@ -346,11 +357,19 @@ std::vector<LabelSurface> reconstructLabels(const openvdb::Int32Grid& labels, st
     });
     ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
 
-    std::vector<LabelSurface> out;
-    std::map<int, std::size_t> done;  // label -> index in out
-    for (int id : ids) {
+    // Every tissue's mask first (one after the other: each stage is parallel, and running
+    // tissues side by side was measured slower on 2 cores), then, parents first, the nesting
+    // clamp, then the meshes in parallel.
+    std::vector<LabelSurface> out(ids.size());
+    auto timed = [](auto&& f) {
+        const auto t0 = std::chrono::steady_clock::now();
+        f();
+        return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    };
+    for (std::size_t n = 0; n < ids.size(); ++n) {
         checkInterrupt(interrupter);
-        LabelSurface s;
+        const int id = ids[n];
+        LabelSurface& s = out[n];
         s.label = id;
         SurfaceReport& r = s.report;
         r.label = id;
@@ -366,48 +385,55 @@ std::vector<LabelSurface> reconstructLabels(const openvdb::Int32Grid& labels, st
             }
         }
         r.members.assign(members.begin(), members.end());
-        const std::string name = table.nameOf(id);
         try {
             auto mask = labelSetMask(labels, members);
             r.touchesBorder = touchesImageBorder(*mask, labels);
-            openvdb::FloatGrid::Ptr grid;
-            {
-                Task task(interrupter, name.c_str());
-                grid = reconstructMask(*mask, options, &r, interrupter);
-            }
-            const auto t0 = std::chrono::steady_clock::now();
-            auto dit = done.find(r.parent);
-            if (options.clampToParent && r.parent != 0 && dit != done.end() &&
-                out[dit->second].levelSet) {
-                // Nesting rule: phi = max(phi, phi_parent) (CSG intersection).
-                auto parentCopy = out[dit->second].levelSet->deepCopy();
-                openvdb::tools::csgIntersection(*grid, *parentCopy);
-                r.clamped = true;
-            }
-            grid->setName(name);
-            grid->setGridClass(openvdb::GRID_LEVEL_SET);
-            femo::stampTissueMetadata(*grid, id, table.priorityOf(id));
-            grid->insertMeta(meta::kSource,
-                             openvdb::StringMetadata("femo mesh (" + r.method + ")"));
-            s.mesh = femo::meshFromLevelSet(*grid);
-            s.meshReport = femo::analyzeMesh(s.mesh);
-            if (r.touchesBorder) {
-                r.note += std::string(r.note.empty() ? "" : "; ") +
-                          "touches the image border: surface closed there";
-            }
-            r.seconds +=
-                std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-            s.levelSet = grid;
-            done[id] = out.size();
-        } catch (const Interrupted&) {
-            throw;
+            Task task(interrupter, table.nameOf(id).c_str());
+            s.levelSet = reconstructMask(*mask, options, &r, interrupter);
         } catch (const InvalidInput& e) {
             s.error = e.reason();
         } catch (const SolverError& e) {
             s.error = e.reason();
         }
-        out.push_back(std::move(s));
     }
+
+    std::map<int, std::size_t> done;  // label -> index in out, in depth order
+    for (std::size_t n = 0; n < out.size(); ++n) {
+        LabelSurface& s = out[n];
+        if (!s.levelSet) continue;
+        SurfaceReport& r = s.report;
+        r.seconds += timed([&] {
+            auto dit = done.find(r.parent);
+            if (options.clampToParent && r.parent != 0 && dit != done.end()) {
+                // Nesting rule: phi = max(phi, phi_parent) (CSG intersection).
+                auto parentCopy = out[dit->second].levelSet->deepCopy();
+                openvdb::tools::csgIntersection(*s.levelSet, *parentCopy);
+                r.clamped = true;
+            }
+        });
+        auto& grid = *s.levelSet;
+        grid.setName(table.nameOf(s.label));
+        grid.setGridClass(openvdb::GRID_LEVEL_SET);
+        femo::stampTissueMetadata(grid, s.label, table.priorityOf(s.label));
+        grid.insertMeta(meta::kSource, openvdb::StringMetadata("femo mesh (" + r.method + ")"));
+        if (r.touchesBorder) {
+            r.note += std::string(r.note.empty() ? "" : "; ") +
+                      "touches the image border: surface closed there";
+        }
+        done[s.label] = n;
+    }
+    if (interrupter) interrupter->start("meshes");
+    tbb::parallel_for(std::size_t(0), out.size(), [&](std::size_t n) {
+        LabelSurface& s = out[n];
+        if (!s.levelSet) return;
+        const double t = timed([&] {
+            s.mesh = femo::meshFromLevelSet(*s.levelSet);
+            s.meshReport = femo::analyzeMesh(s.mesh);
+        });
+        s.report.seconds += t;
+        s.report.stageSeconds.emplace_back("mesh", t);
+    });
+    if (interrupter) interrupter->end();
     return out;
 }
 
