@@ -479,7 +479,7 @@ std::size_t keepSampledComponents(openvdb::FloatGrid::Ptr& grid,
     // around the interior nor hold an outside point (a true cavity, like a shell's, holds the
     // outside voxels across its boundary faces) become inside.
     if (!outsidePoints.empty()) {
-        interior = openvdb::tools::sdfInteriorMask(*grid);
+        if (removed) interior = openvdb::tools::sdfInteriorMask(*grid);  // blobs changed it
         openvdb::CoordBBox box = interior->evalActiveVoxelBoundingBox();
         box.expand(2);
         auto exterior = openvdb::BoolGrid::create(false);
