@@ -435,3 +435,28 @@ TEST(Contour, SubsampledNearBandMatchesExactEvaluation) {
     EXPECT_LT(maxDiff, 0.012);
     EXPECT_NEAR(levelSetVolume(*fast), levelSetVolume(*exact), 1e-3 * levelSetVolume(*exact));
 }
+
+TEST(Reconstruct, ThinRimGrowsNoFin) {
+    // A lens (two spheres of radius 40 intersected, 8 mm thick, 35 mm across) tapers to a sharp
+    // rim like the placenta's. Each side's PSS extrapolates its plane past the rim; outside the
+    // mask's one-voxel neighbourhood the mask's sign must win, or a fin grows there.
+    const Vec3d c(0.7, -0.3, 0.4), axis = Vec3d(0.2, 0.9, 0.35).unit();
+    test::Shape lens;
+    lens.name = "lens";
+    lens.sdf = [=](const Vec3d& p) {
+        return std::max((p - (c + 36.0 * axis)).length() - 40.0,
+                        (p - (c - 36.0 * axis)).length() - 40.0);
+    };
+    lens.bounds = openvdb::BBoxd(c - Vec3d(20.0), c + Vec3d(20.0));
+    const double capH = 4.0;  // each spherical cap: height 40 - 36
+    lens.volume = 2.0 * M_PI * capH * capH * (3.0 * 40.0 - capH) / 3.0;
+    const ShapeRun r = runShape(lens, {});
+    EXPECT_TRUE(r.s.meshReport.closed);
+    EXPECT_EQ(r.s.meshReport.components, 1u);
+    // A fin would reach ~10 mm (the support) past the rim; without the label-map bound the
+    // maximum was 3.9 mm, RMS 0.65 mm, volume +7 %. (The rim still carries one small handle:
+    // genus 1, not asserted.)
+    EXPECT_LT(r.d.max, 2.0);
+    EXPECT_LT(r.d.rms, 0.4);
+    EXPECT_LT(std::abs(r.volumeError), 0.04);
+}

@@ -152,6 +152,25 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
     const double tol = options.signToleranceMm;
     const openvdb::BoolGrid* mask = options.mask;
     const bool subsample = 2.0 * v <= options.maxNodeSpacingMm;
+    // The label-map bound of f near the mask's boundary (ContourOptions::insideCentres), in the
+    // mask's index space.
+    constexpr double kBoundReach = 1.0;  // index units: the surface is within one of a centre
+    std::vector<openvdb::Vec3d> insideIdx, outsideIdx;
+    std::unique_ptr<PointIndex> insideTree, outsideTree;
+    double minSpacing = 1.0;
+    if (mask) {
+        const openvdb::Vec3d vs = mask->transform().voxelSize();
+        minSpacing = std::min({vs[0], vs[1], vs[2]});
+        auto build = [&](const std::vector<openvdb::Vec3d>* world, std::vector<openvdb::Vec3d>& idx,
+                         std::unique_ptr<PointIndex>& tree) {
+            if (!world || world->empty()) return;
+            idx.reserve(world->size());
+            for (const auto& p : *world) idx.push_back(mask->transform().worldToIndex(p));
+            tree = std::make_unique<PointIndex>(idx);
+        };
+        build(options.insideCentres, insideIdx, insideTree);
+        build(options.outsideCentres, outsideIdx, outsideTree);
+    }
     std::vector<LeafT*> leaves(keys.size(), nullptr);
     std::atomic<std::size_t> nEval{0}, nOut{0};
     std::atomic<bool> stop{false};
@@ -178,6 +197,8 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
                                                                                           : 1.f;
             };
             SampleBlock cand, sub[8];
+            std::vector<std::uint32_t> nearIdx;
+            std::vector<double> nearD2;
             std::size_t evals = 0, outside = 0;
             for (std::size_t l = r.begin(); l != r.end(); ++l) {
                 const openvdb::Coord origin = keyLeaf(keys[l]);
@@ -233,23 +254,28 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
                             xform->indexToWorld(ijk.asVec3d()));
                         const bool in = macc->isValueOn(c);
                         const float s = in ? -1.f : 1.f;
-                        // f may contradict the mask only near the mask's boundary: within the
-                        // tolerance of f's zero set, and in a label voxel with a neighbour (26)
-                        // of the other sign. Farther, the surface cannot be there (it passes
-                        // through boundary voxels): no fin or sheet grows past a thin layer's
-                        // rim, no hole opens deep inside.
-                        auto otherSignNear = [&] {
-                            for (int dx = -1; dx <= 1; ++dx)
-                                for (int dy = -1; dy <= 1; ++dy)
-                                    for (int dz = -1; dz <= 1; ++dz)
-                                        if (macc->isValueOn(c.offsetBy(dx, dy, dz)) != in)
-                                            return true;
-                            return false;
-                        };
-                        if (!known || ((f < 0) != in && (std::abs(f) > tol || !otherSignNear()))) {
+                        if (!known || ((f < 0) != in && std::abs(f) > tol)) {
                             leaf->setValueOn(off, s * fb);
                             any = true;
                             return;
+                        }
+                        // Where f contradicts the mask near its zero set, bound it by the
+                        // label map: the surface passes within half a label-voxel diagonal of
+                        // the centres of the voxels across the boundary, so inside the PSS a
+                        // point must lie that close to an inside centre (and outside it, to an
+                        // outside centre). f = max(f, b) with b the smooth excess distance
+                        // (index units of the label map, times its smallest spacing), a CSG
+                        // intersection that trims the fins the PSS extrapolates past a thin
+                        // layer's rim without a blocky cut.
+                        if ((f < 0) != in && (in ? outsideTree : insideTree)) {
+                            const openvdb::Vec3d qi =
+                                mask->transform().worldToIndex(xform->indexToWorld(ijk.asVec3d()));
+                            (in ? outsideTree : insideTree)->knn(qi, 1, nearIdx, nearD2);
+                            if (!nearD2.empty()) {
+                                const float b =
+                                    float(minSpacing * (std::sqrt(nearD2[0]) - kBoundReach));
+                                f = in ? std::min(f, -b) : std::max(f, b);
+                            }
                         }
                     } else if (!known) {
                         leaf->setValueOff(off, float(band));

@@ -21,7 +21,10 @@
 #include <openvdb/openvdb.h>
 #include <openvdb/util/NullInterrupter.h>
 
+#include <vector>
+
 #include "libfemo/core/mesh.h"
+#include "libfemo/surface/normals.h"
 #include "libfemo/surface/pss.h"
 
 namespace femo::surface {
@@ -45,6 +48,13 @@ struct ContourOptions {
     /// mask's boundary face centres, so that the band is a closed shell around the boundary.
     const openvdb::BoolGrid* mask = nullptr;
     double signToleranceMm = 2.5;  ///< see @c mask
+    /// With a mask: world centres of the mask's voxels behind its boundary faces (inside) and
+    /// across them (outside), or null. Where f contradicts the mask within the tolerance, f is
+    /// bounded by the excess distance (label-map index units beyond one) to the nearest centre of
+    /// the sign f claims: the PSS cannot extrapolate a fin past a thin layer's rim, nor open a
+    /// hole, farther than one label voxel from the label map's boundary.
+    const std::vector<openvdb::Vec3d>* insideCentres = nullptr;
+    const std::vector<openvdb::Vec3d>* outsideCentres = nullptr;  ///< see @c insideCentres
 };
 
 /// What the band evaluation did.

@@ -58,8 +58,8 @@ void PointIndex::knn(const openvdb::Vec3d& q, std::size_t k, std::vector<std::ui
 void PointIndex::radius(const openvdb::Vec3d& q, double r, std::vector<std::uint32_t>& indices,
                         std::vector<double>& squaredDistances) const {
     // nanoflann's L2 radius search compares SQUARED distances: pass r^2.
-    std::vector<std::pair<std::uint32_t, double>> matches;
-    matches.reserve(indices.capacity());
+    thread_local std::vector<std::pair<std::uint32_t, double>> matches;  // no allocation per query
+    matches.clear();
     nanoflann::SearchParams params(32, 0.f, false);
     impl_->tree.radiusSearch(q.asPointer(), r * r, matches, params);
     indices.resize(matches.size());

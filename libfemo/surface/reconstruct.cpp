@@ -210,6 +210,8 @@ openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask, const Pss
         co.mask = &mask;
         co.signToleranceMm = halfDiag + voxel;
         co.seedRadiusMm = co.signToleranceMm + halfDiag;
+        co.insideCentres = &insidePoints;
+        co.outsideCentres = &outsidePoints;
         ContourStats cs;
         grid = pssLevelSet(pss, faceCentres, co, &cs, interrupter);
         report.evaluations = cs.evaluations;
