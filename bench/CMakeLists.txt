@@ -12,3 +12,7 @@ foreach(source ${FEMO_BENCH_SOURCES})
   target_compile_definitions(${name} PRIVATE FEMO_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
 endforeach()
+
+if(FEMO_BUILD_PEERS)
+  add_subdirectory(peers)
+endif()
