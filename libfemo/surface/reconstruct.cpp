@@ -359,17 +359,22 @@ std::vector<LabelSurface> reconstructLabels(const openvdb::Int32Grid& labels, st
     });
     ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
 
-    // Every tissue's mask first (one after the other: each stage is parallel, and running
-    // tissues side by side was measured slower on 2 cores), then, parents first, the nesting
-    // clamp, then the meshes in parallel.
+    // Every tissue's mask first, then, parents first, the nesting clamp, then the meshes.
     std::vector<LabelSurface> out(ids.size());
     auto timed = [](auto&& f) {
         const auto t0 = std::chrono::steady_clock::now();
         f();
         return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     };
-    for (std::size_t n = 0; n < ids.size(); ++n) {
-        checkInterrupt(interrupter);
+    // Tissues side by side (TBB nests their own parallel loops): the serial parts of one
+    // (sampling, tree assembly, component filter) overlap the parallel parts of another. The
+    // interrupter is polled from several threads: serialised, tasks not forwarded.
+    SerialInterrupter serial(interrupter);
+    std::atomic<bool> interrupted{false};
+    std::atomic<std::size_t> finished{0};
+    if (interrupter) interrupter->start("surfaces");
+    tbb::parallel_for(std::size_t(0), ids.size(), std::size_t(1), [&](std::size_t n) {
+        if (interrupted) return;
         const int id = ids[n];
         LabelSurface& s = out[n];
         s.label = id;
@@ -390,14 +395,18 @@ std::vector<LabelSurface> reconstructLabels(const openvdb::Int32Grid& labels, st
         try {
             auto mask = labelSetMask(labels, members);
             r.touchesBorder = touchesImageBorder(*mask, labels);
-            Task task(interrupter, table.nameOf(id).c_str());
-            s.levelSet = reconstructMask(*mask, options, &r, interrupter);
+            s.levelSet = reconstructMask(*mask, options, &r, interrupter ? &serial : nullptr);
+        } catch (const Interrupted&) {
+            interrupted = true;
         } catch (const InvalidInput& e) {
             s.error = e.reason();
         } catch (const SolverError& e) {
             s.error = e.reason();
         }
-    }
+        serial.setPercent(int(100 * ++finished / ids.size()));
+    });
+    if (interrupter) interrupter->end();
+    if (interrupted) throw Interrupted("", "interrupted");
 
     std::map<int, std::size_t> done;  // label -> index in out, in depth order
     for (std::size_t n = 0; n < out.size(); ++n) {

@@ -53,7 +53,7 @@ openvdb::BoolGrid::Ptr labelSetMask(const openvdb::Int32Grid& labelMap,
 /// active voxels.
 bool touchesImageBorder(const openvdb::BoolGrid& mask, const openvdb::Int32Grid& labelMap);
 
-/// @brief Largest and smallest world length of the three index axes of @a transform, mm.
+/// @brief {smallest, largest} world length of the three index axes of @a transform, mm.
 openvdb::Vec2d spacingRange(const openvdb::math::Transform& transform);
 
 }  // namespace femo::surface
