@@ -127,12 +127,28 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
         tbb::parallel_for(std::size_t(0), perChunk.size(), [&](std::size_t c) {
             auto& out = perChunk[c];
             const std::size_t end = std::min(seeds.size(), (c + 1) * 4096);
+            // Seeds grouped by the leaf holding them; each group's bounding box, grown by the
+            // reach, names the candidates (neighbouring seeds share most of theirs).
+            std::vector<std::pair<std::uint64_t, openvdb::Vec3d>> bySeedLeaf;
+            bySeedLeaf.reserve(end - c * 4096);
             for (std::size_t i = c * 4096; i < end; ++i) {
                 const openvdb::Vec3d p = xform->worldToIndex(seeds[i]);
+                bySeedLeaf.emplace_back(leafKey(openvdb::Coord::floor(p) & ~(kDim - 1)), p);
+            }
+            std::sort(bySeedLeaf.begin(), bySeedLeaf.end(),
+                      [](const auto& a, const auto& b) { return a.first < b.first; });
+            for (std::size_t g = 0; g < bySeedLeaf.size();) {
+                openvdb::Vec3d pmin = bySeedLeaf[g].second, pmax = pmin;
+                std::size_t e = g + 1;
+                for (; e < bySeedLeaf.size() && bySeedLeaf[e].first == bySeedLeaf[g].first; ++e) {
+                    pmin = openvdb::math::minComponent(pmin, bySeedLeaf[e].second);
+                    pmax = openvdb::math::maxComponent(pmax, bySeedLeaf[e].second);
+                }
+                g = e;
                 const openvdb::Coord lo =
-                    openvdb::Coord::floor(p - openvdb::Vec3d(reach / v - 0.5)) & ~(kDim - 1);
+                    openvdb::Coord::floor(pmin - openvdb::Vec3d(reach / v - 0.5)) & ~(kDim - 1);
                 const openvdb::Coord hi =
-                    openvdb::Coord::floor(p + openvdb::Vec3d(reach / v + 0.5)) & ~(kDim - 1);
+                    openvdb::Coord::floor(pmax + openvdb::Vec3d(reach / v + 0.5)) & ~(kDim - 1);
                 for (int x = lo.x(); x <= hi.x(); x += kDim)
                     for (int y = lo.y(); y <= hi.y(); y += kDim)
                         for (int z = lo.z(); z <= hi.z(); z += kDim)
@@ -172,7 +188,7 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
         build(options.outsideCentres, outsideIdx, outsideTree);
     }
     std::vector<LeafT*> leaves(keys.size(), nullptr);
-    std::atomic<std::size_t> nEval{0}, nOut{0};
+    std::atomic<std::size_t> nEval{0}, nOut{0}, nFar{0};
     std::atomic<bool> stop{false};
     // Polled from worker threads: serialised, the tasks stay the caller's.
     SerialInterrupter serial(interrupter, true);
@@ -199,7 +215,7 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
             SampleBlock cand, sub[8];
             std::vector<std::uint32_t> nearIdx;
             std::vector<double> nearD2;
-            std::size_t evals = 0, outside = 0;
+            std::size_t evals = 0, outside = 0, farCount = 0;
             for (std::size_t l = r.begin(); l != r.end(); ++l) {
                 const openvdb::Coord origin = keyLeaf(keys[l]);
                 const openvdb::Vec3d centreIdx =
@@ -209,12 +225,27 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
                 if (cand.count == 0 && !mask) continue;
                 const auto lc = surface.evaluate(centre, cand);
                 ++evals;
-                if (lc.inDomain && std::abs(lc.value) > halfDiag + band + v) {
+                // Far from f's zero set: |f| at the centre beyond the leaf's half diagonal and
+                // the band; or, outside the domain, no sample that close (the smoothed samples lie
+                // on the zero set, and outside the domain there is no surface).
+                bool far = lc.inDomain && std::abs(lc.value) > halfDiag + band + v;
+                if (!lc.inDomain && mask) {
+                    const float cx = float(centre[0]), cy = float(centre[1]), cz = float(centre[2]);
+                    const float reachFar = float(halfDiag + band + v);
+                    float nearest2 = std::numeric_limits<float>::max();
+                    for (std::size_t i = 0; i < cand.count; ++i) {
+                        const float dx = cand.px[i] - cx, dy = cand.py[i] - cy,
+                                    dz = cand.pz[i] - cz;
+                        nearest2 = std::min(nearest2, dx * dx + dy * dy + dz * dz);
+                    }
+                    far = nearest2 > reachFar * reachFar;
+                }
+                if (far) {
                     if (!mask) continue;
-                    // Far from f's zero set: one sign for the leaf if the mask agrees at its
-                    // centre and corners (kept as an inactive leaf so that the flood fill sees a
-                    // closed shell).
-                    const float s = lc.value < 0 ? -1.f : 1.f;
+                    // One sign for the leaf if the mask agrees at its centre and corners (kept
+                    // as an inactive leaf so that the flood fill sees a closed shell): f's sign,
+                    // or the mask's outside the domain.
+                    const float s = lc.inDomain ? (lc.value < 0 ? -1.f : 1.f) : maskSign(centre);
                     bool agree = maskSign(centre) == s;
                     for (int c = 0; c < 8 && agree; ++c) {
                         const openvdb::Vec3d idx =
@@ -224,6 +255,7 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
                     }
                     if (agree) {
                         leaves[l] = new LeafT(origin, s * float(band), false);
+                        ++farCount;
                         continue;
                     }
                 }
@@ -414,6 +446,7 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
             }
             nEval += evals;
             nOut += outside;
+            nFar += farCount;
         });
     if (stop) {
         for (auto* l : leaves) delete l;
@@ -449,6 +482,7 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
     openvdb::tools::pruneLevelSet(grid->tree());
     if (statsOut) {
         statsOut->leaves = keys.size();
+        statsOut->farLeaves = nFar;
         statsOut->evaluations = nEval;
         statsOut->outsideDomain = nOut;
         statsOut->activeVoxels = grid->activeVoxelCount();
