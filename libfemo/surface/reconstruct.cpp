@@ -405,8 +405,8 @@ std::vector<LabelSurface> reconstructLabels(const openvdb::Int32Grid& labels, st
         }
         serial.setPercent(int(100 * ++finished / ids.size()));
     });
+    if (interrupted) throw Interrupted("", "interrupted");  // no "done" line for the task
     if (interrupter) interrupter->end();
-    if (interrupted) throw Interrupted("", "interrupted");
 
     std::map<int, std::size_t> done;  // label -> index in out, in depth order
     for (std::size_t n = 0; n < out.size(); ++n) {
