@@ -3,19 +3,20 @@
 /// level set, and contoured (section IV, step 4).
 ///
 /// The band is found without evaluating f everywhere: leaf nodes (8^3 voxels) near the samples
-/// are candidates; f is evaluated at the leaf centre (a leaf farther from the surface than its
-/// half-diagonal plus the band is skipped), then on a 3 x 3 x 3 lattice of the leaf, whose
-/// trilinear interpolation tells which voxels can lie within the band. f is evaluated exactly
-/// near every voxel whose interpolated value lies within exactHalfWidth voxels of zero (or where
-/// the lattice left the domain; see maxNodeSpacingMm); the other band voxels keep the
-/// interpolated value (f is smooth on the scale of the support, so the interpolation error is
-/// far below a voxel). Signs of the
-/// rest of the volume come from OpenVDB's signed flood fill. With a mask (ContourOptions::mask)
-/// the band is a closed shell around the mask's boundary, every voxel of it gets a sign that
-/// agrees with the mask far from the boundary, and the flood fill cannot leak through gaps: the
-/// zero set is closed and no sheet grows away from the data. f is close to a signed distance
-/// near the surface (|grad f| = 1 on the surface up to curvature terms), so the band is a valid
-/// narrow-band level set.
+/// are candidates; f is evaluated at the leaf centre (a leaf farther from f's zero set than its
+/// half-diagonal plus the band, or, outside the PSS domain, with no sample that close, is
+/// decided at once), then on a 3 x 3 x 3 lattice of the leaf, whose trilinear interpolation
+/// tells which voxels can lie within the band. Near the zero set (within exactHalfWidth voxels,
+/// or where the lattice left the domain) f is evaluated exactly on a sub-lattice of nodes and
+/// interpolated between them with a curvature correction (see maxNodeSpacingMm); the other band
+/// voxels keep the lattice's interpolated value (f is smooth on the scale of the support, so the
+/// interpolation error is far below a voxel). Signs of the rest of the volume come from
+/// OpenVDB's signed flood fill. With a mask (ContourOptions::mask) the band is a closed shell
+/// around the mask's boundary, every voxel of it gets a sign that agrees with the mask far from
+/// the boundary (and f is bounded by the label map near it, see insideCentres), and the flood
+/// fill cannot leak through gaps: the zero set is closed and no sheet grows away from the data. f
+/// is close to a signed distance near the surface (|grad f| = 1 on the surface up to curvature
+/// terms), so the band is a valid narrow-band level set.
 #pragma once
 
 #include <openvdb/openvdb.h>
