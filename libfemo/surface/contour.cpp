@@ -540,37 +540,35 @@ std::size_t keepSampledComponents(openvdb::FloatGrid::Ptr& grid,
     // outside voxels across its boundary faces) become inside.
     if (!outsidePoints.empty()) {
         if (removed) interior = openvdb::tools::sdfInteriorMask(*grid);  // blobs changed it
-        openvdb::CoordBBox box = interior->evalActiveVoxelBoundingBox();
-        box.expand(2);
-        auto exterior = openvdb::BoolGrid::create(false);
-        exterior->setTransform(grid->transform().copy());
-        exterior->tree().fill(box, true, true);
-        exterior->tree().topologyDifference(interior->tree());
-        std::vector<openvdb::BoolGrid::Ptr> parts;
-        openvdb::tools::segmentActiveVoxels(*exterior, parts);
-        auto acc = grid->getAccessor();
-        const auto& xf = grid->transform();
-        for (std::size_t s = 1; s < parts.size(); ++s) {  // parts[0]: the largest, outside
-            const openvdb::CoordBBox pb = parts[s]->evalActiveVoxelBoundingBox();
-            if (pb.min().x() <= box.min().x() || pb.min().y() <= box.min().y() ||
-                pb.min().z() <= box.min().z() || pb.max().x() >= box.max().x() ||
-                pb.max().y() >= box.max().y() || pb.max().z() >= box.max().z())
-                continue;
-            auto pacc = parts[s]->getConstAccessor();
-            bool sampled = false;
-            for (const auto& p : outsidePoints) {
-                const openvdb::Coord c = xf.worldToIndexCellCentered(p);
-                if (pb.isInside(c) && pacc.isValueOn(c)) {
-                    sampled = true;
-                    break;
+        // OpenVDB's enclosed region is the interior plus every cavity (a positive region sealed
+        // off by the interior), so the difference is exactly the exterior components that do not
+        // reach the unbounded outside; usually a few voxels, far cheaper to segment than the
+        // whole exterior.
+        auto cavities = openvdb::tools::extractEnclosedRegion(*grid);
+        cavities->tree().topologyDifference(interior->tree());
+        if (cavities->tree().activeVoxelCount() > 0) {
+            std::vector<openvdb::BoolGrid::Ptr> parts;
+            openvdb::tools::segmentActiveVoxels(*cavities, parts);
+            auto acc = grid->getAccessor();
+            const auto& xf = grid->transform();
+            for (auto& part : parts) {
+                const openvdb::CoordBBox pb = part->evalActiveVoxelBoundingBox();
+                auto pacc = part->getConstAccessor();
+                bool sampled = false;
+                for (const auto& p : outsidePoints) {
+                    const openvdb::Coord c = xf.worldToIndexCellCentered(p);
+                    if (pb.isInside(c) && pacc.isValueOn(c)) {
+                        sampled = true;
+                        break;
+                    }
                 }
-            }
-            if (sampled) continue;
-            ++removed;
-            parts[s]->tree().voxelizeActiveTiles();
-            for (auto it = parts[s]->cbeginValueOn(); it; ++it) {
-                const openvdb::Coord ijk = it.getCoord();
-                acc.setValueOn(ijk, std::min(-acc.getValue(ijk), -floor));
+                if (sampled) continue;  // a true cavity, like a shell's
+                ++removed;
+                part->tree().voxelizeActiveTiles();
+                for (auto it = part->cbeginValueOn(); it; ++it) {
+                    const openvdb::Coord ijk = it.getCoord();
+                    acc.setValueOn(ijk, std::min(-acc.getValue(ijk), -floor));
+                }
             }
         }
     }
