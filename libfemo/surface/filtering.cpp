@@ -130,17 +130,20 @@ std::size_t removeOutliers(PointSamples& samples, const OutlierOptions& options,
     }
     std::vector<char> alive(n, 1);
     std::vector<openvdb::Vec3d> normals = samples.normals;
+    // The fit of a sample depends only on its first k surviving neighbours: it is kept from one
+    // pass to the next unless one of them was removed (usually none is), only the bound changes.
+    std::vector<double> chi(n, 0.0), planeDistance(n, 0.0);
+    std::vector<char> stale(n, 1);
     std::size_t removedTotal = 0;
     for (int pass = 0; pass < options.iterations; ++pass) {
         checkInterrupt(interrupter);
         const double bound = outlierBound(options, pass);
-        std::vector<char> next = alive;
         tbb::parallel_for(
             tbb::blocked_range<std::size_t>(0, n, 256),
             [&](const tbb::blocked_range<std::size_t>& r) {
                 std::vector<std::uint32_t> nb;
                 for (std::size_t i = r.begin(); i != r.end(); ++i) {
-                    if (!alive[i]) continue;
+                    if (!alive[i] || !stale[i]) continue;
                     nb.clear();
                     for (std::size_t m = 0; m < reserve && nb.size() < k; ++m) {
                         const std::uint32_t j = lists[i * reserve + m];
@@ -155,17 +158,47 @@ std::size_t removeOutliers(PointSamples& samples, const OutlierOptions& options,
                         ref += samples.reference[j];
                     }
                     dbar /= double(std::max<std::size_t>(nb.size(), 1));
-                    const double chi = d / (d + dbar + 1e-300);
-                    if (chi > bound && d > options.minDistance) next[i] = 0;
+                    chi[i] = d / (d + dbar + 1e-300);
+                    planeDistance[i] = d;
                     // Normal re-estimated on the surviving neighbourhood, oriented outward.
                     ref += samples.reference[i];
                     normals[i] = fit.normal.dot(ref) < 0.0 ? -fit.normal : fit.normal;
                 }
             });
+        std::vector<char> removedNow(n, 0);
         std::size_t removed = 0;
-        for (std::size_t i = 0; i < n; ++i) removed += (alive[i] && !next[i]) ? 1 : 0;
-        alive.swap(next);
+        for (std::size_t i = 0; i < n; ++i) {
+            if (alive[i] && chi[i] > bound && planeDistance[i] > options.minDistance) {
+                removedNow[i] = 1;
+                ++removed;
+            }
+        }
         removedTotal += removed;
+        if (removed == 0) {
+            std::fill(stale.begin(), stale.end(), 0);
+            continue;
+        }
+        // A fit is stale if a sample among the neighbours it used was removed.
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024),
+                          [&](const tbb::blocked_range<std::size_t>& r) {
+                              for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                                  stale[i] = 0;
+                                  if (!alive[i] || removedNow[i]) continue;
+                                  std::size_t used = 0;
+                                  for (std::size_t m = 0; m < reserve && used < k; ++m) {
+                                      const std::uint32_t j = lists[i * reserve + m];
+                                      if (j == std::uint32_t(-1) || !alive[j]) continue;
+                                      ++used;
+                                      if (removedNow[j]) {
+                                          stale[i] = 1;
+                                          break;
+                                      }
+                                  }
+                              }
+                          });
+        for (std::size_t i = 0; i < n; ++i) {
+            if (removedNow[i]) alive[i] = 0;
+        }
     }
     samples.normals = std::move(normals);
     samples.keep(alive);
