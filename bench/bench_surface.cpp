@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/bench_args.h"
 #include "libfemo/core/mesh.h"
 #include "libfemo/core/tissue.h"
 #include "libfemo/surface/metrics.h"
@@ -23,6 +24,8 @@
 #include "tests/test_surface_shapes.h"
 
 using namespace femo;
+using femo::bench::split;
+using femo::bench::wanted;
 
 namespace {
 struct MethodSpec {
@@ -30,13 +33,6 @@ struct MethodSpec {
     surface::Method method;
     float hermite;
 };
-std::vector<std::string> split(const std::string& s) {
-    std::vector<std::string> out;
-    std::stringstream ss(s);
-    std::string x;
-    while (std::getline(ss, x, ',')) out.push_back(x);
-    return out;
-}
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -61,32 +57,14 @@ int main(int argc, char** argv) {
         else if (!std::strcmp(argv[i], "--voxel") && i + 1 < argc)
             voxel = std::stof(argv[++i]);
     }
-    const openvdb::Vec3d c(3.3, -7.1, 12.9);
-    std::vector<test::Shape> all = {
-        test::sphere(c, 20.0),
-        test::torus(c, openvdb::Vec3d(0.3, 0.2, 1.0), 24.0, 9.0),
-        test::capsule(c + openvdb::Vec3d(-20, -8, -17), c + openvdb::Vec3d(20, 8, 17), 10.0),
-        test::shell(c, 23.0, 30.0),
-    };
+    const std::vector<test::Shape> all = test::benchShapes();
     std::vector<MethodSpec> allMethods = {{"naive", surface::Method::Naive, 1.f},
                                           {"pss", surface::Method::Pss, 0.f},
                                           {"pss-0.5", surface::Method::Pss, 0.5f},
                                           {"hermite", surface::Method::Pss, 1.f},
                                           {"poisson", surface::Method::Poisson, 1.f}};
-    struct GridSpec {
-        std::string name;
-        openvdb::Vec3d spacing;
-        openvdb::Mat3d direction;
-    };
-    std::vector<GridSpec> allGrids = {
-        {"mri-axial", {1, 1, 4}, openvdb::Mat3d::identity()},
-        {"mri-oblique", {1, 1, 4}, test::rotation(openvdb::Vec3d(1, 2, 0), 27.0)},
-        {"us", {0.6, 0.6, 0.6}, test::rotation(openvdb::Vec3d(0, 1, 1), 15.0)},
-    };
+    const std::vector<test::BenchGrid> allGrids = test::benchGrids();
     const auto wantShapes = split(shapes), wantMethods = split(methods), wantGrids = split(grids);
-    auto wanted = [](const std::vector<std::string>& w, const std::string& n) {
-        return std::find(w.begin(), w.end(), n) != w.end();
-    };
     nlohmann::json results = nlohmann::json::array();
     if (!json) {
         std::printf("%-8s %-12s %-8s %8s %8s %8s %8s %9s %8s %6s %7s %5s\n", "shape", "grid",

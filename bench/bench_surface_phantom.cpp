@@ -19,6 +19,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/bench_args.h"
 #include "libfemo/core/mesh.h"
 #include "libfemo/core/tissue.h"
 #include "libfemo/io/image_io.h"
@@ -27,16 +28,7 @@
 #include "libfemo/surface/reconstruct.h"
 
 using namespace femo;
-
-namespace {
-std::vector<std::string> split(const std::string& s) {
-    std::vector<std::string> out;
-    std::stringstream ss(s);
-    std::string x;
-    while (std::getline(ss, x, ',')) out.push_back(x);
-    return out;
-}
-}  // namespace
+using femo::bench::split;
 
 int main(int argc, char** argv) {
     openvdb::initialize();

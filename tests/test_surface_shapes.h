@@ -10,6 +10,7 @@
 #include <cmath>
 #include <functional>
 #include <string>
+#include <vector>
 
 #include "libfemo/core/mesh.h"
 #include "libfemo/core/metadata.h"
@@ -173,6 +174,34 @@ inline TriangleMesh truthMesh(const Shape& shape, double voxel = 0.2) {
             }
     openvdb::tools::signedFloodFill(grid->tree());
     return meshFromLevelSet(*grid);
+}
+
+/// The surface benchmarks' shapes (bench_surface, bench_peer_cgal): sphere R 20, torus 24 / 9,
+/// capsule r 10 oblique, 7 mm spherical shell 23-30.
+inline std::vector<Shape> benchShapes() {
+    const openvdb::Vec3d c(3.3, -7.1, 12.9);
+    return {
+        sphere(c, 20.0),
+        torus(c, openvdb::Vec3d(0.3, 0.2, 1.0), 24.0, 9.0),
+        capsule(c + openvdb::Vec3d(-20, -8, -17), c + openvdb::Vec3d(20, 8, 17), 10.0),
+        shell(c, 23.0, 30.0),
+    };
+}
+
+/// A label-map geometry of the surface benchmarks.
+struct BenchGrid {
+    std::string name;
+    openvdb::Vec3d spacing;
+    openvdb::Mat3d direction;
+};
+
+/// MRI 1 x 1 x 4 mm axial and 27 degrees oblique, US 0.6 mm isotropic tilted 15 degrees.
+inline std::vector<BenchGrid> benchGrids() {
+    return {
+        {"mri-axial", {1, 1, 4}, openvdb::Mat3d::identity()},
+        {"mri-oblique", {1, 1, 4}, rotation(openvdb::Vec3d(1, 2, 0), 27.0)},
+        {"us", {0.6, 0.6, 0.6}, rotation(openvdb::Vec3d(0, 1, 1), 15.0)},
+    };
 }
 
 }  // namespace femo::test

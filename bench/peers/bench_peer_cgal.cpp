@@ -38,6 +38,7 @@
 #include <utility>
 #include <vector>
 
+#include "bench/bench_args.h"
 #include "libfemo/core/labels.h"
 #include "libfemo/core/mesh.h"
 #include "libfemo/core/tissue.h"
@@ -49,6 +50,8 @@
 #include "tests/test_surface_shapes.h"
 
 using namespace femo;
+using femo::bench::split;
+using femo::bench::wanted;
 
 namespace {
 
@@ -61,50 +64,6 @@ using CgalMesh = CGAL::Surface_mesh<Point>;
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t0) {
     return std::chrono::duration<double>(Clock::now() - t0).count();
-}
-
-std::vector<std::string> split(const std::string& s) {
-    std::vector<std::string> out;
-    std::stringstream ss(s);
-    std::string x;
-    while (std::getline(ss, x, ',')) out.push_back(x);
-    return out;
-}
-
-/// femo's filtered oriented samples of @a mask, step by step as reconstructMask does them
-/// (same defaults: k, support = supportFactor x largest spacing, outlier bounds), each stage
-/// timed into @a stages.
-surface::PointSamples filteredSamples(const openvdb::BoolGrid& mask, const surface::PssOptions& o,
-                                      std::vector<std::pair<std::string, double>>& stages,
-                                      std::size_t& rawSamples) {
-    auto timed = [&](const char* name, auto&& f) {
-        const auto t0 = Clock::now();
-        f();
-        stages.emplace_back(name, since(t0));
-    };
-    surface::SamplingOptions so;
-    so.confidenceWeights = o.confidenceWeights;
-    surface::PointSamples samples;
-    timed("sampling", [&] { samples = surface::sampleBoundary(mask, so); });
-    rawSamples = samples.size();
-    const std::size_t k = std::size_t(o.neighbours);
-    const openvdb::Vec2d spacing = surface::spacingRange(mask.transform());  // {smallest, largest}
-    timed("sample islands",
-          [&] { surface::removeSmallComponents(samples, spacing[1] * 1.01 + 1e-6, k); });
-    surface::PssParameters pp;
-    pp.normalCos = o.normalCos;
-    pp.support = o.supportMm > 0.f ? o.supportMm : o.supportFactor * spacing[1];
-    pp.hermite = o.hermite;
-    pp.maxSteps = o.maxSteps;
-    pp.epsilon = o.epsilonMm;
-    pp.minNeighbours = o.minNeighbours;
-    timed("PCA normals", [&] { surface::estimateNormals(samples, int(k)); });
-    // Normals are not re-estimated after the projection: every outlier pass refits them.
-    timed("MLS projection", [&] { surface::smoothByProjection(samples, pp); });
-    surface::OutlierOptions oo = o.outliers;
-    oo.neighbours = int(k);
-    timed("outlier removal", [&] { surface::removeOutliers(samples, oo); });
-    return samples;
 }
 
 /// CGAL's Surface_mesh as femo's TriangleMesh (faces are triangles: the Poisson output is).
@@ -252,28 +211,9 @@ int main(int argc, char** argv) {
             return 2;
         }
     }
-    // The shapes and grids of bench/bench_surface.cpp.
-    const openvdb::Vec3d c(3.3, -7.1, 12.9);
-    std::vector<test::Shape> all = {
-        test::sphere(c, 20.0),
-        test::torus(c, openvdb::Vec3d(0.3, 0.2, 1.0), 24.0, 9.0),
-        test::capsule(c + openvdb::Vec3d(-20, -8, -17), c + openvdb::Vec3d(20, 8, 17), 10.0),
-        test::shell(c, 23.0, 30.0),
-    };
-    struct GridSpec {
-        std::string name;
-        openvdb::Vec3d spacing;
-        openvdb::Mat3d direction;
-    };
-    std::vector<GridSpec> allGrids = {
-        {"mri-axial", {1, 1, 4}, openvdb::Mat3d::identity()},
-        {"mri-oblique", {1, 1, 4}, test::rotation(openvdb::Vec3d(1, 2, 0), 27.0)},
-        {"us", {0.6, 0.6, 0.6}, test::rotation(openvdb::Vec3d(0, 1, 1), 15.0)},
-    };
+    const std::vector<test::Shape> all = test::benchShapes();
+    const std::vector<test::BenchGrid> allGrids = test::benchGrids();
     const auto wantShapes = split(shapes), wantGrids = split(grids);
-    auto wanted = [](const std::vector<std::string>& w, const std::string& n) {
-        return std::find(w.begin(), w.end(), n) != w.end();
-    };
 
     nlohmann::json results = nlohmann::json::array();
     std::fprintf(stderr, "%-21s | %-17s | %-17s | %-37s | %s\n", "", "femo pss (default)",
@@ -343,12 +283,15 @@ int main(int argc, char** argv) {
                 row[run.name] = j;
             }
 
-            // The same filtered samples, step by step, handed to CGAL.
+            // The same filtered samples (surface::filterSamples, as reconstructMask makes them),
+            // handed to CGAL.
             surface::PssOptions o;
             auto mask = labelMask(*labels, 20);
-            std::vector<std::pair<std::string, double>> filterStages;
-            std::size_t raw = 0;
-            const surface::PointSamples samples = filteredSamples(*mask, o, filterStages, raw);
+            surface::SurfaceReport filterReport;  // the library's own steps 1-3, timed
+            const surface::PointSamples samples =
+                surface::filterSamples(*mask, o, &filterReport).samples;
+            const auto& filterStages = filterReport.stageSeconds;
+            const std::size_t raw = filterReport.samples;
             const double filterSecs = sumStages(filterStages, kFilterStages);
             std::vector<PointNormal> pn;
             pn.reserve(samples.size());

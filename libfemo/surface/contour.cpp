@@ -18,6 +18,7 @@
 #include "libfemo/core/error.h"
 #include "libfemo/core/progress.h"
 #include "libfemo/core/transform.h"
+#include "libfemo/surface/normals.h"
 
 namespace femo::surface {
 
@@ -188,7 +189,7 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
         build(options.outsideCentres, outsideIdx, outsideTree);
     }
     std::vector<LeafT*> leaves(keys.size(), nullptr);
-    std::atomic<std::size_t> nEval{0}, nOut{0}, nFar{0};
+    std::atomic<std::size_t> nEval{0}, nOut{0};
     std::atomic<bool> stop{false};
     // Polled from worker threads: serialised, the tasks stay the caller's.
     SerialInterrupter serial(interrupter, true);
@@ -215,7 +216,7 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
             SampleBlock cand, sub[8];
             std::vector<std::uint32_t> nearIdx;
             std::vector<double> nearD2;
-            std::size_t evals = 0, outside = 0, farCount = 0;
+            std::size_t evals = 0, outside = 0;
             for (std::size_t l = r.begin(); l != r.end(); ++l) {
                 const openvdb::Coord origin = keyLeaf(keys[l]);
                 const openvdb::Vec3d centreIdx =
@@ -255,7 +256,6 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
                     }
                     if (agree) {
                         leaves[l] = new LeafT(origin, s * float(band), false);
-                        ++farCount;
                         continue;
                     }
                 }
@@ -446,7 +446,6 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
             }
             nEval += evals;
             nOut += outside;
-            nFar += farCount;
         });
     if (stop) {
         for (auto* l : leaves) delete l;
@@ -482,7 +481,6 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
     openvdb::tools::pruneLevelSet(grid->tree());
     if (statsOut) {
         statsOut->leaves = keys.size();
-        statsOut->farLeaves = nFar;
         statsOut->evaluations = nEval;
         statsOut->outsideDomain = nOut;
         statsOut->activeVoxels = grid->activeVoxelCount();

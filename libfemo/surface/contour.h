@@ -25,7 +25,6 @@
 #include <vector>
 
 #include "libfemo/core/mesh.h"
-#include "libfemo/surface/normals.h"
 #include "libfemo/surface/pss.h"
 
 namespace femo::surface {
@@ -61,7 +60,6 @@ struct ContourOptions {
 /// What the band evaluation did.
 struct ContourStats {
     std::size_t leaves = 0;         ///< candidate leaf nodes
-    std::size_t farLeaves = 0;      ///< of which decided by their centre alone
     std::size_t evaluations = 0;    ///< exact evaluations of f (lattice and voxels)
     std::size_t outsideDomain = 0;  ///< exact evaluations that failed the domain test
     std::size_t activeVoxels = 0;   ///< band voxels of the level set

@@ -69,36 +69,17 @@ struct Task {
 };
 }  // namespace
 
-openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask, const PssOptions& options,
-                                        SurfaceReport* reportOut,
-                                        openvdb::util::NullInterrupter* interrupter) {
+FilteredSamples filterSamples(const openvdb::BoolGrid& mask, const PssOptions& options,
+                              SurfaceReport* reportOut,
+                              openvdb::util::NullInterrupter* interrupter) {
     validate(options);
-    const auto t0 = std::chrono::steady_clock::now();
     SurfaceReport local;
     SurfaceReport& report = reportOut ? *reportOut : local;
-    report.maskVoxels = mask.activeVoxelCount();
-    report.maskVolumeMl = double(report.maskVoxels) * femo::voxelVolume(mask.transform()) / 1000.0;
-    if (report.maskVoxels == 0) throw InvalidInput("", "empty label");
-    if (report.maskVoxels == 1)
-        throw InvalidInput("", "single-voxel label: no surface to reconstruct");
-    const double voxel = options.voxelMm;
-    const float hw = std::max(options.halfWidthVoxels, 3.f);
-
-    openvdb::FloatGrid::Ptr grid;
-    if (options.method == Method::Naive) {
-        report.method = "naive";
-        Task task(interrupter, "naive marching cubes", &report);
-        const TriangleMesh mesh = naiveMesh(mask);
-        grid = levelSetWithCavities(mesh, voxel, hw);
-        report.seconds =
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        return grid;
-    }
-
+    FilteredSamples out;
+    PointSamples& samples = out.samples;
     // 1. Samples and PCA normals.
     SamplingOptions so;
     so.confidenceWeights = options.confidenceWeights;
-    PointSamples samples;
     {
         Task task(interrupter, "sampling", &report);
         samples = sampleBoundary(mask, so);
@@ -123,8 +104,9 @@ openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask, const Pss
     }
     // The raw face centres and the inside voxel centres behind them: the band's seeds and the
     // points that tell a sampled component from a spurious one.
-    std::vector<openvdb::Vec3d> faceCentres = samples.points, insidePoints(samples.size()),
-                                outsidePoints(samples.size());
+    out.faceCentres = samples.points;
+    out.insidePoints.resize(samples.size());
+    out.outsidePoints.resize(samples.size());
     {
         const auto& xf = mask.transform();
         for (std::size_t i = 0; i < samples.size(); ++i) {
@@ -132,18 +114,18 @@ openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask, const Pss
             const openvdb::Vec3d idx = xf.worldToIndex(samples.points[i]);
             const openvdb::Vec3d step =
                 xf.worldToIndex(samples.points[i] - samples.reference[i] * 1e-3) - idx;
-            openvdb::Vec3d in = idx, out = idx;
+            openvdb::Vec3d in = idx, outside = idx;
             for (int a = 0; a < 3; ++a) {
                 if (std::abs(step[a]) > 0.3 * step.length()) {
                     in[a] += step[a] > 0 ? 0.5 : -0.5;
-                    out[a] -= step[a] > 0 ? 0.5 : -0.5;
+                    outside[a] -= step[a] > 0 ? 0.5 : -0.5;
                 }
             }
-            insidePoints[i] = xf.indexToWorld(in);
-            outsidePoints[i] = xf.indexToWorld(out);
+            out.insidePoints[i] = xf.indexToWorld(in);
+            out.outsidePoints[i] = xf.indexToWorld(outside);
         }
     }
-    PssParameters pp;
+    PssParameters& pp = out.parameters;
     pp.normalCos = options.normalCos;
     pp.support = options.supportMm > 0.f ? options.supportMm : options.supportFactor * spacing[1];
     pp.hermite = options.hermite;
@@ -182,6 +164,43 @@ openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask, const Pss
     }
     checkInterrupt(interrupter);
 
+    return out;
+}
+
+openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask, const PssOptions& options,
+                                        SurfaceReport* reportOut,
+                                        openvdb::util::NullInterrupter* interrupter) {
+    validate(options);
+    const auto t0 = std::chrono::steady_clock::now();
+    SurfaceReport local;
+    SurfaceReport& report = reportOut ? *reportOut : local;
+    report.maskVoxels = mask.activeVoxelCount();
+    report.maskVolumeMl = double(report.maskVoxels) * femo::voxelVolume(mask.transform()) / 1000.0;
+    if (report.maskVoxels == 0) throw InvalidInput("", "empty label");
+    if (report.maskVoxels == 1)
+        throw InvalidInput("", "single-voxel label: no surface to reconstruct");
+    const double voxel = options.voxelMm;
+    const float hw = std::max(options.halfWidthVoxels, 3.f);
+
+    openvdb::FloatGrid::Ptr grid;
+    if (options.method == Method::Naive) {
+        report.method = "naive";
+        Task task(interrupter, "naive marching cubes", &report);
+        const TriangleMesh mesh = naiveMesh(mask);
+        grid = levelSetWithCavities(mesh, voxel, hw);
+        report.seconds =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        return grid;
+    }
+
+    // 1-3. Samples, PCA normals, smoothing, outlier removal.
+    FilteredSamples filtered = filterSamples(mask, options, &report, interrupter);
+    PointSamples& samples = filtered.samples;
+    const PssParameters& pp = filtered.parameters;
+    const std::vector<openvdb::Vec3d>& faceCentres = filtered.faceCentres;
+    std::vector<openvdb::Vec3d>& insidePoints = filtered.insidePoints;
+    std::vector<openvdb::Vec3d>& outsidePoints = filtered.outsidePoints;
+
     auto poisson = [&](const std::string& why) {
         Task task(interrupter, "screened Poisson", &report);
         PoissonOptions po = options.poisson;
@@ -195,8 +214,8 @@ openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask, const Pss
     if (options.method == Method::Poisson) {
         grid = poisson("");
     } else {
-        // 4. The PSS of the filtered samples on a narrow band.
-        Task task(interrupter, "PSS level set", &report);
+        // 4. The PSS of the filtered samples on a narrow band (stages timed apart, so that the
+        // report's stage seconds add up).
         report.method =
             options.hermite == 0.f ? "pss" : (options.hermite == 1.f ? "hermite" : "pss-hermite");
         const PointSetSurface pss(samples, pp);
@@ -213,7 +232,10 @@ openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask, const Pss
         co.insideCentres = &insidePoints;
         co.outsideCentres = &outsidePoints;
         ContourStats cs;
-        grid = pssLevelSet(pss, faceCentres, co, &cs, interrupter);
+        {
+            Task task(interrupter, "PSS level set", &report);
+            grid = pssLevelSet(pss, faceCentres, co, &cs, interrupter);
+        }
         report.evaluations = cs.evaluations;
         {
             Task t2(interrupter, "component filter", &report);
@@ -221,9 +243,12 @@ openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask, const Pss
         }
         // Hole test: a band that does not separate inside from outside leaks in the flood fill,
         // and the enclosed volume no longer matches the mask's.
-        Task t3(interrupter, "hole test", &report);
-        const double vol = femo::levelSetVolume(*grid) / 1000.0;
-        const double ratio = report.maskVolumeMl > 0 ? vol / report.maskVolumeMl : 0.0;
+        double ratio = 0.0;
+        {
+            Task t3(interrupter, "hole test", &report);
+            const double vol = femo::levelSetVolume(*grid) / 1000.0;
+            ratio = report.maskVolumeMl > 0 ? vol / report.maskVolumeMl : 0.0;
+        }
         if (options.autoPoisson && (cs.activeVoxels == 0 || ratio < 0.7 || ratio > 1.4)) {
             grid = poisson("PSS band has holes (volume ratio " + std::to_string(ratio) +
                            "), Poisson chosen");

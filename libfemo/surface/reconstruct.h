@@ -91,6 +91,25 @@ struct SurfaceReport {
     std::vector<std::pair<std::string, double>> stageSeconds;  ///< wall time of each stage
 };
 
+/// The filtered oriented samples of a mask and the points the PSS band needs.
+struct FilteredSamples {
+    PointSamples samples;                       ///< smoothed, outliers removed, PCA normals
+    PssParameters parameters;                   ///< the PSS of those samples (support resolved)
+    std::vector<openvdb::Vec3d> faceCentres;    ///< raw boundary face centres (the band's seeds)
+    std::vector<openvdb::Vec3d> insidePoints;   ///< centres of the voxels behind those faces
+    std::vector<openvdb::Vec3d> outsidePoints;  ///< centres of the voxels across them
+};
+
+/// @brief Section IV steps 1-3 on one mask (active = inside): boundary samples, removal of
+/// sample islands smaller than k, PCA normals, MLS projection smoothing, plane-fit outlier
+/// removal (each switchable in @a options), timed into @a report. The PSS method and any peer
+/// run on the same samples through this one function.
+/// @throw femo::InvalidInput (fewer samples than k + 1 at any step, bad options);
+///        femo::Interrupted
+FilteredSamples filterSamples(const openvdb::BoolGrid& mask, const PssOptions& options,
+                              SurfaceReport* report = nullptr,
+                              openvdb::util::NullInterrupter* interrupter = nullptr);
+
 /// @brief Level set of one mask (active = inside; any transform) and what was done.
 /// @throw femo::InvalidInput (empty mask, fewer samples than k + 1, bad options);
 ///        femo::SolverError; femo::Interrupted
