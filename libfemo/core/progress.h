@@ -66,8 +66,6 @@ class SerialInterrupter : public openvdb::util::NullInterrupter {
     }
     /// @brief Percentage shown from now on (-1: the callers').
     void setPercent(int percent) { percent_ = percent; }
-    /// @brief The wrapped interrupter, or null if none (then nothing needs wrapping).
-    openvdb::util::NullInterrupter* inner() const { return inner_; }
 
   private:
     openvdb::util::NullInterrupter* inner_;
