@@ -4,6 +4,7 @@
 // methods naive, pss (simple), pss-0.5, hermite, poisson. Prints a table and, with --json, JSON.
 //
 //   build-x/bench/bench_surface [--json] [--shapes sphere,torus,...] [--methods naive,hermite]
+//   [--no-merge-faces]
 #include <openvdb/openvdb.h>
 
 #include <chrono>
@@ -37,7 +38,7 @@ struct MethodSpec {
 
 int main(int argc, char** argv) {
     openvdb::initialize();
-    bool json = false, stages = false;
+    bool json = false, stages = false, merge = true;
     std::string shapes = "sphere,torus,capsule,shell",
                 methods = "naive,pss,pss-0.5,hermite,poisson", grids = "mri-axial,mri-oblique,us";
     float supportFactor = 0.f, voxel = 0.5f;
@@ -46,6 +47,8 @@ int main(int argc, char** argv) {
             json = true;
         else if (!std::strcmp(argv[i], "--stages"))
             stages = true;
+        else if (!std::strcmp(argv[i], "--no-merge-faces"))
+            merge = false;
         else if (!std::strcmp(argv[i], "--shapes") && i + 1 < argc)
             shapes = argv[++i];
         else if (!std::strcmp(argv[i], "--methods") && i + 1 < argc)
@@ -85,6 +88,7 @@ int main(int argc, char** argv) {
                 o.voxelMm = voxel;
                 if (supportFactor > 0.f) o.supportFactor = supportFactor;
                 o.autoPoisson = false;
+                o.mergeSmallFaces = merge;
                 const auto t0 = std::chrono::steady_clock::now();
                 auto result = surface::reconstructLabels(*labels, {20}, TissueTable::builtin(), o);
                 const double secs =

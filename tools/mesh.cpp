@@ -24,7 +24,8 @@ struct MeshArgs {
     std::string input, method = "pss", labels, out;
     double voxel = 0.5, support = 0.0, hermite = 0.5;
     int k = 80;
-    bool noOutliers = false, noSmoothing = false, noClamp = false, noAutoPoisson = false;
+    bool noOutliers = false, noSmoothing = false, noClamp = false, noAutoPoisson = false,
+         noMergeFaces = false;
 };
 
 /// Labels asked for: @c listed were named one by one (absent = error), @c ranged came from a
@@ -105,6 +106,7 @@ void run(const MeshArgs& a) {
     o.supportMm = float(a.support);
     o.removeOutliers = !a.noOutliers;
     o.smooth = !a.noSmoothing;
+    o.mergeSmallFaces = !a.noMergeFaces;
     o.clampToParent = !a.noClamp;
     o.autoPoisson = !a.noAutoPoisson;
 
@@ -180,7 +182,9 @@ void run(const MeshArgs& a) {
                             {"members", r.members},
                             {"nested_in", r.parent},
                             {"clamped_by_parent", r.clamped},
+                            {"boundary_faces", r.boundaryFaces},
                             {"samples", r.samples},
+                            {"band_evaluations", r.evaluations},
                             {"outliers_removed", r.outliersRemoved},
                             {"outside_domain", r.outsideDomain},
                             {"iterations", {{"mean", r.meanIterations}, {"max", r.maxIterations}}},
@@ -212,7 +216,8 @@ void run(const MeshArgs& a) {
           {"clamp_to_parent", o.clampToParent},
           {"normal_cos", o.normalCos},
           {"outlier_removal", o.removeOutliers},
-          {"smoothing", o.smooth}}},
+          {"smoothing", o.smooth},
+          {"merge_small_faces", o.mergeSmallFaces}}},
         {"nesting_rule",
          "a label is nested in a lower-priority label touching at least half of its boundary; a "
          "surface "
@@ -249,6 +254,9 @@ void setupMesh(CLI::App& parent) {
         "lambda: 0 = simple PSS, 1 = Hermite PSS; 0.5 cancels their opposite curvature biases");
     cmd->add_flag("--no-outliers", a->noOutliers, "Skip the plane-fit outlier removal");
     cmd->add_flag("--no-smoothing", a->noSmoothing, "Skip the projection smoothing of the samples");
+    cmd->add_flag("--no-merge-faces", a->noMergeFaces,
+                  "One sample per boundary face (default: faces smaller than the largest are "
+                  "merged into blocks of about its area)");
     cmd->add_flag("--no-auto-poisson", a->noAutoPoisson,
                   "Never fall back to Poisson when the PSS volume disagrees with the mask's");
     cmd->add_flag("--no-clamp", a->noClamp,

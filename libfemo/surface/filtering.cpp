@@ -108,7 +108,8 @@ std::size_t removeOutliers(PointSamples& samples, const OutlierOptions& options,
                                    " samples, fewer than k + 1 = " + std::to_string(k + 1));
     }
     // The samples do not move during the removal: one kD-tree query (k plus a reserve for the
-    // removed ones) serves every pass; each pass uses the first k neighbours still present.
+    // removed ones, on the sample's own sheet) serves every pass; each pass uses the first k
+    // neighbours still present.
     const std::size_t reserve = k + std::max<std::size_t>(16, k / 4);
     const std::size_t n = samples.size();
     std::vector<std::uint32_t> lists(n * reserve, std::uint32_t(-1));
@@ -116,15 +117,11 @@ std::size_t removeOutliers(PointSamples& samples, const OutlierOptions& options,
         PointIndex index(samples.points);
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 256),
                           [&](const tbb::blocked_range<std::size_t>& r) {
-                              std::vector<std::uint32_t> nb;
+                              std::vector<std::uint32_t> nb, candidates;
                               std::vector<double> d2;
                               for (std::size_t i = r.begin(); i != r.end(); ++i) {
-                                  index.knn(samples.points[i], reserve + 1, nb, d2);
-                                  std::size_t m = 0;
-                                  for (auto j : nb) {
-                                      if (j == i || m == reserve) continue;
-                                      lists[i * reserve + m++] = j;
-                                  }
+                                  sheetNeighbours(index, samples, i, reserve, nb, candidates, d2);
+                                  std::copy(nb.begin(), nb.end(), lists.begin() + i * reserve);
                               }
                           });
     }

@@ -93,6 +93,31 @@ PlaneFit fitPlane(const std::vector<openvdb::Vec3d>& points,
     return fit;
 }
 
+void sheetNeighbours(const PointIndex& index, const PointSamples& samples, std::size_t i,
+                     std::size_t k, std::vector<std::uint32_t>& neighbours,
+                     std::vector<std::uint32_t>& candidates, std::vector<double>& scratch) {
+    index.knn(samples.points[i], k + 1, candidates, scratch);
+    constexpr std::size_t kNearest = 10;
+    openvdb::Vec3d side = samples.reference[i];
+    for (std::size_t m = 0, used = 0; m < candidates.size() && used < kNearest; ++m) {
+        if (candidates[m] == i) continue;
+        side += samples.reference[candidates[m]];
+        ++used;
+    }
+    neighbours.clear();
+    for (auto j : candidates) {
+        if (neighbours.size() == k) break;
+        if (j != i && samples.reference[j].dot(side) > 0.0) neighbours.push_back(j);
+    }
+    if (neighbours.size() < 3) {
+        neighbours.clear();
+        for (auto j : candidates) {
+            if (neighbours.size() == k) break;
+            if (j != i) neighbours.push_back(j);
+        }
+    }
+}
+
 void estimateNormals(PointSamples& samples, int k) {
     if (k < 3)
         throw InvalidInput("", "k = " + std::to_string(k) + " neighbours is too few (at least 3)");
@@ -104,10 +129,13 @@ void estimateNormals(PointSamples& samples, int k) {
     std::vector<openvdb::Vec3d> normals(samples.size());
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, samples.size(), 256),
                       [&](const tbb::blocked_range<std::size_t>& r) {
-                          std::vector<std::uint32_t> nb;
+                          std::vector<std::uint32_t> nb, candidates;
                           std::vector<double> d2;
                           for (std::size_t i = r.begin(); i != r.end(); ++i) {
-                              index.knn(samples.points[i], std::size_t(k), nb, d2);
+                              // The sample itself belongs in its own fit.
+                              sheetNeighbours(index, samples, i, std::size_t(k) - 1, nb, candidates,
+                                              d2);
+                              nb.push_back(std::uint32_t(i));
                               const PlaneFit fit = fitPlane(samples.points, nb);
                               // Outward sign: along the neighbourhood's summed face normals,
                               // which point from the samples to the dilated mask's boundary.

@@ -52,7 +52,19 @@ struct PlaneFit {
 PlaneFit fitPlane(const std::vector<openvdb::Vec3d>& points,
                   const std::vector<std::uint32_t>& subset);
 
-/// @brief Replace samples.normals by oriented PCA normals of the @a k nearest neighbours.
+/// @brief The samples among the @a k nearest of sample @a i (itself excluded) that lie on its
+/// own sheet, nearest first: those whose reference (face) normal points into the
+/// half-space of the summed references of its 10 nearest. Why: on a 1 x 1 x 4 mm map k = 80
+/// samples reach about 10 mm, farther than a thin layer (a 7 mm shell, a placenta) is thick,
+/// and the far side's samples, facing the other way, would tilt the fit. The nearest 10 stay
+/// within about 5 mm. Falls back to the plain k nearest if fewer than 3 qualify.
+/// @param scratch buffers reused between calls (squared distances, candidates)
+void sheetNeighbours(const PointIndex& index, const PointSamples& samples, std::size_t i,
+                     std::size_t k, std::vector<std::uint32_t>& neighbours,
+                     std::vector<std::uint32_t>& candidates, std::vector<double>& scratch);
+
+/// @brief Replace samples.normals by oriented PCA normals of the @a k nearest neighbours on
+/// the sample's sheet (sheetNeighbours).
 /// TBB-parallel.
 /// @throw femo::InvalidInput if @a k < 3 or k exceeds the number of samples
 void estimateNormals(PointSamples& samples, int k);

@@ -84,7 +84,7 @@ FilteredSamples filterSamples(const openvdb::BoolGrid& mask, const PssOptions& o
         Task task(interrupter, "sampling", &report);
         samples = sampleBoundary(mask, so);
     }
-    report.samples = samples.size();
+    report.boundaryFaces = report.samples = samples.size();
     const std::size_t k = std::size_t(options.neighbours);
     if (samples.size() < k + 1) {
         throw InvalidInput("", "only " + std::to_string(samples.size()) +
@@ -123,6 +123,17 @@ FilteredSamples filterSamples(const openvdb::BoolGrid& mask, const PssOptions& o
             }
             out.insidePoints[i] = xf.indexToWorld(in);
             out.outsidePoints[i] = xf.indexToWorld(outside);
+        }
+    }
+    if (options.mergeSmallFaces) {
+        Task task(interrupter, "face merging", &report);
+        samples = mergeSmallFaces(samples, mask.transform());
+        report.samples = samples.size();
+        if (samples.size() < k + 1) {
+            throw InvalidInput("", "only " + std::to_string(samples.size()) +
+                                       " samples after merging the small faces, fewer than k + "
+                                       "1 = " +
+                                       std::to_string(k + 1) + " (lower -k)");
         }
     }
     PssParameters& pp = out.parameters;

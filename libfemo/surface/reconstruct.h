@@ -57,6 +57,7 @@ struct PssOptions {
     float voxelMm = 0.5f;           ///< output level-set voxel size
     float halfWidthVoxels = 3.f;    ///< output narrow band, voxels (>= 3)
     bool confidenceWeights = true;  ///< weight samples by area / spacing^2 (see sampling.h)
+    bool mergeSmallFaces = true;    ///< merge faces smaller than the largest (see sampling.h)
     bool smooth = true;             ///< project the samples on the PSS before meshing
     bool removeOutliers = true;     ///< plane-fit outlier removal (3 passes)
     OutlierOptions outliers;        ///< its bounds; k is taken from @c neighbours
@@ -77,7 +78,8 @@ struct SurfaceReport {
     std::string note;          ///< why Poisson was chosen, the border closure, ...
     std::size_t maskVoxels = 0;
     double maskVolumeMl = 0.0;          ///< volume of the mask's voxels
-    std::size_t samples = 0;            ///< boundary samples
+    std::size_t boundaryFaces = 0;      ///< boundary faces of the mask
+    std::size_t samples = 0;            ///< samples made of them (small faces merged)
     std::size_t outliersRemoved = 0;    ///< plane-fit outliers removed
     std::size_t outsideDomain = 0;      ///< samples dropped by the domain test while smoothing
     double meanIterations = 0.0;        ///< mean MLS projection steps of the smoothing

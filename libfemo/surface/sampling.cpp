@@ -3,8 +3,11 @@
 #include <openvdb/tools/Prune.h>
 #include <openvdb/tree/LeafManager.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_sort.h>
 
 #include <algorithm>
+#include <array>
+#include <cmath>
 
 #include "libfemo/core/labels.h"
 #include "libfemo/core/metadata.h"
@@ -29,15 +32,25 @@ void PointSamples::keep(const std::vector<char>& flags) {
     areas.resize(j);
 }
 
-openvdb::Vec2d spacingRange(const openvdb::math::Transform& transform) {
-    const openvdb::Vec3d o = transform.indexToWorld(openvdb::Vec3d(0.0));
-    double lo = 1e300, hi = 0.0;
+namespace {
+/// World vectors of the three unit index steps of a (linear) transform.
+std::array<openvdb::Vec3d, 3> indexAxes(const openvdb::math::Transform& xf) {
+    const openvdb::Vec3d o = xf.indexToWorld(openvdb::Vec3d(0.0));
+    std::array<openvdb::Vec3d, 3> axis;
     for (int a = 0; a < 3; ++a) {
         openvdb::Vec3d e(0.0);
         e[a] = 1.0;
-        const double len = (transform.indexToWorld(e) - o).length();
-        lo = std::min(lo, len);
-        hi = std::max(hi, len);
+        axis[a] = xf.indexToWorld(e) - o;
+    }
+    return axis;
+}
+}  // namespace
+
+openvdb::Vec2d spacingRange(const openvdb::math::Transform& transform) {
+    double lo = 1e300, hi = 0.0;
+    for (const openvdb::Vec3d& e : indexAxes(transform)) {
+        lo = std::min(lo, e.length());
+        hi = std::max(hi, e.length());
     }
     return {lo, hi};
 }
@@ -48,14 +61,8 @@ PointSamples sampleBoundary(const openvdb::BoolGrid& maskIn, const SamplingOptio
     tree.voxelizeActiveTiles();
     const auto& xf = maskIn.transform();
 
-    // World axes of the index directions, face normals, areas and weights for the 6 faces.
-    const openvdb::Vec3d o = xf.indexToWorld(openvdb::Vec3d(0.0));
-    openvdb::Vec3d axis[3];
-    for (int a = 0; a < 3; ++a) {
-        openvdb::Vec3d e(0.0);
-        e[a] = 1.0;
-        axis[a] = xf.indexToWorld(e) - o;
-    }
+    // Face normals, areas and weights for the 6 faces.
+    const std::array<openvdb::Vec3d, 3> axis = indexAxes(xf);
     openvdb::Vec3d faceNormal[6];
     double faceWeight[6], faceArea[6];
     const openvdb::Coord step[6] = {openvdb::Coord(-1, 0, 0), openvdb::Coord(1, 0, 0),
@@ -115,6 +122,72 @@ PointSamples sampleBoundary(const openvdb::BoolGrid& maskIn, const SamplingOptio
         all.areas.insert(all.areas.end(), s.areas.begin(), s.areas.end());
     }
     return all;
+}
+
+PointSamples mergeSmallFaces(const PointSamples& faces, const openvdb::math::Transform& xf) {
+    const std::array<openvdb::Vec3d, 3> axis = indexAxes(xf);
+    // Block size of the faces normal to each index axis, per in-face axis: the power of two
+    // nearest (on a log scale) to sqrt(largest face area / this face's area), at most 8.
+    double area[3];
+    for (int a = 0; a < 3; ++a) area[a] = axis[(a + 1) % 3].cross(axis[(a + 2) % 3]).length();
+    const double amax = std::max({area[0], area[1], area[2]});
+    int block[3];
+    bool any = false;
+    for (int a = 0; a < 3; ++a) {
+        const double ratio = std::sqrt(amax / area[a]);
+        int n = 1;
+        while (n < 8 && 2.0 * n < ratio * std::sqrt(2.0)) n *= 2;
+        block[a] = n;
+        any = any || n > 1;
+    }
+    if (!any || faces.empty()) return faces;
+
+    // Key of a face: (axis and side, plane, block along b, block along c), then its index.
+    struct Key {
+        std::array<int, 4> k;
+        std::uint32_t index;
+        bool operator<(const Key& o) const { return k != o.k ? k < o.k : index < o.index; }
+    };
+    std::vector<Key> keys(faces.size());
+    tbb::parallel_for(std::size_t(0), faces.size(), [&](std::size_t i) {
+        const openvdb::Vec3d idx = xf.worldToIndex(faces.points[i]);
+        // A face centre is half-integer along its normal's axis, integer along the others.
+        int a = 0;
+        double best = -1.0;
+        for (int d = 0; d < 3; ++d) {
+            const double frac = std::abs(idx[d] - std::round(idx[d]));
+            if (frac > best) best = frac, a = d;
+        }
+        const int b = (a + 1) % 3, c = (a + 2) % 3, n = block[a];
+        const int side = faces.reference[i].dot(axis[a]) > 0.0 ? 1 : 0;
+        auto floorDiv = [](int v, int m) { return v >= 0 ? v / m : -((-v + m - 1) / m); };
+        keys[i] = {{2 * a + side, int(std::lround(2.0 * idx[a])),
+                    floorDiv(int(std::lround(idx[b])), n), floorDiv(int(std::lround(idx[c])), n)},
+                   std::uint32_t(i)};
+    });
+    tbb::parallel_sort(keys.begin(), keys.end());
+
+    PointSamples out;
+    for (std::size_t g = 0; g < keys.size();) {
+        std::size_t e = g + 1;
+        while (e < keys.size() && keys[e].k == keys[g].k) ++e;
+        openvdb::Vec3d p(0.0);
+        double w = 0.0, ar = 0.0;
+        for (std::size_t j = g; j < e; ++j) {
+            const std::uint32_t i = keys[j].index;
+            p += faces.points[i] * double(faces.areas[i]);
+            w += faces.weights[i];
+            ar += faces.areas[i];
+        }
+        const std::uint32_t first = keys[g].index;
+        out.points.push_back(p / ar);
+        out.normals.push_back(faces.normals[first]);
+        out.reference.push_back(faces.reference[first]);
+        out.weights.push_back(float(w));
+        out.areas.push_back(float(ar));
+        g = e;
+    }
+    return out;
 }
 
 openvdb::BoolGrid::Ptr labelSetMask(const openvdb::Int32Grid& labelMap,

@@ -44,6 +44,18 @@ struct SamplingOptions {
 /// TBB-parallel over leaf nodes; the result does not depend on the thread count.
 PointSamples sampleBoundary(const openvdb::BoolGrid& mask, const SamplingOptions& options = {});
 
+/// @brief Merges the boundary-face samples of @a faces (from sampleBoundary on a mask with
+/// transform @a transform) whose face is smaller than the largest face into blocks of about
+/// the largest face's area: on a 1 x 1 x 4 mm map, the 1 x 1 mm faces between slices in 2 x 2
+/// blocks. Why: those faces are 4 times denser than the 1 x 4 mm lateral ones and, by the
+/// confidence weights, carry 1/64 of their weight each, yet they make two thirds of the samples
+/// of a rounded tissue; every later step costs per sample. A merged sample sits at the mean of
+/// its faces' centres with the sum of their weights and areas, so the weighted MLS sums change
+/// only at second order in the block size over the support. Blocks are aligned to index
+/// multiples of their size (a power of two, so never across a leaf); the output is sorted by
+/// block and does not depend on the input order. An isotropic map is returned unchanged.
+PointSamples mergeSmallFaces(const PointSamples& faces, const openvdb::math::Transform& transform);
+
 /// @brief Mask of the voxels whose label is in @a labels (same transform as @a labelMap).
 openvdb::BoolGrid::Ptr labelSetMask(const openvdb::Int32Grid& labelMap,
                                     const std::set<int>& labels);
