@@ -7,6 +7,8 @@
 #include <openvdb/tools/LevelSetSphere.h>
 
 #include <cmath>
+#include <map>
+#include <set>
 
 #include "libfemo/core/error.h"
 #include "libfemo/core/labels.h"
@@ -187,6 +189,29 @@ TEST(Sampling, FaceSamplesRespectAnisotropyAndObliqueness) {
     // The staircase area exceeds the sphere's, by at most the L1/L2 factor (~1.5).
     EXPECT_GT(area, 4 * M_PI * 100.0);
     EXPECT_LT(area, 1.6 * 4 * M_PI * 100.0);
+}
+
+TEST(Sampling, LabelSetMaskTakesVoxelsAndTilesOfTheSet) {
+    // Voxels of labels 1, 2, 3 and an 8^3 tile (level 1) of label 2: the mask of {2, 3} must hold
+    // exactly the voxels of 2 and 3, the tile's included, and keep the transform.
+    openvdb::Int32Grid labels(0);
+    labels.setTransform(openvdb::math::Transform::createLinearTransform(0.7));
+    std::map<int, openvdb::Index64> count;
+    for (int i = -20; i < 20; ++i)
+        for (int j = -3; j < 4; ++j) {
+            const int l = 1 + ((i + 20) * 7 + j + 3) % 3;
+            labels.tree().setValueOn(openvdb::Coord(i, j, 5), l);
+            ++count[l];
+        }
+    labels.tree().addTile(1, openvdb::Coord(64, 64, 64), 2, true);
+    const auto mask = femo::labelMask(labels, std::set<int>{2, 3});
+    EXPECT_EQ(mask->activeVoxelCount(), count[2] + count[3] + 8 * 8 * 8);
+    for (auto it = mask->cbeginValueOn(); it; ++it) {
+        const int l = labels.tree().getValue(it.getCoord());
+        EXPECT_TRUE(l == 2 || l == 3) << it.getCoord();
+    }
+    EXPECT_EQ(mask->transform(), labels.transform());
+    EXPECT_EQ(femo::labelMask(labels, 1)->activeVoxelCount(), count[1]);
 }
 
 TEST(Sampling, MergingSmallFacesKeepsAreaWeightAndPlanes) {

@@ -2,12 +2,16 @@
 // line `femo: error: <file>: <reason>` with exit status 1 (2 for bad usage). No stack traces.
 #include <malloc.h>
 #include <openvdb/openvdb.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
 #include <exception>
 #include <iostream>
 #include <new>
+#include <string>
 
 #include "libfemo/core/error.h"
 #include "libfemo/core/metadata.h"
@@ -35,8 +39,33 @@ std::vector<CommandEntry>& commandRegistry() {
 }
 }  // namespace femo::tools
 
+namespace {
+/// @brief Re-executes the program once with glibc's malloc on transparent huge pages
+/// (GLIBC_TUNABLES=glibc.malloc.hugetlb=1, glibc >= 2.35), unless the environment already
+/// sets that tunable or FEMO_NO_HUGEPAGES is set. Why: sparse grids, meshes and neighbour lists
+/// fault in hundreds of MB of fresh heap; 2 MB pages cut those page faults about 500-fold
+/// (measured: the 13 UFU surfaces of a 30 WG phantom 10.6 -> 9.0 s, the fetal body 2.6 ->
+/// 2.3 s). A tunable is read only at process start, hence the exec; if it fails, femo goes on
+/// with 4 kB pages.
+void useHugePages(char** argv) {
+    if (std::getenv("FEMO_NO_HUGEPAGES")) return;
+    const char* tunables = std::getenv("GLIBC_TUNABLES");
+    if (tunables && std::strstr(tunables, "glibc.malloc.hugetlb")) return;
+    std::string value = "glibc.malloc.hugetlb=1";
+    if (tunables && *tunables) value = std::string(tunables) + ":" + value;
+    if (setenv("GLIBC_TUNABLES", value.c_str(), 1) != 0) return;
+    execv("/proc/self/exe", argv);
+    // Still here: the exec failed; run in this process, and do not pass the tunable on.
+    if (tunables)
+        setenv("GLIBC_TUNABLES", tunables, 1);
+    else
+        unsetenv("GLIBC_TUNABLES");
+}
+}  // namespace
+
 int main(int argc, char** argv) {
     using namespace femo::tools;
+    useHugePages(argv);
     // Sparse grids and neighbour lists are built and freed by the million: keep freed memory in
     // the process instead of returning it to the kernel and faulting it in again (measured: the
     // 13 UFU surfaces of a 30 WG phantom, 18.2 s -> 16.3 s, system time 3.3 s -> 1.9 s).

@@ -1,6 +1,8 @@
 #include "labels.h"
 
 #include <openvdb/tools/MeshToVolume.h>
+#include <openvdb/tools/Prune.h>
+#include <openvdb/tree/LeafManager.h>
 #include <tbb/blocked_range.h>
 #include <tbb/combinable.h>
 #include <tbb/parallel_for.h>
@@ -41,20 +43,32 @@ std::map<int, std::int64_t> labelVoxelCounts(const openvdb::Int32Grid& labels) {
 }
 
 openvdb::BoolGrid::Ptr labelMask(const openvdb::Int32Grid& labels, int label) {
-    auto mask = openvdb::BoolGrid::create(false);
+    return labelMask(labels, std::set<int>{label});
+}
+
+openvdb::BoolGrid::Ptr labelMask(const openvdb::Int32Grid& labels, const std::set<int>& set) {
+    // The labels' active topology, then every voxel and tile whose label is outside the set
+    // switched off: leaves in parallel, the (few) tiles serially.
+    auto tree = std::make_shared<openvdb::BoolTree>(labels.tree(), false, openvdb::TopologyCopy());
+    auto in = [&](int v) { return set.count(v) > 0; };
+    {
+        openvdb::tree::LeafManager<openvdb::BoolTree> leaves(*tree);
+        leaves.foreach ([&](openvdb::BoolTree::LeafNodeType& leaf, std::size_t) {
+            const auto* src = labels.tree().probeConstLeaf(leaf.origin());
+            for (auto it = leaf.beginValueOn(); it; ++it) {
+                if (!in(src ? src->getValue(it.pos()) : labels.tree().getValue(it.getCoord())))
+                    it.setValueOff();
+            }
+        });
+    }
+    for (auto it = tree->beginValueOn(); it; ++it) {
+        if (it.isVoxelValue()) continue;
+        if (!in(labels.tree().getValue(it.getCoord()))) it.setValueOff();
+    }
+    openvdb::tools::pruneInactive(*tree);
+    auto mask = openvdb::BoolGrid::create(tree);
     mask->setTransform(labels.transform().copy());
     mask->setName("mask");
-    auto acc = mask->getAccessor();
-    for (auto it = labels.cbeginValueOn(); it; ++it) {
-        if (*it != label) continue;
-        if (it.isVoxelValue()) {
-            acc.setValueOn(it.getCoord(), true);
-        } else {
-            openvdb::CoordBBox box;
-            it.getBoundingBox(box);
-            mask->tree().sparseFill(box, true, true);
-        }
-    }
     return mask;
 }
 

@@ -8,6 +8,7 @@
 
 #include <cstdint>
 #include <map>
+#include <set>
 
 #include "libfemo/core/tissue.h"
 
@@ -18,6 +19,10 @@ std::map<int, std::int64_t> labelVoxelCounts(const openvdb::Int32Grid& labels);
 
 /// @brief Boolean mask (active = inside) of the voxels equal to @a label, same transform.
 openvdb::BoolGrid::Ptr labelMask(const openvdb::Int32Grid& labels, int label);
+
+/// @brief Boolean mask (active = inside) of the active voxels and tiles whose label is in
+/// @a set, same transform. One pass, TBB-parallel over leaves.
+openvdb::BoolGrid::Ptr labelMask(const openvdb::Int32Grid& labels, const std::set<int>& set);
 
 /// @brief Level set of one label, exact for the label's voxels taken as boxes.
 ///

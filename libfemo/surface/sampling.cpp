@@ -192,13 +192,7 @@ PointSamples mergeSmallFaces(const PointSamples& faces, const openvdb::math::Tra
 
 openvdb::BoolGrid::Ptr labelSetMask(const openvdb::Int32Grid& labelMap,
                                     const std::set<int>& labels) {
-    auto mask = openvdb::BoolGrid::create(false);
-    mask->setTransform(labelMap.transform().copy());
-    for (int l : labels) {
-        auto m = femo::labelMask(labelMap, l);
-        mask->tree().topologyUnion(m->tree());
-    }
-    return mask;
+    return femo::labelMask(labelMap, labels);
 }
 
 bool touchesImageBorder(const openvdb::BoolGrid& mask, const openvdb::Int32Grid& labelMap) {
