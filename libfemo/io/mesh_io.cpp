@@ -305,19 +305,28 @@ void writePly(const std::string& path, const TriangleMesh& mesh, MeshEncoding en
         for (const auto& p : mesh.points) out << p[0] << ' ' << p[1] << ' ' << p[2] << '\n';
         for (const auto& t : mesh.triangles)
             out << "3 " << t[0] << ' ' << t[1] << ' ' << t[2] << '\n';
-    } else {
-        static_assert(std::endian::native == std::endian::little,
-                      "binary writers assume little endian");
-        for (const auto& p : mesh.points)
-            out.write(reinterpret_cast<const char*>(p.asPointer()), 12);
-        for (const auto& t : mesh.triangles) {
-            out.put(3);
-            const std::int32_t idx[3] = {std::int32_t(t[0]), std::int32_t(t[1]),
-                                         std::int32_t(t[2])};
-            out.write(reinterpret_cast<const char*>(idx), 12);
-        }
+        writeFileAtomic(path, out.str());
+        return;
     }
-    writeFileAtomic(path, out.str());
+    static_assert(std::endian::native == std::endian::little,
+                  "binary writers assume little endian");
+    // The body in one buffer filled by memcpy (a stream write per element took 0.15 s for a
+    // 1 M-face fetal body).
+    const std::string header = out.str();
+    std::string bytes(header.size() + 12 * mesh.points.size() + 13 * mesh.triangles.size(), '\0');
+    char* w = bytes.data();
+    std::memcpy(w, header.data(), header.size());
+    w += header.size();
+    static_assert(sizeof(mesh.points[0]) == 12, "Vec3s is three packed floats");
+    std::memcpy(w, mesh.points.data(), 12 * mesh.points.size());
+    w += 12 * mesh.points.size();
+    for (const auto& t : mesh.triangles) {
+        *w++ = 3;
+        const std::int32_t idx[3] = {std::int32_t(t[0]), std::int32_t(t[1]), std::int32_t(t[2])};
+        std::memcpy(w, idx, 12);
+        w += 12;
+    }
+    writeFileAtomic(path, bytes);
 }
 
 // ---------------------------------------------------------------- OBJ

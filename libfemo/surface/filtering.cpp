@@ -57,6 +57,7 @@ SmoothingStats smoothByProjection(PointSamples& samples, const PssParameters& pa
         stats.meanMove = sumMove / double(stats.projected);
     }
     samples.keep(keep);
+    stats.kept = std::move(keep);
     return stats;
 }
 
@@ -100,31 +101,30 @@ double outlierBound(const OutlierOptions& options, int pass) {
     return options.minBound + (options.maxBound - options.minBound) * t * t;
 }
 
+std::size_t outlierListWidth(int k) {
+    const std::size_t kk = std::size_t(std::max(k, 3));
+    return kk + std::max<std::size_t>(16, kk / 4);
+}
+
 std::size_t removeOutliers(PointSamples& samples, const OutlierOptions& options,
-                           openvdb::util::NullInterrupter* interrupter) {
+                           openvdb::util::NullInterrupter* interrupter,
+                           const NeighbourLists* given) {
     const std::size_t k = std::size_t(std::max(options.neighbours, 3));
     if (samples.size() < k + 1) {
         throw InvalidInput("", std::to_string(samples.size()) +
                                    " samples, fewer than k + 1 = " + std::to_string(k + 1));
     }
-    // The samples do not move during the removal: one kD-tree query (k plus a reserve for the
+    if (given && given->size() != samples.size())
+        throw InvalidInput("", "neighbour lists do not match the samples");
+    // The samples do not move during the removal: one list per sample (k plus a reserve for the
     // removed ones, on the sample's own sheet) serves every pass; each pass uses the first k
     // neighbours still present.
-    const std::size_t reserve = k + std::max<std::size_t>(16, k / 4);
+    NeighbourLists own;
+    if (!given) own = sheetNeighbourLists(samples, outlierListWidth(options.neighbours));
+    const NeighbourLists& nl = given ? *given : own;
+    const std::size_t reserve = nl.width;
     const std::size_t n = samples.size();
-    std::vector<std::uint32_t> lists(n * reserve, std::uint32_t(-1));
-    {
-        PointIndex index(samples.points);
-        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 256),
-                          [&](const tbb::blocked_range<std::size_t>& r) {
-                              std::vector<std::uint32_t> nb, candidates;
-                              std::vector<double> d2;
-                              for (std::size_t i = r.begin(); i != r.end(); ++i) {
-                                  sheetNeighbours(index, samples, i, reserve, nb, candidates, d2);
-                                  std::copy(nb.begin(), nb.end(), lists.begin() + i * reserve);
-                              }
-                          });
-    }
+    const std::vector<std::uint32_t>& lists = nl.ids;
     std::vector<char> alive(n, 1);
     std::vector<openvdb::Vec3d> normals = samples.normals;
     // The fit of a sample depends only on its first k surviving neighbours: it is kept from one

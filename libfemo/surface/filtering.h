@@ -17,6 +17,7 @@
 
 #include <cstddef>
 
+#include "libfemo/surface/normals.h"
 #include "libfemo/surface/pss.h"
 #include "libfemo/surface/sampling.h"
 
@@ -29,6 +30,7 @@ struct SmoothingStats {
     double meanSteps = 0.0;     ///< mean projection steps
     int maxSteps = 0;           ///< most projection steps taken by one sample
     double meanMove = 0.0;      ///< mean displacement, mm
+    std::vector<char> kept;     ///< per input sample: kept (1) or dropped (0)
 };
 
 /// @brief Move every sample onto the PSS of the samples as they were (a Jacobi step: the
@@ -60,7 +62,15 @@ double outlierBound(const OutlierOptions& options, int pass);
 /// after each pass. TBB-parallel.
 /// @return the number of samples removed
 /// @throw femo::InvalidInput if fewer samples than k + 1 remain
+/// @param lists if given, each sample's neighbours (at least k + a reserve of a quarter wide),
+/// e.g. those of the PCA normals followed through the smoothing; else sheetNeighbourLists()
+/// of the samples as they are
 std::size_t removeOutliers(PointSamples& samples, const OutlierOptions& options = {},
-                           openvdb::util::NullInterrupter* interrupter = nullptr);
+                           openvdb::util::NullInterrupter* interrupter = nullptr,
+                           const NeighbourLists* lists = nullptr);
+
+/// @brief The neighbour-list width removeOutliers uses for k neighbours: k plus a reserve for
+/// the samples removed by earlier passes.
+std::size_t outlierListWidth(int k);
 
 }  // namespace femo::surface

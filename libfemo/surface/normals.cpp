@@ -118,33 +118,77 @@ void sheetNeighbours(const PointIndex& index, const PointSamples& samples, std::
     }
 }
 
-void estimateNormals(PointSamples& samples, int k) {
+NeighbourLists sheetNeighbourLists(const PointSamples& samples, std::size_t width) {
+    NeighbourLists lists;
+    lists.width = width;
+    lists.ids.assign(samples.size() * width, NeighbourLists::kNone);
+    PointIndex index(samples.points);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, samples.size(), 256),
+                      [&](const tbb::blocked_range<std::size_t>& r) {
+                          std::vector<std::uint32_t> nb, candidates;
+                          std::vector<double> d2;
+                          for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                              sheetNeighbours(index, samples, i, width, nb, candidates, d2);
+                              std::copy(nb.begin(), nb.end(), lists.ids.begin() + i * width);
+                          }
+                      });
+    return lists;
+}
+
+void NeighbourLists::keep(const std::vector<char>& flags) {
+    std::vector<std::uint32_t> renumber(flags.size(), kNone);
+    std::uint32_t n = 0;
+    for (std::size_t i = 0; i < flags.size(); ++i)
+        if (flags[i]) renumber[i] = n++;
+    std::vector<std::uint32_t> out(std::size_t(n) * width, kNone);
+    for (std::size_t i = 0; i < flags.size(); ++i) {
+        if (!flags[i]) continue;
+        std::uint32_t* dst = out.data() + std::size_t(renumber[i]) * width;
+        for (std::size_t m = 0; m < width; ++m) {
+            const std::uint32_t j = ids[i * width + m];
+            if (j != kNone && renumber[j] != kNone) *dst++ = renumber[j];
+        }
+    }
+    ids = std::move(out);
+}
+
+void estimateNormals(PointSamples& samples, int k, const NeighbourLists* lists) {
     if (k < 3)
         throw InvalidInput("", "k = " + std::to_string(k) + " neighbours is too few (at least 3)");
     if (static_cast<std::size_t>(k) > samples.size()) {
         throw InvalidInput("", "k = " + std::to_string(k) + " neighbours exceeds the " +
                                    std::to_string(samples.size()) + " boundary samples");
     }
-    PointIndex index(samples.points);
+    if (lists && lists->size() != samples.size())
+        throw InvalidInput("", "neighbour lists do not match the samples");
+    std::unique_ptr<PointIndex> index;
+    if (!lists) index = std::make_unique<PointIndex>(samples.points);
     std::vector<openvdb::Vec3d> normals(samples.size());
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, samples.size(), 256),
-                      [&](const tbb::blocked_range<std::size_t>& r) {
-                          std::vector<std::uint32_t> nb, candidates;
-                          std::vector<double> d2;
-                          for (std::size_t i = r.begin(); i != r.end(); ++i) {
-                              // The sample itself belongs in its own fit.
-                              sheetNeighbours(index, samples, i, std::size_t(k) - 1, nb, candidates,
-                                              d2);
-                              nb.push_back(std::uint32_t(i));
-                              const PlaneFit fit = fitPlane(samples.points, nb);
-                              // Outward sign: along the neighbourhood's summed face normals,
-                              // which point from the samples to the dilated mask's boundary.
-                              openvdb::Vec3d ref(0.0);
-                              for (auto j : nb) ref += samples.reference[j];
-                              if (ref.lengthSqr() < 1e-12) ref = samples.reference[i];
-                              normals[i] = fit.normal.dot(ref) < 0.0 ? -fit.normal : fit.normal;
-                          }
-                      });
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, samples.size(), 256),
+        [&](const tbb::blocked_range<std::size_t>& r) {
+            std::vector<std::uint32_t> nb, candidates;
+            std::vector<double> d2;
+            for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                if (lists) {
+                    nb.clear();
+                    const std::uint32_t* row = lists->row(i);
+                    for (std::size_t m = 0; m < lists->width && nb.size() + 1 < std::size_t(k); ++m)
+                        if (row[m] != NeighbourLists::kNone) nb.push_back(row[m]);
+                } else {
+                    sheetNeighbours(*index, samples, i, std::size_t(k) - 1, nb, candidates, d2);
+                }
+                // The sample itself belongs in its own fit.
+                nb.push_back(std::uint32_t(i));
+                const PlaneFit fit = fitPlane(samples.points, nb);
+                // Outward sign: along the neighbourhood's summed face normals,
+                // which point from the samples to the dilated mask's boundary.
+                openvdb::Vec3d ref(0.0);
+                for (auto j : nb) ref += samples.reference[j];
+                if (ref.lengthSqr() < 1e-12) ref = samples.reference[i];
+                normals[i] = fit.normal.dot(ref) < 0.0 ? -fit.normal : fit.normal;
+            }
+        });
     samples.normals = std::move(normals);
 }
 

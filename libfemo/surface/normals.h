@@ -63,10 +63,29 @@ void sheetNeighbours(const PointIndex& index, const PointSamples& samples, std::
                      std::size_t k, std::vector<std::uint32_t>& neighbours,
                      std::vector<std::uint32_t>& candidates, std::vector<double>& scratch);
 
+/// @brief Neighbour lists of a sample set: row i holds up to @c width indices (nearest first,
+/// the sample itself excluded), padded with kNone. Computed once and shared by the PCA normals
+/// and the outlier passes, which need the same neighbourhoods.
+struct NeighbourLists {
+    static constexpr std::uint32_t kNone = std::uint32_t(-1);
+    std::size_t width = 0;
+    std::vector<std::uint32_t> ids;  ///< size() x width
+    std::size_t size() const { return width ? ids.size() / width : 0; }
+    const std::uint32_t* row(std::size_t i) const { return ids.data() + i * width; }
+    /// @brief Follow PointSamples::keep(@a flags): drop the rows and the entries of the samples
+    /// whose flag is false, renumber the rest (order preserved).
+    void keep(const std::vector<char>& flags);
+};
+
+/// @brief sheetNeighbours() of every sample, @a width of them. TBB-parallel.
+NeighbourLists sheetNeighbourLists(const PointSamples& samples, std::size_t width);
+
 /// @brief Replace samples.normals by oriented PCA normals of the @a k nearest neighbours on
 /// the sample's sheet (sheetNeighbours).
 /// TBB-parallel.
 /// @throw femo::InvalidInput if @a k < 3 or k exceeds the number of samples
-void estimateNormals(PointSamples& samples, int k);
+/// @param lists if given, the neighbourhoods to use (the first k - 1 present entries of each
+/// row, plus the sample itself); else sheetNeighbours() of the samples as they are
+void estimateNormals(PointSamples& samples, int k, const NeighbourLists* lists = nullptr);
 
 }  // namespace femo::surface

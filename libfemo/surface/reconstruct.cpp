@@ -144,9 +144,14 @@ FilteredSamples filterSamples(const openvdb::BoolGrid& mask, const PssOptions& o
     pp.epsilon = options.epsilonMm;
     pp.minNeighbours = options.minNeighbours;
     report.supportMm = pp.support;
+    // One neighbour list per sample serves the PCA normals and, followed through the smoothing
+    // (samples move by about a millimetre, so their neighbours stay theirs), the outlier passes.
+    NeighbourLists lists;
     {
         Task task(interrupter, "PCA normals", &report);
-        estimateNormals(samples, int(k));
+        lists = sheetNeighbourLists(
+            samples, options.removeOutliers ? outlierListWidth(int(k)) : std::size_t(k) - 1);
+        estimateNormals(samples, int(k), &lists);
     }
     checkInterrupt(interrupter);
 
@@ -157,6 +162,7 @@ FilteredSamples filterSamples(const openvdb::BoolGrid& mask, const PssOptions& o
         report.outsideDomain = st.dropped;
         report.meanIterations = st.meanSteps;
         report.maxIterations = st.maxSteps;
+        lists.keep(st.kept);
         if (samples.size() < k + 1) {
             throw InvalidInput("", "only " + std::to_string(samples.size()) +
                                        " samples in the surface's domain, fewer than k + 1");
@@ -164,14 +170,14 @@ FilteredSamples filterSamples(const openvdb::BoolGrid& mask, const PssOptions& o
         // Normals of the smoothed samples: every outlier pass refits them on its surviving
         // neighbourhood (the same k nearest, oriented the same way), so only without it.
         if (!options.removeOutliers || options.outliers.iterations < 1) {
-            estimateNormals(samples, int(k));
+            estimateNormals(samples, int(k), &lists);
         }
     }
     if (options.removeOutliers) {
         Task task(interrupter, "outlier removal", &report);
         OutlierOptions oo = options.outliers;
         oo.neighbours = int(k);
-        report.outliersRemoved += removeOutliers(samples, oo, interrupter);
+        report.outliersRemoved += removeOutliers(samples, oo, interrupter, &lists);
     }
     checkInterrupt(interrupter);
 
