@@ -7,6 +7,7 @@
 #include <openvdb/tools/SignedFloodFill.h>
 #include <openvdb/tree/LeafManager.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_sort.h>
 
 #include <algorithm>
 #include <atomic>
@@ -48,6 +49,23 @@ void activateCrossings(openvdb::FloatGrid& grid) {
     constexpr int P = kDim + 2;  // padded extent
     openvdb::tree::LeafManager<openvdb::FloatTree> leaves(grid.tree());
     std::vector<std::vector<openvdb::Coord>> found(leaves.leafCount());
+    // Sign state of every leaf: 0 all outside, 1 all inside, 2 both. A leaf of one sign whose 26
+    // neighbours (leaves or tiles) all have that sign holds no crossing: most of the band's
+    // leaves, skipped without gathering their 10^3 padded signs.
+    std::vector<std::pair<const LeafT*, std::uint8_t>> state(leaves.leafCount());
+    tbb::parallel_for(std::size_t(0), leaves.leafCount(), [&](std::size_t n) {
+        const LeafT& leaf = leaves.leaf(n);
+        int negatives = 0;
+        for (auto it = leaf.cbeginValueAll(); it; ++it) negatives += *it < 0.f;
+        state[n] = {&leaf, std::uint8_t(negatives == 0 ? 0 : (negatives == 512 ? 1 : 2))};
+    });
+    std::vector<std::pair<const LeafT*, std::uint8_t>> byAddress = state;
+    tbb::parallel_sort(byAddress.begin(), byAddress.end());
+    auto stateOf = [&](const LeafT* leaf) {
+        const auto it = std::lower_bound(byAddress.begin(), byAddress.end(),
+                                         std::make_pair(leaf, std::uint8_t(0)));
+        return it->second;
+    };
     tbb::parallel_for(
         leaves.leafRange(),
         [&](const openvdb::tree::LeafManager<openvdb::FloatTree>::LeafRange& range) {
@@ -55,6 +73,18 @@ void activateCrossings(openvdb::FloatGrid& grid) {
             std::uint8_t neg[P][P][P], mark[P][P][P];
             for (auto leaf = range.begin(); leaf; ++leaf) {
                 const openvdb::Coord o = leaf->origin();
+                const std::uint8_t own = state[leaf.pos()].second;
+                if (own != 2) {
+                    bool uniform = true;
+                    for (int d = 0; d < 27 && uniform; ++d) {
+                        if (d == 13) continue;  // the leaf itself
+                        const openvdb::Coord n = o.offsetBy(
+                            (d % 3 - 1) * kDim, (d / 3 % 3 - 1) * kDim, (d / 9 - 1) * kDim);
+                        const LeafT* nl = acc.probeConstLeaf(n);
+                        uniform = nl ? stateOf(nl) == own : (acc.getValue(n) < 0.f) == bool(own);
+                    }
+                    if (uniform) continue;
+                }
                 for (int i = 0; i < P; ++i)
                     for (int j = 0; j < P; ++j)
                         for (int k = 0; k < P; ++k) {
