@@ -1,6 +1,8 @@
 // femo mesh LABELS [--method pss|hermite|poisson|naive] [--voxel MM] [--labels IDS] [-k K]
 //           [--support MM] [--hermite L] --out DIR
 // -> DIR/<tissue>.ply, DIR/surfaces.vdb, DIR/report.json (section IV of the method)
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -151,6 +153,11 @@ void run(const MeshArgs& a) {
         throw InvalidInput(a.input, "no surface could be reconstructed (" + why + ")");
     }
     io::makeDirectories(a.out);
+    // The meshes side by side (each file is written atomically; an error is rethrown here).
+    tbb::parallel_for(std::size_t(0), result.size(), [&](std::size_t n) {
+        const auto& s = result[n];
+        if (s.error.empty()) io::writeMesh(a.out + "/" + table.nameOf(s.label) + ".ply", s.mesh);
+    });
     nlohmann::json surfaces = nlohmann::json::array();
     openvdb::GridPtrVec grids;
     for (const auto& s : result) {
@@ -162,7 +169,6 @@ void run(const MeshArgs& a) {
             continue;
         }
         const std::string file = name + ".ply";
-        io::writeMesh(a.out + "/" + file, s.mesh);
         grids.push_back(s.levelSet);
         const auto& r = s.report;
         nlohmann::json stages = nlohmann::json::object();
