@@ -153,6 +153,43 @@ TEST(Normals, PcaNormalsPointOutward) {
     EXPECT_THROW(surface::estimateNormals(s, int(s.size()) + 1), InvalidInput);
 }
 
+TEST(Normals, NeighbourListsFollowTheKeptSamples) {
+    const Vec3d c(1, 2, 3);
+    PointSamples s = sphereSamples(c, 10.0, 2000);
+    surface::NeighbourLists lists = surface::sheetNeighbourLists(s, 30);
+    ASSERT_EQ(lists.size(), s.size());
+    // Drop every third sample: rows of the kept ones keep their kept neighbours, renumbered,
+    // in the same order.
+    std::vector<char> flags(s.size());
+    std::vector<std::uint32_t> newIndex(s.size(), surface::NeighbourLists::kNone);
+    std::uint32_t next = 0;
+    for (std::size_t i = 0; i < s.size(); ++i) {
+        flags[i] = i % 3 != 0;
+        if (flags[i]) newIndex[i] = next++;
+    }
+    const surface::NeighbourLists before = lists;
+    lists.keep(flags);
+    ASSERT_EQ(lists.size(), std::size_t(next));
+    for (std::size_t i = 0; i < s.size(); ++i) {
+        if (!flags[i]) continue;
+        std::vector<std::uint32_t> expected;
+        for (std::size_t m = 0; m < before.width; ++m) {
+            const std::uint32_t j = before.row(i)[m];
+            if (j != surface::NeighbourLists::kNone && flags[j]) expected.push_back(newIndex[j]);
+        }
+        expected.resize(lists.width, surface::NeighbourLists::kNone);
+        const std::uint32_t* row = lists.row(newIndex[i]);
+        EXPECT_EQ(std::vector<std::uint32_t>(row, row + lists.width), expected);
+    }
+    // PCA normals from the lists equal those from a fresh query on the same points.
+    PointSamples a = s, b = s;
+    const surface::NeighbourLists full = surface::sheetNeighbourLists(s, 59);
+    surface::estimateNormals(a, 60, &full);
+    surface::estimateNormals(b, 60);
+    for (std::size_t i = 0; i < s.size(); ++i)
+        EXPECT_NEAR(a.normals[i].dot(b.normals[i]), 1.0, 1e-9);
+}
+
 TEST(Outliers, QuadraticBoundAndRemoval) {
     surface::OutlierOptions o;
     EXPECT_DOUBLE_EQ(surface::outlierBound(o, 0), o.maxBound);
