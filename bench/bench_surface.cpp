@@ -65,7 +65,7 @@ int main(int argc, char** argv) {
                                           {"pss", surface::Method::Pss, 0.f},
                                           {"pss-0.5", surface::Method::Pss, 0.5f},
                                           {"hermite", surface::Method::Pss, 1.f},
-                                          {"poisson", surface::Method::Poisson, 1.f}};
+                                          {"poisson", surface::Method::Poisson, 0.5f}};
     const std::vector<test::BenchGrid> allGrids = test::benchGrids();
     const auto wantShapes = split(shapes), wantMethods = split(methods), wantGrids = split(grids);
     nlohmann::json results = nlohmann::json::array();

@@ -329,10 +329,10 @@ TEST(Reconstruct, SphereBeatsNaiveAndIsClosed) {
     EXPECT_EQ(pss.s.meshReport.components, 1);
     EXPECT_EQ(pss.s.meshReport.genus(), 0);
     EXPECT_GT(pss.s.meshReport.volumeMm3, 0.0);  // outward winding
-    EXPECT_LT(pss.d.rms, 0.3);                   // measured 0.15
+    EXPECT_LT(pss.d.rms, 0.2);                   // measured 0.11
     EXPECT_LT(pss.d.max, 1.5);
     EXPECT_LT(std::abs(pss.volumeError), 0.02);
-    EXPECT_GT(naive.d.rms, 2.5 * pss.d.rms);                      // measured ~2.9x
+    EXPECT_GT(naive.d.rms, 3.0 * pss.d.rms);                      // measured 3.9x
     EXPECT_LT(pss.d.normalMeanDeg, 0.4 * naive.d.normalMeanDeg);  // smoother
     // The level set is a valid femo level set.
     EXPECT_EQ(pss.s.levelSet->getGridClass(), openvdb::GRID_LEVEL_SET);
@@ -498,7 +498,7 @@ TEST(Reconstruct, ThinShellKeepsBothSurfaces) {
     EXPECT_TRUE(r.s.meshReport.closed);
     EXPECT_EQ(r.s.meshReport.components, 2);
     EXPECT_EQ(r.s.report.method, "pss-hermite");  // no Poisson fallback
-    EXPECT_LT(r.d.rms, 0.5);                      // measured 0.19 at 23-30 mm
+    EXPECT_LT(r.d.rms, 0.25);                     // measured 0.11 (16-23 mm)
     EXPECT_LT(std::abs(r.volumeError), 0.03);
 }
 
@@ -587,7 +587,7 @@ TEST(Reconstruct, ThinRimGrowsNoFin) {
     // A fin would reach ~10 mm (the support) past the rim; without the label-map bound the
     // maximum was 3.9 mm, RMS 0.65 mm, volume +7 %. The bound lets f claim a point up to one
     // label voxel from an inside centre, 2 mm beyond the face along the 4 mm axis: with merged
-    // faces the rim's samples extrapolate that far (max 2.8 mm, RMS 0.40, +2.4 %; one sample per
+    // faces the rim's samples extrapolate that far (max 2.8 mm, RMS 0.34, +0.0 %; one sample per
     // face gave 1.5 mm, 0.28, -2.6 %). (Small handles at the rim: genus 1-2, not asserted.)
     EXPECT_LT(r.d.max, 3.0);
     EXPECT_LT(r.d.rms, 0.45);
