@@ -5,6 +5,7 @@
 //   femo phantom --ga 30 --out p30
 //   build-x/bench/bench_surface_phantom p30/labels.nii.gz p30/truth.vdb [--tissues 20,21,25]
 //                                       [--methods naive,pss,pss-0.5,hermite,poisson]
+//                                       [--support MM]
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/Composite.h>
 #include <openvdb/tools/GridTransformer.h>
@@ -33,14 +34,18 @@ using femo::bench::split;
 int main(int argc, char** argv) {
     openvdb::initialize();
     if (argc < 3) {
-        std::fprintf(stderr, "usage: %s LABELS TRUTH.vdb [--tissues IDS] [--methods M,...]\n",
+        std::fprintf(stderr,
+                     "usage: %s LABELS TRUTH.vdb [--tissues IDS] [--methods M,...] [--support "
+                     "MM]\n",
                      argv[0]);
         return 2;
     }
     std::string tissues = "20,21,25,11", methods = "naive,pss,pss-0.5,hermite,poisson";
+    float support = 0.f;  // 0: the default (PssOptions::supportFactor)
     for (int i = 3; i < argc; ++i) {
         if (!std::strcmp(argv[i], "--tissues") && i + 1 < argc) tissues = argv[++i];
         if (!std::strcmp(argv[i], "--methods") && i + 1 < argc) methods = argv[++i];
+        if (!std::strcmp(argv[i], "--support") && i + 1 < argc) support = std::stof(argv[++i]);
     }
     auto labels = io::readLabelImage(argv[1]);
     const auto truthGrids = io::readVdb(argv[2]);
@@ -103,6 +108,7 @@ int main(int argc, char** argv) {
         for (const auto& m : split(methods)) {
             surface::PssOptions o;
             o.autoPoisson = false;
+            o.supportMm = support;
             if (m == "naive") {
                 o.method = surface::Method::Naive;
             } else if (m == "poisson") {
