@@ -218,7 +218,7 @@ void run(const MeshArgs& a) {
           {"voxel_mm", o.voxelMm},
           {"k", o.neighbours},
           {"support_mm", a.support},
-          {"support_rule", "0 = 1.75 x the largest label-map spacing"},
+          {"support_rule", "0 = 1.75 x the largest label-map spacing, at least 2.5 x the smallest"},
           {"clamp_to_parent", o.clampToParent},
           {"normal_cos", o.normalCos},
           {"outlier_removal", o.removeOutliers},
@@ -254,7 +254,8 @@ void setupMesh(CLI::App& parent) {
     cmd->add_option("--labels", a->labels, "Labels to mesh, e.g. 20,21 or 20-28 (default: all)");
     cmd->add_option("-k", a->k, "Neighbours of the PCA normals and plane fits (50-120)");
     cmd->add_option("--support", a->support,
-                    "Wendland support h, mm (0 = 1.75 x the largest spacing)");
+                    "Wendland support h, mm (0 = 1.75 x the largest spacing, at least 2.5 x the "
+                    "smallest)");
     cmd->add_option(
         "--hermite", a->hermite,
         "lambda: 0 = simple PSS, 1 = Hermite PSS; 0.5 cancels their opposite curvature biases");

@@ -329,6 +329,7 @@ int main(int argc, char** argv) {
                 double spacingSecs = 1e300, poissonSecs = 1e300, avgSpacing = 0.0;
                 double smRadius = 30.0, smDistance = 0.375;
                 bool ok = false;
+                std::string failure;
                 CgalMesh out;
                 for (int r = 0; r < repeat; ++r) {
                     auto t0 = Clock::now();
@@ -347,11 +348,23 @@ int main(int argc, char** argv) {
                     // runs repeatable.
                     CGAL::get_default_random() = CGAL::Random(kCgalSeed);
                     t0 = Clock::now();
-                    ok = CGAL::poisson_surface_reconstruction_delaunay(
-                        pn.begin(), pn.end(), CGAL::First_of_pair_property_map<PointNormal>(),
-                        CGAL::Second_of_pair_property_map<PointNormal>(), m, avgSpacing, 20.0,
-                        smRadius, smDistance);
+                    try {
+                        ok = CGAL::poisson_surface_reconstruction_delaunay(
+                            pn.begin(), pn.end(), CGAL::First_of_pair_property_map<PointNormal>(),
+                            CGAL::Second_of_pair_property_map<PointNormal>(), m, avgSpacing, 20.0,
+                            smRadius, smDistance);
+                    } catch (const std::exception& e) {
+                        // CGAL 5.5's surface mesher can fail its own assertion ("... is already
+                        // inserted on surface"): a failed run, reported, not a crashed bench.
+                        ok = false;
+                        failure = e.what();
+                        m.clear();
+                    }
                     poissonSecs = std::min(poissonSecs, since(t0));
+                    if (!ok) {
+                        if (failure.empty()) failure = "CGAL returned false";
+                        break;
+                    }
                     if (r == 0) out = std::move(m);
                 }
                 TriangleMesh cgalMesh = toFemo(out);
@@ -361,6 +374,7 @@ int main(int argc, char** argv) {
                 const double cgalSecs = spacingSecs + poissonSecs;
                 nlohmann::json cj = toJson(cm);
                 cj["succeeded"] = ok;
+                if (!ok) cj["failure"] = failure;
                 cj["components_flipped_to_outward"] = comps.flipped;
                 cj["largest_component_faces"] = comps.largestFaces;
                 cj["small_components"] = comps.small;

@@ -43,6 +43,8 @@ double maskVoxelDiagonal(const openvdb::math::Transform& xf) {
 void validate(const PssOptions& o) {
     if (o.neighbours < 3) throw InvalidInput("", "k must be at least 3");
     if (o.supportMm < 0.f) throw InvalidInput("", "support must not be negative");
+    if (!(o.supportFactor > 0.f) || !(o.minSupportFactor >= 0.f))
+        throw InvalidInput("", "support factors must be positive");
     if (!(o.hermite >= 0.f && o.hermite <= 1.f))
         throw InvalidInput("", "hermite must lie in [0, 1]");
     if (!(o.voxelMm > 0.f)) throw InvalidInput("", "voxel size must be positive");
@@ -138,7 +140,9 @@ FilteredSamples filterSamples(const openvdb::BoolGrid& mask, const PssOptions& o
     }
     PssParameters& pp = out.parameters;
     pp.normalCos = options.normalCos;
-    pp.support = options.supportMm > 0.f ? options.supportMm : options.supportFactor * spacing[1];
+    pp.support = options.supportMm > 0.f ? options.supportMm
+                                         : std::max(options.supportFactor * spacing[1],
+                                                    options.minSupportFactor * spacing[0]);
     pp.hermite = options.hermite;
     pp.maxSteps = options.maxSteps;
     pp.epsilon = options.epsilonMm;

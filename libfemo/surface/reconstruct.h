@@ -44,13 +44,17 @@ const char* methodName(Method m);
 struct PssOptions {
     Method method = Method::Pss;  ///< reconstruction method
     int neighbours = 80;          ///< k of the PCA normals and the plane fits, 50-120
-    float supportMm = 0.f;        ///< Wendland support h; 0 = supportFactor x largest spacing
+    float supportMm = 0.f;        ///< Wendland support h; 0 = the larger of supportFactor x largest
+                                  ///< spacing and minSupportFactor x smallest spacing
     /// h = supportFactor x largest label-map spacing when h = 0. 1.75 (7 mm at 1 x 1 x 4 mm),
     /// measured in bench_surface / bench_surface_phantom against 1.5-2.5: from 2.5 it costs the
     /// default surface 0.01-0.02 mm RMS on analytic shapes (sphere 0.087 -> 0.097 mm), the
     /// phantom's small organs gain (heart 0.27 -> 0.21, cord 0.34 -> 0.29 mm) and the pure
     /// simple and Hermite PSS come within 0.5 mm; each kernel still reaches about two slices.
     float supportFactor = 1.75f;
+    /// h is at least minSupportFactor x the smallest spacing: on an isotropic (US) map 1.75
+    /// spacings hold too few samples for a stable fit (0.6 mm: yolk sac 0.079 -> 0.098 mm RMS).
+    float minSupportFactor = 2.5f;
     float hermite = 0.5f;  ///< 0 = simple PSS, 1 = Hermite PSS; 0.5 (measured best) cancels their
                            ///< curvature biases
     int maxSteps = 5;      ///< MLS projection iterations
