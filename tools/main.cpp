@@ -43,21 +43,23 @@ namespace {
 /// @brief Re-executes the program once with glibc's malloc on transparent huge pages
 /// (GLIBC_TUNABLES=glibc.malloc.hugetlb=1, glibc >= 2.35), unless the environment already
 /// sets that tunable or FEMO_NO_HUGEPAGES is set. Why: sparse grids, meshes and neighbour lists
-/// fault in hundreds of MB of fresh heap; 2 MB pages cut those page faults about 500-fold
-/// (measured: the 13 UFU surfaces of a 30 WG phantom 10.6 -> 9.0 s, the fetal body 2.6 ->
-/// 2.3 s). A tunable is read only at process start, hence the exec; if it fails, femo goes on
-/// with 4 kB pages.
+/// fault in hundreds of MB of fresh heap, and 2 MB pages cut those page faults about 500-fold
+/// (measured: the 13 UFU surfaces of a 30 WG phantom about 5 % faster, 9.5-10.0 -> 9.2-9.3 s,
+/// in alternating runs). A tunable is read only at process start, hence the exec; if it fails,
+/// femo goes on with 4 kB pages.
 void useHugePages(char** argv) {
     if (std::getenv("FEMO_NO_HUGEPAGES")) return;
-    const char* tunables = std::getenv("GLIBC_TUNABLES");
-    if (tunables && std::strstr(tunables, "glibc.malloc.hugetlb")) return;
-    std::string value = "glibc.malloc.hugetlb=1";
-    if (tunables && *tunables) value = std::string(tunables) + ":" + value;
+    const char* current = std::getenv("GLIBC_TUNABLES");
+    if (current && std::strstr(current, "glibc.malloc.hugetlb")) return;
+    const bool had = current != nullptr;
+    const std::string before = had ? current : "";  // setenv may invalidate the pointer
+    const std::string value =
+        (before.empty() ? "" : before + ":") + std::string("glibc.malloc.hugetlb=1");
     if (setenv("GLIBC_TUNABLES", value.c_str(), 1) != 0) return;
     execv("/proc/self/exe", argv);
     // Still here: the exec failed; run in this process, and do not pass the tunable on.
-    if (tunables)
-        setenv("GLIBC_TUNABLES", tunables, 1);
+    if (had)
+        setenv("GLIBC_TUNABLES", before.c_str(), 1);
     else
         unsetenv("GLIBC_TUNABLES");
 }

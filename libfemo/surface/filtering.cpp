@@ -114,8 +114,8 @@ std::size_t removeOutliers(PointSamples& samples, const OutlierOptions& options,
         throw InvalidInput("", std::to_string(samples.size()) +
                                    " samples, fewer than k + 1 = " + std::to_string(k + 1));
     }
-    if (given && given->size() != samples.size())
-        throw InvalidInput("", "neighbour lists do not match the samples");
+    if (given && (given->size() != samples.size() || given->width < k))
+        throw InvalidInput("", "neighbour lists do not match the samples or are narrower than k");
     // The samples do not move during the removal: one list per sample (k plus a reserve for the
     // removed ones, on the sample's own sheet) serves every pass; each pass uses the first k
     // neighbours still present.
