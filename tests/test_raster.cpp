@@ -250,6 +250,24 @@ TEST(Raster, ThinShellIsReportedAndKeptByFractions) {
     const double shell = 4.0 / 3.0 * kPi * (30.0 * 30.0 * 30.0 - 29.4 * 29.4 * 29.4) / 1000.0;
     EXPECT_NEAR(stats(r, 10).fractionVolumeMl, shell, 0.1 * shell);
 
+    // The report does not depend on how the threads split the work: same regions in the same
+    // order, same fraction volumes to the bit, run after run.
+    for (int run = 0; run < 3; ++run) {
+        const auto again = raster::rasterize(thin, o);
+        const raster::ThinTissue* w2 = nullptr;
+        for (const auto& t : again.thin)
+            if (t.id == 10) w2 = &t;
+        ASSERT_NE(w2, nullptr);
+        ASSERT_EQ(w2->regions.size(), wall->regions.size());
+        for (std::size_t i = 0; i < wall->regions.size(); ++i) {
+            EXPECT_EQ(w2->regions[i].voxels, wall->regions[i].voxels);
+            EXPECT_EQ(w2->regions[i].centroidMm, wall->regions[i].centroidMm);
+            EXPECT_EQ(w2->regions[i].minThicknessMm, wall->regions[i].minThicknessMm);
+        }
+        EXPECT_EQ(stats(again, 10).fractionVolumeMl, stats(r, 10).fractionVolumeMl);
+        EXPECT_EQ(stats(again, 12).fractionVolumeMl, stats(r, 12).fractionVolumeMl);
+    }
+
     // A 6 mm wall at 2 mm is not thin.
     raster::Model thick;
     thick.add(entry(sphere(30.0, Vec3f(0.f), 0.5, 10), 10));

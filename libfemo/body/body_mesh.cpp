@@ -18,7 +18,8 @@ namespace femo::body {
 using openvdb::Vec3d;
 
 double windingNumber(const TriangleMesh& mesh, const Vec3d& p) {
-    const double total = tbb::parallel_reduce(
+    // Deterministic reduce: the same sum, bit for bit, on every run.
+    const double total = tbb::parallel_deterministic_reduce(
         tbb::blocked_range<std::size_t>(0, mesh.triangles.size(), 4096), 0.0,
         [&](const tbb::blocked_range<std::size_t>& r, double acc) {
             for (std::size_t i = r.begin(); i < r.end(); ++i) {

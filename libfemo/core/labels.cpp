@@ -164,18 +164,21 @@ double levelSetVolume(const openvdb::FloatGrid& levelSet) {
     const double voxelVol = dx * dx * dx;
     // Inside voxels count fully; band voxels within half a voxel of the surface count by the
     // linear partial-volume estimate  f = clamp(0.5 - phi/dx, 0, 1); interior tiles count whole.
-    tbb::combinable<double> partial(0.0);
+    // Per-leaf sums added in leaf order: the result does not depend on how TBB split the work
+    // (a per-thread combinable changed the last digits from run to run, and phantom.json with
+    // them).
     openvdb::tree::LeafManager<const openvdb::FloatTree> leaves(levelSet.tree());
+    std::vector<double> perLeaf(leaves.leafCount(), 0.0);
     tbb::parallel_for(leaves.leafRange(), [&](const auto& range) {
-        double& sum = partial.local();
         for (auto leaf = range.begin(); leaf; ++leaf) {
-            for (auto it = leaf->cbeginValueAll(); it; ++it) {
-                const double f = std::clamp(0.5 - static_cast<double>(*it) / dx, 0.0, 1.0);
-                sum += f;
-            }
+            double sum = 0.0;
+            for (auto it = leaf->cbeginValueAll(); it; ++it)
+                sum += std::clamp(0.5 - static_cast<double>(*it) / dx, 0.0, 1.0);
+            perLeaf[leaf.pos()] = sum;
         }
     });
-    double inside = partial.combine(std::plus<double>());
+    double inside = 0.0;
+    for (double v : perLeaf) inside += v;
     // Tiles (and the background of the inside) carry -background: count inactive inside tiles.
     auto tile = levelSet.tree().cbeginValueAll();
     tile.setMaxDepth(openvdb::FloatTree::ValueAllCIter::LEAF_DEPTH - 1);  // tiles only

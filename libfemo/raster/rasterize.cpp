@@ -37,6 +37,7 @@
 #include <numeric>
 #include <set>
 #include <sstream>
+#include <tuple>
 #include <unordered_map>
 
 #include "libfemo/core/error.h"
@@ -749,6 +750,9 @@ RasterResult Rasterizer::run() {
     if (interrupter_) interrupter_->start("rasterize");
 
     tbb::enumerable_thread_specific<ThreadState> states;
+    // Fraction sums per top block, added in block order afterwards: a per-thread double sum
+    // depends on how TBB split the work (the report's last digits changed from run to run).
+    std::vector<std::vector<double>> topFractionSum(tops.size());
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, tops.size(), 1),
                       [&](const tbb::blocked_range<std::size_t>& range) {
                           ThreadState& st = states.local();
@@ -758,7 +762,9 @@ RasterResult Rasterizer::run() {
                           for (const auto& t : tissues_) accs.emplace_back(t.grid->tree());
                           for (std::size_t i = range.begin(); i != range.end(); ++i) {
                               if (stop_) return;
+                              std::fill(st.fractionSum.begin(), st.fractionSum.end(), 0.0);
                               processTop(tops[i], st, accs);
+                              topFractionSum[i] = st.fractionSum;
                               tick();
                           }
                       });
@@ -785,12 +791,13 @@ RasterResult Rasterizer::run() {
             if (options_.thinStructures)
                 depth[u]->merge(*st.depth[u], openvdb::MERGE_ACTIVE_STATES);
             counts[u] += st.counts[u];
-            fractionSum[u] += st.fractionSum[u];
         }
         for (const auto& [k, n] : st.overlaps) overlaps[k] += n;
         result_.boundaryVoxels += st.boundary;
         result_.supersampledVoxels += st.supersampled;
     }
+    for (const auto& sums : topFractionSum)
+        for (std::size_t u = 0; u < sums.size(); ++u) fractionSum[u] += sums[u];
     openvdb::tools::prune(labels->tree());
 
     labels->setName("labels");
@@ -914,6 +921,22 @@ void Rasterizer::thinPass() {
             thickness.insert(thickness.end(), th.thickness.begin(), th.thickness.end());
         }
         if (coords.empty()) continue;
+        // In coordinate order: the threads' gathering order varies from run to run, and the
+        // report must not.
+        {
+            std::vector<std::size_t> order(coords.size());
+            std::iota(order.begin(), order.end(), std::size_t(0));
+            std::sort(order.begin(), order.end(),
+                      [&](std::size_t a, std::size_t b) { return coords[a] < coords[b]; });
+            std::vector<Coord> c2(coords.size());
+            std::vector<float> t2(coords.size());
+            for (std::size_t i = 0; i < order.size(); ++i) {
+                c2[i] = coords[order[i]];
+                t2[i] = thickness[order[i]];
+            }
+            coords = std::move(c2);
+            thickness = std::move(t2);
+        }
 
         // Connected regions (26-neighbourhood) by union-find.
         std::unordered_map<Coord, int> index;
@@ -958,8 +981,12 @@ void Rasterizer::thinPass() {
             tt.regions.push_back(r);
         }
         tt.regionCount = static_cast<std::int64_t>(tt.regions.size());
-        std::sort(tt.regions.begin(), tt.regions.end(),
-                  [](const ThinRegion& a, const ThinRegion& b) { return a.voxels > b.voxels; });
+        std::sort(
+            tt.regions.begin(), tt.regions.end(), [](const ThinRegion& a, const ThinRegion& b) {
+                if (a.voxels != b.voxels) return a.voxels > b.voxels;
+                const Vec3d pa = a.boundsMm.min(), pb = b.boundsMm.min();
+                return std::make_tuple(pa[0], pa[1], pa[2]) < std::make_tuple(pb[0], pb[1], pb[2]);
+            });
         if (int(tt.regions.size()) > options_.maxThinRegions)
             tt.regions.resize(options_.maxThinRegions);
         tt.minThicknessMm = std::max(0.0, tt.minThicknessMm);
