@@ -52,8 +52,8 @@ PointSamples sampleBoundary(const openvdb::BoolGrid& mask, const SamplingOptions
 /// of a rounded tissue; every later step costs per sample. A merged sample sits at the mean of
 /// its faces' centres with the sum of their weights and areas, so the weighted MLS sums change
 /// only at second order in the block size over the support. Blocks are aligned to index
-/// multiples of their size (a power of two, so never across a leaf); the output is sorted by
-/// block and does not depend on the input order. An isotropic map is returned unchanged.
+/// multiples of their size (a power of two up to 8, so never across a leaf); the output is
+/// sorted by block (faces summed in input order). An isotropic map is returned unchanged.
 PointSamples mergeSmallFaces(const PointSamples& faces, const openvdb::math::Transform& transform);
 
 /// @brief Mask of the voxels whose label is in @a labels (same transform as @a labelMap).
