@@ -59,7 +59,7 @@ struct ShapeRun {
     double volumeError = 0.0;  // relative
 };
 
-ShapeRun runShape(const test::Shape& shape, surface::PssOptions o,
+ShapeRun runShape(const test::Shape& shape, const surface::PssOptions& o,
                   const TriangleMesh* truth = nullptr) {
     auto labels = test::labelMapOf(shape, kMri, kOblique, 20);
     auto result = surface::reconstructLabels(*labels, {20}, TissueTable::builtin(), o);
