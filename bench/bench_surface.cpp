@@ -60,13 +60,11 @@ int main(int argc, char** argv) {
         else if (!std::strcmp(argv[i], "--voxel") && i + 1 < argc)
             voxel = std::stof(argv[++i]);
     }
-    const std::vector<test::Shape> all = test::benchShapes();
     std::vector<MethodSpec> allMethods = {{"naive", surface::Method::Naive, 1.f},
                                           {"pss", surface::Method::Pss, 0.f},
                                           {"pss-0.5", surface::Method::Pss, 0.5f},
                                           {"hermite", surface::Method::Pss, 1.f},
                                           {"poisson", surface::Method::Poisson, 0.5f}};
-    const std::vector<test::BenchGrid> allGrids = test::benchGrids();
     const auto wantShapes = split(shapes), wantMethods = split(methods), wantGrids = split(grids);
     nlohmann::json results = nlohmann::json::array();
     if (!json) {
@@ -74,12 +72,11 @@ int main(int argc, char** argv) {
                     "method", "mean", "rms", "p95", "max", "vol_err%", "normdeg", "genus",
                     "seconds", "comps");
     }
-    for (const auto& shape : all) {
-        if (!wanted(wantShapes, shape.name)) continue;
-        const TriangleMesh truth = test::truthMesh(shape, 0.2);
-        for (const auto& g : allGrids) {
-            if (!wanted(wantGrids, g.name)) continue;
-            auto labels = test::labelMapOf(shape, g.spacing, g.direction, 20);
+    test::forEachBenchCase(
+        [&](const std::string& n) { return wanted(wantShapes, n); },
+        [&](const std::string& n) { return wanted(wantGrids, n); },
+        [&](const test::Shape& shape, const TriangleMesh& truth, const test::BenchGrid& g,
+            const openvdb::Int32Grid::Ptr& labels) {
             for (const auto& m : allMethods) {
                 if (!wanted(wantMethods, m.name)) continue;
                 surface::PssOptions o;
@@ -137,8 +134,7 @@ int main(int argc, char** argv) {
                     std::fflush(stdout);
                 }
             }
-        }
-    }
+        });
     if (json) std::cout << results.dump(2) << "\n";
     return 0;
 }

@@ -204,4 +204,21 @@ inline std::vector<BenchGrid> benchGrids() {
     };
 }
 
+/// @brief The benchmark cases: for every shape of benchShapes() and grid of benchGrids() whose
+/// names @a wantShape and @a wantGrid accept, calls @a f(shape, truth, grid, labels) with the
+/// shape's truth mesh (0.2 mm) and its label map on that grid (label 20).
+template <typename ShapeFilter, typename GridFilter, typename F>
+void forEachBenchCase(ShapeFilter&& wantShape, GridFilter&& wantGrid, F&& f) {
+    const std::vector<BenchGrid> grids = benchGrids();
+    for (const Shape& shape : benchShapes()) {
+        if (!wantShape(shape.name)) continue;
+        const TriangleMesh truth = truthMesh(shape, 0.2);
+        for (const BenchGrid& g : grids) {
+            if (!wantGrid(g.name)) continue;
+            const openvdb::Int32Grid::Ptr labels = labelMapOf(shape, g.spacing, g.direction, 20);
+            f(shape, truth, g, labels);
+        }
+    }
+}
+
 }  // namespace femo::test

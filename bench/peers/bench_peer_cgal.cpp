@@ -211,8 +211,6 @@ int main(int argc, char** argv) {
             return 2;
         }
     }
-    const std::vector<test::Shape> all = test::benchShapes();
-    const std::vector<test::BenchGrid> allGrids = test::benchGrids();
     const auto wantShapes = split(shapes), wantGrids = split(grids);
 
     nlohmann::json results = nlohmann::json::array();
@@ -223,12 +221,11 @@ int main(int argc, char** argv) {
                  "%5s\n",
                  "shape", "grid", "rms mm", "s", "rms mm", "s", "rms mm", "s*", "rms/p", "t/p",
                  "cl", "faces", "rms mm", "s*", "rms/p", "t/p", "cl", "faces");
-    for (const auto& shape : all) {
-        if (!wanted(wantShapes, shape.name)) continue;
-        const TriangleMesh truth = test::truthMesh(shape, 0.2);
-        for (const auto& g : allGrids) {
-            if (!wanted(wantGrids, g.name)) continue;
-            auto labels = test::labelMapOf(shape, g.spacing, g.direction, 20);
+    test::forEachBenchCase(
+        [&](const std::string& n) { return wanted(wantShapes, n); },
+        [&](const std::string& n) { return wanted(wantGrids, n); },
+        [&](const test::Shape& shape, const TriangleMesh& truth, const test::BenchGrid& g,
+            const openvdb::Int32Grid::Ptr& labels) {
             nlohmann::json row = {{"shape", shape.name}, {"grid", g.name}};
 
             // femo end to end (reconstructLabels: sampling, filtering, surface, mesh).
@@ -416,8 +413,7 @@ int main(int argc, char** argv) {
             std::fprintf(stderr, "%-8s %-12s | %8.3f %8.2f | %8.3f %8.2f%s\n", shape.name.c_str(),
                          g.name.c_str(), fp.m.d.rms, fp.seconds, fq.m.d.rms, fq.seconds,
                          line.c_str());
-        }
-    }
+        });
     std::fprintf(stderr,
                  "s*: CGAL seconds + femo's sampling and filtering; rms/p, t/p: over femo pss; "
                  "cl: closed\n");

@@ -52,14 +52,14 @@ void activateCrossings(openvdb::FloatGrid& grid) {
     // Sign state of every leaf: 0 all outside, 1 all inside, 2 both. A leaf of one sign whose 26
     // neighbours (leaves or tiles) all have that sign holds no crossing: most of the band's
     // leaves, skipped without gathering their 10^3 padded signs.
-    std::vector<std::pair<const LeafT*, std::uint8_t>> state(leaves.leafCount());
+    // Sorted by leaf address, so a neighbour found by probeConstLeaf is looked up directly.
+    std::vector<std::pair<const LeafT*, std::uint8_t>> byAddress(leaves.leafCount());
     tbb::parallel_for(std::size_t(0), leaves.leafCount(), [&](std::size_t n) {
         const LeafT& leaf = leaves.leaf(n);
         int negatives = 0;
         for (auto it = leaf.cbeginValueAll(); it; ++it) negatives += *it < 0.f;
-        state[n] = {&leaf, std::uint8_t(negatives == 0 ? 0 : (negatives == 512 ? 1 : 2))};
+        byAddress[n] = {&leaf, std::uint8_t(negatives == 0 ? 0 : (negatives == 512 ? 1 : 2))};
     });
-    std::vector<std::pair<const LeafT*, std::uint8_t>> byAddress = state;
     tbb::parallel_sort(byAddress.begin(), byAddress.end());
     auto stateOf = [&](const LeafT* leaf) {
         const auto it = std::lower_bound(byAddress.begin(), byAddress.end(),
@@ -73,7 +73,7 @@ void activateCrossings(openvdb::FloatGrid& grid) {
             std::uint8_t neg[P][P][P], mark[P][P][P];
             for (auto leaf = range.begin(); leaf; ++leaf) {
                 const openvdb::Coord o = leaf->origin();
-                const std::uint8_t own = state[leaf.pos()].second;
+                const std::uint8_t own = stateOf(&*leaf);
                 if (own != 2) {
                     bool uniform = true;
                     for (int d = 0; d < 27 && uniform; ++d) {
@@ -312,9 +312,11 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
                 auto store = [&](openvdb::Index off, float f, bool known,
                                  const openvdb::Coord& ijk) {
                     if (mask) {
-                        const openvdb::Coord c = mask->transform().worldToIndexCellCentered(
-                            xform->indexToWorld(ijk.asVec3d()));
-                        const bool in = macc->isValueOn(c);
+                        // The voxel in the mask's index space: its cell and, for the bound
+                        // below, the point itself.
+                        const openvdb::Vec3d qi =
+                            mask->transform().worldToIndex(xform->indexToWorld(ijk.asVec3d()));
+                        const bool in = macc->isValueOn(openvdb::Coord::round(qi));
                         const float s = in ? -1.f : 1.f;
                         if (!known || ((f < 0) != in && std::abs(f) > tol)) {
                             leaf->setValueOn(off, s * fb);
@@ -330,8 +332,6 @@ openvdb::FloatGrid::Ptr pssLevelSet(const PointSetSurface& surface,
                         // intersection that trims the fins the PSS extrapolates past a thin
                         // layer's rim without a blocky cut.
                         if ((f < 0) != in && (in ? outsideTree : insideTree)) {
-                            const openvdb::Vec3d qi =
-                                mask->transform().worldToIndex(xform->indexToWorld(ijk.asVec3d()));
                             (in ? outsideTree : insideTree)->knn(qi, 1, nearIdx, nearD2);
                             if (!nearD2.empty()) {
                                 const float b =
