@@ -6,6 +6,7 @@
 
 #include <CLI/CLI.hpp>
 #include <functional>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -34,6 +35,13 @@ struct CommandEntry {
     std::function<void(CLI::App& parent)> setup;
 };
 std::vector<CommandEntry>& commandRegistry();
+
+/// @brief The library names a bad option by its parameter (the options-struct field, e.g.
+/// "gaWeeks"); a user typed a flag. @a names maps one command's parameters to its flags, so that
+/// `femo: error: <file>: <reason>` names what the user typed.
+void nameFlags(const CLI::App* command, std::map<std::string, std::string> names);
+/// The flag of @a parameter for @a command, or @a parameter itself when it is not a flag's.
+std::string flagName(const CLI::App* command, const std::string& parameter);
 
 struct CommandRegistrar {
     CommandRegistrar(std::string name, int order, std::function<void(CLI::App&)> setup) {

@@ -10,6 +10,7 @@
 #include <cstring>
 #include <exception>
 #include <iostream>
+#include <map>
 #include <new>
 #include <string>
 
@@ -32,6 +33,21 @@ const femo::TissueTable& activeTissueTable() {
 femo::Progress makeProgress() {
     return femo::Progress(globalOptions().quiet ? femo::Progress::Mode::Quiet
                                                 : femo::Progress::Mode::Auto);
+}
+namespace {
+std::map<const CLI::App*, std::map<std::string, std::string>>& flagNames() {
+    static std::map<const CLI::App*, std::map<std::string, std::string>> names;
+    return names;
+}
+}  // namespace
+void nameFlags(const CLI::App* command, std::map<std::string, std::string> names) {
+    flagNames()[command] = std::move(names);
+}
+std::string flagName(const CLI::App* command, const std::string& parameter) {
+    const auto c = flagNames().find(command);
+    if (c == flagNames().end()) return parameter;
+    const auto f = c->second.find(parameter);
+    return f == c->second.end() ? parameter : f->second;
 }
 std::vector<CommandEntry>& commandRegistry() {
     static std::vector<CommandEntry> registry;
@@ -115,6 +131,13 @@ int main(int argc, char** argv) {
     } catch (const femo::UsageError& e) {
         std::fprintf(stderr, "femo: error: %s\n", e.what());
         return 2;
+    } catch (const femo::InvalidInput& e) {
+        const CLI::App* ran = &app;
+        for (auto* sub : app.get_subcommands()) ran = sub;
+        const std::string file = flagName(ran, e.file());
+        std::fprintf(stderr, "femo: error: %s\n",
+                     file.empty() ? e.reason().c_str() : (file + ": " + e.reason()).c_str());
+        return 1;
     } catch (const femo::Error& e) {
         std::fprintf(stderr, "femo: error: %s\n", e.what());
         return 1;
