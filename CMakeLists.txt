@@ -21,7 +21,7 @@ find_package(TBB REQUIRED)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(OpenEXR CONFIG REQUIRED)
 find_package(ITK REQUIRED COMPONENTS ITKCommon ITKIOImageBase ITKIONIFTI ITKIONRRD ITKIOMeta ITKIOPNG)
-include(${ITK_USE_FILE})  # registers the image IO factories
+# ITK_USE_FILE is included in libfemo/io only (the one stage that sees ITK).
 find_package(nlohmann_json REQUIRED)
 find_package(CLI11 QUIET)
 find_package(HDF5 REQUIRED COMPONENTS C)

@@ -583,7 +583,7 @@ std::map<int, double> phantomVolumes(const femo::phantom::Phantom& ph, const ope
             bool uniform = !clipped;
             for (const auto& t : ph.tissues) {
                 if (!uniform) break;
-                if (femo::phantom::distanceToBox(t.shape->bounds(), c) > hd) continue;
+                if (femo::shape::distanceToBox(t.shape->bounds(), c) > hd) continue;
                 if (std::abs(t.shape->distance(c)) <= t.shape->lipschitz() * hd) uniform = false;
             }
             if (uniform || s <= finest) {
@@ -659,7 +659,7 @@ nlohmann::json phantomAccuracy(const std::string& dir, const std::string& outDir
         double d = t->shape->distance(p);
         for (const auto& h : ph.tissues) {
             if (h.priority <= t->priority) continue;
-            if (femo::phantom::distanceToBox(h.shape->bounds(), p) > std::abs(d)) continue;
+            if (femo::shape::distanceToBox(h.shape->bounds(), p) > std::abs(d)) continue;
             d = std::max(d, -h.shape->distance(p));
         }
         return d;

@@ -1,26 +1,74 @@
-# One library target, one folder per stage (DESIGN.md). Sources are globbed per stage so a stage
-# adds files without touching this list.
-set(FEMO_STAGES core io surface phantom body sim fat fetus raster pipeline)
-set(FEMO_SOURCES)
-foreach(stage ${FEMO_STAGES})
-  file(GLOB stage_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${stage}/*.cpp)
-  list(APPEND FEMO_SOURCES ${stage_sources})
-endforeach()
-femo_filter_sources(FEMO_SOURCES)
+# One library target per stage (femo_<stage>), each linked to the stages below it as
+# libfemo/stages.txt lists them; `femo` is the umbrella the tools, tests and benches link.
+# Sources are globbed per stage so a stage adds files without touching this list.
+file(STRINGS ${CMAKE_CURRENT_SOURCE_DIR}/stages.txt FEMO_STAGE_LINES REGEX "^[a-z]+:")
+set(FEMO_STAGE_TARGETS)
 
-add_library(femo STATIC ${FEMO_SOURCES})
-target_include_directories(femo PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/..)
-target_compile_definitions(femo PUBLIC
+# femo_add_stage(NAME) builds libfemo/NAME/*.cpp into femo_NAME, linked PUBLIC to the stages
+# it may use (a stage's headers may include theirs). A stage without sources yet is an INTERFACE
+# target, so the graph stays whole while a stage is being written.
+function(femo_add_stage stage)
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/libfemo/${stage}/*.cpp)
+  femo_filter_sources(sources)
+  set(deps)
+  foreach(dep ${FEMO_DEPS_${stage}})
+    list(APPEND deps femo_${dep})
+  endforeach()
+  if(sources)
+    add_library(femo_${stage} STATIC ${sources})
+    target_link_libraries(femo_${stage} PUBLIC femo_base ${deps})
+    set_target_properties(femo_${stage} PROPERTIES POSITION_INDEPENDENT_CODE ON)
+    if(FEMO_PCH AND NOT stage STREQUAL "io")  # io's ITK flags differ: no shared PCH there
+      target_precompile_headers(femo_${stage} REUSE_FROM femo_pch)
+    endif()
+    install(TARGETS femo_${stage} ARCHIVE DESTINATION lib)
+  else()
+    add_library(femo_${stage} INTERFACE)
+    target_link_libraries(femo_${stage} INTERFACE femo_base ${deps})
+  endif()
+endfunction()
+
+foreach(line ${FEMO_STAGE_LINES})
+  string(REGEX MATCH "^([a-z]+):(.*)$" _ "${line}")
+  set(stage ${CMAKE_MATCH_1})
+  separate_arguments(deps UNIX_COMMAND "${CMAKE_MATCH_2}")
+  set(FEMO_DEPS_${stage} ${deps})
+  if(NOT stage STREQUAL "tools")
+    list(APPEND FEMO_STAGE_NAMES ${stage})
+  endif()
+endforeach()
+
+# The third-party interface every stage shares (PUBLIC through femo_core).
+add_library(femo_base INTERFACE)
+target_include_directories(femo_base INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/..)
+target_compile_definitions(femo_base INTERFACE
   __TBB_USE_CONSTRAINTS=0   # oneTBB 2021.8 rejects OpenVDB ranges under C++20 otherwise
   FEMO_VERSION="${PROJECT_VERSION}"
   FEMO_SOURCE_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
   FEMO_INSTALL_DATA_DIR="${FEMO_DATA_INSTALL_DIR}")
-target_link_libraries(femo PUBLIC OpenVDB::openvdb TBB::tbb Eigen3::Eigen nlohmann_json::nlohmann_json
-  Threads::Threads)
-# ITK, HDF5, PNG and EXR stay private: only io/ sees them.
-target_link_libraries(femo PRIVATE ${ITK_LIBRARIES} ${HDF5_C_LIBRARIES} PNG::PNG OpenEXR::OpenEXR)
-target_include_directories(femo PRIVATE ${HDF5_C_INCLUDE_DIRS})
-set_target_properties(femo PROPERTIES POSITION_INDEPENDENT_CODE ON)
+target_link_libraries(femo_base INTERFACE OpenVDB::openvdb TBB::tbb Eigen3::Eigen
+  nlohmann_json::nlohmann_json Threads::Threads)
 
-install(TARGETS femo ARCHIVE DESTINATION lib)
+if(FEMO_PCH)
+  # One precompiled header of the heavy third-party headers every stage includes, compiled once
+  # and reused by every stage target (same flags, so REUSE_FROM is valid).
+  add_library(femo_pch STATIC ${CMAKE_CURRENT_SOURCE_DIR}/core/pch.cpp)
+  target_link_libraries(femo_pch PUBLIC femo_base)
+  target_precompile_headers(femo_pch PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/core/pch.h)
+  set_target_properties(femo_pch PROPERTIES POSITION_INDEPENDENT_CODE ON)
+endif()
+
+foreach(stage ${FEMO_STAGE_NAMES})
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${stage}/CMakeLists.txt)
+    add_subdirectory(${stage})  # a stage with build settings of its own (io: ITK)
+  else()
+    femo_add_stage(${stage})
+  endif()
+endforeach()
+
+# The umbrella target: every stage (tools, tests and benches link this).
+add_library(femo INTERFACE)
+foreach(stage ${FEMO_STAGE_NAMES})
+  target_link_libraries(femo INTERFACE femo_${stage})
+endforeach()
 install(DIRECTORY data/ DESTINATION share/femo)

@@ -21,3 +21,14 @@ foreach(source ${FEMO_TEST_SOURCES})
   add_dependencies(${name} femo_cli)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
 endforeach()
+
+# The stage rule: no include goes sideways or up against libfemo/stages.txt, ITK only in io.
+# The second test runs the same check on a fixture tree that breaks the rule three ways.
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
+add_test(NAME StageRule.Includes
+  COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/check_includes.py ${PROJECT_SOURCE_DIR})
+add_test(NAME StageRule.CatchesViolations
+  COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/check_includes.py
+          ${CMAKE_CURRENT_SOURCE_DIR}/data/include_check)
+set_tests_properties(StageRule.CatchesViolations PROPERTIES PASS_REGULAR_EXPRESSION
+  "core/upward.h:3: stage 'core' includes 'libfemo/io/mesh_io.h'.*shape/sideways.cpp:3: stage 'shape' includes 'libfemo/io/vdb_io.h'.*surface/itk.cpp:2: ITK header.*3 violations")

@@ -6,7 +6,9 @@
 #include <vector>
 
 #include "libfemo/core/tissue.h"
-#include "libfemo/phantom/implicit.h"
+#include "libfemo/shape/implicit.h"
+#include "libfemo/shape/level_set.h"
+#include "libfemo/shape/measure.h"
 
 namespace femo::phantom_test {
 

@@ -4,12 +4,12 @@
 #include <filesystem>
 
 #include "libfemo/body/body_mesh.h"
+#include "libfemo/body/parametric_body.h"
 #include "libfemo/core/error.h"
 #include "libfemo/core/mesh.h"
 #include "libfemo/io/json_io.h"
 #include "libfemo/io/landmarks.h"
 #include "libfemo/io/mesh_io.h"
-#include "libfemo/phantom/parametric_body.h"
 #include "tests/test_support.h"
 
 using namespace femo;
@@ -52,11 +52,11 @@ TEST(BodyMesh, WindingNumberAndChecks) {
 
 TEST(ParametricBody, ClosedRequestedHeightSeparatedLimbs) {
     for (double h : {1670.0, 1550.0}) {
-        phantom::BodyOptions o;
+        body::BodyOptions o;
         o.heightMm = h;
         o.voxelMm = 4.0;
         o.legGapMm = 20.0;
-        const auto b = phantom::buildParametricBody(o);
+        const auto b = body::buildParametricBody(o);
         const MeshReport r = analyzeMesh(b.mesh);
         EXPECT_TRUE(r.closed);
         EXPECT_EQ(r.components, 1);

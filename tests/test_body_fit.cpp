@@ -3,19 +3,19 @@
 #include <gtest/gtest.h>
 
 #include "libfemo/body/body_mesh.h"
+#include "libfemo/body/parametric_body.h"
 #include "libfemo/core/mesh.h"
-#include "libfemo/phantom/parametric_body.h"
 
 using namespace femo;
 
 TEST(ParametricBody, NonDefaultGirthsAreMet) {
-    phantom::BodyOptions o;
+    body::BodyOptions o;
     o.voxelMm = 4.0;
     o.chestGirthMm = 1000.0;
     o.hipGirthMm = 1100.0;
     o.waistGirthMm = 860.0;
     o.thighGirthMm = 650.0;
-    const auto b = phantom::buildParametricBody(o);
+    const auto b = body::buildParametricBody(o);
     const MeshReport r = analyzeMesh(b.mesh);
     ASSERT_TRUE(r.closed);
     EXPECT_EQ(r.genus(), 0);

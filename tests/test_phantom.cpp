@@ -17,13 +17,16 @@
 #include "libfemo/io/vdb_io.h"
 #include "libfemo/phantom/fetus_shape.h"
 #include "libfemo/phantom/growth.h"
-#include "libfemo/phantom/implicit.h"
 #include "libfemo/phantom/phantom.h"
+#include "libfemo/shape/implicit.h"
+#include "libfemo/shape/level_set.h"
+#include "libfemo/shape/measure.h"
 #include "tests/phantom_test_support.h"
 #include "tests/test_support.h"
 
 using namespace femo;
 using namespace femo::phantom;
+using namespace femo::shape;
 using namespace femo::phantom_test;
 
 TEST(Growth, PublishedAnchorValues) {
@@ -50,7 +53,7 @@ TEST(Growth, PublishedAnchorValues) {
         }
     }
     // circle perimeter
-    EXPECT_NEAR(growth::ellipsePerimeter(10, 10), 20 * M_PI, 1e-9);
+    EXPECT_NEAR(ellipsePerimeter(10, 10), 20 * M_PI, 1e-9);
 }
 
 TEST(Implicit, EllipsoidDistanceIsExact) {

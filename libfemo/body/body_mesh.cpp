@@ -12,10 +12,12 @@
 
 #include "libfemo/core/error.h"
 #include "libfemo/io/json_io.h"
+#include "libfemo/shape/measure.h"
 
 namespace femo::body {
 
 using openvdb::Vec3d;
+using shape::convexHullPerimeter;
 
 double windingNumber(const TriangleMesh& mesh, const Vec3d& p) {
     // Deterministic reduce: the same sum, bit for bit, on every run.
@@ -156,53 +158,7 @@ std::vector<Loop> sectionLoops(const TriangleMesh& mesh, double z) {
     return loops;
 }
 
-bool insideLoop(const Loop& l, const openvdb::Vec2d& p) {
-    bool in = false;
-    for (std::size_t i = 0, j = l.pts.size() - 1; i < l.pts.size(); j = i++) {
-        const auto& a = l.pts[i];
-        const auto& b = l.pts[j];
-        if ((a[1] > p[1]) != (b[1] > p[1]) &&
-            p[0] < (b[0] - a[0]) * (p[1] - a[1]) / (b[1] - a[1]) + a[0])
-            in = !in;
-    }
-    return in;
-}
-
 }  // namespace
-
-double convexHullPerimeter(std::vector<openvdb::Vec2d> p) {
-    if (p.size() < 3) return 0.0;
-    std::sort(p.begin(), p.end(), [](const auto& a, const auto& b) {
-        return a[0] < b[0] || (a[0] == b[0] && a[1] < b[1]);
-    });
-    auto cross = [](const openvdb::Vec2d& o, const openvdb::Vec2d& a, const openvdb::Vec2d& b) {
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
-    };
-    std::vector<openvdb::Vec2d> h(2 * p.size());
-    std::size_t k = 0;
-    for (std::size_t i = 0; i < p.size(); ++i) {
-        while (k >= 2 && cross(h[k - 2], h[k - 1], p[i]) <= 0) --k;
-        h[k++] = p[i];
-    }
-    for (std::size_t i = p.size() - 1, t = k + 1; i > 0; --i) {
-        while (k >= t && cross(h[k - 2], h[k - 1], p[i - 1]) <= 0) --k;
-        h[k++] = p[i - 1];
-    }
-    h.resize(k - 1);
-    double per = 0.0;
-    for (std::size_t i = 0; i < h.size(); ++i) per += (h[(i + 1) % h.size()] - h[i]).length();
-    return per;
-}
-
-double girthAt(const TriangleMesh& mesh, double z, const Vec3d& inside) {
-    const auto loops = sectionLoops(mesh, z + 1e-4);
-    const Loop* best = nullptr;
-    for (const auto& l : loops) {
-        if (insideLoop(l, openvdb::Vec2d(inside[0], inside[1])) && (!best || l.area < best->area))
-            best = &l;
-    }
-    return best ? convexHullPerimeter(best->pts) : 0.0;
-}
 
 nlohmann::json measureBody(const TriangleMesh& mesh, const MeshReport& report) {
     const double z0 = report.bounds.min()[2], H = report.bounds.max()[2] - report.bounds.min()[2];

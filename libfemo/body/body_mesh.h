@@ -38,14 +38,6 @@ BodyMesh loadBodyMesh(const std::string& meshPath, const io::Frame& frame,
 /// @param what name used in error messages (the file)
 void checkBody(const TriangleMesh& mesh, const io::Landmarks& landmarks, const std::string& what);
 
-/// @brief Girth at height @a z: the perimeter of the convex hull (a tape measure) of the
-/// cross-section's points within the connected part that contains @a inside (x, y at z).
-double girthAt(const TriangleMesh& mesh, double z, const openvdb::Vec3d& inside);
-
-/// @brief Perimeter of the convex hull of 2-D points (Andrew's monotone chain): the length a
-/// tape measure laid around the points takes.
-double convexHullPerimeter(std::vector<openvdb::Vec2d> points);
-
 /// @brief Height, volume, girths (chest 0.72 H, waist 0.62 H, hip 0.50 H, thigh 0.43 H above
 /// the soles), bounds and topology of a body mesh, for body.json.
 nlohmann::json measureBody(const TriangleMesh& mesh, const MeshReport& report);

@@ -8,8 +8,11 @@
 #include <vector>
 
 #include "libfemo/phantom/growth.h"
+#include "libfemo/shape/measure.h"
 
 namespace femo::phantom {
+
+using namespace femo::shape;
 
 namespace {
 
@@ -17,7 +20,7 @@ double solveSemiAxisForPerimeter(double a, double perimeter, double ratioLo, dou
     double lo = a * ratioLo, hi = a * ratioHi;
     for (int i = 0; i < 100; ++i) {
         const double mid = 0.5 * (lo + hi);
-        if (growth::ellipsePerimeter(a, mid) < perimeter) {
+        if (ellipsePerimeter(a, mid) < perimeter) {
             lo = mid;
         } else {
             hi = mid;
@@ -75,70 +78,6 @@ Vec3d col(const Mat3d& m, int k) {
 
 }  // namespace
 
-double rayToSurface(const Shape& shape, const Vec3d& c, const Vec3d& dir, double maxR) {
-    const int steps = 800;
-    const double dr = maxR / steps;
-    double r0 = 0.0;
-    for (int i = 1; i <= steps; ++i) {
-        const double r = i * dr;
-        if (shape.distance(c + dir * r) >= 0.0) {
-            double lo = r0, hi = r;
-            for (int k = 0; k < 50; ++k) {
-                const double mid = 0.5 * (lo + hi);
-                if (shape.distance(c + dir * mid) < 0.0) {
-                    lo = mid;
-                } else {
-                    hi = mid;
-                }
-            }
-            return 0.5 * (lo + hi);
-        }
-        r0 = r;
-    }
-    return maxR;
-}
-
-Section measureSection(const Shape& shape, const Vec3d& c, const Vec3d& u, const Vec3d& v,
-                       double maxR, int rays) {
-    std::vector<Vec3d> pts(rays);
-    std::vector<double> radius(rays);
-    for (int i = 0; i < rays; ++i) {
-        const double a = 2.0 * M_PI * i / rays;
-        const Vec3d d = u * std::cos(a) + v * std::sin(a);
-        radius[i] = rayToSurface(shape, c, d, maxR);
-        pts[i] = c + d * radius[i];
-    }
-    Section s;
-    for (int i = 0; i < rays; ++i) s.perimeter += (pts[(i + 1) % rays] - pts[i]).length();
-    s.diameterU = radius[0] + radius[rays / 2];
-    s.diameterV = radius[rays / 4] + radius[(3 * rays) / 4];
-    return s;
-}
-
-double sampledVolume(const Shape& shape, double h) {
-    const BBoxd b = shape.bounds();
-    const Vec3d ext = b.extents();
-    const int nx = std::max(1, static_cast<int>(std::ceil(ext[0] / h)));
-    const int ny = std::max(1, static_cast<int>(std::ceil(ext[1] / h)));
-    const int nz = std::max(1, static_cast<int>(std::ceil(ext[2] / h)));
-    const long long count = tbb::parallel_reduce(
-        tbb::blocked_range<int>(0, nz), 0LL,
-        [&](const tbb::blocked_range<int>& r, long long acc) {
-            for (int k = r.begin(); k < r.end(); ++k) {
-                for (int j = 0; j < ny; ++j) {
-                    for (int i = 0; i < nx; ++i) {
-                        const Vec3d p =
-                            b.min() + Vec3d((i + 0.5) * h, (j + 0.5) * h, (k + 0.5) * h);
-                        if (shape.distance(p) < 0.0) ++acc;
-                    }
-                }
-            }
-            return acc;
-        },
-        [](long long a, long long c) { return a + c; });
-    return static_cast<double>(count) * h * h * h;
-}
-
 FetusGeometry buildFetus(const FetusParams& P, const Rigid& W) {
     FetusGeometry G;
     const double s = P.softScale, lam = P.limbLengthScale, fl = P.fl;
@@ -152,7 +91,7 @@ FetusGeometry buildFetus(const FetusParams& P, const Rigid& W) {
 
     // Abdomen: central section with perimeter AC, antero-posterior / lateral ratio 0.92.
     double aAb = P.ac / (2.0 * M_PI);
-    for (int i = 0; i < 60; ++i) aAb *= P.ac / growth::ellipsePerimeter(aAb, 0.92 * aAb);
+    for (int i = 0; i < 60; ++i) aAb *= P.ac / ellipsePerimeter(aAb, 0.92 * aAb);
     const double bAb = 0.92 * aAb;
 
     const double L = P.spineLength;

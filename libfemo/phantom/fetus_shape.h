@@ -7,17 +7,14 @@
 #include <map>
 #include <string>
 
-#include "libfemo/phantom/implicit.h"
+#include "libfemo/shape/implicit.h"
 
 namespace femo::phantom {
 
-/// A rigid map local -> world: x_world = rotation * x_local + translation.
-struct Rigid {
-    Mat3d rotation = Mat3d::identity();
-    Vec3d translation{0.0, 0.0, 0.0};
-    Vec3d apply(const Vec3d& p) const { return rotation * p + translation; }
-    Vec3d applyDir(const Vec3d& d) const { return rotation * d; }
-};
+using shape::Mat3d;
+using shape::Rigid;
+using shape::ShapePtr;
+using shape::Vec3d;
 
 /// Size and attitude of one fetus (all lengths mm). Local frame: +x fetal left, +y dorsal,
 /// +z cranial.
@@ -51,24 +48,5 @@ struct FetusGeometry {
 
 /// @brief Build the fetus described by @a params, mapped to the world by @a toWorld.
 FetusGeometry buildFetus(const FetusParams& params, const Rigid& toWorld = {});
-
-/// @brief Distance from @a centre to the zero crossing of @a shape along the unit @a dir
-/// (the shape must be negative at @a centre); @a maxR bounds the search.
-double rayToSurface(const Shape& shape, const Vec3d& centre, const Vec3d& dir, double maxR);
-
-/// @brief Perimeter and the two diameters (along @a u and @a v) of the cross-section of
-/// @a shape in the plane through @a centre spanned by the unit vectors @a u, @a v, traced by
-/// @a rays rays from the centre (the section must be star-shaped about it).
-struct Section {
-    double perimeter = 0.0;
-    double diameterU = 0.0;
-    double diameterV = 0.0;
-};
-Section measureSection(const Shape& shape, const Vec3d& centre, const Vec3d& u, const Vec3d& v,
-                       double maxR, int rays = 720);
-
-/// @brief Volume (mm^3) of {shape < 0} by midpoint sampling on a grid of step @a h over the
-/// shape's bounds (TBB-parallel).
-double sampledVolume(const Shape& shape, double h);
 
 }  // namespace femo::phantom

@@ -69,14 +69,6 @@ ChartValue hadlockBand(double (*f)(double), const std::array<double, 5>& twoSd, 
 
 }  // namespace
 
-double ellipsePerimeter(double a, double b) {
-    // Ramanujan (1914): P ~ pi (a + b) (1 + 3h / (10 + sqrt(4 - 3h))), h = ((a-b)/(a+b))^2
-    const double s = a + b;
-    if (s <= 0.0) return 0.0;
-    const double h = ((a - b) / s) * ((a - b) / s);
-    return M_PI * s * (1.0 + 3.0 * h / (10.0 + std::sqrt(4.0 - 3.0 * h)));
-}
-
 ChartValue crownRumpLength(double ga) {
     // Robinson HP, Fleming JEE. A critical evaluation of sonar "crown-rump length"
     // measurements. Br J Obstet Gynaecol 1975;82:702-710:

@@ -51,8 +51,4 @@ double cordDiameter(double gaWeeks);
 /// Symphysis-fundal height (mm), McDonald's rule (about GA cm from 20 weeks), +/- 30 mm.
 ChartValue symphysisFundalHeight(double gaWeeks);
 
-/// @brief Perimeter of an ellipse with semi-axes @a a, @a b (Ramanujan's second
-/// approximation, relative error < 1e-9 for the aspect ratios of heads and abdomens).
-double ellipsePerimeter(double a, double b);
-
 }  // namespace femo::phantom::growth

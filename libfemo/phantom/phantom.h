@@ -25,9 +25,15 @@
 #include "libfemo/core/tissue.h"
 #include "libfemo/core/transform.h"
 #include "libfemo/io/landmarks.h"
-#include "libfemo/phantom/implicit.h"
+#include "libfemo/shape/implicit.h"
 
 namespace femo::phantom {
+
+using shape::BBoxd;
+using shape::Mat3d;
+using shape::Shape;
+using shape::ShapePtr;
+using shape::Vec3d;
 
 enum class Modality { Mri, Us };
 enum class Presentation { Cephalic, Breech, Transverse };
@@ -132,13 +138,5 @@ struct TruthInfo {
 /// @param info if non-null, receives one entry per grid
 openvdb::GridPtrVec truthLevelSets(const Phantom& phantom, std::vector<TruthInfo>* info = nullptr,
                                    openvdb::util::NullInterrupter* interrupter = nullptr);
-
-/// @brief Narrow-band level set of an arbitrary shape (the sampler truthLevelSets uses).
-/// @param clip if non-null, the shape is intersected with it
-openvdb::FloatGrid::Ptr levelSetOfShape(const Shape& shape, double voxelMm, float halfWidthVoxels,
-                                        openvdb::util::NullInterrupter* interrupter = nullptr);
-
-/// @brief Number of 8^3 blocks the narrow band of @a shape touches at @a voxelMm (cheap).
-std::int64_t narrowBandBlocks(const Shape& shape, double voxelMm, float halfWidthVoxels);
 
 }  // namespace femo::phantom

@@ -1,4 +1,4 @@
-#include "libfemo/phantom/parametric_body.h"
+#include "libfemo/body/parametric_body.h"
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -11,10 +11,12 @@
 #include "libfemo/body/body_mesh.h"
 #include "libfemo/core/error.h"
 #include "libfemo/core/progress.h"
-#include "libfemo/phantom/growth.h"
-#include "libfemo/phantom/phantom.h"
+#include "libfemo/shape/level_set.h"
+#include "libfemo/shape/measure.h"
 
-namespace femo::phantom {
+namespace femo::body {
+
+using namespace femo::shape;
 
 namespace {
 
@@ -83,7 +85,7 @@ class Loft final : public Shape {
 // semi-axis a of an ellipse with b = r a and perimeter g
 double semiForGirth(double g, double r) {
     double a = g / (2.0 * M_PI);
-    for (int i = 0; i < 60; ++i) a *= g / growth::ellipsePerimeter(a, r * a);
+    for (int i = 0; i < 60; ++i) a *= g / ellipsePerimeter(a, r * a);
     return a;
 }
 
@@ -293,7 +295,7 @@ class Section2D {
                 }
             }
         }
-        return body::convexHullPerimeter(std::move(pts));
+        return convexHullPerimeter(std::move(pts));
     }
 
   private:
@@ -449,4 +451,4 @@ ParametricBody buildParametricBody(const BodyOptions& o,
     return out;
 }
 
-}  // namespace femo::phantom
+}  // namespace femo::body

@@ -12,9 +12,9 @@
 
 #include "libfemo/core/mesh.h"
 #include "libfemo/io/landmarks.h"
-#include "libfemo/phantom/implicit.h"
+#include "libfemo/shape/implicit.h"
 
-namespace femo::phantom {
+namespace femo::body {
 
 /// Anthropometric inputs (mm). Girth defaults are approximately the ANSUR II female means
 /// (Gordon CC et al., 2012 Anthropometric Survey of U.S. Army Personnel, NATICK/TR-15/007,
@@ -34,7 +34,7 @@ struct BodyOptions {
 
 /// The built body.
 struct ParametricBody {
-    ShapePtr shape;                    ///< the implicit (negative inside), LPS mm, feet on z = 0
+    shape::ShapePtr shape;             ///< the implicit (negative inside), LPS mm, feet on z = 0
     TriangleMesh mesh;                 ///< its zero level set, closed and manifold
     openvdb::FloatGrid::Ptr levelSet;  ///< signed distance of the mesh (narrow band)
     io::Landmarks landmarks;           ///< femoral_head_left/right, l3_l4_disc
@@ -53,4 +53,4 @@ struct ParametricBody {
 ParametricBody buildParametricBody(const BodyOptions& options,
                                    openvdb::util::NullInterrupter* interrupter = nullptr);
 
-}  // namespace femo::phantom
+}  // namespace femo::body

@@ -1,5 +1,6 @@
 /// @file implicit.h
-/// @brief Implicit primitives with exact (or near-exact) signed distance, and their CSG.
+/// @brief Implicit primitives with exact (or near-exact) signed distance, their CSG, and rigid
+/// maps: the shape layer below the phantom, body, fat and fetus stages.
 ///
 /// Every shape answers distance(p): negative inside, world millimetres. The primitives are
 /// exact Euclidean signed distances (sphere, capsule, round cone, oriented box, half-space,
@@ -19,7 +20,7 @@
 #include <memory>
 #include <vector>
 
-namespace femo::phantom {
+namespace femo::shape {
 
 using Vec3d = openvdb::Vec3d;
 using Mat3d = openvdb::Mat3d;
@@ -37,6 +38,14 @@ class Shape {
     virtual double lipschitz() const { return 1.0; }
 };
 using ShapePtr = std::shared_ptr<const Shape>;
+
+/// A rigid map local -> world: x_world = rotation * x_local + translation.
+struct Rigid {
+    Mat3d rotation = Mat3d::identity();
+    Vec3d translation{0.0, 0.0, 0.0};
+    Vec3d apply(const Vec3d& p) const { return rotation * p + translation; }
+    Vec3d applyDir(const Vec3d& d) const { return rotation * d; }
+};
 
 /// @brief Distance from @a p to the box @a b (0 inside): a lower bound of the distance to any
 /// shape whose bounds are @a b.
@@ -94,4 +103,4 @@ inline double smoothMin(double a, double b, double k) {
     return std::min(a, b) - h * h * k * 0.25;
 }
 
-}  // namespace femo::phantom
+}  // namespace femo::shape

@@ -1,11 +1,11 @@
-#include "libfemo/phantom/implicit.h"
+#include "libfemo/shape/implicit.h"
 
 #include <algorithm>
 #include <array>
 #include <cmath>
 #include <limits>
 
-namespace femo::phantom {
+namespace femo::shape {
 
 namespace {
 
@@ -575,4 +575,4 @@ ShapePtr offset(ShapePtr a, double amount) {
     return std::make_shared<Offset>(std::move(a), amount);
 }
 
-}  // namespace femo::phantom
+}  // namespace femo::shape

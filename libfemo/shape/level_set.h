@@ -1,0 +1,28 @@
+/// @file level_set.h
+/// @brief Narrow-band OpenVDB level sets of implicit shapes (the truth grids of phantoms, the
+/// parametric body's surface, later stages' offsets).
+#pragma once
+
+#include <openvdb/openvdb.h>
+#include <openvdb/util/NullInterrupter.h>
+
+#include <cstdint>
+
+#include "libfemo/shape/implicit.h"
+
+namespace femo::shape {
+
+/// @brief Narrow-band level set of an arbitrary shape : the exact distance sampled on the
+/// 8^3 blocks that may hold band voxels (culled with the shape's Lipschitz bound), GRID_LEVEL_SET
+/// on an isotropic transform of @a voxelMm, signs of the rest by signed flood fill. TBB-parallel;
+/// deterministic.
+/// @param halfWidthVoxels narrow-band half width, voxels
+/// @param interrupter OpenVDB-style interrupter, may be null
+/// @throw femo::Interrupted
+openvdb::FloatGrid::Ptr levelSetOfShape(const Shape& shape, double voxelMm, float halfWidthVoxels,
+                                        openvdb::util::NullInterrupter* interrupter = nullptr);
+
+/// @brief Number of 8^3 blocks the narrow band of @a shape touches at @a voxelMm (cheap).
+std::int64_t narrowBandBlocks(const Shape& shape, double voxelMm, float halfWidthVoxels);
+
+}  // namespace femo::shape

@@ -1,0 +1,3 @@
+// Fixture: a stage that includes a sibling.
+#include "libfemo/core/error.h"
+#include "libfemo/io/vdb_io.h"

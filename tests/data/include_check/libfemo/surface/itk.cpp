@@ -1,0 +1,2 @@
+// Fixture: ITK outside io.
+#include <itkImage.h>

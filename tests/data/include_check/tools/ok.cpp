@@ -1,0 +1,2 @@
+// Fixture: allowed.
+#include "libfemo/surface/x.h"
