@@ -13,6 +13,11 @@ option(FEMO_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(FEMO_BUILD_BENCH "Build the benchmark programs under bench/" ON)
 set(FEMO_EXCLUDE "" CACHE STRING "Regexes of source paths to leave out (for building part of the tree while another part is being edited)")
 option(FEMO_BUILD_PEERS "Build the peer comparisons (CGAL) under bench/" OFF)
+option(FEMO_PCH "Precompile the heavy third-party headers (cmake/femo_pch.h) once per target family" ON)
+set(FEMO_PCH_HEADER ${CMAKE_CURRENT_SOURCE_DIR}/cmake/femo_pch.h)
+if(FEMO_PCH)
+  add_compile_options(-Winvalid-pch)  # say so if a unit falls back to parsing the headers
+endif()
 
 # Debian's OpenVDB ships its Find module outside CMake's default path.
 list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB)

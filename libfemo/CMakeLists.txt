@@ -52,9 +52,9 @@ target_link_libraries(femo_base INTERFACE OpenVDB::openvdb TBB::tbb Eigen3::Eige
 if(FEMO_PCH)
   # One precompiled header of the heavy third-party headers every stage includes, compiled once
   # and reused by every stage target (same flags, so REUSE_FROM is valid).
-  add_library(femo_pch STATIC ${CMAKE_CURRENT_SOURCE_DIR}/core/pch.cpp)
+  add_library(femo_pch OBJECT ${CMAKE_SOURCE_DIR}/cmake/femo_pch.cpp)
   target_link_libraries(femo_pch PUBLIC femo_base)
-  target_precompile_headers(femo_pch PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/core/pch.h)
+  target_precompile_headers(femo_pch PRIVATE ${FEMO_PCH_HEADER})
   set_target_properties(femo_pch PROPERTIES POSITION_INDEPENDENT_CODE ON)
 endif()
 

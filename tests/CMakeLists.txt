@@ -8,6 +8,12 @@ target_compile_definitions(femo_test_support PUBLIC
   FEMO_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   FEMO_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
   FEMO_EXE="$<TARGET_FILE:femo_cli>")
+target_link_libraries(femo_test_support PUBLIC femo GTest::gtest)
+target_include_directories(femo_test_support PUBLIC ${HDF5_C_INCLUDE_DIRS})
+if(FEMO_PCH)
+  # Compiled once here, reused by every test executable (same flags).
+  target_precompile_headers(femo_test_support PRIVATE ${FEMO_PCH_HEADER} <gtest/gtest.h>)
+endif()
 
 file(GLOB FEMO_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 list(FILTER FEMO_TEST_SOURCES EXCLUDE REGEX "test_support\\.cpp$")  # the helpers above
@@ -16,8 +22,10 @@ foreach(source ${FEMO_TEST_SOURCES})
   get_filename_component(name ${source} NAME_WE)
   add_executable(${name} ${source})
   target_link_libraries(${name} PRIVATE femo_test_support femo GTest::gtest GTest::gtest_main)
-  target_include_directories(${name} PRIVATE ${HDF5_C_INCLUDE_DIRS})
   target_link_libraries(${name} PRIVATE ${HDF5_C_LIBRARIES})
+  if(FEMO_PCH)
+    target_precompile_headers(${name} REUSE_FROM femo_test_support)
+  endif()
   add_dependencies(${name} femo_cli)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
 endforeach()

@@ -6,4 +6,7 @@ target_link_libraries(femo_cli PRIVATE femo)
 if(TARGET CLI11::CLI11)
   target_link_libraries(femo_cli PRIVATE CLI11::CLI11)
 endif()
+if(FEMO_PCH)
+  target_precompile_headers(femo_cli PRIVATE ${FEMO_PCH_HEADER} <CLI/CLI.hpp>)  # CLI11: ~7 s a unit
+endif()
 install(TARGETS femo_cli RUNTIME DESTINATION bin)

@@ -1,0 +1,1 @@
+// The unit that compiles cmake/femo_pch.h into the precompiled header the stage targets reuse.
