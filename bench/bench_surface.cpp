@@ -32,7 +32,7 @@ namespace {
 struct MethodSpec {
     std::string name;
     surface::Method method;
-    float hermite;
+    double hermite;  // lambda (PssParameters::hermite)
 };
 }  // namespace
 
@@ -60,11 +60,11 @@ int main(int argc, char** argv) {
         else if (!std::strcmp(argv[i], "--voxel") && i + 1 < argc)
             voxel = std::stof(argv[++i]);
     }
-    std::vector<MethodSpec> allMethods = {{"naive", surface::Method::Naive, 1.f},
-                                          {"pss", surface::Method::Pss, 0.f},
-                                          {"pss-0.5", surface::Method::Pss, 0.5f},
-                                          {"hermite", surface::Method::Pss, 1.f},
-                                          {"poisson", surface::Method::Poisson, 0.5f}};
+    std::vector<MethodSpec> allMethods = {{"naive", surface::Method::Naive, 1.0},
+                                          {"pss", surface::Method::Pss, 0.0},
+                                          {"pss-0.5", surface::Method::Pss, 0.5},
+                                          {"hermite", surface::Method::Pss, 1.0},
+                                          {"poisson", surface::Method::Poisson, 0.5}};
     const auto wantShapes = split(shapes), wantMethods = split(methods), wantGrids = split(grids);
     nlohmann::json results = nlohmann::json::array();
     if (!json) {
@@ -79,9 +79,9 @@ int main(int argc, char** argv) {
             const openvdb::Int32Grid::Ptr& labels) {
             for (const auto& m : allMethods) {
                 if (!wanted(wantMethods, m.name)) continue;
-                surface::PssOptions o;
+                surface::ReconstructOptions o;
                 o.method = m.method;
-                o.hermite = m.hermite;
+                o.pss.hermite = m.hermite;
                 o.voxelMm = voxel;
                 if (supportFactor > 0.f) o.supportFactor = supportFactor;
                 o.autoPoisson = false;

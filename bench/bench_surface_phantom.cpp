@@ -41,7 +41,7 @@ int main(int argc, char** argv) {
         return 2;
     }
     std::string tissues = "20,21,25,11", methods = "naive,pss,pss-0.5,hermite,poisson";
-    float support = 0.f;  // 0: the default (PssOptions::supportFactor)
+    float support = 0.f;  // 0: the default (ReconstructOptions::supportFactor)
     for (int i = 3; i < argc; ++i) {
         if (!std::strcmp(argv[i], "--tissues") && i + 1 < argc) tissues = argv[++i];
         if (!std::strcmp(argv[i], "--methods") && i + 1 < argc) methods = argv[++i];
@@ -63,7 +63,7 @@ int main(int argc, char** argv) {
         // each truth grid is only its tissue's own labelled region: compare against the CSG
         // union of the members' truth grids, resampled to the finest of their voxels.
         {
-            surface::PssOptions probe;
+            surface::ReconstructOptions probe;
             probe.method = surface::Method::Naive;
             const auto members =
                 surface::reconstructLabels(*labels, {id}, table, probe).at(0).report.members;
@@ -106,7 +106,7 @@ int main(int argc, char** argv) {
             return g.unitSafe();
         };
         for (const auto& m : split(methods)) {
-            surface::PssOptions o;
+            surface::ReconstructOptions o;
             o.autoPoisson = false;
             o.supportMm = support;
             if (m == "naive") {
@@ -115,7 +115,7 @@ int main(int argc, char** argv) {
                 o.method = surface::Method::Poisson;
             } else {
                 o.method = surface::Method::Pss;
-                o.hermite = m == "pss" ? 0.f : (m == "hermite" ? 1.f : 0.5f);
+                o.pss.hermite = m == "pss" ? 0.0 : (m == "hermite" ? 1.0 : 0.5);
             }
             const auto t0 = std::chrono::steady_clock::now();
             auto out = surface::reconstructLabels(*labels, {id}, table, o);

@@ -7,6 +7,7 @@
 #include <openvdb/tools/LevelSetSphere.h>
 
 #include <cmath>
+#include <functional>
 #include <map>
 #include <set>
 
@@ -14,13 +15,14 @@
 #include "libfemo/core/labels.h"
 #include "libfemo/core/metadata.h"
 #include "libfemo/core/tissue.h"
-#include "libfemo/surface/contour.h"
+#include "libfemo/surface/components.h"
 #include "libfemo/surface/filtering.h"
 #include "libfemo/surface/metrics.h"
 #include "libfemo/surface/naive.h"
 #include "libfemo/surface/normals.h"
 #include "libfemo/surface/poisson.h"
 #include "libfemo/surface/pss.h"
+#include "libfemo/surface/pss_level_set.h"
 #include "libfemo/surface/reconstruct.h"
 #include "tests/test_surface_shapes.h"
 
@@ -59,7 +61,7 @@ struct ShapeRun {
     double volumeError = 0.0;  // relative
 };
 
-ShapeRun runShape(const test::Shape& shape, const surface::PssOptions& o,
+ShapeRun runShape(const test::Shape& shape, const surface::ReconstructOptions& o,
                   const TriangleMesh* truth = nullptr) {
     auto labels = test::labelMapOf(shape, kMri, kOblique, 20);
     auto result = surface::reconstructLabels(*labels, {20}, TissueTable::builtin(), o);
@@ -73,6 +75,20 @@ ShapeRun runShape(const test::Shape& shape, const surface::PssOptions& o,
     std::printf("%s: RMS %.3f mm, max %.3f mm, volume %+.2f %%, genus %d\n", shape.name.c_str(),
                 r.d.rms, r.d.max, 100.0 * r.volumeError, r.s.meshReport.genus());
     return r;
+}
+/// What an InvalidInput thrown by @a f said (file() and reason()); a failure if none was thrown.
+struct Thrown {
+    std::string file, reason;
+};
+template <typename F>
+Thrown invalidInput(F&& f) {
+    try {
+        f();
+    } catch (const InvalidInput& e) {
+        return {e.file(), e.reason()};
+    }
+    ADD_FAILURE() << "no femo::InvalidInput thrown";
+    return {};
 }
 }  // namespace
 
@@ -150,7 +166,13 @@ TEST(Normals, PcaNormalsPointOutward) {
     for (std::size_t i = 0; i < s.size(); ++i) {
         EXPECT_GT(s.normals[i].dot((s.points[i] - c).unitSafe()), 0.98);
     }
-    EXPECT_THROW(surface::estimateNormals(s, int(s.size()) + 1), InvalidInput);
+    const Thrown tooMany = invalidInput([&] { surface::estimateNormals(s, int(s.size()) + 1); });
+    EXPECT_NE(tooMany.reason.find("neighbours exceeds the 3000 boundary samples"),
+              std::string::npos)
+        << tooMany.reason;
+    const Thrown tooFew = invalidInput([&] { surface::estimateNormals(s, 2); });
+    EXPECT_EQ(tooFew.file, "k");
+    EXPECT_EQ(tooFew.reason, "must be at least 3");
 }
 
 TEST(Normals, NeighbourListsFollowTheKeptSamples) {
@@ -321,7 +343,7 @@ TEST(Normals, SheetNeighboursStayOnTheirSideOfAThinShell) {
 TEST(Reconstruct, SphereBeatsNaiveAndIsClosed) {
     const auto shape = test::sphere(Vec3d(3.3, -7.1, 12.9), 18.0);
     const TriangleMesh truth = test::truthMesh(shape, 0.25);
-    surface::PssOptions o;
+    surface::ReconstructOptions o;
     const ShapeRun pss = runShape(shape, o, &truth);
     o.method = surface::Method::Naive;
     const ShapeRun naive = runShape(shape, o, &truth);
@@ -353,13 +375,13 @@ TEST(Reconstruct, TorusKeepsGenusOne) {
 TEST(Reconstruct, ObliqueCapsuleAndHermiteVolume) {
     const auto shape = test::capsule(Vec3d(-15, -6, -13), Vec3d(15, 6, 13), 9.0);
     const TriangleMesh truth = test::truthMesh(shape, 0.25);
-    surface::PssOptions o;
+    surface::ReconstructOptions o;
     const ShapeRun mix = runShape(shape, o, &truth);
     EXPECT_TRUE(mix.s.meshReport.closed);
     EXPECT_LT(mix.d.rms, 0.3);
-    o.hermite = 0.f;
+    o.pss.hermite = 0.0;
     const ShapeRun simple = runShape(shape, o, &truth);
-    o.hermite = 1.f;
+    o.pss.hermite = 1.0;
     const ShapeRun hermite = runShape(shape, o, &truth);
     // Simple PSS loses volume, Hermite does not; the default mix is closest.
     EXPECT_LT(simple.volumeError, -0.02);
@@ -388,13 +410,12 @@ TEST(Reconstruct, BadInputIsReportedNotCrashed) {
     const auto ball = test::sphere(Vec3d(0), 12.0);
     auto labels = test::labelMapOf(ball, kMri, kOblique, 20);
     // Absent label: a clear error.
-    try {
-        surface::reconstructLabels(*labels, {33}, TissueTable::builtin(), {});
-        FAIL() << "absent label accepted";
-    } catch (const InvalidInput& e) {
-        EXPECT_NE(std::string(e.reason()).find("absent"), std::string::npos);
-    }
-    EXPECT_THROW(surface::reconstruct(*labels, 33), InvalidInput);
+    EXPECT_EQ(invalidInput([&] {
+                  surface::reconstructLabels(*labels, {33}, TissueTable::builtin(), {});
+              }).reason,
+              "label 33 is absent");
+    EXPECT_EQ(invalidInput([&] { surface::reconstruct(*labels, 33); }).reason,
+              "label 33 is absent");
     // Single voxel and a tiny label (fewer samples than k): skipped with a reason.
     labels->tree().setValue(openvdb::Coord(1, 1, 1), 21);
     labels->tree().setValue(openvdb::Coord(3, 3, 1), 22);
@@ -411,9 +432,57 @@ TEST(Reconstruct, BadInputIsReportedNotCrashed) {
         if (s.label == 21) EXPECT_NE(s.error.find("single-voxel"), std::string::npos) << s.error;
         if (s.label == 22) EXPECT_NE(s.error.find("k + 1"), std::string::npos) << s.error;
     }
-    surface::PssOptions big;
+    surface::ReconstructOptions big;
     big.neighbours = 100000;
-    EXPECT_THROW(surface::reconstruct(*labels, 20, big), InvalidInput);
+    const Thrown k = invalidInput([&] { surface::reconstruct(*labels, 20, big); });
+    EXPECT_EQ(k.file, "neighbours");
+    EXPECT_EQ(k.reason, "must lie in 3-1000 (the method uses 50-120)");
+}
+
+TEST(Reconstruct, BadOptionsNameTheirField) {
+    // The library names the options' field (the command maps it to its flag).
+    const auto ball = test::sphere(Vec3d(0), 12.0);
+    auto labels = test::labelMapOf(ball, kMri, kOblique, 20);
+    struct Case {
+        std::function<void(surface::ReconstructOptions&)> spoil;
+        std::string file, reason;
+    };
+    const Case cases[] = {
+        {[](auto& o) { o.voxelMm = 0.f; }, "voxelMm", "must be positive"},
+        {[](auto& o) { o.neighbours = 2; }, "neighbours",
+         "must lie in 3-1000 (the method uses 50-120)"},
+        {[](auto& o) { o.supportMm = -1.f; }, "supportMm", "must not be negative"},
+        {[](auto& o) { o.supportFactor = 0.f; }, "supportFactor", "must be positive"},
+        {[](auto& o) { o.minSupportFactor = -1.f; }, "minSupportFactor", "must not be negative"},
+        {[](auto& o) { o.pss.hermite = 1.5; }, "pss.hermite", "must lie in [0, 1]"},
+        {[](auto& o) { o.pss.maxSteps = 0; }, "pss.maxSteps", "must be at least 1"},
+    };
+    for (const auto& c : cases) {
+        surface::ReconstructOptions o;
+        c.spoil(o);
+        const Thrown t = invalidInput(
+            [&] { surface::reconstructLabels(*labels, {20}, TissueTable::builtin(), o); });
+        EXPECT_EQ(t.file, c.file);
+        EXPECT_EQ(t.reason, c.reason) << c.file;
+    }
+    // The level set and the PSS name theirs.
+    const PointSamples s = sphereSamples(Vec3d(0), 10.0, 500);
+    surface::PssParameters p;
+    const surface::PointSetSurface pss(s, p);
+    surface::PssLevelSetOptions lo;
+    lo.voxelMm = 0.0;
+    const Thrown voxel = invalidInput([&] { surface::pssLevelSet(pss, s.points, lo); });
+    EXPECT_EQ(voxel.file, "voxelMm");
+    EXPECT_EQ(voxel.reason, "must be positive");
+    surface::PoissonOptions po;
+    po.voxelMm = -1.0;
+    const Thrown poisson = invalidInput([&] { surface::screenedPoisson(s, po); });
+    EXPECT_EQ(poisson.file, "voxelMm");
+    EXPECT_EQ(poisson.reason, "must be positive");
+    p.hermite = -0.1;
+    const Thrown lambda = invalidInput([&] { surface::PointSetSurface bad(s, p); });
+    EXPECT_EQ(lambda.file, "hermite");
+    EXPECT_EQ(lambda.reason, "must lie in [0, 1]");
 }
 
 TEST(Reconstruct, BorderTouchingLabelIsClosedAndReported) {
@@ -448,7 +517,7 @@ TEST(Reconstruct, NestedOrganStaysInsideTheBody) {
     ASSERT_TRUE(parents.count(21));
     EXPECT_EQ(parents.at(21), 20);
     EXPECT_FALSE(parents.count(20));
-    surface::PssOptions o;
+    surface::ReconstructOptions o;
     o.clampToParent = true;
     auto out = surface::reconstructLabels(*labels, {21, 20}, TissueTable::builtin(), o);
     ASSERT_EQ(out.size(), 2u);
@@ -502,7 +571,7 @@ TEST(Reconstruct, ThinShellKeepsBothSurfaces) {
     EXPECT_LT(std::abs(r.volumeError), 0.03);
 }
 
-TEST(Contour, BlobsAndBubblesWithoutSamplesAreRemovedCavitiesKept) {
+TEST(Components, BlobsAndBubblesWithoutSamplesAreRemovedCavitiesKept) {
     // A ball of radius 12 with a 6 mm cavity (sampled: a true cavity), plus a spurious blob
     // outside and a spurious bubble inside the wall (neither holds a sample).
     const float v = 0.5f;
@@ -528,7 +597,7 @@ TEST(Contour, BlobsAndBubblesWithoutSamplesAreRemovedCavitiesKept) {
     EXPECT_NEAR(r.volumeMm3, expected, 0.02 * expected);
 }
 
-TEST(Contour, SubsampledNearBandMatchesExactEvaluation) {
+TEST(PssLevelSet, SubsampledNearBandMatchesExactEvaluation) {
     // Near the zero set f is evaluated on every other voxel and interpolated between (error
     // d^2 |f''| / 8 with |f''| ~ 1/R): compare with f evaluated at every voxel.
     const Vec3d c(0.3, -0.2, 0.1);
@@ -538,11 +607,11 @@ TEST(Contour, SubsampledNearBandMatchesExactEvaluation) {
     p.support = 6.0;
     p.hermite = 0.5;
     const surface::PointSetSurface pss(s, p);
-    surface::ContourOptions fine, sub;
+    surface::PssLevelSetOptions fine, sub;
     fine.voxelMm = sub.voxelMm = 0.5;
     fine.maxNodeSpacingMm = 0.0;
     sub.maxNodeSpacingMm = 1.0;
-    surface::ContourStats fineStats, subStats;
+    surface::PssLevelSetStats fineStats, subStats;
     auto exact = surface::pssLevelSet(pss, s.points, fine, &fineStats);
     auto fast = surface::pssLevelSet(pss, s.points, sub, &subStats);
     EXPECT_LT(subStats.evaluations, fineStats.evaluations * 6 / 10)

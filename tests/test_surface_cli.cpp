@@ -96,24 +96,48 @@ TEST(MeshCli, BadInputIsOneErrorLineAndNoOutput) {
     test::ScratchDir dir("mesh_cli_bad");
     const std::string in = writeMap(dir);
     struct Case {
-        std::string args, reason;
+        std::string args;
+        int status;          // 1: unusable input or option value, 2: bad usage
+        std::string reason;  // expected in the error line
     };
     const Case cases[] = {
-        {"--labels 33", "absent"},        // explicitly listed absent label
-        {"--labels 20,33", "absent"},     // one of several
-        {"--labels 27", "k + 1"},         // 2 voxels: fewer samples than k + 1
-        {"--labels 21 -k 900", "k + 1"},  // k larger than the samples
-        {"--labels 40-48", "no label"},   // a range with nothing present
+        {"--labels 33", 1, "label 33 is absent"},                 // explicitly listed absent label
+        {"--labels 20,33", 1, "label 33 is absent"},              // one of several
+        {"--labels 27", 1, "fewer than k + 1 = 81"},              // 2 voxels: fewer than k + 1
+        {"--labels 21 -k 900", 1, "fewer than k + 1 = 901"},      // k larger than the samples
+        {"--labels 40-48", 1, "no label of '40-48' is present"},  // a range with nothing present
+        {"--labels 20,x", 2, "--labels: bad label list '20,x' (e.g. 20,21 or 20-28)"},
+        {"--method bogus", 2, "--method: unknown method 'bogus' (pss, hermite, poisson, naive)"},
     };
     int n = 0;
     for (const auto& c : cases) {
         const std::string out = dir.file("out" + std::to_string(n++));
         const auto run = test::runFemo("mesh " + in + " " + c.args + " --out " + out);
-        EXPECT_EQ(run.status, 1) << c.args << ": " << run.err;
+        EXPECT_EQ(run.status, c.status) << c.args << ": " << run.err;
         EXPECT_EQ(errorLines(run.err), 1) << c.args << ": " << run.err;
         EXPECT_NE(run.err.find(c.reason), std::string::npos) << c.args << ": " << run.err;
         EXPECT_FALSE(fs::exists(out)) << c.args;
     }
-    // Bad usage: exit 2.
-    EXPECT_EQ(test::runFemo("mesh " + in + " --method bogus --out " + dir.file("x")).status, 2);
+}
+
+TEST(MeshCli, BadOptionValueIsReportedUnderItsFlag) {
+    // The library names the ReconstructOptions field; the error line names the flag typed.
+    test::ScratchDir dir("mesh_cli_flags");
+    const std::string in = writeMap(dir);
+    const std::pair<std::string, std::string> cases[] = {
+        {"--voxel 0", "femo: error: --voxel: must be positive\n"},
+        {"-k 2", "femo: error: -k: must lie in 3-1000 (the method uses 50-120)\n"},
+        {"-k 1001", "femo: error: -k: must lie in 3-1000 (the method uses 50-120)\n"},
+        {"--support=-1", "femo: error: --support: must not be negative\n"},
+        {"--hermite 2", "femo: error: --hermite: must lie in [0, 1]\n"},
+        {"--method poisson --hermite=-0.5", "femo: error: --hermite: must lie in [0, 1]\n"},
+    };
+    int n = 0;
+    for (const auto& [args, line] : cases) {
+        const std::string out = dir.file("out" + std::to_string(n++));
+        const auto run = test::runFemo("mesh " + in + " " + args + " --out " + out);
+        EXPECT_EQ(run.status, 1) << args << ": " << run.err;
+        EXPECT_EQ(run.err, line) << args;
+        EXPECT_FALSE(fs::exists(out)) << args;
+    }
 }

@@ -17,6 +17,7 @@
 #include "libfemo/io/mesh_io.h"
 #include "libfemo/io/vdb_io.h"
 #include "libfemo/surface/reconstruct.h"
+#include "libfemo/surface/report.h"
 #include "tools/command.h"
 
 namespace femo::tools {
@@ -24,8 +25,10 @@ namespace {
 
 struct MeshArgs {
     std::string input, method = "pss", labels, out;
-    double voxel = 0.5, support = 0.0, hermite = 0.5;
-    int k = 80;
+    surface::ReconstructOptions options;  ///< the library's defaults; -k is parsed into it
+    /// --voxel and --support are parsed as doubles into the options' floats; --hermite applies
+    /// to the PSS only.
+    double voxel = options.voxelMm, support = options.supportMm, hermite = options.pss.hermite;
     bool noOutliers = false, noSmoothing = false, noClamp = false, noAutoPoisson = false,
          noMergeFaces = false;
 };
@@ -82,13 +85,9 @@ openvdb::Int32Grid::Ptr readLabels(const std::string& path) {
 
 void run(const MeshArgs& a) {
     const auto t0 = std::chrono::steady_clock::now();
-    surface::PssOptions o;
-    if (a.method == "pss") {
+    surface::ReconstructOptions o = a.options;
+    if (a.method == "pss" || a.method == "hermite") {
         o.method = surface::Method::Pss;
-        o.hermite = float(a.hermite);
-    } else if (a.method == "hermite") {
-        o.method = surface::Method::Pss;
-        o.hermite = 1.f;
     } else if (a.method == "poisson") {
         o.method = surface::Method::Poisson;
     } else if (a.method == "naive") {
@@ -97,20 +96,21 @@ void run(const MeshArgs& a) {
         throw UsageError("--method",
                          "unknown method '" + a.method + "' (pss, hermite, poisson, naive)");
     }
-    if (!(a.voxel > 0.0)) throw UsageError("--voxel", "must be positive");
-    if (a.k < 3 || a.k > 1000)
-        throw UsageError("-k", "must lie in 3-1000 (the method uses 50-120)");
-    if (a.support < 0.0) throw UsageError("--support", "must not be negative");
-    if (!(a.hermite >= 0.0 && a.hermite <= 1.0))
-        throw UsageError("--hermite", "must lie in [0, 1]");
     o.voxelMm = float(a.voxel);
-    o.neighbours = a.k;
     o.supportMm = float(a.support);
+    o.pss.hermite = a.hermite;
     o.removeOutliers = !a.noOutliers;
     o.smooth = !a.noSmoothing;
     o.mergeSmallFaces = !a.noMergeFaces;
     o.clampToParent = !a.noClamp;
     o.autoPoisson = !a.noAutoPoisson;
+    surface::validate(o);  // a bad --hermite is reported whatever the method
+    // --hermite is the PSS's lambda: --method hermite sets it to 1, and Poisson and naive smooth
+    // their samples with the default.
+    if (a.method == "hermite")
+        o.pss.hermite = 1.0;
+    else if (o.method != surface::Method::Pss)
+        o.pss.hermite = a.options.pss.hermite;
 
     auto labels = readLabels(a.input);
     const TissueTable& table = activeTissueTable();
@@ -119,7 +119,7 @@ void run(const MeshArgs& a) {
     // Labels: explicitly listed ones must be present; absent labels of a range are skipped.
     const LabelRequest req = parseIds(a.labels);
     std::vector<int> ids = req.listed;
-    nlohmann::json skipped = nlohmann::json::array();
+    std::vector<surface::SkippedLabel> skipped;
     if (!req.ranged.empty()) {
         const auto counts = labelVoxelCounts(*labels);
         for (int id : req.ranged) {
@@ -130,9 +130,7 @@ void run(const MeshArgs& a) {
                     std::fprintf(stderr,
                                  "femo: note: %s: label %d of the range is absent, skipped\n",
                                  a.input.c_str(), id);
-                skipped.push_back({{"label", id},
-                                   {"tissue", table.nameOf(id)},
-                                   {"reason", "absent (in a range)"}});
+                skipped.push_back({id, "absent (in a range)"});
             }
         }
         if (ids.empty()) throw InvalidInput(a.input, "no label of '" + a.labels + "' is present");
@@ -141,6 +139,7 @@ void run(const MeshArgs& a) {
     try {
         result = surface::reconstructLabels(*labels, ids, table, o, intr);
     } catch (const InvalidInput& e) {
+        if (!e.file().empty()) throw;  // a parameter's name
         throw InvalidInput(a.input, e.reason());
     }
 
@@ -156,87 +155,33 @@ void run(const MeshArgs& a) {
     // The meshes side by side (each file is written atomically; an error is rethrown here).
     tbb::parallel_for(std::size_t(0), result.size(), [&](std::size_t n) {
         const auto& s = result[n];
-        if (s.error.empty()) io::writeMesh(a.out + "/" + table.nameOf(s.label) + ".ply", s.mesh);
+        if (s.error.empty())
+            io::writeMesh(a.out + "/" + surface::meshFileName(s.label, table), s.mesh);
     });
-    nlohmann::json surfaces = nlohmann::json::array();
     openvdb::GridPtrVec grids;
     for (const auto& s : result) {
-        const std::string name = table.nameOf(s.label);
-        if (!s.error.empty()) {
+        if (s.error.empty()) {
+            grids.push_back(s.levelSet);
+        } else {
             std::fprintf(stderr, "femo: warning: %s: label %d (%s) skipped: %s\n", a.input.c_str(),
-                         s.label, name.c_str(), s.error.c_str());
-            skipped.push_back({{"label", s.label}, {"tissue", name}, {"reason", s.error}});
-            continue;
+                         s.label, table.nameOf(s.label).c_str(), s.error.c_str());
         }
-        const std::string file = name + ".ply";
-        grids.push_back(s.levelSet);
-        const auto& r = s.report;
-        nlohmann::json stages = nlohmann::json::object();
-        for (const auto& [n, t] : r.stageSeconds) stages[n] = t;
-        surfaces.push_back({{"label", s.label},
-                            {"tissue", name},
-                            {"mesh", file},
-                            {"vertices", s.meshReport.vertices},
-                            {"faces", s.meshReport.faces},
-                            {"watertight", s.meshReport.closed},
-                            {"components", s.meshReport.components},
-                            {"genus", s.meshReport.genus()},
-                            {"volume_ml", s.meshReport.volumeMm3 / 1000.0},
-                            {"label_volume_ml", r.maskVolumeMl},
-                            {"seconds", r.seconds},
-                            {"method", r.method},
-                            {"members", r.members},
-                            {"nested_in", r.parent},
-                            {"clamped_by_parent", r.clamped},
-                            {"boundary_faces", r.boundaryFaces},
-                            {"samples", r.samples},
-                            {"band_evaluations", r.evaluations},
-                            {"outliers_removed", r.outliersRemoved},
-                            {"outside_domain", r.outsideDomain},
-                            {"iterations", {{"mean", r.meanIterations}, {"max", r.maxIterations}}},
-                            {"support_mm", r.supportMm},
-                            {"touches_border", r.touchesBorder},
-                            {"components_removed", r.componentsRemoved},
-                            {"note", r.note},
-                            {"stage_seconds", stages}});
     }
-    if (surfaces.empty())
-        throw InvalidInput(a.input, "no surface could be reconstructed (see the warnings)");
     openvdb::MetaMap fileMeta;
     fileMeta.insertMeta(meta::kSource, openvdb::StringMetadata("femo mesh"));
     io::writeVdb(a.out + "/surfaces.vdb", grids, fileMeta);
     const double secs =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    nlohmann::json report = {
-        {"command", "mesh"},
-        {"input", a.input},
-        {"femo_version", version()},
-        {"parameters",
-         {{"method", a.method},
-          {"hermite",
-           o.method == surface::Method::Pss ? nlohmann::json(o.hermite) : nlohmann::json(nullptr)},
-          {"voxel_mm", o.voxelMm},
-          {"k", o.neighbours},
-          {"support_mm", a.support},
-          {"support_rule", "0 = 1.75 x the largest label-map spacing, at least 2.5 x the smallest"},
-          {"clamp_to_parent", o.clampToParent},
-          {"normal_cos", o.normalCos},
-          {"outlier_removal", o.removeOutliers},
-          {"smoothing", o.smooth},
-          {"merge_small_faces", o.mergeSmallFaces}}},
-        {"nesting_rule",
-         "a label is nested in a lower-priority label touching at least half of its boundary; a "
-         "surface "
-         "encloses its label and the labels nested in it, and a nested label's level set is "
-         "clamped "
-         "by CSG intersection with its parent's"},
-        {"surfaces", surfaces},
-        {"skipped", skipped},
-        {"seconds", secs}};
+    nlohmann::json report = surface::toJson(result, o, table, skipped);
+    report["command"] = "mesh";
+    report["input"] = a.input;
+    report["femo_version"] = version();
+    report["parameters"]["method"] = a.method;
+    report["seconds"] = secs;
     io::writeJson(a.out + "/report.json", report);
     if (!globalOptions().quiet) {
-        std::printf("femo mesh: %zu surfaces (%zu skipped), %.1f s -> %s\n", surfaces.size(),
-                    skipped.size(), secs, a.out.c_str());
+        std::printf("femo mesh: %zu surfaces (%zu skipped), %.1f s -> %s\n",
+                    report["surfaces"].size(), report["skipped"].size(), secs, a.out.c_str());
     }
 }
 
@@ -252,7 +197,8 @@ void setupMesh(CLI::App& parent) {
                     "(screened Poisson), naive (marching cubes on the mask)");
     cmd->add_option("--voxel", a->voxel, "Output level-set voxel, mm (independent of the input)");
     cmd->add_option("--labels", a->labels, "Labels to mesh, e.g. 20,21 or 20-28 (default: all)");
-    cmd->add_option("-k", a->k, "Neighbours of the PCA normals and plane fits (50-120)");
+    cmd->add_option("-k", a->options.neighbours,
+                    "Neighbours of the PCA normals and plane fits (50-120)");
     cmd->add_option("--support", a->support,
                     "Wendland support h, mm (0 = 1.75 x the largest spacing, at least 2.5 x the "
                     "smallest)");
@@ -269,6 +215,11 @@ void setupMesh(CLI::App& parent) {
     cmd->add_flag("--no-clamp", a->noClamp,
                   "Do not clamp nested labels by their parent's level set (CSG intersection)");
     cmd->add_option("--out", a->out, "Output folder")->required();
+    // The library names a bad value by its ReconstructOptions field: report the flag instead.
+    nameFlags(cmd, {{"voxelMm", "--voxel"},
+                    {"neighbours", "-k"},
+                    {"supportMm", "--support"},
+                    {"pss.hermite", "--hermite"}});
     cmd->callback([a] { run(*a); });
 }
 

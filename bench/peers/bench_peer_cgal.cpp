@@ -241,7 +241,7 @@ int main(int argc, char** argv) {
                                              {"femo_poisson", surface::Method::Poisson}};
             std::size_t femoFinalSamples = 0;
             for (auto& run : femoRuns) {
-                surface::PssOptions o;  // defaults (hermite 0.5, autoPoisson on)
+                surface::ReconstructOptions o;  // defaults (hermite 0.5, autoPoisson on)
                 o.method = run.method;
                 for (int r = 0; r < repeat; ++r) {
                     const auto t0 = Clock::now();
@@ -282,7 +282,7 @@ int main(int argc, char** argv) {
 
             // The same filtered samples (surface::filterSamples, as reconstructMask makes them),
             // handed to CGAL.
-            surface::PssOptions o;
+            surface::ReconstructOptions o;
             auto mask = labelMask(*labels, 20);
             surface::SurfaceReport filterReport;  // the library's own steps 1-3, timed
             const surface::PointSamples samples =

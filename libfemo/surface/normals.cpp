@@ -153,8 +153,7 @@ void NeighbourLists::keep(const std::vector<char>& flags) {
 }
 
 void estimateNormals(PointSamples& samples, int k, const NeighbourLists* lists) {
-    if (k < 3)
-        throw InvalidInput("", "k = " + std::to_string(k) + " neighbours is too few (at least 3)");
+    if (k < 3) throw InvalidInput("k", "must be at least 3");
     if (static_cast<std::size_t>(k) > samples.size()) {
         throw InvalidInput("", "k = " + std::to_string(k) + " neighbours exceeds the " +
                                    std::to_string(samples.size()) + " boundary samples");

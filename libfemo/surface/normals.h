@@ -83,7 +83,7 @@ NeighbourLists sheetNeighbourLists(const PointSamples& samples, std::size_t widt
 /// @brief Replace samples.normals by oriented PCA normals of the @a k nearest neighbours on
 /// the sample's sheet (sheetNeighbours).
 /// TBB-parallel.
-/// @throw femo::InvalidInput if @a k < 3 or k exceeds the number of samples
+/// @throw femo::InvalidInput naming "k" if @a k < 3; if k exceeds the number of samples
 /// @param lists if given, the neighbourhoods to use (the first k - 1 present entries of each
 /// row, plus the sample itself); else sheetNeighbours() of the samples as they are
 void estimateNormals(PointSamples& samples, int k, const NeighbourLists* lists = nullptr);

@@ -41,7 +41,7 @@ openvdb::FloatGrid::Ptr screenedPoisson(const PointSamples& samples, const Poiss
                                         PoissonStats* stats,
                                         openvdb::util::NullInterrupter* interrupter) {
     if (samples.empty()) throw InvalidInput("", "no samples for the Poisson reconstruction");
-    if (!(options.voxelMm > 0.0)) throw InvalidInput("", "Poisson voxel size must be positive");
+    if (!(options.voxelMm > 0.0)) throw InvalidInput("voxelMm", "must be positive");
     const double D = options.voxelMm;
     auto xform = femo::makeIsotropicTransform(D);
 

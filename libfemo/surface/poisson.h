@@ -47,8 +47,9 @@ struct PoissonStats {
 
 /// @brief Level set (negative inside, isotropic transform of options.outputVoxelMm) of the
 /// chi = 1/2 surface of the screened Poisson indicator of @a samples (oriented normals, areas).
-/// @throw femo::InvalidInput if there are no samples; femo::SolverError if the conjugate
-/// gradients fail (residual above 1e-3); femo::Interrupted
+/// @throw femo::InvalidInput if there are no samples, or naming "voxelMm" if it is not
+/// positive; femo::SolverError if the conjugate gradients fail (residual above 1e-3);
+/// femo::Interrupted
 openvdb::FloatGrid::Ptr screenedPoisson(const PointSamples& samples,
                                         const PoissonOptions& options = {},
                                         PoissonStats* stats = nullptr,

@@ -41,12 +41,15 @@
 
 namespace femo::surface {
 
-/// Parameters of the MLS surface.
+/// Parameters of the MLS surface. The defaults are `femo mesh`'s (ReconstructOptions::pss).
 struct PssParameters {
     double support = 10.0;  ///< Wendland support h, mm (> 0)
-    double hermite = 1.0;   ///< lambda: 0 = simple PSS, 1 = Hermite PSS, in between interpolates
-    int maxSteps = 5;       ///< projection iterations
-    double epsilon = 1e-3;  ///< projection stops when the step is below this, mm
+    /// lambda: 0 = simple PSS, 1 = Hermite PSS, in between interpolates; 0.5 cancels their
+    /// opposite curvature biases (see above) and gives the lowest RMS distance on the analytic
+    /// shapes of bench_surface (see README).
+    double hermite = 0.5;
+    int maxSteps = 5;       ///< projection iterations (>= 1)
+    float epsilon = 1e-3f;  ///< projection stops when |f| is below this, mm
     int minNeighbours = 6;  ///< domain test: samples needed within the support
     /// Normal-compatible neighbourhoods: only samples whose normal makes a cosine above this with
     /// the normal of the sample nearest to q contribute (-1 = all samples). Keeps the two sides
@@ -86,7 +89,8 @@ class PointSetSurface {
         bool inDomain = false;       ///< domain test passed
     };
 
-    /// @throw femo::InvalidInput if the support is not positive or lambda is outside [0, 1]
+    /// @throw femo::InvalidInput naming the parameter ("support", "hermite", "maxSteps") if the
+    /// support is not positive, lambda is outside [0, 1] or maxSteps is below 1
     PointSetSurface(const PointSamples& samples, const PssParameters& parameters);
 
     /// @brief f, c and n at @a q (kD-tree query of the support).

@@ -17,40 +17,19 @@
 #include "libfemo/core/metadata.h"
 #include "libfemo/core/progress.h"
 #include "libfemo/core/transform.h"
+#include "libfemo/surface/components.h"
 #include "libfemo/surface/naive.h"
 #include "libfemo/surface/normals.h"
 #include "libfemo/surface/pss.h"
+#include "libfemo/surface/pss_level_set.h"
 
 namespace femo::surface {
-
-const char* methodName(Method m) {
-    switch (m) {
-        case Method::Pss:
-            return "pss";
-        case Method::Poisson:
-            return "poisson";
-        case Method::Naive:
-            return "naive";
-    }
-    return "?";
-}
 
 namespace {
 /// Length of the diagonal of one voxel of @a xf, mm.
 double maskVoxelDiagonal(const openvdb::math::Transform& xf) {
     return (xf.indexToWorld(openvdb::Vec3d(1.0)) - xf.indexToWorld(openvdb::Vec3d(0.0))).length();
 }
-void validate(const PssOptions& o) {
-    if (o.neighbours < 3) throw InvalidInput("", "k must be at least 3");
-    if (o.supportMm < 0.f) throw InvalidInput("", "support must not be negative");
-    if (!(o.supportFactor > 0.f) || !(o.minSupportFactor >= 0.f))
-        throw InvalidInput("", "support factors must be positive");
-    if (!(o.hermite >= 0.f && o.hermite <= 1.f))
-        throw InvalidInput("", "hermite must lie in [0, 1]");
-    if (!(o.voxelMm > 0.f)) throw InvalidInput("", "voxel size must be positive");
-    if (o.maxSteps < 1) throw InvalidInput("", "at least one MLS step is needed");
-}
-
 /// The scope of one start()/end() pair of an interrupter, timed into the report.
 struct Task {
     openvdb::util::NullInterrupter* i;
@@ -71,7 +50,20 @@ struct Task {
 };
 }  // namespace
 
-FilteredSamples filterSamples(const openvdb::BoolGrid& mask, const PssOptions& options,
+void validate(const ReconstructOptions& o) {
+    if (!(o.voxelMm > 0.f)) throw InvalidInput("voxelMm", "must be positive");
+    if (o.neighbours < 3 || o.neighbours > 1000)
+        throw InvalidInput("neighbours", "must lie in 3-1000 (the method uses 50-120)");
+    if (o.supportMm < 0.f) throw InvalidInput("supportMm", "must not be negative");
+    if (!(o.supportFactor > 0.f)) throw InvalidInput("supportFactor", "must be positive");
+    if (!(o.minSupportFactor >= 0.f))
+        throw InvalidInput("minSupportFactor", "must not be negative");
+    if (!(o.pss.hermite >= 0.0 && o.pss.hermite <= 1.0))
+        throw InvalidInput("pss.hermite", "must lie in [0, 1]");
+    if (o.pss.maxSteps < 1) throw InvalidInput("pss.maxSteps", "must be at least 1");
+}
+
+FilteredSamples filterSamples(const openvdb::BoolGrid& mask, const ReconstructOptions& options,
                               SurfaceReport* reportOut,
                               openvdb::util::NullInterrupter* interrupter) {
     validate(options);
@@ -139,14 +131,10 @@ FilteredSamples filterSamples(const openvdb::BoolGrid& mask, const PssOptions& o
         }
     }
     PssParameters& pp = out.parameters;
-    pp.normalCos = options.normalCos;
+    pp = options.pss;
     pp.support = options.supportMm > 0.f ? options.supportMm
                                          : std::max(options.supportFactor * spacing[1],
                                                     options.minSupportFactor * spacing[0]);
-    pp.hermite = options.hermite;
-    pp.maxSteps = options.maxSteps;
-    pp.epsilon = options.epsilonMm;
-    pp.minNeighbours = options.minNeighbours;
     report.supportMm = pp.support;
     // One neighbour list per sample serves the PCA normals and, followed through the smoothing
     // (samples move by about a millimetre, so their neighbours stay theirs), the outlier passes.
@@ -188,8 +176,8 @@ FilteredSamples filterSamples(const openvdb::BoolGrid& mask, const PssOptions& o
     return out;
 }
 
-openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask, const PssOptions& options,
-                                        SurfaceReport* reportOut,
+openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask,
+                                        const ReconstructOptions& options, SurfaceReport* reportOut,
                                         openvdb::util::NullInterrupter* interrupter) {
     validate(options);
     const auto t0 = std::chrono::steady_clock::now();
@@ -237,10 +225,9 @@ openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask, const Pss
     } else {
         // 4. The PSS of the filtered samples on a narrow band (stages timed apart, so that the
         // report's stage seconds add up).
-        report.method =
-            options.hermite == 0.f ? "pss" : (options.hermite == 1.f ? "hermite" : "pss-hermite");
+        report.method = pp.hermite == 0.0 ? "pss" : (pp.hermite == 1.0 ? "hermite" : "pss-hermite");
         const PointSetSurface pss(samples, pp);
-        ContourOptions co;
+        PssLevelSetOptions co;
         co.voxelMm = voxel;
         co.halfWidthVoxels = hw;
         // The mask decides the sign farther than its voxel's half diagonal from the surface; the
@@ -252,7 +239,7 @@ openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask, const Pss
         co.seedRadiusMm = co.signToleranceMm + halfDiag;
         co.insideCentres = &insidePoints;
         co.outsideCentres = &outsidePoints;
-        ContourStats cs;
+        PssLevelSetStats cs;
         {
             Task task(interrupter, "PSS level set", &report);
             grid = pssLevelSet(pss, faceCentres, co, &cs, interrupter);
@@ -367,7 +354,7 @@ std::map<int, int> nestingParents(const openvdb::Int32Grid& labels, const Tissue
 }
 
 openvdb::FloatGrid::Ptr reconstructLabel(const openvdb::Int32Grid& labels, int label,
-                                         const PssOptions& options, SurfaceReport* report,
+                                         const ReconstructOptions& options, SurfaceReport* report,
                                          openvdb::util::NullInterrupter* interrupter) {
     auto mask = femo::labelMask(labels, label);
     if (mask->activeVoxelCount() == 0)
@@ -383,7 +370,8 @@ openvdb::FloatGrid::Ptr reconstructLabel(const openvdb::Int32Grid& labels, int l
 }
 
 std::vector<LabelSurface> reconstructLabels(const openvdb::Int32Grid& labels, std::vector<int> ids,
-                                            const TissueTable& table, const PssOptions& options,
+                                            const TissueTable& table,
+                                            const ReconstructOptions& options,
                                             openvdb::util::NullInterrupter* interrupter) {
     validate(options);
     const auto counts = femo::labelVoxelCounts(labels);

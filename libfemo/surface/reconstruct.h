@@ -24,9 +24,9 @@
 
 #include "libfemo/core/mesh.h"
 #include "libfemo/core/tissue.h"
-#include "libfemo/surface/contour.h"
 #include "libfemo/surface/filtering.h"
 #include "libfemo/surface/poisson.h"
+#include "libfemo/surface/pss.h"
 #include "libfemo/surface/sampling.h"
 
 namespace femo::surface {
@@ -37,32 +37,25 @@ enum class Method {
     Poisson,  ///< screened Poisson on the filtered samples
     Naive     ///< marching cubes on the binary mask (the baseline)
 };
-/// "pss", "poisson" or "naive".
-const char* methodName(Method m);
 
-/// Options of the point-set-surface reconstruction (section IV of the method).
-struct PssOptions {
+/// Options of a label's reconstruction (section IV of the method), whichever the method.
+struct ReconstructOptions {
     Method method = Method::Pss;  ///< reconstruction method
     int neighbours = 80;          ///< k of the PCA normals and the plane fits, 50-120
     float supportMm = 0.f;        ///< Wendland support h; 0 = the larger of supportFactor x largest
                                   ///< spacing and minSupportFactor x smallest spacing
-    /// h = supportFactor x largest label-map spacing when h = 0. 1.75 (7 mm at 1 x 1 x 4 mm),
-    /// measured in bench_surface / bench_surface_phantom against 1.5-2.5: from 2.5 it costs the
-    /// default surface 0.01-0.02 mm RMS on analytic shapes (sphere 0.087 -> 0.097 mm), the
-    /// phantom's small organs gain (heart 0.27 -> 0.21, cord 0.34 -> 0.29 mm) and the pure
-    /// simple and Hermite PSS come within 0.5 mm; each kernel still reaches about two slices.
+    /// h = supportFactor x largest label-map spacing when h = 0: 7 mm at 1 x 1 x 4 mm, so that
+    /// each kernel reaches about two slices; the best trade-off between the analytic shapes and
+    /// the phantom's small organs in bench_surface / bench_surface_phantom (see README).
     float supportFactor = 1.75f;
     /// h is at least minSupportFactor x the smallest spacing: on an isotropic (US) map 1.75
-    /// spacings hold too few samples for a stable fit (0.6 mm: yolk sac 0.079 -> 0.098 mm RMS).
+    /// spacings hold too few samples for a stable fit (see README).
     float minSupportFactor = 2.5f;
-    float hermite = 0.5f;  ///< 0 = simple PSS, 1 = Hermite PSS; 0.5 (measured best) cancels their
-                           ///< curvature biases
-    int maxSteps = 5;      ///< MLS projection iterations
-    float epsilonMm = 1e-3f;  ///< projection stops when the step is below this
-    int minNeighbours = 6;    ///< domain test: samples needed within the support
-    /// Normal-compatible neighbourhoods: a sample counts only if its normal's cosine with the
-    /// nearest sample's exceeds this (-1 = off); keeps thin layers' two sides apart.
-    float normalCos = 0.5f;
+    /// The MLS surface: lambda (hermite), projection steps and tolerance, domain test and
+    /// normal-compatible neighbourhoods, used by the smoothing of every method's samples and by
+    /// the PSS level set. Its @c support is not read: the support is resolved from @c supportMm
+    /// or the spacing rule above.
+    PssParameters pss;
     float voxelMm = 0.5f;           ///< output level-set voxel size
     float halfWidthVoxels = 3.f;    ///< output narrow band, voxels (>= 3)
     bool confidenceWeights = true;  ///< weight samples by area / spacing^2 (see sampling.h)
@@ -73,10 +66,15 @@ struct PssOptions {
     bool autoPoisson = true;        ///< fall back to Poisson when the PSS band has holes
     PoissonOptions poisson;         ///< Poisson options (output voxel taken from @c voxelMm)
     /// Clamp a nested label's level set by its parent's (CSG intersection), so that a nested
-    /// organ's surface never leaves its parent's. On by default: on the 30 WG phantom it keeps
-    /// every volume within 0.3 ml of the unclamped one and every surface closed.
+    /// organ's surface never leaves its parent's; on the 30 WG phantom every volume stays within
+    /// 0.3 ml of the unclamped one and every surface closed.
     bool clampToParent = true;
 };
+
+/// @brief Check @a options before a reconstruction (reconstructLabels() and filterSamples() do).
+/// @throw femo::InvalidInput whose file() names the offending field ("voxelMm", "neighbours",
+/// "supportMm", "supportFactor", "minSupportFactor", "pss.hermite", "pss.maxSteps")
+void validate(const ReconstructOptions& options);
 
 /// What one label's reconstruction did (the report.json entry, less file names).
 struct SurfaceReport {
@@ -115,17 +113,17 @@ struct FilteredSamples {
 /// sample islands smaller than k, PCA normals, MLS projection smoothing, plane-fit outlier
 /// removal (each switchable in @a options), timed into @a report. The PSS method and any peer
 /// run on the same samples through this one function.
-/// @throw femo::InvalidInput (fewer samples than k + 1 at any step, bad options);
-///        femo::Interrupted
-FilteredSamples filterSamples(const openvdb::BoolGrid& mask, const PssOptions& options,
+/// @throw femo::InvalidInput (fewer samples than k + 1 at any step; bad options, naming the
+///        field, see validate()); femo::Interrupted
+FilteredSamples filterSamples(const openvdb::BoolGrid& mask, const ReconstructOptions& options,
                               SurfaceReport* report = nullptr,
                               openvdb::util::NullInterrupter* interrupter = nullptr);
 
 /// @brief Level set of one mask (active = inside; any transform) and what was done.
-/// @throw femo::InvalidInput (empty mask, fewer samples than k + 1, bad options);
-///        femo::SolverError; femo::Interrupted
-openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask, const PssOptions& options,
-                                        SurfaceReport* report,
+/// @throw femo::InvalidInput (empty mask, fewer samples than k + 1; bad options, naming the
+///        field, see validate()); femo::SolverError; femo::Interrupted
+openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask,
+                                        const ReconstructOptions& options, SurfaceReport* report,
                                         openvdb::util::NullInterrupter* interrupter = nullptr);
 
 /// @brief Label -> the label it is nested in (see the nesting rule above); labels nested in
@@ -135,19 +133,19 @@ std::map<int, int> nestingParents(const openvdb::Int32Grid& labels, const Tissue
 /// @brief Smooth level set of one label of a label map (the label alone, no nesting), named
 /// "label_<id>". Non-template entry point of reconstruct().
 openvdb::FloatGrid::Ptr reconstructLabel(const openvdb::Int32Grid& labels, int label,
-                                         const PssOptions& options, SurfaceReport* report,
+                                         const ReconstructOptions& options, SurfaceReport* report,
                                          openvdb::util::NullInterrupter* interrupter);
 
 /// @brief Smooth level set of one label of a label map.
 /// @param labels label map (Int32Grid, the image's transform)
 /// @param label the label value
-/// @param options see PssOptions
+/// @param options see ReconstructOptions
 /// @param interrupter OpenVDB-style interrupter (derived from util::NullInterrupter), may be null
 /// @throw femo::InvalidInput if the label is absent, has a single voxel, or has fewer boundary
-/// samples than k + 1
+/// samples than k + 1, or naming the field of bad @a options (see validate())
 template <typename InterrupterT = openvdb::util::NullInterrupter>
 openvdb::FloatGrid::Ptr reconstruct(const openvdb::Int32Grid& labels, int label,
-                                    const PssOptions& options = {},
+                                    const ReconstructOptions& options = {},
                                     InterrupterT* interrupter = nullptr) {
     static_assert(std::is_base_of_v<openvdb::util::NullInterrupter, InterrupterT>,
                   "the interrupter must derive from openvdb::util::NullInterrupter");
@@ -167,10 +165,11 @@ struct LabelSurface {
 /// @brief Every label of @a ids (all labels if empty), parents before the labels nested in
 /// them, nesting rule applied. A label that cannot be reconstructed (single voxel, too few
 /// samples) is returned with @c error set; it does not stop the others.
-/// @throw femo::InvalidInput if a requested label is absent
+/// @throw femo::InvalidInput if a requested label is absent, or naming the field of bad
+/// @a options (see validate()); femo::Interrupted
 std::vector<LabelSurface> reconstructLabels(const openvdb::Int32Grid& labels, std::vector<int> ids,
                                             const TissueTable& table,
-                                            const PssOptions& options = {},
+                                            const ReconstructOptions& options = {},
                                             openvdb::util::NullInterrupter* interrupter = nullptr);
 
 }  // namespace femo::surface
