@@ -140,7 +140,8 @@ class PssLevelSet {
     double halfDiag_;                      ///< half diagonal of a leaf (centres), mm
     double octantHalfDiag_;                ///< half diagonal of a leaf's 4^3 octant, mm
     bool subsample_;                       ///< exact f on the node sub-lattice only
-    // The label-map bound (PssLevelSetOptions::insideCentres), in the mask's index space.
+    // The label-map bound (PssLevelSetOptions::insideCentres): the centres in the mask's index
+    // space and the trees that index them.
     std::vector<openvdb::Vec3d> insideIndex_, outsideIndex_;
     std::unique_ptr<PointIndex> insideTree_, outsideTree_;
     double minSpacing_ = 1.0;  ///< the mask's smallest spacing, mm
