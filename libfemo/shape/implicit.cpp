@@ -214,9 +214,7 @@ class Ellipsoid final : public Shape {
     double distance(const Vec3d& p) const override {
         const Vec3d d = p - c_;
         // local coordinates: rotation columns are the local axes
-        const Vec3d q(d.dot(Vec3d(r_(0, 0), r_(1, 0), r_(2, 0))),
-                      d.dot(Vec3d(r_(0, 1), r_(1, 1), r_(2, 1))),
-                      d.dot(Vec3d(r_(0, 2), r_(1, 2), r_(2, 2))));
+        const Vec3d q(d.dot(column(r_, 0)), d.dot(column(r_, 1)), d.dot(column(r_, 2)));
         return ellipsoidDistance(e_, q);
     }
     BBoxd bounds() const override {
@@ -243,7 +241,7 @@ class OrientedBox final : public Shape {
         const Vec3d d = p - c_;
         Vec3d q;
         for (int k = 0; k < 3; ++k) {
-            q[k] = std::abs(d.dot(Vec3d(r_(0, k), r_(1, k), r_(2, k)))) - h_[k];
+            q[k] = std::abs(d.dot(column(r_, k))) - h_[k];
         }
         const Vec3d qp(std::max(q[0], 0.0), std::max(q[1], 0.0), std::max(q[2], 0.0));
         return qp.length() + std::min(std::max({q[0], q[1], q[2]}), 0.0);
@@ -299,9 +297,7 @@ class Superquadric final : public Shape {
     }
     double distance(const Vec3d& p) const override {
         const Vec3d d = p - c_;
-        Vec3d q(d.dot(Vec3d(r_(0, 0), r_(1, 0), r_(2, 0))),
-                d.dot(Vec3d(r_(0, 1), r_(1, 1), r_(2, 1))),
-                d.dot(Vec3d(r_(0, 2), r_(1, 2), r_(2, 2))));
+        Vec3d q(d.dot(column(r_, 0)), d.dot(column(r_, 1)), d.dot(column(r_, 2)));
         const double emin = std::min({e_[0], e_[1], e_[2]});
         const double h = 1e-4 * emin;
         const double g0 = g(q);
@@ -487,7 +483,10 @@ Mat3d frameFromAxes(const Vec3d& zAxis, const Vec3d& xHint) {
         x = x - z * x.dot(z);
     }
     x.normalize();
-    const Vec3d y = z.cross(x);
+    return matrixFromColumns(x, z.cross(x), z);
+}
+
+Mat3d matrixFromColumns(const Vec3d& x, const Vec3d& y, const Vec3d& z) {
     Mat3d m;
     for (int i = 0; i < 3; ++i) {
         m(i, 0) = x[i];

@@ -55,6 +55,15 @@ double distanceToBox(const BBoxd& b, const Vec3d& p);
 /// local z along @a zAxis, local x as close as possible to @a xHint.
 Mat3d frameFromAxes(const Vec3d& zAxis, const Vec3d& xHint);
 
+/// @brief The matrix whose columns are @a x, @a y, @a z (a frame's local axes in world
+/// coordinates, when they are orthonormal).
+Mat3d matrixFromColumns(const Vec3d& x, const Vec3d& y, const Vec3d& z);
+
+/// @brief Column @a k of @a m.
+inline Vec3d column(const Mat3d& m, int k) {
+    return Vec3d(m(0, k), m(1, k), m(2, k));
+}
+
 /// @brief Rotation of @a angleRad about the unit @a axis (right-handed).
 Mat3d rotationAbout(const Vec3d& axis, double angleRad);
 
