@@ -54,9 +54,10 @@ namespace femo::sim {
 struct ContactOptions {
     /// The UFU's outer level set is dilated by this (the wall margin), mm, >= 0.
     double marginMm = 10.0;
-    /// Spacing of the integration lattice, mm (0 = the UFU grid's voxel). It must divide the UFU
-    /// voxel or be a multiple of it; the lattice is the UFU's index lattice refined or
-    /// coarsened by that ratio (phi_u interpolated trilinearly when it is not 1).
+    /// Spacing of the integration lattice, mm (0 = the UFU grid's voxel). Any positive spacing:
+    /// the lattice is the UFU's index lattice scaled about the voxel corners, each point
+    /// counted once by the UFU node holding it, phi_u interpolated trilinearly unless the
+    /// spacing is the UFU voxel (coarser lattices are cheaper and less accurate).
     double sampleVoxelMm = 0.0;
     /// Half width eps of the smoothed Heaviside, in sample voxels (> 0). 1 is exact across
     /// axis-aligned planes (see the file comment); larger values smooth Y more and bias it by
@@ -70,7 +71,7 @@ struct IntersectionVolume {
     double sampleVoxelMm = 0.0;     ///< the integration lattice's spacing used, mm
     double heavisideWidthMm = 0.0;  ///< eps used, mm
     std::size_t samples = 0;        ///< lattice points in the dilated UFU (H_eps(m - phi_u) > 0)
-    bool bandWidened = false;       ///< the UFU's exterior band was rebuilt to cover the margin
+    bool bandWidened = false;       ///< the UFU's exterior band was widened for the margin
 };
 
 /// Y and its gradient with respect to body surface samples.
@@ -86,16 +87,16 @@ struct ContactForces {
 /// @brief Y: the volume of the UFU dilated by options.marginMm that lies outside the body.
 /// TBB-parallel over the UFU's leaf nodes and inside tiles; the per-node sums are added in node
 /// order, so the result does not depend on the number of threads.
-/// @param ufu the UFU's level set (GRID_LEVEL_SET, negative inside, linear transform with
-/// uniform voxels; any position and orientation). If its exterior band (its background) is
+/// @param ufu the UFU's level set (GRID_LEVEL_SET, negative inside, an isotropic linear
+/// transform: any position and orientation). If its exterior band (its background) is
 /// narrower than margin + eps + one voxel, a copy with a wide enough band is rebuilt first
 /// (widenedForMargin()); pass a widened grid to avoid that cost on every call.
 /// @param body the body's level set (same requirements, any voxel size)
 /// @param options margin, lattice and smoothing
 /// @param interrupter OpenVDB-style interrupter polled per node, may be null
 /// @throw femo::InvalidInput a grid that is not a level set, has a non-positive background or a
-/// non-linear or non-uniform transform; a negative margin, a non-positive Heaviside width, a
-/// sample voxel that is not an integer ratio of the UFU voxel
+/// non-linear or non-isotropic transform; a negative margin or sample voxel, a non-positive
+/// Heaviside width
 /// @throw femo::Interrupted
 IntersectionVolume intersectionVolume(const openvdb::FloatGrid& ufu, const openvdb::FloatGrid& body,
                                       const ContactOptions& options,
@@ -119,11 +120,12 @@ ContactForces contactForces(const openvdb::FloatGrid& ufu, const openvdb::FloatG
                             openvdb::util::NullInterrupter* interrupter = nullptr);
 
 /// @brief A copy of @a ufu whose exterior narrow band reaches at least margin + eps + one voxel
-/// (onion rings solved by fast sweeping, openvdb::tools::dilateSdf; about 0.05 mm from the
-/// exact distance 10 voxels out on a sphere), or a plain copy if the band is already that wide.
-/// A UFU built from shapes can instead be given that band at once (shape::levelSetOfShape with a
-/// half width of (margin + eps) / voxel + 2), which is exact and cheaper. Rigid motions of
-/// the UFU only change the grid's transform, so one widened grid serves a whole simulation.
+/// (onion rings solved by fast sweeping, openvdb::tools::dilateSdf; within 0.1 mm of the
+/// exact distance 10-15 voxels out on a sphere, slightly long), or a plain copy if the band is
+/// already that wide. A UFU built from shapes can instead be given that band at once
+/// (shape::levelSetOfShape with a half width of (margin + eps) / voxel + 2), which is exact and
+/// cheaper. Rigid motions of the UFU only change the grid's transform, so one widened grid serves a
+/// whole simulation.
 /// @throw femo::InvalidInput as intersectionVolume()
 openvdb::FloatGrid::Ptr widenedForMargin(const openvdb::FloatGrid& ufu,
                                          const ContactOptions& options = {});
