@@ -1,0 +1,666 @@
+#include "libfemo/sim/corotational_hex.h"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+
+#include <Eigen/IterativeLinearSolvers>
+#include <Eigen/LU>
+#include <Eigen/SVD>
+#include <algorithm>
+#include <bit>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <sstream>
+#include <string>
+
+#include "libfemo/core/error.h"
+#include "libfemo/core/progress.h"
+
+namespace femo::sim {
+
+namespace {
+
+using Mat3 = Eigen::Matrix3d;
+using Vec24 = Eigen::Matrix<double, 24, 1>;
+
+/// Natural coordinate (+-1) of node a along axis k (Hughes 3.5: xi_a in {-1, 1}^3).
+double naturalCorner(int a, int k) { return kHexCorner[a][k] ? 1.0 : -1.0; }
+
+/// Gradients dN_a/dX of the 8 trilinear shape functions N_a = 1/8 prod_k (1 + xi_k xi_ak) at
+/// natural point @a xi of the hexahedron @a corners, and det J (Hughes 3.5, J = dX/dxi).
+double shapeGradients(const std::array<openvdb::Vec3d, 8>& corners, const openvdb::Vec3d& xi,
+                      std::array<openvdb::Vec3d, 8>& grad) {
+    Eigen::Matrix<double, 8, 3> dNdxi;
+    for (int a = 0; a < 8; ++a) {
+        const double s0 = naturalCorner(a, 0), s1 = naturalCorner(a, 1), s2 = naturalCorner(a, 2);
+        dNdxi(a, 0) = 0.125 * s0 * (1 + s1 * xi[1]) * (1 + s2 * xi[2]);
+        dNdxi(a, 1) = 0.125 * s1 * (1 + s0 * xi[0]) * (1 + s2 * xi[2]);
+        dNdxi(a, 2) = 0.125 * s2 * (1 + s0 * xi[0]) * (1 + s1 * xi[1]);
+    }
+    Mat3 J = Mat3::Zero();  // J_ij = dX_i / dxi_j
+    for (int a = 0; a < 8; ++a)
+        for (int i = 0; i < 3; ++i)
+            for (int j = 0; j < 3; ++j) J(i, j) += corners[a][i] * dNdxi(a, j);
+    const double det = J.determinant();
+    if (!(det > 0.0)) return det;
+    const Mat3 Jinv = J.inverse();
+    for (int a = 0; a < 8; ++a) {
+        const Eigen::RowVector3d g = dNdxi.row(a) * Jinv;  // dN/dX = dN/dxi J^-1
+        grad[a] = openvdb::Vec3d(g[0], g[1], g[2]);
+    }
+    return det;
+}
+
+/// The 2x2x2 Gauss points (+-1/sqrt 3, weights 1), then the centre as a ninth point.
+openvdb::Vec3d gaussPoint(int g) {
+    if (g == 8) return openvdb::Vec3d(0.0);
+    const double c = 1.0 / std::sqrt(3.0);
+    return openvdb::Vec3d(naturalCorner(g, 0) * c, naturalCorner(g, 1) * c, naturalCorner(g, 2) * c);
+}
+
+/// Rotation of the polar decomposition F = R S (Eigen SVD: F = U S V^T, R = U V^T, the last
+/// singular pair flipped when det(U V^T) < 0 so that R is a proper rotation; Higham 1986).
+Mat3 polarRotation(const Mat3& F) {
+    Eigen::JacobiSVD<Mat3> svd(F, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    Mat3 U = svd.matrixU();
+    const Mat3 V = svd.matrixV();
+    if ((U * V.transpose()).determinant() < 0.0) U.col(2) *= -1.0;
+    return U * V.transpose();
+}
+
+std::string cellName(const openvdb::Coord& c) {
+    std::ostringstream s;
+    s << "(" << c[0] << ", " << c[1] << ", " << c[2] << ")";
+    return s.str();
+}
+
+double maxNorm(const std::vector<openvdb::Vec3d>& a, const std::vector<openvdb::Vec3d>* b) {
+    double m = 0.0;
+    for (std::size_t i = 0; i < a.size(); ++i)
+        m = std::max(m, (b ? a[i] - (*b)[i] : a[i]).length());
+    return m;
+}
+
+}  // namespace
+
+HexStiffness hexStiffness(const std::array<openvdb::Vec3d, 8>& corners, double youngKPa,
+                          double poisson) {
+    if (!(youngKPa > 0.0) || !std::isfinite(youngKPa))
+        throw InvalidInput("", "Young's modulus must be positive (got " + std::to_string(youngKPa) +
+                                   " kPa)");
+    if (!(poisson > -1.0 && poisson < 0.5))
+        throw InvalidInput("", "Poisson ratio must be in (-1, 0.5) (got " + std::to_string(poisson) +
+                                   ")");
+    // Isotropic elasticity in Voigt form, engineering shear strains (Hughes 2.7):
+    // sigma = D eps, eps = (exx, eyy, ezz, gxy, gyz, gzx).
+    const double lambda = youngKPa * poisson / ((1 + poisson) * (1 - 2 * poisson));
+    const double mu = youngKPa / (2 * (1 + poisson));
+    Eigen::Matrix<double, 6, 6> D = Eigen::Matrix<double, 6, 6>::Zero();
+    D.topLeftCorner<3, 3>().setConstant(lambda);
+    for (int i = 0; i < 3; ++i) D(i, i) += 2 * mu;
+    for (int i = 3; i < 6; ++i) D(i, i) = mu;
+
+    HexStiffness K = HexStiffness::Zero();
+    for (int g = 0; g < 8; ++g) {
+        std::array<openvdb::Vec3d, 8> dN;
+        const double detJ = shapeGradients(corners, gaussPoint(g), dN);
+        if (!(detJ > 0.0))
+            throw InvalidInput("", "hexahedron has a non-positive Jacobian at a Gauss point");
+        Eigen::Matrix<double, 6, 24> B = Eigen::Matrix<double, 6, 24>::Zero();
+        for (int a = 0; a < 8; ++a) {
+            const double x = dN[a][0], y = dN[a][1], z = dN[a][2];
+            B(0, 3 * a) = x;
+            B(1, 3 * a + 1) = y;
+            B(2, 3 * a + 2) = z;
+            B(3, 3 * a) = y, B(3, 3 * a + 1) = x;
+            B(4, 3 * a + 1) = z, B(4, 3 * a + 2) = y;
+            B(5, 3 * a) = z, B(5, 3 * a + 2) = x;
+        }
+        K.noalias() += B.transpose() * D * B * detJ;  // Gauss weights are 1
+    }
+    return 0.5 * (K + K.transpose());  // exact symmetry
+}
+
+/// The free-dof sparsity pattern: one column per free dof, node-major; the columns of a node's
+/// free components have the same rows (the free dofs of its neighbours, ascending).
+struct CorotationalSolver::Pattern {
+    std::vector<std::int32_t> freeIndex;  ///< per dof (3 n + axis): its column, or -1 if held
+    std::vector<std::int64_t> base;       ///< per node: offset of its first column's values
+    std::vector<std::int32_t> rows;       ///< per node: entries per column
+    Eigen::SparseMatrix<double> A;        ///< the pattern (values rewritten by assemble)
+    Eigen::Index nFree = 0;
+    std::vector<std::uint8_t> fixed;      ///< the fixed masks it was built for
+};
+
+/// Per-element state at given positions.
+struct CorotationalSolver::Workspace {
+    std::vector<Mat3> R;        ///< element rotations
+    std::vector<double> f;      ///< element elastic forces, 24 per element
+    std::vector<double> kv;     ///< element R K R^T v, 24 per element (when v is given)
+    double minDet = 0.0;
+    std::int64_t worst = -1;    ///< element with the smallest det F
+};
+
+CorotationalSolver::~CorotationalSolver() = default;
+CorotationalSolver::CorotationalSolver(CorotationalSolver&&) noexcept = default;
+CorotationalSolver& CorotationalSolver::operator=(CorotationalSolver&&) noexcept = default;
+
+CorotationalSolver::CorotationalSolver(HexLattice lattice, const CorotationalOptions& options)
+    : lattice_(std::move(lattice)), options_(options) {
+    if (lattice_.empty()) throw InvalidInput("", "the lattice has no element");
+    const auto& o = options_;
+    if (!(o.timeStep > 0.0) || !std::isfinite(o.timeStep))
+        throw InvalidInput("", "time step must be positive");
+    if (!(o.massDensity > 0.0)) throw InvalidInput("", "mass density must be positive");
+    if (!(o.damping >= 0.0) || !(o.stiffnessDamping >= 0.0))
+        throw InvalidInput("", "damping coefficients must not be negative");
+    if (o.maxIterations < 1 || o.linearMaxIterations < 1)
+        throw InvalidInput("", "iteration limits must be at least 1");
+    if (!(o.tolerance > 0.0) || !(o.linearTolerance > 0.0))
+        throw InvalidInput("", "tolerances must be positive");
+    if (!(o.minJacobian >= 0.0 && o.minJacobian < 1.0))
+        throw InvalidInput("", "minJacobian must be in [0, 1)");
+
+    const double h = lattice_.cellMm();
+    std::array<openvdb::Vec3d, 8> cube;
+    for (int a = 0; a < 8; ++a)
+        cube[a] = h * openvdb::Vec3d(kHexCorner[a][0], kHexCorner[a][1], kHexCorner[a][2]);
+    k0_ = hexStiffness(cube, o.youngKPa, o.poisson);  // every cell is this cube, translated
+    for (int g = 0; g < 9; ++g) shapeGradients(cube, gaussPoint(g), grad_[std::size_t(g)]);
+
+    const std::size_t nn = lattice_.nodeCount(), ne = lattice_.elementCount();
+    scale_.assign(ne, 1.0);
+    x_ = lattice_.restPositions();
+    v_.assign(nn, openvdb::Vec3d(0.0));
+    target_ = x_;
+    // Lumped mass: each element's rho h^3 split equally on its 8 nodes (kg/m^3 -> kg/mm^3).
+    mass_.assign(nn, 0.0);
+    const double nodeShare = o.massDensity * 1e-9 * h * h * h / 8.0;
+    for (const auto& el : lattice_.elements())
+        for (const std::int32_t n : el) mass_[std::size_t(n)] += nodeShare;
+
+    // Node -> incident elements (CSR), neighbour lists and the neighbour slot of each local node.
+    incStart_.assign(nn + 1, 0);
+    for (const auto& el : lattice_.elements())
+        for (const std::int32_t n : el) ++incStart_[std::size_t(n) + 1];
+    for (std::size_t n = 0; n < nn; ++n) incStart_[n + 1] += incStart_[n];
+    incElem_.resize(std::size_t(incStart_[nn]));
+    incLocal_.resize(incElem_.size());
+    {
+        std::vector<std::int32_t> fill(incStart_.begin(), incStart_.end() - 1);
+        for (std::size_t e = 0; e < ne; ++e)
+            for (int a = 0; a < 8; ++a) {
+                const std::size_t n = std::size_t(lattice_.element(e)[a]);
+                incElem_[std::size_t(fill[n])] = std::int32_t(e);
+                incLocal_[std::size_t(fill[n]++)] = std::uint8_t(a);
+            }
+    }
+    nbrStart_.assign(nn + 1, 0);
+    incSlot_.resize(8 * incElem_.size());
+    std::vector<std::int32_t> list;
+    for (std::size_t n = 0; n < nn; ++n) {
+        list.clear();
+        for (std::int32_t i = incStart_[n]; i < incStart_[n + 1]; ++i)
+            for (const std::int32_t m : lattice_.element(std::size_t(incElem_[std::size_t(i)])))
+                list.push_back(m);
+        std::sort(list.begin(), list.end());
+        list.erase(std::unique(list.begin(), list.end()), list.end());
+        for (std::int32_t i = incStart_[n]; i < incStart_[n + 1]; ++i) {
+            const auto& el = lattice_.element(std::size_t(incElem_[std::size_t(i)]));
+            for (int b = 0; b < 8; ++b)
+                incSlot_[8 * std::size_t(i) + std::size_t(b)] = std::uint8_t(
+                    std::lower_bound(list.begin(), list.end(), el[b]) - list.begin());
+        }
+        nbr_.insert(nbr_.end(), list.begin(), list.end());
+        nbrStart_[n + 1] = std::int32_t(nbr_.size());
+    }
+}
+
+namespace {
+/// Throw InvalidInput unless @a values holds @a count finite vectors.
+void requireNodeVectors(const char* what, const std::vector<openvdb::Vec3d>& values,
+                        std::size_t count) {
+    if (values.size() != count)
+        throw InvalidInput("", std::string(what) + ": " + std::to_string(values.size()) +
+                                   " values for " + std::to_string(count) + " nodes");
+    for (const auto& p : values)
+        if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2]))
+            throw InvalidInput("", std::string(what) + ": non-finite value");
+}
+}  // namespace
+
+void CorotationalSolver::setPositions(const std::vector<openvdb::Vec3d>& positions) {
+    requireNodeVectors("setPositions", positions, x_.size());
+    x_ = positions;
+}
+
+void CorotationalSolver::setVelocities(const std::vector<openvdb::Vec3d>& velocities) {
+    requireNodeVectors("setVelocities", velocities, v_.size());
+    v_ = velocities;
+}
+
+void CorotationalSolver::setStiffnessScales(std::vector<double> scales) {
+    if (scales.size() != scale_.size())
+        throw InvalidInput("", "setStiffnessScales: " + std::to_string(scales.size()) +
+                                   " scales for " + std::to_string(scale_.size()) + " elements");
+    for (const double s : scales)
+        if (!(s > 0.0) || !std::isfinite(s))
+            throw InvalidInput("", "stiffness scales must be positive and finite");
+    scale_ = std::move(scales);
+}
+
+void CorotationalSolver::fixNode(std::size_t n, std::uint8_t mask) {
+    if (n >= x_.size()) throw InvalidInput("", "node " + std::to_string(n) + " is not in the lattice");
+    const std::uint8_t old = lattice_.fixedMask(n);
+    for (int k = 0; k < 3; ++k)
+        if ((mask >> k & 1) && !(old >> k & 1)) target_[n][k] = x_[n][k];
+    lattice_.setFixed(n, std::uint8_t(old | mask));
+    if (lattice_.fixedMask(n) != old) pattern_.reset();
+}
+
+void CorotationalSolver::prescribe(std::size_t n, const openvdb::Vec3d& position,
+                                   std::uint8_t mask) {
+    if (n >= x_.size()) throw InvalidInput("", "node " + std::to_string(n) + " is not in the lattice");
+    if (!std::isfinite(position[0]) || !std::isfinite(position[1]) || !std::isfinite(position[2]))
+        throw InvalidInput("", "prescribe: non-finite position");
+    const std::uint8_t old = lattice_.fixedMask(n);
+    for (int k = 0; k < 3; ++k)
+        if (mask >> k & 1) target_[n][k] = position[k];
+    lattice_.setFixed(n, std::uint8_t(old | mask));
+    if (lattice_.fixedMask(n) != old) pattern_.reset();
+}
+
+std::vector<openvdb::Vec3d> CorotationalSolver::gravity(const openvdb::Vec3d& g) const {
+    std::vector<openvdb::Vec3d> f(mass_.size());
+    for (std::size_t i = 0; i < f.size(); ++i) f[i] = mass_[i] * g;
+    return f;
+}
+
+std::unique_ptr<CorotationalSolver::Pattern> CorotationalSolver::makePattern(
+    const std::vector<std::uint8_t>& fixed) const {
+    auto p = std::make_unique<Pattern>();
+    p->fixed = fixed;
+    const std::size_t nn = x_.size();
+    p->freeIndex.assign(3 * nn, -1);
+    std::int64_t nFree = 0;
+    for (std::size_t n = 0; n < nn; ++n)
+        for (int k = 0; k < 3; ++k)
+            if (!(fixed[n] >> k & 1)) p->freeIndex[3 * n + std::size_t(k)] = std::int32_t(nFree++);
+    if (nFree == 0) throw InvalidInput("", "every node is fixed: nothing to solve");
+    p->base.assign(nn, 0);
+    p->rows.assign(nn, 0);
+    std::int64_t nnz = 0;
+    for (std::size_t n = 0; n < nn; ++n) {
+        std::int32_t rows = 0;
+        for (std::int32_t k = nbrStart_[n]; k < nbrStart_[n + 1]; ++k)
+            rows += 3 - std::popcount(unsigned(fixed[std::size_t(nbr_[std::size_t(k)])]));
+        p->rows[n] = rows;
+        p->base[n] = nnz;
+        nnz += std::int64_t(rows) * (3 - std::popcount(unsigned(fixed[n])));
+    }
+    if (nnz >= std::numeric_limits<int>::max())
+        throw InvalidInput("", "lattice too large for a 32-bit sparse matrix");
+    p->nFree = Eigen::Index(nFree);
+    p->A.resize(p->nFree, p->nFree);
+    p->A.resizeNonZeros(Eigen::Index(nnz));
+    int* outer = p->A.outerIndexPtr();
+    int* inner = p->A.innerIndexPtr();
+    for (std::size_t n = 0; n < nn; ++n) {
+        int jj = 0;
+        for (int j = 0; j < 3; ++j) {
+            const std::int32_t c = p->freeIndex[3 * n + std::size_t(j)];
+            if (c < 0) continue;
+            std::int64_t at = p->base[n] + std::int64_t(jj++) * p->rows[n];
+            outer[c] = int(at);
+            for (std::int32_t k = nbrStart_[n]; k < nbrStart_[n + 1]; ++k)
+                for (int i = 0; i < 3; ++i) {
+                    const std::int32_t r = p->freeIndex[3 * std::size_t(nbr_[std::size_t(k)]) + std::size_t(i)];
+                    if (r >= 0) inner[at++] = r;
+                }
+        }
+    }
+    outer[p->nFree] = int(nnz);
+    std::fill(p->A.valuePtr(), p->A.valuePtr() + nnz, 0.0);
+    return p;
+}
+
+void CorotationalSolver::evaluate(const std::vector<openvdb::Vec3d>& x,
+                                  const std::vector<openvdb::Vec3d>* v, Workspace& w) const {
+    const std::size_t ne = lattice_.elementCount();
+    w.R.resize(ne);
+    w.f.resize(24 * ne);
+    if (v) w.kv.resize(24 * ne);
+    const auto& rest = lattice_.restPositions();
+    using Best = std::pair<double, std::int64_t>;
+    const Best best = tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, ne, 256), Best(std::numeric_limits<double>::infinity(), -1),
+        [&](const tbb::blocked_range<std::size_t>& r, Best acc) {
+            for (std::size_t e = r.begin(); e != r.end(); ++e) {
+                const auto& el = lattice_.element(e);
+                // Deformation gradients F = sum_a x_a (dN_a/dX)^T at the Gauss points and centre.
+                Mat3 F[9];
+                for (int g = 0; g < 9; ++g) {
+                    F[g].setZero();
+                    for (int a = 0; a < 8; ++a) {
+                        const openvdb::Vec3d& p = x[std::size_t(el[a])];
+                        const openvdb::Vec3d& d = grad_[std::size_t(g)][std::size_t(a)];
+                        for (int i = 0; i < 3; ++i)
+                            for (int j = 0; j < 3; ++j) F[g](i, j) += p[i] * d[j];
+                    }
+                    double det = F[g].determinant();
+                    if (std::isnan(det)) det = -std::numeric_limits<double>::infinity();
+                    if (det < acc.first) acc = Best(det, std::int64_t(e));
+                }
+                const Mat3 R = options_.corotational ? polarRotation(F[8]) : Mat3::Identity();
+                w.R[e] = R;
+                // Corotational force f = -R K (R^T x - x0) (Müller & Gross 2004, eq. 9).
+                Vec24 u, ul;
+                for (int a = 0; a < 8; ++a) {
+                    const openvdb::Vec3d& p = x[std::size_t(el[a])];
+                    const openvdb::Vec3d& p0 = rest[std::size_t(el[a])];
+                    const Eigen::Vector3d q = R.transpose() * Eigen::Vector3d(p[0], p[1], p[2]);
+                    for (int i = 0; i < 3; ++i) u[3 * a + i] = q[i] - p0[i];
+                }
+                ul.noalias() = k0_ * u;
+                const double s = scale_[e];
+                for (int a = 0; a < 8; ++a) {
+                    const Eigen::Vector3d fa = -s * (R * ul.segment<3>(3 * a));
+                    for (int i = 0; i < 3; ++i) w.f[24 * e + 3 * a + i] = fa[i];
+                }
+                if (v) {
+                    for (int a = 0; a < 8; ++a) {
+                        const openvdb::Vec3d& q = (*v)[std::size_t(el[a])];
+                        u.segment<3>(3 * a) = R.transpose() * Eigen::Vector3d(q[0], q[1], q[2]);
+                    }
+                    ul.noalias() = k0_ * u;
+                    for (int a = 0; a < 8; ++a) {
+                        const Eigen::Vector3d ka = s * (R * ul.segment<3>(3 * a));
+                        for (int i = 0; i < 3; ++i) w.kv[24 * e + 3 * a + i] = ka[i];
+                    }
+                }
+            }
+            return acc;
+        },
+        [](const Best& a, const Best& b) { return b.first < a.first ? b : a; });
+    w.minDet = best.first;
+    w.worst = best.second;
+    if (w.worst >= 0 && !(w.minDet > options_.minJacobian)) {
+        std::ostringstream msg;
+        msg << "element " << w.worst << " (cell " << cellName(lattice_.elementCell(std::size_t(w.worst)))
+            << ") is inverted or crushed: det F = " << w.minDet << " at a Gauss point (limit "
+            << options_.minJacobian << ")";
+        throw TopologyError("", msg.str());
+    }
+}
+
+void CorotationalSolver::assemble(const Pattern& p, const Workspace& w, double cM, double cK,
+                                  const std::vector<double>& known, Eigen::SparseMatrix<double>& A,
+                                  Eigen::VectorXd& coupling) const {
+    // One parallel task per node writes the columns of that node's free components (their rows
+    // are fixed by the pattern), so no two tasks touch the same value.
+    const std::size_t nn = x_.size();
+    coupling.setZero(p.nFree);
+    double* values = A.valuePtr();
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nn, 128), [&](const tbb::blocked_range<std::size_t>& r) {
+        Mat3 G[27];
+        for (std::size_t n = r.begin(); n != r.end(); ++n) {
+            const std::int32_t nb0 = nbrStart_[n], nbCount = nbrStart_[n + 1] - nb0;
+            for (int k = 0; k < nbCount; ++k) G[k].setZero();
+            // G_m = A_{m n} = sum_e s_e R_e K_{b a} R_e^T, b = m's local index, a = n's.
+            for (std::int32_t i = incStart_[n]; i < incStart_[n + 1]; ++i) {
+                const std::size_t e = std::size_t(incElem_[std::size_t(i)]);
+                const int a = incLocal_[std::size_t(i)];
+                const Mat3& R = w.R[e];
+                const double s = cK * scale_[e];
+                for (int b = 0; b < 8; ++b)
+                    G[incSlot_[8 * std::size_t(i) + std::size_t(b)]].noalias() +=
+                        s * (R * k0_.block<3, 3>(3 * b, 3 * a) * R.transpose());
+            }
+            if (cM != 0.0) {
+                const int self = int(std::lower_bound(nbr_.begin() + nb0, nbr_.begin() + nb0 + nbCount,
+                                                      std::int32_t(n)) - (nbr_.begin() + nb0));
+                G[self].diagonal().array() += cM * mass_[n];
+            }
+            int jj = 0;
+            for (int j = 0; j < 3; ++j) {
+                const std::int32_t c = p.freeIndex[3 * n + std::size_t(j)];
+                if (c < 0) continue;
+                std::int64_t at = p.base[n] + std::int64_t(jj++) * p.rows[n];
+                double couple = 0.0;
+                for (int k = 0; k < nbCount; ++k) {
+                    const std::size_t m = std::size_t(nbr_[std::size_t(nb0 + k)]);
+                    const std::uint8_t fixedM = p.fixed[m];
+                    for (int i = 0; i < 3; ++i) {
+                        if (fixedM >> i & 1)
+                            couple += G[k](i, j) * known[3 * m + std::size_t(i)];  // A_{(n,j),(m,i)}
+                        else
+                            values[at++] = G[k](i, j);
+                    }
+                }
+                coupling[c] = couple;
+            }
+        }
+    });
+}
+
+Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
+                                          const Eigen::VectorXd& b, StepReport& report) {
+    Eigen::VectorXd x;
+    const double bn = b.norm();
+    if (bn == 0.0) return Eigen::VectorXd::Zero(b.size());
+    if (options_.linearSolver == LinearSolverKind::SimplicialLDLT) {
+        if (!ldlt_) ldlt_ = std::make_unique<Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower>>();
+        if (!analysed_) {
+            ldlt_->analyzePattern(A);  // AMD ordering + elimination tree, kept while the pattern is
+            if (ldlt_->info() != Eigen::Success) throw SolverError("", "LDLT analysis failed");
+            analysed_ = true;
+        }
+        ldlt_->factorize(A);
+        if (ldlt_->info() != Eigen::Success)
+            throw SolverError("", "LDLT factorisation failed (is the lattice held against rigid motion?)");
+        // A is symmetric positive definite once the rigid modes are held: a pivot that is not
+        // clearly positive means a singular system (too few fixed components).
+        const Eigen::VectorXd& d = ldlt_->vectorD();
+        const double dmax = d.cwiseAbs().maxCoeff();
+        if (!(d.minCoeff() > 1e-12 * dmax))
+            throw SolverError("", "singular stiffness system (is the lattice held against rigid motion?)");
+        x = ldlt_->solve(b);
+        if (ldlt_->info() != Eigen::Success) throw SolverError("", "LDLT solve failed");
+    } else {
+        Eigen::ConjugateGradient<Eigen::SparseMatrix<double>, Eigen::Lower | Eigen::Upper> cg;
+        cg.setMaxIterations(options_.linearMaxIterations);
+        cg.setTolerance(options_.linearTolerance);
+        cg.compute(A);
+        if (cg.info() != Eigen::Success) throw SolverError("", "conjugate gradients setup failed");
+        x = cg.solve(b);
+        report.linearIterations += int(cg.iterations());
+        if (cg.info() != Eigen::Success)
+            throw SolverError("", "conjugate gradients did not converge in " +
+                                      std::to_string(cg.iterations()) + " iterations (residual " +
+                                      std::to_string(cg.error()) + ")");
+    }
+    if (!x.allFinite()) throw SolverError("", "linear solve produced non-finite values");
+    report.linearResidual = std::max(report.linearResidual, (A * x - b).norm() / bn);
+    return x;
+}
+
+namespace {
+/// Internal forces gathered per node from the element forces (or R K R^T v when @a kv).
+void gatherNodes(const std::vector<std::int32_t>& incStart, const std::vector<std::int32_t>& incElem,
+                 const std::vector<std::uint8_t>& incLocal, const std::vector<double>& elementValues,
+                 std::vector<openvdb::Vec3d>& out) {
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, out.size(), 512), [&](const tbb::blocked_range<std::size_t>& r) {
+        for (std::size_t n = r.begin(); n != r.end(); ++n) {
+            openvdb::Vec3d s(0.0);
+            for (std::int32_t i = incStart[n]; i < incStart[n + 1]; ++i) {
+                const double* f = &elementValues[24 * std::size_t(incElem[std::size_t(i)]) +
+                                                 3 * std::size_t(incLocal[std::size_t(i)])];
+                s += openvdb::Vec3d(f[0], f[1], f[2]);
+            }
+            out[n] = s;
+        }
+    });
+}
+}  // namespace
+
+std::vector<openvdb::Vec3d> CorotationalSolver::internalForces() const {
+    Workspace w;
+    evaluate(x_, nullptr, w);
+    std::vector<openvdb::Vec3d> f(x_.size());
+    gatherNodes(incStart_, incElem_, incLocal_, w.f, f);
+    return f;
+}
+
+Eigen::SparseMatrix<double> CorotationalSolver::stiffnessMatrix() const {
+    Workspace w;
+    evaluate(x_, nullptr, w);
+    // Every dof free: the same assembly on a pattern with no fixed component.
+    const auto p = makePattern(std::vector<std::uint8_t>(x_.size(), 0));
+    Eigen::VectorXd coupling;
+    const std::vector<double> known(3 * x_.size(), 0.0);
+    assemble(*p, w, 0.0, 1.0, known, p->A, coupling);
+    return p->A;
+}
+
+StepReport CorotationalSolver::step(const std::vector<openvdb::Vec3d>& externalForces,
+                                    openvdb::util::NullInterrupter* interrupter) {
+    if (!externalForces.empty()) requireNodeVectors("step: external forces", externalForces, x_.size());
+    const auto x0 = x_, v0 = v_;
+    try {
+        return stepImpl(externalForces.empty() ? std::vector<openvdb::Vec3d>(x_.size(), openvdb::Vec3d(0.0))
+                                               : externalForces,
+                        interrupter);
+    } catch (...) {
+        x_ = x0;
+        v_ = v0;
+        throw;
+    }
+}
+
+StepReport CorotationalSolver::stepImpl(const std::vector<openvdb::Vec3d>& fext,
+                                        openvdb::util::NullInterrupter* interrupter) {
+    const auto start = std::chrono::steady_clock::now();
+    if (!pattern_) {
+        pattern_ = makePattern(lattice_.fixedMasks());
+        analysed_ = false;
+    }
+    Pattern& p = *pattern_;
+    const std::size_t nn = x_.size();
+    const double dt = options_.timeStep;
+    StepReport report;
+    Workspace w;
+    std::vector<openvdb::Vec3d> fint(nn), kv(nn);
+    std::vector<double> known(3 * nn, 0.0);
+    Eigen::VectorXd r(p.nFree), coupling;
+    const auto xStart = x_;
+
+    // Free-dof residual f_ext + f_int (+ extra) into r; returns its norm.
+    const auto residual = [&](const std::vector<openvdb::Vec3d>* extra, double extraScale) {
+        gatherNodes(incStart_, incElem_, incLocal_, w.f, fint);
+        if (extra) gatherNodes(incStart_, incElem_, incLocal_, w.kv, kv);
+        for (std::size_t n = 0; n < nn; ++n)
+            for (int k = 0; k < 3; ++k) {
+                const std::int32_t c = p.freeIndex[3 * n + std::size_t(k)];
+                if (c < 0) continue;
+                double val = fext[n][k] + fint[n][k];
+                if (extra) val += extraScale * kv[n][k];
+                r[c] = val;
+            }
+        return r.norm();
+    };
+    const auto freeNorm = [&](const std::vector<openvdb::Vec3d>& a) {
+        double s = 0.0;
+        for (std::size_t n = 0; n < nn; ++n)
+            for (int k = 0; k < 3; ++k)
+                if (p.freeIndex[3 * n + std::size_t(k)] >= 0) s += a[n][k] * a[n][k];
+        return std::sqrt(s);
+    };
+
+    if (options_.method == Integration::QuasiStatic) {
+        double fRef = freeNorm(fext);
+        for (;;) {
+            checkInterrupt(interrupter);
+            evaluate(x_, nullptr, w);
+            const double rn = residual(nullptr, 0.0);
+            bool moving = false;
+            for (std::size_t n = 0; n < nn; ++n)
+                for (int k = 0; k < 3; ++k) {
+                    const bool held = p.freeIndex[3 * n + std::size_t(k)] < 0;
+                    known[3 * n + std::size_t(k)] = held ? target_[n][k] - x_[n][k] : 0.0;
+                    moving |= held && known[3 * n + std::size_t(k)] != 0.0;
+                }
+            fRef = std::max(fRef, rn);
+            report.residualNorm = rn;
+            report.minJacobian = w.minDet;
+            if (!moving && rn <= options_.tolerance * fRef) break;
+            if (report.iterations == options_.maxIterations) {
+                report.converged = false;
+                break;
+            }
+            assemble(p, w, 0.0, 1.0, known, p.A, coupling);
+            const Eigen::VectorXd b = r - coupling;
+            fRef = std::max(fRef, b.norm());
+            const Eigen::VectorXd dx = solve(p.A, b, report);
+            for (std::size_t n = 0; n < nn; ++n)
+                for (int k = 0; k < 3; ++k) {
+                    const std::int32_t c = p.freeIndex[3 * n + std::size_t(k)];
+                    x_[n][k] = c >= 0 ? x_[n][k] + dx[c] : target_[n][k];
+                }
+            ++report.iterations;
+        }
+        if (!std::isfinite(report.residualNorm)) throw SolverError("", "non-finite residual");
+        std::fill(v_.begin(), v_.end(), openvdb::Vec3d(0.0));
+    } else {
+        // Linearised backward Euler (Baraff & Witkin 1998, eq. 6) with Rayleigh damping
+        // C = alpha M + beta K: (M + dt C + dt^2 K) dv = dt (f_ext + f_int - C v - dt K v).
+        const double alpha = options_.damping, beta = options_.stiffnessDamping;
+        checkInterrupt(interrupter);
+        evaluate(x_, &v_, w);
+        residual(&v_, -(beta + dt));
+        for (std::size_t n = 0; n < nn; ++n)
+            for (int k = 0; k < 3; ++k) {
+                const std::int32_t c = p.freeIndex[3 * n + std::size_t(k)];
+                if (c >= 0)
+                    r[c] = dt * (r[c] - alpha * mass_[n] * v_[n][k]);
+                else
+                    known[3 * n + std::size_t(k)] = (target_[n][k] - x_[n][k]) / dt - v_[n][k];
+            }
+        assemble(p, w, 1.0 + dt * alpha, dt * beta + dt * dt, known, p.A, coupling);
+        const Eigen::VectorXd dv = solve(p.A, r - coupling, report);
+        report.iterations = 1;
+        for (std::size_t n = 0; n < nn; ++n)
+            for (int k = 0; k < 3; ++k) {
+                const std::int32_t c = p.freeIndex[3 * n + std::size_t(k)];
+                v_[n][k] += c >= 0 ? dv[c] : known[3 * n + std::size_t(k)];
+                x_[n][k] = c >= 0 ? x_[n][k] + dt * v_[n][k] : target_[n][k];
+            }
+        checkInterrupt(interrupter);
+        evaluate(x_, nullptr, w);  // the new state: inverted elements, residual
+        report.residualNorm = residual(nullptr, 0.0);
+        report.minJacobian = w.minDet;
+    }
+    report.maxDisplacement = maxNorm(x_, &lattice_.restPositions());
+    report.maxStep = maxNorm(x_, &xStart);
+    report.maxVelocity = maxNorm(v_, nullptr);
+    report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    return report;
+}
+
+std::vector<openvdb::Vec3d> solveQuasiStatic(const HexLattice& lattice,
+                                             const std::vector<openvdb::Vec3d>& externalForces,
+                                             const CorotationalOptions& options, StepReport* report) {
+    CorotationalOptions o = options;
+    o.method = Integration::QuasiStatic;
+    CorotationalSolver solver(lattice, o);
+    const StepReport r = solver.step(externalForces);
+    if (report) *report = r;
+    if (!r.converged)
+        throw SolverError("", "quasi-static Newton iterations did not converge in " +
+                                  std::to_string(r.iterations) + " iterations (residual " +
+                                  std::to_string(r.residualNorm) + " mN)");
+    return solver.positions();
+}
+
+}  // namespace femo::sim

@@ -1,0 +1,536 @@
+// femo::sim: the sparse hexahedral lattice and its FFD, the corotational hexahedral FEM.
+// Every property is checked against an exact answer (analytic linear elasticity, rigid motions,
+// affine maps, exact ball/box intersections), and the invariance test also shows that a plain
+// linear element fails it.
+#include <gtest/gtest.h>
+#include <openvdb/tools/LevelSetSphere.h>
+
+#include <Eigen/Dense>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <set>
+#include <sstream>
+#include <tuple>
+
+#include "libfemo/core/error.h"
+#include "libfemo/sim/corotational_hex.h"
+#include "libfemo/sim/hex_lattice.h"
+#include "tests/test_support.h"
+
+using namespace femo;
+using namespace femo::sim;
+using openvdb::Vec3d;
+
+namespace {
+struct Init {
+    Init() { openvdb::initialize(); }
+} init;
+
+/// A full block of nx x ny x nz cells of edge h from @a origin.
+HexLattice block(int nx, int ny, int nz, double h, const Vec3d& origin = Vec3d(0.0)) {
+    const openvdb::BBoxd region(origin, origin + h * Vec3d(nx, ny, nz));
+    return HexLattice::fromPredicate(region, [](const openvdb::BBoxd&) { return true; }, h);
+}
+
+/// Rotation matrix of @a degrees about @a axis (Rodrigues).
+Eigen::Matrix3d rotation(const Vec3d& axis, double degrees) {
+    const Vec3d u = axis.unit();
+    return Eigen::AngleAxisd(degrees * M_PI / 180.0, Eigen::Vector3d(u[0], u[1], u[2]))
+        .toRotationMatrix();
+}
+
+Vec3d apply(const Eigen::Matrix3d& M, const Vec3d& p) {
+    const Eigen::Vector3d q = M * Eigen::Vector3d(p[0], p[1], p[2]);
+    return Vec3d(q[0], q[1], q[2]);
+}
+
+double maxLength(const std::vector<Vec3d>& a) {
+    double m = 0.0;
+    for (const auto& v : a) m = std::max(m, v.length());
+    return m;
+}
+
+bool near(double a, double b) { return std::abs(a - b) < 1e-9; }
+
+/// Consistent nodal forces of a uniform traction @a sigma (kPa, along +x) on the x = xMax face:
+/// sigma h^2 / 4 to each node of each element face on it (bilinear face shape functions).
+std::vector<Vec3d> tractionOnMaxX(const HexLattice& L, double xMax, double sigma) {
+    std::vector<Vec3d> f(L.nodeCount(), Vec3d(0.0));
+    const double h = L.cellMm();
+    for (std::size_t e = 0; e < L.elementCount(); ++e) {
+        if (!near(L.cellBox(e).max()[0], xMax)) continue;
+        for (int a = 0; a < 8; ++a)
+            if (kHexCorner[a][0] == 1) f[std::size_t(L.element(e)[a])][0] += sigma * h * h / 4.0;
+    }
+    return f;
+}
+
+/// The patch test's supports: x = x0 face held in x, the origin node fully, the node at
+/// (x0, y0, z1) in y (removes the rotation about x).
+void supportPatch(HexLattice& L, const Vec3d& o, double zTop) {
+    L.fixWhere([&](const Vec3d& p) { return near(p[0], o[0]); }, kFixX);
+    L.fixWhere([&](const Vec3d& p) { return (p - o).length() < 1e-9; }, kFixAll);
+    L.fixWhere([&](const Vec3d& p) { return (p - (o + Vec3d(0, 0, zTop))).length() < 1e-9; },
+               kFixY);
+}
+
+/// Largest deviation from the uniaxial solution u = (s x, -nu s y, -nu s z) (relative coords),
+/// relative to the largest exact displacement.
+double uniaxialError(const HexLattice& L, const std::vector<Vec3d>& x, const Vec3d& o, double strain,
+                     double nu) {
+    double err = 0.0, ref = 0.0;
+    for (std::size_t n = 0; n < L.nodeCount(); ++n) {
+        const Vec3d X = L.restPositions()[n] - o;
+        const Vec3d exact(strain * X[0], -nu * strain * X[1], -nu * strain * X[2]);
+        err = std::max(err, (x[n] - L.restPositions()[n] - exact).length());
+        ref = std::max(ref, exact.length());
+    }
+    return err / ref;
+}
+}  // namespace
+
+TEST(Sim, HexStiffnessIsSymmetricPsdWithSixRigidModes) {
+    std::array<Vec3d, 8> cube;
+    for (int a = 0; a < 8; ++a) cube[a] = 10.0 * Vec3d(kHexCorner[a][0], kHexCorner[a][1], kHexCorner[a][2]);
+    const HexStiffness K = hexStiffness(cube, 10.0, 0.45);
+    EXPECT_LE((K - K.transpose()).cwiseAbs().maxCoeff(), 1e-12 * K.cwiseAbs().maxCoeff());
+    Eigen::SelfAdjointEigenSolver<HexStiffness> eig(K);
+    ASSERT_EQ(eig.info(), Eigen::Success);
+    const auto& ev = eig.eigenvalues();  // ascending
+    const double top = ev[23];
+    for (int i = 0; i < 6; ++i) EXPECT_LE(std::abs(ev[i]), 1e-10 * top) << i;
+    EXPECT_GT(ev[6], 1e-3 * top);  // full 2x2x2 integration: no hourglass mode
+    // The null space is the rigid motions: translations and infinitesimal rotations w x X.
+    for (int m = 0; m < 6; ++m) {
+        Eigen::Matrix<double, 24, 1> u;
+        for (int a = 0; a < 8; ++a) {
+            const Vec3d X = cube[a] - Vec3d(3, 4, 5);
+            const Vec3d d = m < 3 ? Vec3d(m == 0, m == 1, m == 2)
+                                  : Vec3d(m == 3, m == 4, m == 5).cross(X);
+            for (int i = 0; i < 3; ++i) u[3 * a + i] = d[i];
+        }
+        EXPECT_LE((K * u).norm(), 1e-10 * top * u.norm()) << m;
+    }
+    EXPECT_THROW(hexStiffness(cube, 10.0, 0.5), InvalidInput);
+    EXPECT_THROW(hexStiffness(cube, -1.0, 0.3), InvalidInput);
+}
+
+class SimPatch : public ::testing::TestWithParam<LinearSolverKind> {};
+
+TEST_P(SimPatch, UniformTractionGivesTheAnalyticUniaxialSolution) {
+    const Vec3d o(20, -10, 5);
+    const double h = 10, E = 10.0, nu = 0.3, sigma = 0.05;  // strain 5e-3
+    HexLattice L = block(3, 2, 2, h, o);
+    ASSERT_EQ(L.elementCount(), 12u);
+    ASSERT_EQ(L.nodeCount(), 36u);
+    supportPatch(L, o, 2 * h);
+    CorotationalOptions opt;
+    opt.youngKPa = E;
+    opt.poisson = nu;
+    opt.tolerance = 1e-12;
+    opt.linearSolver = GetParam();
+    opt.linearTolerance = 1e-13;
+    const auto f = tractionOnMaxX(L, o[0] + 3 * h, sigma);
+    StepReport report;
+    const auto x = solveQuasiStatic(L, f, opt, &report);
+    EXPECT_TRUE(report.converged);
+    EXPECT_LE(report.iterations, 3);
+    EXPECT_LE(uniaxialError(L, x, o, sigma / E, nu), 1e-6);
+    EXPECT_NEAR(report.maxDisplacement, (sigma / E) * Vec3d(3 * h, nu * 2 * h, nu * 2 * h).length(), 1e-6);
+
+    // The same load through backward Euler with damping settles on the same solution.
+    opt.method = Integration::BackwardEuler;
+    opt.damping = 20.0;
+    opt.timeStep = 0.02;
+    CorotationalSolver be(L, opt);
+    StepReport r;
+    for (int i = 0; i < 400 && (i < 2 || r.maxStep > 1e-13); ++i) r = be.step(f);
+    EXPECT_LE(uniaxialError(L, be.positions(), o, sigma / E, nu), 1e-6);
+    EXPECT_LE(r.residualNorm, 1e-8);
+}
+
+INSTANTIATE_TEST_SUITE_P(Sim, SimPatch,
+                         ::testing::Values(LinearSolverKind::SimplicialLDLT,
+                                           LinearSolverKind::ConjugateGradient),
+                         [](const auto& info) {
+                             return info.param == LinearSolverKind::SimplicialLDLT ? "LDLT" : "CG";
+                         });
+
+TEST(Sim, PrescribedStretchGivesUniformStrain) {
+    const Vec3d o(0.0);
+    const double h = 10, nu = 0.25, delta = 0.6;  // 2 % stretch of a 30 mm block
+    HexLattice L = block(3, 2, 2, h, o);
+    supportPatch(L, o, 2 * h);
+    CorotationalOptions opt;
+    opt.poisson = nu;
+    opt.tolerance = 1e-12;
+    CorotationalSolver s(L, opt);
+    EXPECT_LE(s.step({}).maxDisplacement, 1e-12);  // nothing moves before a prescription
+    // The far face moves by delta along x and stays free to contract in y and z.
+    for (std::size_t n = 0; n < L.nodeCount(); ++n)
+        if (near(L.restPositions()[n][0], 3 * h))
+            s.prescribe(n, L.restPositions()[n] + Vec3d(delta, 0, 0), kFixX);
+    const StepReport r = s.step({});
+    EXPECT_TRUE(r.converged);
+    EXPECT_LE(uniaxialError(L, s.positions(), o, delta / (3 * h), nu), 1e-6);
+
+    // Every node but one prescribed to a rigid translation: the free one follows it.
+    CorotationalSolver s3(block(1, 1, 1, h), opt);
+    const Vec3d shift(1.5, -2.0, 0.5);
+    for (std::size_t n = 0; n + 1 < s3.nodeCount(); ++n)
+        s3.prescribe(n, s3.lattice().restPositions()[n] + shift);
+    const StepReport r3 = s3.step({});
+    const std::size_t last = s3.nodeCount() - 1;
+    EXPECT_LE((s3.positions()[last] - (s3.lattice().restPositions()[last] + shift)).length(), 1e-9);
+    EXPECT_NEAR(r3.maxDisplacement, shift.length(), 1e-9);
+    EXPECT_THROW(s3.prescribe(99, Vec3d(0.0)), InvalidInput);
+}
+
+TEST(Sim, CorotationalElementsAreInvariantUnderRigidRotation) {
+    const double h = 10;
+    const HexLattice L = block(3, 2, 2, h, Vec3d(-5, 3, 1));
+    const Eigen::Matrix3d Q = rotation(Vec3d(1, 2, 3), 40.0);
+    const Vec3d t(7, -3, 11), c(10, 13, 11);
+    std::vector<Vec3d> moved(L.nodeCount());
+    for (std::size_t n = 0; n < moved.size(); ++n)
+        moved[n] = c + t + apply(Q, L.restPositions()[n] - c);
+
+    for (const bool corotational : {true, false}) {
+        CorotationalOptions opt;
+        opt.method = Integration::BackwardEuler;
+        opt.corotational = corotational;
+        CorotationalSolver s(L, opt);
+        s.setPositions(moved);
+        const double f = maxLength(s.internalForces());
+        const StepReport r = s.step({});
+        if (corotational) {
+            EXPECT_LE(f, 1e-9) << "corotational internal force of a rigid rotation";
+            EXPECT_LE(r.maxStep, 1e-9);
+            EXPECT_LE(r.maxVelocity, 1e-9);
+            // The tangent stiffness annihilates the rigid motions of the rotated configuration.
+            const Eigen::SparseMatrix<double> K = s.stiffnessMatrix();
+            const Eigen::MatrixXd Kd(K);
+            Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(Kd);
+            const auto& ev = eig.eigenvalues();
+            for (int i = 0; i < 6; ++i) EXPECT_LE(std::abs(ev[i]), 1e-9 * ev[ev.size() - 1]);
+            EXPECT_GT(ev[6], 1e-4 * ev[ev.size() - 1]);
+        } else {
+            // A linear element reads the rotation as strain: large spurious forces and motion.
+            EXPECT_GT(f, 10.0) << "the test can fail: linear elements are not invariant";
+            EXPECT_GT(r.maxStep, 1e-3);
+        }
+    }
+}
+
+TEST(Sim, AssembledStiffnessOfOneFreeElementHasSixZeroEigenvalues) {
+    const HexLattice L = block(1, 1, 1, 10.0, Vec3d(1, 2, 3));
+    CorotationalSolver s(L);
+    std::vector<Vec3d> x(L.nodeCount());
+    const Eigen::Matrix3d Q = rotation(Vec3d(-1, 0.5, 2), 70.0);
+    for (std::size_t n = 0; n < x.size(); ++n) x[n] = apply(Q, L.restPositions()[n]);
+    s.setPositions(x);
+    const Eigen::MatrixXd K(s.stiffnessMatrix());
+    ASSERT_EQ(K.rows(), 24);
+    EXPECT_LE((K - K.transpose()).cwiseAbs().maxCoeff(), 1e-12 * K.cwiseAbs().maxCoeff());
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(K);
+    const auto& ev = eig.eigenvalues();
+    int zeros = 0;
+    for (int i = 0; i < 24; ++i) {
+        EXPECT_GE(ev[i], -1e-10 * ev[23]);
+        zeros += std::abs(ev[i]) <= 1e-10 * ev[23];
+    }
+    EXPECT_EQ(zeros, 6);
+}
+
+TEST(Sim, PerElementStiffnessScaleMakesAStiffRegion) {
+    // Two cells in series along x, nu = 0: each is in uniform uniaxial stress, so
+    // u(x) = sigma x / E in the soft cell and grows 100 times slower in the stiff one.
+    const double h = 10, E = 5.0, sigma = 0.02;
+    HexLattice L = block(2, 1, 1, h);
+    supportPatch(L, Vec3d(0.0), h);
+    CorotationalOptions opt;
+    opt.youngKPa = E;
+    opt.poisson = 0.0;
+    opt.tolerance = 1e-12;
+    CorotationalSolver s(L, opt);
+    std::vector<double> scale(2, 1.0);
+    scale[std::size_t(L.findElement(openvdb::Coord(1, 0, 0)))] = 100.0;
+    s.setStiffnessScales(scale);
+    s.step(tractionOnMaxX(L, 2 * h, sigma));
+    for (std::size_t n = 0; n < L.nodeCount(); ++n) {
+        const double X = L.restPositions()[n][0];
+        const double exact = X <= h ? sigma * X / E : sigma * h / E + sigma * (X - h) / (100 * E);
+        EXPECT_NEAR(s.positions()[n][0] - X, exact, 1e-9 * sigma * h / E) << n;
+    }
+    EXPECT_THROW(s.setStiffnessScales({1.0, 0.0}), InvalidInput);
+}
+
+TEST(Sim, BackwardEulerStepOfAFreeBodyUnderGravity) {
+    // Gravity is proportional to the lumped mass: a free lattice falls rigidly and one step
+    // gives (1 + dt alpha) dv = dt g exactly (no strain, K dv = 0 for a uniform dv).
+    HexLattice L = HexLattice::fromPredicate(
+        openvdb::BBoxd(Vec3d(0.0), Vec3d(30, 20, 20)),
+        [](const openvdb::BBoxd& b) { return b.min()[0] < 15 || b.min()[2] < 5; }, 10.0);
+    CorotationalOptions opt;
+    opt.method = Integration::BackwardEuler;
+    opt.timeStep = 0.005;
+    opt.damping = 3.0;
+    CorotationalSolver s(L, opt);
+    const Vec3d g(0, 0, -9810);  // mm/s^2
+    double total = 0.0;
+    for (const double m : s.nodeMasses()) total += m;
+    EXPECT_NEAR(total, 1000.0 * 1e-9 * 1000.0 * double(L.elementCount()), 1e-12);  // kg
+    const StepReport r = s.step(s.gravity(g));
+    const Vec3d dv = g * opt.timeStep / (1.0 + opt.timeStep * opt.damping);
+    for (std::size_t n = 0; n < L.nodeCount(); ++n) {
+        EXPECT_LE((s.velocities()[n] - dv).length(), 1e-9 * dv.length());
+        EXPECT_LE((s.positions()[n] - L.restPositions()[n] - opt.timeStep * dv).length(), 1e-9);
+    }
+    EXPECT_NEAR(r.maxVelocity, dv.length(), 1e-9);
+}
+
+TEST(Sim, QuasiStaticWithoutSupportsIsASolverError) {
+    CorotationalSolver s(block(2, 1, 1, 10.0));
+    std::vector<Vec3d> f(s.nodeCount(), Vec3d(0.0));
+    f[0] = Vec3d(1, 0, 0);
+    EXPECT_THROW(s.step(f), SolverError);
+    for (const auto& p : s.positions()) EXPECT_TRUE(std::isfinite(p[0]));  // state restored
+}
+
+TEST(Sim, InvertedOrCrushedElementsAreReported) {
+    const HexLattice L = block(2, 1, 1, 10.0);
+    CorotationalOptions opt;
+    opt.method = Integration::BackwardEuler;
+    {
+        CorotationalSolver s(L, opt);
+        auto x = L.restPositions();
+        // Push node (2,1,1) of the second cell through its bottom face.
+        const auto n = std::size_t(L.findNode(openvdb::Coord(2, 1, 1)));
+        x[n] = Vec3d(15, 5, -8);
+        s.setPositions(x);
+        try {
+            s.step({});
+            FAIL() << "no TopologyError";
+        } catch (const TopologyError& e) {
+            EXPECT_NE(std::string(e.what()).find("element 1 (cell (1, 0, 0))"), std::string::npos)
+                << e.what();
+        }
+        EXPECT_EQ(s.positions(), x);  // left as before the step
+        EXPECT_THROW(s.internalForces(), TopologyError);
+    }
+    {
+        // Flattened to 0.5 % of its height: det F = 0.005, below the 0.01 limit.
+        CorotationalSolver s(L, opt);
+        auto x = L.restPositions();
+        for (auto& p : x) p[2] *= 0.005;
+        s.setPositions(x);
+        EXPECT_THROW(s.step({}), TopologyError);
+    }
+    {
+        // Quasi-static: a huge load on the top of a clamped cell drives it through itself; the
+        // new state is checked and the step is refused.
+        HexLattice one = block(1, 1, 1, 10.0);
+        one.fixWhere([](const Vec3d& p) { return p[2] < 1e-9; });
+        CorotationalSolver s(one, {});
+        std::vector<Vec3d> f(one.nodeCount(), Vec3d(0.0));
+        for (std::size_t n = 0; n < one.nodeCount(); ++n)
+            if (one.restPositions()[n][2] > 5) f[n] = Vec3d(0, 0, -1e5);
+        EXPECT_THROW(s.step(f), TopologyError);
+        EXPECT_EQ(s.positions(), one.restPositions());
+    }
+}
+
+TEST(Sim, FfdReproducesAffineMapsAndLeavesOutsidePointsAlone) {
+    // A sparse lattice (a checkerboard-like subset of a 5 x 4 x 3 block), offset origin.
+    const Vec3d o(-12.5, 4.0, 7.25);
+    const double h = 8.0;
+    const HexLattice L = HexLattice::fromPredicate(
+        openvdb::BBoxd(o, o + h * Vec3d(5, 4, 3)),
+        [&](const openvdb::BBoxd& b) {
+            const openvdb::Coord c = openvdb::Coord::floor((b.getCenter() - o) / h);
+            return (c[0] + 2 * c[1] + c[2]) % 3 != 0;
+        },
+        h);
+    ASSERT_GT(L.elementCount(), 0u);
+    ASSERT_LT(L.elementCount(), 60u);
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<double> ux(o[0] - 5, o[0] + 5 * h + 5), uy(o[1] - 5, o[1] + 4 * h + 5),
+        uz(o[2] - 5, o[2] + 3 * h + 5);
+    std::vector<Vec3d> pts(4000);
+    for (auto& p : pts) p = Vec3d(ux(rng), uy(rng), uz(rng));
+    // A point on a face between an element and an empty cell, and one at a lattice node.
+    const std::size_t e0 = 0;
+    pts.push_back(L.cellBox(e0).min() + Vec3d(0.3 * h, 0.6 * h, 0.0));
+    pts.push_back(L.cellBox(e0).max());
+    const Embedding emb = embed(L, pts);
+    ASSERT_EQ(emb.size(), pts.size());
+
+    Eigen::Matrix3d A;
+    A << 1.1, 0.2, -0.1, 0.05, 0.9, 0.3, -0.2, 0.1, 1.2;
+    const Vec3d t(3, -4, 5);
+    std::vector<Vec3d> nodes(L.nodeCount());
+    for (std::size_t n = 0; n < nodes.size(); ++n) nodes[n] = apply(A, L.restPositions()[n]) + t;
+    const auto moved = deform(emb, nodes);
+
+    std::size_t inside = 0;
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+        const openvdb::Coord cell = openvdb::Coord::floor((pts[i] - o) / h);
+        if (emb.element[i] < 0) {
+            EXPECT_EQ(moved[i], pts[i]);  // stays put exactly
+            EXPECT_LT(L.findElement(cell), 0) << "a point inside an element was not embedded";
+            continue;
+        }
+        ++inside;
+        const openvdb::BBoxd box = L.cellBox(std::size_t(emb.element[i]));
+        for (int k = 0; k < 3; ++k) {
+            EXPECT_GE(pts[i][k], box.min()[k] - 1e-9);
+            EXPECT_LE(pts[i][k], box.max()[k] + 1e-9);
+        }
+        double sum = 0.0;
+        for (const double w : emb.weights[i]) {
+            EXPECT_GE(w, 0.0);
+            EXPECT_LE(w, 1.0);
+            sum += w;
+        }
+        EXPECT_NEAR(sum, 1.0, 1e-12);
+        EXPECT_LE((moved[i] - (apply(A, pts[i]) + t)).length(), 1e-9) << i;
+    }
+    EXPECT_EQ(emb.outside, pts.size() - inside);
+    EXPECT_GT(inside, 500u);
+    EXPECT_GT(emb.outside, 500u);
+    EXPECT_GE(emb.element[pts.size() - 2], 0);  // the face point
+    EXPECT_GE(emb.element[pts.size() - 1], 0);  // the node
+    EXPECT_THROW(deform(emb, std::vector<Vec3d>(3)), InvalidInput);
+}
+
+TEST(Sim, SparseLatticeFromALevelSetSphere) {
+    const double R = 45.0, h = 10.0;
+    const Vec3d c(3.0, -2.0, 5.0);
+    const auto sphere = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(
+        float(R), openvdb::Vec3f(float(c[0]), float(c[1]), float(c[2])), 1.0f, 3.0f);
+    const Vec3d lo(-57, -62, -55);
+    const int n = 12;
+    const HexLattice L = HexLattice::fromLevelSet(*sphere, openvdb::BBoxd(lo, lo + h * Vec3d(n)), h);
+
+    // Exact: a cell holds matter iff its closest point to the centre is within R.
+    std::size_t surely = 0, maybe = 0;
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j)
+            for (int k = 0; k < n; ++k) {
+                const Vec3d b0 = lo + h * Vec3d(i, j, k), b1 = b0 + Vec3d(h);
+                Vec3d d;
+                for (int a = 0; a < 3; ++a) d[a] = std::max({b0[a] - c[a], 0.0, c[a] - b1[a]});
+                const double dist = d.length();
+                const bool kept = L.findElement(openvdb::Coord(i, j, k)) >= 0;
+                if (dist < R - 1.0) {
+                    EXPECT_TRUE(kept) << i << " " << j << " " << k << " reaches " << R - dist
+                                      << " mm inside";
+                    ++surely;
+                } else if (dist > R + 1.0) {
+                    EXPECT_FALSE(kept) << i << " " << j << " " << k << " is " << dist - R
+                                       << " mm outside";
+                } else {
+                    ++maybe;
+                }
+            }
+    EXPECT_GE(L.elementCount(), surely);
+    EXPECT_LE(L.elementCount(), surely + maybe);
+    // Volume bounds: the ball of radius R - h sqrt 3 is covered by whole kept cells, and every
+    // kept cell lies in the ball of radius R + h sqrt 3.
+    const double v = 4.0 / 3.0 * M_PI / (h * h * h);
+    EXPECT_GE(double(L.elementCount()), v * std::pow(R - h * std::sqrt(3.0), 3));
+    EXPECT_LE(double(L.elementCount()), v * std::pow(R + h * std::sqrt(3.0), 3));
+    EXPECT_LT(L.elementCount(), std::size_t(n * n * n));
+
+    // Node sharing: one node per lattice position, exactly the corners of the kept cells.
+    std::set<std::tuple<long, long, long>> positions, corners;
+    for (const auto& p : L.restPositions())
+        positions.emplace(std::lround(p[0] * 1000), std::lround(p[1] * 1000), std::lround(p[2] * 1000));
+    EXPECT_EQ(positions.size(), L.nodeCount());
+    for (std::size_t e = 0; e < L.elementCount(); ++e)
+        for (int a = 0; a < 8; ++a) {
+            const Vec3d p = L.cellBox(e).min() + h * Vec3d(kHexCorner[a][0], kHexCorner[a][1], kHexCorner[a][2]);
+            EXPECT_EQ(L.restPositions()[std::size_t(L.element(e)[a])], p);
+            corners.emplace(std::lround(p[0] * 1000), std::lround(p[1] * 1000), std::lround(p[2] * 1000));
+        }
+    EXPECT_EQ(corners.size(), L.nodeCount());
+
+    // Over the level set's own bounds: the same cells up to the origin of the lattice.
+    const HexLattice L2 = HexLattice::fromLevelSet(*sphere, h);
+    EXPECT_GE(L2.elementCount(), std::size_t(v * std::pow(R - h * std::sqrt(3.0), 3)));
+    openvdb::FloatGrid fog;
+    EXPECT_THROW(HexLattice::fromLevelSet(fog, h), InvalidInput);
+}
+
+TEST(Sim, WriteVtuParsesAsXmlWithTheRightCounts) {
+    test::ScratchDir dir("sim-vtu");
+    const HexLattice L = HexLattice::fromPredicate(
+        openvdb::BBoxd(Vec3d(0.0), Vec3d(30, 20, 20)),
+        [](const openvdb::BBoxd& b) { return b.min()[0] < 15 || b.min()[2] < 5; }, 10.0);
+    std::vector<Vec3d> x = L.restPositions();
+    for (std::size_t n = 0; n < x.size(); ++n) x[n] += Vec3d(0.5 * double(n), 0.25, -1.0);
+    const std::string path = dir.file("lattice.vtu");
+    writeVtu(path, L, x);
+    EXPECT_THROW(writeVtu(dir.file("bad.vtu"), L, std::vector<Vec3d>(2)), InvalidInput);
+    std::size_t files = 0;
+    for ([[maybe_unused]] const auto& f : std::filesystem::directory_iterator(dir.path())) ++files;
+    EXPECT_EQ(files, 1u) << "a temporary file was left behind";
+
+    const std::string script = dir.file("check.py"), out = dir.file("out.txt");
+    {
+        std::ofstream py(script);
+        py << "import sys, xml.etree.ElementTree as ET\n"
+              "root = ET.parse(sys.argv[1]).getroot()\n"
+              "piece = root.find('UnstructuredGrid/Piece')\n"
+              "arr = {a.get('Name'): a.text.split() for a in piece.iter('DataArray')}\n"
+              "pts = piece.find('Points/DataArray').text.split()\n"
+              "disp = [float(v) for v in arr['displacement']]\n"
+              "print(root.get('type'), piece.get('NumberOfPoints'), piece.get('NumberOfCells'),\n"
+              "      len(pts) // 3, len(disp) // 3, len(arr['connectivity']), len(arr['offsets']),\n"
+              "      set(arr['types']) == {'12'}, max(int(v) for v in arr['connectivity']),\n"
+              "      '%.6f' % disp[3 * 5], len(arr['fixed']), len(arr['element']))\n";
+    }
+    const std::string cmd = "python3 " + script + " " + path + " > " + out + " 2>&1";
+    ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+    std::ifstream in(out);
+    std::stringstream s;
+    s << in.rdbuf();
+    const std::size_t nn = L.nodeCount(), ne = L.elementCount();
+    std::ostringstream want;
+    want << "UnstructuredGrid " << nn << " " << ne << " " << nn << " " << nn << " " << 8 * ne << " "
+         << ne << " True " << nn - 1 << " 2.500000 " << nn << " " << ne << "\n";
+    EXPECT_EQ(s.str(), want.str());
+}
+
+TEST(Sim, TimingOfOneStepOnAHalfFullBodySizedBox) {
+    // 10 mm lattice over a 400 x 300 x 600 mm box, its lower half full: 36000 elements.
+    const openvdb::BBoxd box(Vec3d(0.0), Vec3d(400, 300, 600));
+    const auto t0 = std::chrono::steady_clock::now();
+    HexLattice L = HexLattice::fromPredicate(
+        box, [](const openvdb::BBoxd& b) { return b.getCenter()[2] < 300; }, 10.0);
+    L.fixWhere([](const Vec3d& p) { return p[2] < 1e-9; });
+    const double tLattice = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    ASSERT_EQ(L.elementCount(), 36000u);
+    for (const auto kind : {LinearSolverKind::ConjugateGradient, LinearSolverKind::SimplicialLDLT}) {
+        if (kind == LinearSolverKind::SimplicialLDLT && !std::getenv("FEMO_SIM_TIME_LDLT")) continue;
+        CorotationalOptions opt;
+        opt.method = Integration::BackwardEuler;
+        opt.linearSolver = kind;
+        opt.linearTolerance = 1e-8;
+        CorotationalSolver s(L, opt);
+        const auto g = s.gravity(Vec3d(0, 0, -9810));
+        const StepReport first = s.step(g);
+        const StepReport second = s.step(g);
+        std::printf("[sim timing] %zu elements, %zu nodes, lattice %.3f s; backward Euler with %s: "
+                    "first step %.3f s, second %.3f s (%d CG iterations), max |u| %.4f mm\n",
+                    L.elementCount(), L.nodeCount(), tLattice,
+                    kind == LinearSolverKind::SimplicialLDLT ? "LDLT" : "CG", first.seconds,
+                    second.seconds, second.linearIterations, second.maxDisplacement);
+        EXPECT_GT(second.maxDisplacement, 0.0);
+    }
+}
