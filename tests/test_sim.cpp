@@ -116,6 +116,28 @@ TEST(Sim, HexStiffnessIsSymmetricPsdWithSixRigidModes) {
         }
         EXPECT_LE((K * u).norm(), 1e-10 * top * u.norm()) << m;
     }
+    // Energy of an affine field u = G X: trilinear elements represent it exactly, so
+    // u^T K u / 2 = V (lambda tr(eps)^2 / 2 + mu eps:eps), eps = sym G (shear included), on the
+    // cube and on a parallelepiped (an affine image of it: a non-diagonal Jacobian).
+    const double E = 7.0, nu = 0.3, lambda = E * nu / ((1 + nu) * (1 - 2 * nu)), mu = E / (2 * (1 + nu));
+    Eigen::Matrix3d G, S;
+    G << 0.01, 0.03, -0.02, 0.005, -0.015, 0.025, 0.04, -0.01, 0.02;
+    S << 1.0, 0.3, 0.1, 0.0, 1.2, -0.2, 0.1, 0.0, 0.9;
+    for (const bool sheared : {false, true}) {
+        std::array<Vec3d, 8> hex = cube;
+        if (sheared)
+            for (auto& p : hex) p = apply(S, p);
+        const HexStiffness Ks = hexStiffness(hex, E, nu);
+        Eigen::Matrix<double, 24, 1> u;
+        for (int a = 0; a < 8; ++a) {
+            const Vec3d d = apply(G, hex[a]);
+            for (int i = 0; i < 3; ++i) u[3 * a + i] = d[i];
+        }
+        const Eigen::Matrix3d eps = 0.5 * (G + G.transpose());
+        const double V = 1000.0 * (sheared ? S.determinant() : 1.0);
+        const double exact = V * (0.5 * lambda * eps.trace() * eps.trace() + mu * (eps.array() * eps.array()).sum());
+        EXPECT_NEAR(0.5 * u.dot(Ks * u), exact, 1e-10 * exact) << (sheared ? "parallelepiped" : "cube");
+    }
     EXPECT_THROW(hexStiffness(cube, 10.0, 0.5), InvalidInput);
     EXPECT_THROW(hexStiffness(cube, -1.0, 0.3), InvalidInput);
 }
@@ -516,21 +538,37 @@ TEST(Sim, TimingOfOneStepOnAHalfFullBodySizedBox) {
     L.fixWhere([](const Vec3d& p) { return p[2] < 1e-9; });
     const double tLattice = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     ASSERT_EQ(L.elementCount(), 36000u);
-    for (const auto kind : {LinearSolverKind::ConjugateGradient, LinearSolverKind::SimplicialLDLT}) {
-        if (kind == LinearSolverKind::SimplicialLDLT && !std::getenv("FEMO_SIM_TIME_LDLT")) continue;
+    // Backward Euler with CG always; quasi-static Newton with CG and backward Euler with LDLT on
+    // request (LDLT's fill-in on a 3-D lattice of 118k dofs takes tens of minutes here).
+    struct Run {
+        Integration method;
+        LinearSolverKind kind;
+        const char *name, *env;
+    };
+    for (const Run& run : {Run{Integration::BackwardEuler, LinearSolverKind::ConjugateGradient,
+                               "backward Euler, CG", nullptr},
+                           Run{Integration::QuasiStatic, LinearSolverKind::ConjugateGradient,
+                               "quasi-static Newton, CG", "FEMO_SIM_TIME_QS"},
+                           Run{Integration::BackwardEuler, LinearSolverKind::SimplicialLDLT,
+                               "backward Euler, LDLT", "FEMO_SIM_TIME_LDLT"}}) {
+        if (run.env && !std::getenv(run.env)) continue;
         CorotationalOptions opt;
-        opt.method = Integration::BackwardEuler;
-        opt.linearSolver = kind;
+        opt.method = run.method;
+        opt.linearSolver = run.kind;
         opt.linearTolerance = 1e-8;
+        opt.linearMaxIterations = 20000;
+        opt.tolerance = 1e-6;
         CorotationalSolver s(L, opt);
         const auto g = s.gravity(Vec3d(0, 0, -9810));
         const StepReport first = s.step(g);
         const StepReport second = s.step(g);
-        std::printf("[sim timing] %zu elements, %zu nodes, lattice %.3f s; backward Euler with %s: "
-                    "first step %.3f s, second %.3f s (%d CG iterations), max |u| %.4f mm\n",
-                    L.elementCount(), L.nodeCount(), tLattice,
-                    kind == LinearSolverKind::SimplicialLDLT ? "LDLT" : "CG", first.seconds,
-                    second.seconds, second.linearIterations, second.maxDisplacement);
+        std::printf("[sim timing] %zu elements, %zu nodes, lattice %.3f s; %s: first step %.3f s "
+                    "(pattern + %d Newton), second %.3f s (%d Newton, %d CG iterations), max |u| "
+                    "%.4f mm\n",
+                    L.elementCount(), L.nodeCount(), tLattice, run.name, first.seconds,
+                    first.iterations, second.seconds, second.iterations, second.linearIterations,
+                    second.maxDisplacement);
+        std::fflush(stdout);
         EXPECT_GT(second.maxDisplacement, 0.0);
     }
 }

@@ -50,7 +50,10 @@ enum class Integration {
     BackwardEuler  ///< one linearised backward-Euler step (Baraff & Witkin 1998)
 };
 
-/// Linear solver of every step's system.
+/// Linear solver of every step's system. LDL^T is exact and the default, but its fill-in grows
+/// fast on a 3-D lattice: 36000 cells (118k dofs) did not factorise in 27 minutes here, while
+/// one backward-Euler step with CG took 1.2-2.5 s (test Sim.TimingOfOneStep...). Use CG beyond
+/// a few thousand cells.
 enum class LinearSolverKind {
     SimplicialLDLT,    ///< Eigen's sparse LDL^T (symbolic analysis cached, refactorised per solve)
     ConjugateGradient  ///< Eigen's CG with a Jacobi preconditioner (large lattices)
