@@ -340,11 +340,4 @@ void writeLabelImage(const std::string& path, const openvdb::Int32Grid& labels,
     }
 }
 
-void writeFloatImage(const std::string& path, const openvdb::FloatGrid& grid,
-                     const ImageGeometry& geometry) {
-    if (!isImagePath(path))
-        throw IoError(path, "unknown image extension (use .nii, .nii.gz, .nrrd, .mha, .mhd)");
-    writeDense<float>(path, grid, geometry);
-}
-
 }  // namespace femo::io

@@ -41,10 +41,6 @@ openvdb::FloatGrid::Ptr readIntensityImage(const std::string& path);
 void writeLabelImage(const std::string& path, const openvdb::Int32Grid& labels,
                      const ImageGeometry& geometry);
 
-/// @brief Write a float grid over @a geometry (voxels outside the grid take its background).
-void writeFloatImage(const std::string& path, const openvdb::FloatGrid& grid,
-                     const ImageGeometry& geometry);
-
 /// @brief True for extensions ITK reads here (.nii, .nii.gz, .nrrd, .nhdr, .mha, .mhd).
 bool isImagePath(const std::string& path);
 
