@@ -1,6 +1,6 @@
 /// @file atomic_file.h
 /// @brief Write-to-temporary-then-rename, so a failure or a kill never leaves a half-written
-/// file that looks whole (DESIGN.md, conventions).
+/// file that looks whole (docs/design.md, File conventions).
 #pragma once
 
 #include <string>

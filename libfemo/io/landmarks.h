@@ -21,10 +21,11 @@ struct Landmarks {
     bool has(const std::string& name) const { return points.count(name) != 0; }
 };
 
-/// Maternal landmark names (DESIGN.md).
+/// Maternal landmark names (docs/design.md, File conventions).
 inline constexpr const char* kMaternalLandmarks[] = {"femoral_head_left", "femoral_head_right",
                                                      "l3_l4_disc"};
-/// The 22 fetal armature landmarks of the method, in DESIGN.md's order.
+/// The 22 fetal armature landmarks of the method, in the order of docs/design.md, File
+/// conventions.
 inline constexpr const char* kFetalLandmarks[] = {"cortex_center",
                                                   "c1",
                                                   "c7",

@@ -310,8 +310,8 @@ void writePly(const std::string& path, const TriangleMesh& mesh, MeshEncoding en
     }
     static_assert(std::endian::native == std::endian::little,
                   "binary writers assume little endian");
-    // The body in one buffer filled by memcpy (a stream write per element took 0.15 s for a
-    // 1 M-face fetal body).
+    // The body in one buffer filled by memcpy: a stream write per element is slow for meshes
+    // of a million faces.
     const std::string header = out.str();
     std::string bytes(header.size() + 12 * mesh.points.size() + 13 * mesh.triangles.size(), '\0');
     char* w = bytes.data();
@@ -346,7 +346,7 @@ TriangleMesh readObj(const std::string& path, const std::string& data) {
             try {
                 mesh.points.emplace_back(std::stof(sx), std::stof(sy), std::stof(sz));
             } catch (const std::exception&) {
-                // std::stof throws on "nan"? no: it parses it; a non-number ends up here.
+                // A non-number ("nan" and "inf" parse; validate() refuses them).
                 throw IoError(path, "line " + std::to_string(lineNo) + ": malformed vertex");
             }
         } else if (line[0] == 'f' && (line[1] == ' ' || line[1] == '\t')) {
