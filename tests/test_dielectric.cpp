@@ -1,4 +1,5 @@
 // Gabriel 1996 Cole-Cole properties, tissue properties and the Debye fit.
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -85,6 +86,38 @@ TEST(Dielectric, FrequencyOutsideValidityRangeIsRefused) {
     EXPECT_THROW(checkFrequency(std::nan("")), InvalidInput);
     EXPECT_NO_THROW(checkFrequency(10.0));
     EXPECT_NO_THROW(checkFrequency(100e9));
+}
+
+TEST(Dielectric, MaterialsOfLabelsComeFromTheTable) {
+    const auto& table = TissueTable::builtin();
+    // At a frequency: each label's tissueProperties(), in the order of the ids.
+    const auto at900 = materialsFor({21, 1}, 900e6, table);
+    ASSERT_EQ(at900.size(), 2u);
+    for (int i = 0; i < 2; ++i) {
+        const auto p = tissueProperties(*table.byId(i == 0 ? 21 : 1), 900e6);
+        EXPECT_EQ(at900[i].id, p.id);
+        EXPECT_EQ(at900[i].name, p.name);
+        EXPECT_EQ(at900[i].model, p.model);
+        EXPECT_DOUBLE_EQ(at900[i].epsR, p.epsR);
+        EXPECT_DOUBLE_EQ(at900[i].sigma, p.sigma);
+    }
+    // Without: name, density and stand-in only; an id the table lacks is "unknown".
+    const auto plain = materialsFor({1, 999}, 0.0, table);
+    ASSERT_EQ(plain.size(), 2u);
+    EXPECT_EQ(plain[0].name, "maternal_body");
+    EXPECT_DOUBLE_EQ(plain[0].densityKgM3, table.byId(1)->densityKgM3);
+    EXPECT_EQ(plain[0].standIn, table.byId(1)->standIn);
+    EXPECT_DOUBLE_EQ(plain[0].epsR, 1.0);
+    EXPECT_EQ(plain[1].id, 999);
+    EXPECT_EQ(plain[1].name, "label_999");
+    EXPECT_EQ(plain[1].model, "unknown");
+    // With a frequency, an id the table lacks has no properties.
+    EXPECT_THAT(
+        [&] {
+            materialsFor({1, 999}, 900e6, table);
+        },
+        testing::Throws<InvalidInput>(testing::Property(
+            &Error::reason, "label 999 is not in the tissue table: no dielectric properties")));
 }
 
 TEST(Dielectric, TissuePropertiesComeFromTheTable) {

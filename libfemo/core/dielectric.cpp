@@ -1,5 +1,6 @@
-// Gabriel 1996 4-Cole-Cole dielectric model, tissue properties at a frequency, and a 3-pole
-// Debye fit (see dielectric.h for the formulas and their sources).
+// Gabriel 1996 4-Cole-Cole dielectric model, tissue properties at a frequency (one tissue or
+// the materials of a set of labels), and a 3-pole Debye fit (see dielectric.h for the formulas and
+// their sources).
 #include "libfemo/core/dielectric.h"
 
 #include <Eigen/Dense>
@@ -178,6 +179,37 @@ TissueProperties tissueProperties(const Tissue& tissue, double frequencyHz,
     p.sigma = d.sigma;
     p.model = "gabriel1996:" + row->tissue;
     return p;
+}
+
+std::vector<TissueProperties> materialsFor(const std::vector<int>& ids, double frequencyHz,
+                                           const TissueTable& table) {
+    std::vector<TissueProperties> out;
+    for (int id : ids) {
+        const Tissue* t = table.byId(id);
+        if (!t) {
+            if (frequencyHz > 0.0) {
+                throw InvalidInput("", "label " + std::to_string(id) +
+                                           " is not in the tissue table: no dielectric properties");
+            }
+            TissueProperties p;
+            p.id = id;
+            p.name = table.nameOf(id);
+            p.model = "unknown";
+            out.push_back(p);
+            continue;
+        }
+        if (frequencyHz > 0.0) {
+            out.push_back(tissueProperties(*t, frequencyHz));
+        } else {
+            TissueProperties p;
+            p.id = id;
+            p.name = t->name;
+            p.densityKgM3 = t->densityKgM3;
+            p.standIn = t->standIn;
+            out.push_back(p);
+        }
+    }
+    return out;
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -70,7 +70,7 @@ class ColeColeTable {
     std::vector<ColeCole> rows_;
 };
 
-/// What the export and reports say about a tissue at a frequency.
+/// What the exports and reports say about a tissue at a frequency.
 struct TissueProperties {
     int id = 0;
     std::string name;
@@ -86,6 +86,17 @@ struct TissueProperties {
 /// @throw femo::InvalidInput if the frequency is out of range or the Gabriel row is unknown
 TissueProperties tissueProperties(const Tissue& tissue, double frequencyHz,
                                   const ColeColeTable& table = ColeColeTable::builtin());
+
+/// @brief The materials of a set of labels, one per id of @a ids, in that order.
+///
+/// With a frequency (> 0) each is tissueProperties() of its tissue. Without (0) each has only
+/// the tissue's name, density and stand-in, its eps_r and sigma left at 1 and 0. An id absent
+/// from @a table takes TissueProperties' defaults, the table's name for it ("label_<id>") and
+/// the model "unknown"; with a frequency it is an error.
+/// @throw femo::InvalidInput if a frequency is given and an id is absent from @a table, or
+///        as tissueProperties()
+std::vector<TissueProperties> materialsFor(const std::vector<int>& ids, double frequencyHz,
+                                           const TissueTable& table);
 
 /// Options of the Debye fit.
 struct DebyeFitOptions {

@@ -273,37 +273,6 @@ bool formatNeedsFrequency(ExportFormat format) {
            format == ExportFormat::Meep;
 }
 
-std::vector<TissueProperties> materialsFor(const std::vector<int>& ids, double frequencyHz,
-                                           const TissueTable& table) {
-    std::vector<TissueProperties> out;
-    for (int id : ids) {
-        const Tissue* t = table.byId(id);
-        if (!t) {
-            if (frequencyHz > 0.0) {
-                throw InvalidInput("", "label " + std::to_string(id) +
-                                           " is not in the tissue table: no dielectric properties");
-            }
-            TissueProperties p;
-            p.id = id;
-            p.name = table.nameOf(id);
-            p.model = "unknown";
-            out.push_back(p);
-            continue;
-        }
-        if (frequencyHz > 0.0) {
-            out.push_back(tissueProperties(*t, frequencyHz));
-        } else {
-            TissueProperties p;
-            p.id = id;
-            p.name = t->name;
-            p.densityKgM3 = t->densityKgM3;
-            p.standIn = t->standIn;
-            out.push_back(p);
-        }
-    }
-    return out;
-}
-
 std::vector<int> presentLabels(const openvdb::Int32Grid& labels, const ImageGeometry& g) {
     const Coord base = imageBase(labels, g);
     const CoordBBox box(base, base + g.size - Coord(1));

@@ -59,12 +59,6 @@ struct ExportResult {
     nlohmann::json report;           ///< format details, materials, snippets
 };
 
-/// @brief Material table for the labels present: properties at @a frequencyHz (0 = density
-/// only) for each id, in ascending id order. Ids absent from the table get their constants
-/// from the table's default (eps 1, sigma 0) and a warning entry.
-std::vector<TissueProperties> materialsFor(const std::vector<int>& ids, double frequencyHz,
-                                           const TissueTable& table);
-
 /// @brief Distinct non-zero labels of @a labels inside the box [0, size).
 std::vector<int> presentLabels(const openvdb::Int32Grid& labels, const ImageGeometry& geometry);
 
