@@ -3,8 +3,10 @@
 /// images (NIfTI, MetaImage, NRRD), raw + JSON header, gprMax HDF5 + materials, openEMS/CSXCAD
 /// discrete material HDF5 + XML snippet, MEEP epsilon HDF5, and VTK image data (.vti).
 ///
-/// The label map stays sparse; a dense slab exists only while it streams out. The solver
-/// layouts follow the solvers' sources (DESIGN.md, "Solver formats"):
+/// exportLabels() checks the options and the output paths and calls the format's writer; each
+/// writer may also be called alone. The label map stays sparse; a dense slab exists only while
+/// it streams out. The materials come from femo::materialsFor() (core/dielectric.h). The solver
+/// layouts follow the solvers' sources (docs/design.md, "Solver formats"):
 ///  - gprMax #geometry_objects_read: root dataset /data, int16, C-order shape (Nx, Ny, Nz)
 ///    (indexed [x][y][z]); -1 = build nothing; root attribute dx_dy_dz (3 doubles, metres);
 ///    value i = the i-th #material line of the materials file.
@@ -64,15 +66,23 @@ std::vector<int> presentLabels(const openvdb::Int32Grid& labels, const ImageGeom
 
 /// @brief Export @a labels (an Int32Grid with femo:image_size, as `femo rasterize` writes)
 /// to @a path in @a options.format.
-/// @throw femo::InvalidInput (existing output without force, frequency out of range or
-///        missing, oblique grid for a solver format, labels that do not fit the format)
+/// @param interrupter progress and interruption (the slabs streaming out), may be null
+/// @throw femo::UsageError (no frequency for a solver format, Debye dispersion for another
+///        format than gprmax, an extension that does not fit the format)
+/// @throw femo::InvalidInput (existing output without force, frequency out of range, oblique
+///        grid for a solver format, labels that do not fit the format)
 /// @throw femo::IoError if a file cannot be written
+/// @throw femo::Interrupted if @a interrupter asks
 ExportResult exportLabels(const openvdb::Int32Grid& labels, const std::string& path,
                           const ExportOptions& options,
                           openvdb::util::NullInterrupter* interrupter = nullptr);
 
-/// @brief gprMax geometry (HDF5 /data int16 [x][y][z], dx_dy_dz) and its materials file.
-/// Labels map to 0..K-1 in ascending id order, outside (0) to -1.
+/// @brief gprMax geometry (HDF5 /data int16 [x][y][z], dx_dy_dz) and its materials file
+/// (with options.debye, a 3-pole Debye fit over options.debyeBand per Gabriel tissue).
+/// Labels map to 0..K-1 in ascending id order, outside (0) to -1. Writes @a h5Path and
+/// @a materialsPath without checking whether they exist.
+/// @throw femo::InvalidInput (frequency out of range, oblique grid, negative labels, more
+///        than 32767 labels)
 ExportResult writeGprMax(const openvdb::Int32Grid& labels, const ImageGeometry& geometry,
                          const std::string& h5Path, const std::string& materialsPath,
                          const ExportOptions& options,
@@ -80,23 +90,29 @@ ExportResult writeGprMax(const openvdb::Int32Grid& labels, const ImageGeometry& 
 
 /// @brief openEMS / CSXCAD discrete material HDF5 and the XML snippet that loads it.
 /// Index 0 is the outside (the table's id 0, air); labels map to 1..K in ascending id order.
+/// @throw femo::InvalidInput (frequency out of range, oblique grid, more than 254 labels)
 ExportResult writeOpenEms(const openvdb::Int32Grid& labels, const ImageGeometry& geometry,
                           const std::string& h5Path, const std::string& xmlPath,
                           const ExportOptions& options,
                           openvdb::util::NullInterrupter* interrupter = nullptr);
 
 /// @brief MEEP epsilon grid ("eps", double, [x][y][z]; "sigma" beside it for reference).
+/// @throw femo::InvalidInput (frequency out of range, oblique grid)
 ExportResult writeMeep(const openvdb::Int32Grid& labels, const ImageGeometry& geometry,
                        const std::string& h5Path, const ExportOptions& options,
                        openvdb::util::NullInterrupter* interrupter = nullptr);
 
-/// @brief Raw little-endian labels (x fastest) and a JSON header beside it.
+/// @brief Raw little-endian labels (x fastest) and a JSON header beside it (geometry, and
+/// each label's tissue; its dielectric properties too with options.frequencyHz).
+/// @throw femo::InvalidInput (negative labels, labels that do not fit the type, frequency out
+///        of range)
 ExportResult writeRaw(const openvdb::Int32Grid& labels, const ImageGeometry& geometry,
                       const std::string& rawPath, const std::string& headerPath,
                       const ExportOptions& options,
                       openvdb::util::NullInterrupter* interrupter = nullptr);
 
-/// @brief VTK XML image data (cell data "labels", appended raw binary), for ParaView.
+/// @brief VTK XML image data (cell data "labels", appended raw binary), for ParaView. The
+/// type is the smallest of UInt8, Int16, Int32 that holds the labels; @a options is unused.
 ExportResult writeVti(const openvdb::Int32Grid& labels, const ImageGeometry& geometry,
                       const std::string& path, const ExportOptions& options,
                       openvdb::util::NullInterrupter* interrupter = nullptr);
