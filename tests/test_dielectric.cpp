@@ -86,6 +86,13 @@ TEST(Dielectric, FrequencyOutsideValidityRangeIsRefused) {
     EXPECT_THROW(checkFrequency(std::nan("")), InvalidInput);
     EXPECT_NO_THROW(checkFrequency(10.0));
     EXPECT_NO_THROW(checkFrequency(100e9));
+    // The error names the parameter it is given.
+    EXPECT_THAT([] { checkFrequency(5.0, "frequencyHz"); },
+                testing::Throws<InvalidInput>(testing::AllOf(
+                    testing::Property(&Error::file, "frequencyHz"),
+                    testing::Property(&Error::reason,
+                                      "frequency 5 Hz is outside the validity range of the "
+                                      "Gabriel 1996 model (10 Hz - 100 GHz)"))));
 }
 
 TEST(Dielectric, MaterialsOfLabelsComeFromTheTable) {

@@ -1,5 +1,6 @@
 // Exports read back by independent readers: ITK for images, the HDF5 C library for gprMax,
 // openEMS and MEEP layouts, a byte-level reader for raw and VTI, and h5py/nibabel if present.
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <hdf5.h>
 
@@ -90,6 +91,14 @@ std::vector<T> readAttr(hid_t obj, const char* name, hid_t memType, H5T_class_t 
     return v;
 }
 
+/// Matches a call that throws an @a E about @a file whose reason contains @a text.
+template <typename E = InvalidInput>
+auto throwsAbout(const std::string& file, const std::string& text) {
+    return testing::Throws<E>(
+        testing::AllOf(testing::Property(&Error::file, file),
+                       testing::Property(&Error::reason, testing::HasSubstr(text))));
+}
+
 std::vector<std::string> lines(const std::string& path) {
     std::ifstream f(path);
     std::vector<std::string> out;
@@ -119,13 +128,38 @@ TEST(Export, ImagesRoundTripThroughItk) {
                 for (int k = 0; k < NZ; ++k)
                     ASSERT_EQ(acc.getValue(Coord(i, j, k)), labelAt(i, j, k)) << name;
         // An existing output is refused unless forced.
-        EXPECT_THROW(io::exportLabels(*labels(), dir.file(name), o), InvalidInput);
+        EXPECT_THAT([&] { io::exportLabels(*labels(), dir.file(name), o); },
+                    throwsAbout(dir.file(name), "exists (set force to overwrite)"));
         o.force = true;
         EXPECT_NO_THROW(io::exportLabels(*labels(), dir.file(name), o));
     }
     io::ExportOptions wrong;
     wrong.format = io::ExportFormat::Nifti;
-    EXPECT_THROW(io::exportLabels(*labels(), dir.file("l.mha2"), wrong), UsageError);
+    EXPECT_THAT([&] { io::exportLabels(*labels(), dir.file("l.mha2"), wrong); },
+                throwsAbout(dir.file("l.mha2"), "the nifti format needs .nii, .nii.gz"));
+}
+
+TEST(Export, FormatNamesAndPaths) {
+    for (const char* name : {"nifti", "mha", "nrrd", "raw", "gprmax", "openems", "meep", "vti"})
+        EXPECT_EQ(io::formatName(io::parseExportFormat(name)), name);
+    EXPECT_THAT([] { io::parseExportFormat("stl"); },
+                throwsAbout("format",
+                            "unknown export format 'stl' (nifti, mha, nrrd, raw, "
+                            "gprmax, openems, meep, vti)"));
+    EXPECT_EQ(io::exportPaths("d/m.h5", io::ExportFormat::Gprmax),
+              (std::vector<std::string>{"d/m.h5", "d/m_materials.txt"}));
+    EXPECT_EQ(io::exportPaths("d/m.hdf5", io::ExportFormat::Openems),
+              (std::vector<std::string>{"d/m.hdf5", "d/m.xml"}));
+    EXPECT_EQ(io::exportPaths("d/m.raw", io::ExportFormat::Raw),
+              (std::vector<std::string>{"d/m.raw", "d/m.json"}));
+    EXPECT_EQ(io::exportPaths("d/m.seg.nrrd", io::ExportFormat::Nrrd),
+              (std::vector<std::string>{"d/m.seg.nrrd"}));
+    EXPECT_THAT([] { io::exportPaths("d/m.json", io::ExportFormat::Raw); },
+                throwsAbout("d/m.json", "a raw export cannot be named .json"));
+    EXPECT_THAT([] { io::exportPaths("d/m.vtk", io::ExportFormat::Vti); },
+                throwsAbout("d/m.vtk", "the vti format needs .vti"));
+    EXPECT_THAT([] { io::exportPaths("d/m.nii", io::ExportFormat::Meep); },
+                throwsAbout("d/m.nii", "the meep format needs .h5, .hdf5"));
 }
 
 TEST(Export, GprMaxLayoutAndMaterials) {
@@ -199,10 +233,27 @@ TEST(Export, GprMaxLayoutAndMaterials) {
     // Frequency: required, and within 10 Hz - 100 GHz.
     io::ExportOptions none;
     none.format = io::ExportFormat::Gprmax;
-    EXPECT_THROW(io::exportLabels(*labels(), dir.file("b.h5"), none), UsageError);
+    EXPECT_THAT([&] { io::exportLabels(*labels(), dir.file("b.h5"), none); },
+                throwsAbout("frequencyHz", "a frequency is required for the gprmax format"));
     none.frequencyHz = 2e11;
-    EXPECT_THROW(io::exportLabels(*labels(), dir.file("b.h5"), none), InvalidInput);
+    EXPECT_THAT([&] { io::exportLabels(*labels(), dir.file("b.h5"), none); },
+                throwsAbout("frequencyHz",
+                            "outside the validity range of the Gabriel 1996 "
+                            "model (10 Hz - 100 GHz)"));
     EXPECT_FALSE(std::filesystem::exists(dir.file("b.h5")));
+    // Debye dispersion: gprMax only, over a band within the model's range.
+    io::ExportOptions dispersive = o;
+    dispersive.format = io::ExportFormat::Meep;
+    EXPECT_THAT([&] { io::exportLabels(*labels(), dir.file("d.h5"), dispersive); },
+                throwsAbout("debye", "Debye dispersion is only written for the gprmax format"));
+    dispersive.format = io::ExportFormat::Gprmax;
+    dispersive.debyeBand = {3e9, 1e9};
+    EXPECT_THAT([&] { io::exportLabels(*labels(), dir.file("d.h5"), dispersive); },
+                throwsAbout("debyeBand", "Debye band is empty (min >= max)"));
+    dispersive.debyeBand = {1.0, 1e9};
+    EXPECT_THAT([&] { io::exportLabels(*labels(), dir.file("d.h5"), dispersive); },
+                throwsAbout("debyeBand", "frequency 1 Hz is outside the validity range"));
+    EXPECT_FALSE(std::filesystem::exists(dir.file("d.h5")));
 }
 
 TEST(Export, OpenEmsDiscreteMaterialLayout) {
@@ -335,6 +386,15 @@ TEST(Export, RawWithJsonHeader) {
     const std::size_t at = 2 * ((3 * NY + 2) * NX + 5);  // voxel (5, 2, 3), little endian
     EXPECT_EQ(int(std::uint8_t(wide[at])) + 256 * int(std::uint8_t(wide[at + 1])),
               labelAt(5, 2, 3));
+
+    // Labels above 255 do not fit uint8; the refused export leaves nothing behind.
+    auto big = labels();
+    big->tree().setValue(Coord(1, 1, 1), 300);
+    o.rawType = io::RawType::UInt8;
+    EXPECT_THAT([&] { io::exportLabels(*big, dir.file("big.raw"), o); },
+                throwsAbout("rawType", "label 300 does not fit uint8"));
+    EXPECT_FALSE(std::filesystem::exists(dir.file("big.raw")));
+    EXPECT_FALSE(std::filesystem::exists(dir.file("big.json")));
 }
 
 TEST(Export, VtiCellData) {
@@ -368,9 +428,15 @@ TEST(Export, ObliqueGridIsRefusedBySolverFormats) {
     io::ExportOptions o;
     o.format = io::ExportFormat::Gprmax;
     o.frequencyHz = 1e9;
-    EXPECT_THROW(io::exportLabels(*labels(g), dir.file("m.h5"), o), InvalidInput);
+    const std::string oblique = "needs an axis-aligned LPS grid (identity direction)";
+    EXPECT_THAT([&] { io::exportLabels(*labels(g), dir.file("m.h5"), o); },
+                throwsAbout(dir.file("m.h5"), "gprmax " + oblique));
     o.format = io::ExportFormat::Openems;
-    EXPECT_THROW(io::exportLabels(*labels(g), dir.file("m.h5"), o), InvalidInput);
+    EXPECT_THAT([&] { io::exportLabels(*labels(g), dir.file("m.h5"), o); },
+                throwsAbout(dir.file("m.h5"), "openems " + oblique));
+    o.format = io::ExportFormat::Meep;
+    EXPECT_THAT([&] { io::exportLabels(*labels(g), dir.file("m.h5"), o); },
+                throwsAbout(dir.file("m.h5"), "meep " + oblique));
     // Images keep the direction.
     o.format = io::ExportFormat::Nifti;
     io::exportLabels(*labels(g), dir.file("m.nii.gz"), o);
@@ -391,17 +457,42 @@ TEST(ExportCli, CommandAndIndependentPythonReaders) {
     run = femo::test::runFemo("export " + dir.file("labels.vdb") + " --format nifti --out " +
                               dir.file("l.nii.gz"));
     ASSERT_EQ(run.status, 0) << run.err;
-    run = femo::test::runFemo("export " + dir.file("labels.vdb") +
-                              " --format gprmax --frequency 5 --out " + dir.file("x.h5"));
-    EXPECT_EQ(run.status, 1);
-    EXPECT_NE(run.err.find("10 Hz - 100 GHz"), std::string::npos) << run.err;
-    run = femo::test::runFemo("export " + dir.file("labels.vdb") + " --format gprmax --out " +
-                              dir.file("x.h5"));
-    EXPECT_EQ(run.status, 2);
-    run = femo::test::runFemo("export " + dir.file("labels.vdb") + " --format nifti --out " +
-                              dir.file("l.nii.gz"));
-    EXPECT_EQ(run.status, 1);
-    EXPECT_NE(run.err.find("exists"), std::string::npos);
+    // Bad values: exit status 1, one line naming the flag (or the file).
+    auto failsWith = [&](const std::string& args, int status, const std::string& line) {
+        const auto r = femo::test::runFemo("export " + dir.file("labels.vdb") + " " + args);
+        EXPECT_EQ(r.status, status) << args;
+        EXPECT_EQ(r.err, "femo: error: " + line + "\n") << args;
+    };
+    failsWith("--format gprmax --frequency 5 --out " + dir.file("x.h5"), 1,
+              "--frequency: frequency 5 Hz is outside the validity range of the Gabriel 1996 "
+              "model (10 Hz - 100 GHz)");
+    failsWith("--format gprmax --frequency 9e8 --debye 3e9:1e9 --out " + dir.file("x.h5"), 1,
+              "--debye: Debye band is empty (min >= max)");
+    failsWith("--format nifti --out " + dir.file("l.nii.gz"), 1,
+              dir.file("l.nii.gz") + ": exists (use --force to overwrite)");
+    failsWith("--format gprmax --frequency 9e8 --out " + dir.file("g.h5"), 1,
+              dir.file("g.h5") + ": exists (use --force to overwrite)");
+    failsWith("--format raw --dtype uint16 --report " + dir.file("l.nii.gz") + " --out " +
+                  dir.file("r.raw"),
+              1, dir.file("l.nii.gz") + ": exists (use --force to overwrite)");
+    // Bad usage: exit status 2.
+    failsWith("--format gprmax --out " + dir.file("x.h5"), 2,
+              "--frequency is required for --format gprmax");
+    failsWith("--format stl --out " + dir.file("x.stl"), 2,
+              "--format: unknown export format 'stl' (nifti, mha, nrrd, raw, gprmax, openems, "
+              "meep, vti)");
+    failsWith("--format nifti --out " + dir.file("x.mha"), 2,
+              dir.file("x.mha") + ": the nifti format needs .nii, .nii.gz");
+    failsWith("--format raw --out " + dir.file("x.json"), 2,
+              dir.file("x.json") + ": a raw export cannot be named .json");
+    failsWith("--format meep --frequency 9e8 --debye 1e8:3e9 --out " + dir.file("x.h5"), 2,
+              "Debye dispersion is only written for --format gprmax");
+    failsWith("--format raw --dtype int8 --out " + dir.file("x.raw"), 2,
+              "--dtype must be auto, uint8 or uint16");
+    failsWith("--format gprmax --frequency 9e8 --debye 3e9 --out " + dir.file("x.h5"), 2,
+              "--debye must be MIN:MAX in Hz, e.g. 100e6:6e9");
+    EXPECT_FALSE(std::filesystem::exists(dir.file("x.h5")));
+    EXPECT_FALSE(std::filesystem::exists(dir.file("r.raw")));
 
     const std::string py = femo::test::systemPython();
     if (py.empty()) GTEST_SKIP() << "no /usr/bin/python3 with h5py and nibabel";

@@ -6,6 +6,8 @@
 #include <filesystem>
 #include <iostream>
 #include <sstream>
+#include <string>
+#include <vector>
 
 #include "libfemo/core/error.h"
 #include "libfemo/io/atomic_file.h"
@@ -22,9 +24,20 @@ struct ExportArgs {
     bool force = false, noCompress = false;
 };
 
-void runExport(const ExportArgs& a) {
+/// @brief @a check's result; an InvalidInput it throws is bad usage (exit status 2), reported
+/// under the flag of the parameter it names.
+template <typename Check>
+auto asUsage(const CLI::App* command, Check&& check) {
+    try {
+        return check();
+    } catch (const InvalidInput& e) {
+        throw UsageError(flagName(command, e.file()), e.reason());
+    }
+}
+
+void runExport(const CLI::App* command, const ExportArgs& a) {
     io::ExportOptions options;
-    options.format = io::parseExportFormat(a.format);
+    options.format = asUsage(command, [&] { return io::parseExportFormat(a.format); });
     options.frequencyHz = a.frequency;
     options.force = a.force;
     options.compress = !a.noCompress;
@@ -49,9 +62,17 @@ void runExport(const ExportArgs& a) {
     if (io::formatNeedsFrequency(options.format) && !(a.frequency > 0.0)) {
         throw UsageError("", "--frequency is required for --format " + a.format);
     }
+    if (options.debye && options.format != io::ExportFormat::Gprmax) {
+        throw UsageError("", "Debye dispersion is only written for --format gprmax");
+    }
+    std::vector<std::string> outputs =
+        asUsage(command, [&] { return io::exportPaths(a.out, options.format); });
+    if (!a.report.empty()) outputs.push_back(a.report);
     std::error_code ec;
-    if (!a.report.empty() && !a.force && std::filesystem::exists(a.report, ec)) {
-        throw InvalidInput(a.report, "exists (use --force to overwrite)");
+    for (const auto& path : outputs) {
+        if (!a.force && std::filesystem::exists(path, ec)) {
+            throw InvalidInput(path, "exists (use --force to overwrite)");
+        }
     }
     io::requireFile(a.labels);
     const auto grids = io::readVdb(a.labels);
@@ -89,7 +110,12 @@ void setupExport(CLI::App& parent) {
     cmd->add_option("--report", args->report, "Also write the export report (JSON) here");
     cmd->add_flag("--force", args->force, "Overwrite existing outputs");
     cmd->add_option("--out", args->out, "Output file")->required();
-    cmd->callback([args] { runExport(*args); });
+    nameFlags(cmd, {{"format", "--format"},
+                    {"frequencyHz", "--frequency"},
+                    {"debye", "--debye"},
+                    {"debyeBand", "--debye"},
+                    {"rawType", "--dtype"}});
+    cmd->callback([cmd, args] { runExport(cmd, *args); });
 }
 
 CommandRegistrar reg("export", 110, &setupExport);

@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <optional>
 
+#include "libfemo/core/error.h"
 #include "tools/command.h"
 
 namespace femo::tools {
@@ -26,8 +27,14 @@ void setupSlice(CLI::App& parent) {
                     "Grid of a .vdb to show (default: labels, else the first)");
     cmd->add_option("--out", args->out, "view.png (tissue colours) or view.exr (float values)")
         ->required();
+    nameFlags(cmd, {{"axis", "--axis"}});
     cmd->callback([args] {
         const auto axis = io::parseSliceAxis(args->axis);
+        try {
+            io::checkSlicePath(args->out);
+        } catch (const InvalidInput& e) {
+            throw UsageError(e.file(), e.reason());  // --out of another type: bad usage
+        }
         const io::Slice s =
             io::sliceFile(args->file, axis, args->at, activeTissueTable(), args->grid);
         io::writeSlice(args->out, s);

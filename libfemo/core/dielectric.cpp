@@ -51,12 +51,12 @@ double tauUnit(const std::string& column, const std::string& path) {
 
 }  // namespace
 
-void checkFrequency(double frequencyHz) {
+void checkFrequency(double frequencyHz, const std::string& parameter) {
     if (!std::isfinite(frequencyHz) || frequencyHz < kGabrielMinHz || frequencyHz > kGabrielMaxHz) {
         std::ostringstream s;
         s << "frequency " << frequencyHz
           << " Hz is outside the validity range of the Gabriel 1996 model (10 Hz - 100 GHz)";
-        throw InvalidInput("", s.str());
+        throw InvalidInput(parameter, s.str());
     }
 }
 

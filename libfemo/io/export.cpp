@@ -28,8 +28,8 @@ std::string stemOf(const std::string& path) {
     return path.substr(0, path.size() - ext.size());
 }
 
-/// @brief Refuse @a path if its extension is not one of @a format's.
-/// @throw femo::UsageError (@a path) unless extensionOf(path) is one of @a allowed
+/// @brief Refuse @a path if it names a file of @a format's that @a path's extension is not.
+/// @throw femo::InvalidInput (@a path) unless extensionOf(path) is one of @a allowed
 void requireExtension(const std::string& path, ExportFormat format,
                       std::initializer_list<const char*> allowed) {
     const std::string ext = extensionOf(path);
@@ -37,19 +37,39 @@ void requireExtension(const std::string& path, ExportFormat format,
         if (ext == a) return;
     std::string list;
     for (const char* a : allowed) list += std::string(list.empty() ? "" : ", ") + a;
-    throw UsageError(path, "--format " + formatName(format) + " needs " + list);
+    throw InvalidInput(path, "the " + formatName(format) + " format needs " + list);
 }
 
 void refuseExisting(const std::string& path, bool force) {
     std::error_code ec;
     if (!force && std::filesystem::exists(path, ec)) {
-        throw InvalidInput(path, "exists (use --force to overwrite)");
+        throw InvalidInput(path, "exists (set force to overwrite)");
     }
 }
 
-/// The files an export of @a format to @a path writes: @a path first, then the file beside it
-/// that the format adds (raw: header, gprmax: materials, openems: XML).
-std::vector<std::string> outputPaths(const std::string& path, ExportFormat format) {
+}  // namespace
+
+ExportFormat parseExportFormat(const std::string& name) {
+    std::string list;
+    for (const auto& [format, n] : kFormatNames) {
+        if (name == n) return format;
+        list += std::string(list.empty() ? "" : ", ") + n;
+    }
+    throw InvalidInput("format", "unknown export format '" + name + "' (" + list + ")");
+}
+
+std::string formatName(ExportFormat format) {
+    for (const auto& [f, name] : kFormatNames)
+        if (f == format) return name;
+    return "?";
+}
+
+bool formatNeedsFrequency(ExportFormat format) {
+    return format == ExportFormat::Gprmax || format == ExportFormat::Openems ||
+           format == ExportFormat::Meep;
+}
+
+std::vector<std::string> exportPaths(const std::string& path, ExportFormat format) {
     switch (format) {
         case ExportFormat::Nifti:
             requireExtension(path, format, {".nii", ".nii.gz"});
@@ -62,7 +82,7 @@ std::vector<std::string> outputPaths(const std::string& path, ExportFormat forma
             return {path};
         case ExportFormat::Raw: {
             const std::string header = stemOf(path) + ".json";
-            if (header == path) throw UsageError(path, "a raw export cannot be named .json");
+            if (header == path) throw InvalidInput(path, "a raw export cannot be named .json");
             return {path, header};
         }
         case ExportFormat::Gprmax:
@@ -81,50 +101,29 @@ std::vector<std::string> outputPaths(const std::string& path, ExportFormat forma
     return {path};
 }
 
-}  // namespace
-
-ExportFormat parseExportFormat(const std::string& name) {
-    std::string list;
-    for (const auto& [format, n] : kFormatNames) {
-        if (name == n) return format;
-        list += std::string(list.empty() ? "" : ", ") + n;
-    }
-    throw UsageError("", "unknown export format '" + name + "' (" + list + ")");
-}
-
-std::string formatName(ExportFormat format) {
-    for (const auto& [f, name] : kFormatNames)
-        if (f == format) return name;
-    return "?";
-}
-
-bool formatNeedsFrequency(ExportFormat format) {
-    return format == ExportFormat::Gprmax || format == ExportFormat::Openems ||
-           format == ExportFormat::Meep;
-}
-
 ExportResult exportLabels(const openvdb::Int32Grid& labels, const std::string& path,
                           const ExportOptions& options,
                           openvdb::util::NullInterrupter* interrupter) {
     if (formatNeedsFrequency(options.format) && !(options.frequencyHz > 0.0)) {
-        throw UsageError("", "--frequency is required for --format " + formatName(options.format));
+        throw InvalidInput("frequencyHz", "a frequency is required for the " +
+                                              formatName(options.format) + " format");
     }
-    if (options.frequencyHz != 0.0) checkFrequency(options.frequencyHz);
+    if (options.frequencyHz != 0.0) checkFrequency(options.frequencyHz, "frequencyHz");
     if (options.debye) {
         if (options.format != ExportFormat::Gprmax) {
-            throw UsageError("", "Debye dispersion is only written for --format gprmax");
+            throw InvalidInput("debye", "Debye dispersion is only written for the gprmax format");
         }
-        checkFrequency(options.debyeBand.minHz);
-        checkFrequency(options.debyeBand.maxHz);
+        checkFrequency(options.debyeBand.minHz, "debyeBand");
+        checkFrequency(options.debyeBand.maxHz, "debyeBand");
         if (!(options.debyeBand.maxHz > options.debyeBand.minHz)) {
-            throw InvalidInput("", "Debye band is empty (min >= max)");
+            throw InvalidInput("debyeBand", "Debye band is empty (min >= max)");
         }
     }
     const ImageGeometry g = geometryOfGrid(labels);
     if (g.size.x() <= 0 || g.size.y() <= 0 || g.size.z() <= 0) {
         throw InvalidInput(path, "the label map is empty (no femo:image_size, no active voxel)");
     }
-    const std::vector<std::string> files = outputPaths(path, options.format);
+    const std::vector<std::string> files = exportPaths(path, options.format);
     for (const auto& f : files) refuseExisting(f, options.force);
     ExportResult r;
     switch (options.format) {

@@ -15,6 +15,9 @@
 ///    including index 0), epsR, kappa, mueR, sigma, density (float[DB_Size]), Name;
 ///    /mesh/x, /mesh/y, /mesh/z: float cell edges in metres. Index 0 = background (air).
 ///  - MEEP epsilon_input_file: double dataset "eps", C-order shape (Nx, Ny, Nz).
+///
+/// Errors about an option name the ExportOptions field (InvalidInput::file() is "format",
+/// "frequencyHz", "debye", "debyeBand" or "rawType"); errors about a file name the file.
 #pragma once
 
 #include <openvdb/openvdb.h>
@@ -33,7 +36,7 @@ namespace femo::io {
 enum class ExportFormat { Nifti, Mha, Nrrd, Raw, Gprmax, Openems, Meep, Vti };
 
 /// @brief Parse "nifti", "mha", "nrrd", "raw", "gprmax", "openems", "meep", "vti".
-/// @throw femo::UsageError for another name
+/// @throw femo::InvalidInput ("format") for another name
 ExportFormat parseExportFormat(const std::string& name);
 /// Name of a format (inverse of parseExportFormat).
 std::string formatName(ExportFormat format);
@@ -61,16 +64,26 @@ struct ExportResult {
     nlohmann::json report;           ///< format details, materials, snippets
 };
 
+/// @brief The files an export of @a format to @a path writes: @a path first, then the file
+/// beside it that the format adds (raw: <stem>.json header; gprmax: <stem>_materials.txt;
+/// openems: <stem>.xml).
+/// @throw femo::InvalidInput (@a path) if the extension does not fit the format (nifti: .nii,
+///        .nii.gz; mha: .mha, .mhd; nrrd: .nrrd, .nhdr, .seg.nrrd; gprmax, openems, meep: .h5,
+///        .hdf5; vti: .vti; raw: anything but .json)
+std::vector<std::string> exportPaths(const std::string& path, ExportFormat format);
+
 /// @brief Distinct non-zero labels of @a labels inside the box [0, size).
 std::vector<int> presentLabels(const openvdb::Int32Grid& labels, const ImageGeometry& geometry);
 
 /// @brief Export @a labels (an Int32Grid with femo:image_size, as `femo rasterize` writes)
-/// to @a path in @a options.format.
+/// to @a path in @a options.format: exportPaths(@a path, format), each refused if it exists
+/// and options.force is not set.
 /// @param interrupter progress and interruption (the slabs streaming out), may be null
-/// @throw femo::UsageError (no frequency for a solver format, Debye dispersion for another
-///        format than gprmax, an extension that does not fit the format)
-/// @throw femo::InvalidInput (existing output without force, frequency out of range, oblique
-///        grid for a solver format, labels that do not fit the format)
+/// @throw femo::InvalidInput "frequencyHz" (missing for a solver format, outside 10 Hz -
+///        100 GHz), "debye" (Debye dispersion for another format than gprmax), "debyeBand"
+///        (outside 10 Hz - 100 GHz, or empty), "rawType" (labels above 255 as uint8); @a path
+///        (extension, existing output, empty label map, oblique grid for a solver format,
+///        labels that do not fit the format)
 /// @throw femo::IoError if a file cannot be written
 /// @throw femo::Interrupted if @a interrupter asks
 ExportResult exportLabels(const openvdb::Int32Grid& labels, const std::string& path,
@@ -81,8 +94,8 @@ ExportResult exportLabels(const openvdb::Int32Grid& labels, const std::string& p
 /// (with options.debye, a 3-pole Debye fit over options.debyeBand per Gabriel tissue).
 /// Labels map to 0..K-1 in ascending id order, outside (0) to -1. Writes @a h5Path and
 /// @a materialsPath without checking whether they exist.
-/// @throw femo::InvalidInput (frequency out of range, oblique grid, negative labels, more
-///        than 32767 labels)
+/// @throw femo::InvalidInput ("frequencyHz" out of range; @a h5Path: oblique grid, negative
+///        labels, more than 32767 labels)
 ExportResult writeGprMax(const openvdb::Int32Grid& labels, const ImageGeometry& geometry,
                          const std::string& h5Path, const std::string& materialsPath,
                          const ExportOptions& options,
@@ -90,22 +103,23 @@ ExportResult writeGprMax(const openvdb::Int32Grid& labels, const ImageGeometry& 
 
 /// @brief openEMS / CSXCAD discrete material HDF5 and the XML snippet that loads it.
 /// Index 0 is the outside (the table's id 0, air); labels map to 1..K in ascending id order.
-/// @throw femo::InvalidInput (frequency out of range, oblique grid, more than 254 labels)
+/// @throw femo::InvalidInput ("frequencyHz" out of range; @a h5Path: oblique grid, more than
+///        254 labels)
 ExportResult writeOpenEms(const openvdb::Int32Grid& labels, const ImageGeometry& geometry,
                           const std::string& h5Path, const std::string& xmlPath,
                           const ExportOptions& options,
                           openvdb::util::NullInterrupter* interrupter = nullptr);
 
 /// @brief MEEP epsilon grid ("eps", double, [x][y][z]; "sigma" beside it for reference).
-/// @throw femo::InvalidInput (frequency out of range, oblique grid)
+/// @throw femo::InvalidInput ("frequencyHz" out of range; @a h5Path: oblique grid)
 ExportResult writeMeep(const openvdb::Int32Grid& labels, const ImageGeometry& geometry,
                        const std::string& h5Path, const ExportOptions& options,
                        openvdb::util::NullInterrupter* interrupter = nullptr);
 
 /// @brief Raw little-endian labels (x fastest) and a JSON header beside it (geometry, and
 /// each label's tissue; its dielectric properties too with options.frequencyHz).
-/// @throw femo::InvalidInput (negative labels, labels that do not fit the type, frequency out
-///        of range)
+/// @throw femo::InvalidInput ("rawType": labels above 255 as uint8; "frequencyHz" out of
+///        range; @a rawPath: negative labels, labels above 65535)
 ExportResult writeRaw(const openvdb::Int32Grid& labels, const ImageGeometry& geometry,
                       const std::string& rawPath, const std::string& headerPath,
                       const ExportOptions& options,

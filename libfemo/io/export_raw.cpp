@@ -18,12 +18,12 @@ ExportResult writeRaw(const openvdb::Int32Grid& labels, const ImageGeometry& g,
     RawType type = options.rawType;
     if (type == RawType::Auto) type = maxId <= 255 ? RawType::UInt8 : RawType::UInt16;
     if (type == RawType::UInt8 && maxId > 255) {
-        throw InvalidInput(rawPath, "label " + std::to_string(maxId) + " does not fit uint8");
+        throw InvalidInput("rawType", "label " + std::to_string(maxId) + " does not fit uint8");
     }
     if (maxId > 65535)
         throw InvalidInput(rawPath, "label " + std::to_string(maxId) + " does not fit uint16");
     const int bytes = type == RawType::UInt8 ? 1 : 2;
-    if (options.frequencyHz > 0.0) checkFrequency(options.frequencyHz);
+    if (options.frequencyHz > 0.0) checkFrequency(options.frequencyHz, "frequencyHz");
     const TissueTable& table = detail::tissueTableOf(options);
     const auto materials = materialsFor(ids, options.frequencyHz, table);
 

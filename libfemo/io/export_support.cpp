@@ -32,7 +32,7 @@ std::vector<int> solverLabels(const openvdb::Int32Grid& labels, const ImageGeome
                                              "direction); this label map is oblique: rasterize "
                                              "the model first");
             }
-    checkFrequency(frequencyHz);
+    checkFrequency(frequencyHz, "frequencyHz");
     return presentLabels(labels, geometry);
 }
 

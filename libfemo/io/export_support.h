@@ -32,7 +32,7 @@ openvdb::Coord imageBase(const openvdb::Int32Grid& labels, const ImageGeometry& 
 /// @brief The labels of a solver export (presentLabels()), after the checks every solver
 /// format makes: its grid is axis-aligned, its frequency within the Gabriel model's range.
 /// @throw femo::InvalidInput (@a path) for an oblique grid (the direction is not the
-///        identity); as checkFrequency() for the frequency
+///        identity); ("frequencyHz") for a frequency out of range
 std::vector<int> solverLabels(const openvdb::Int32Grid& labels, const ImageGeometry& geometry,
                               const std::string& path, const std::string& format,
                               double frequencyHz);

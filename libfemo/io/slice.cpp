@@ -134,7 +134,7 @@ SliceAxis parseSliceAxis(const std::string& name) {
     if (name == "axial") return SliceAxis::Axial;
     if (name == "coronal") return SliceAxis::Coronal;
     if (name == "sagittal") return SliceAxis::Sagittal;
-    throw UsageError("", "--axis must be coronal, sagittal or axial, not '" + name + "'");
+    throw InvalidInput("axis", "must be coronal, sagittal or axial, not '" + name + "'");
 }
 
 Slice sliceGrid(const openvdb::GridBase& grid, SliceAxis axis, std::optional<double> atMm,
@@ -183,14 +183,17 @@ Slice sliceFile(const std::string& path, SliceAxis axis, std::optional<double> a
     throw IoError(path, "cannot slice this file type (use a .vdb or an image)");
 }
 
-void writeSlice(const std::string& path, const Slice& slice) {
+void checkSlicePath(const std::string& path) {
     const std::string ext = extensionOf(path);
-    if (ext == ".png")
+    if (ext != ".png" && ext != ".exr") throw InvalidInput(path, "must end in .png or .exr");
+}
+
+void writeSlice(const std::string& path, const Slice& slice) {
+    checkSlicePath(path);
+    if (extensionOf(path) == ".png")
         writePng(path, slice.width, slice.height, slice.rgb);
-    else if (ext == ".exr")
-        writeExr(path, slice.width, slice.height, slice.values);
     else
-        throw UsageError(path, "--out must end in .png or .exr");
+        writeExr(path, slice.width, slice.height, slice.values);
 }
 
 }  // namespace femo::io

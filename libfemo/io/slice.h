@@ -19,7 +19,7 @@ namespace femo::io {
 
 enum class SliceAxis { Axial, Coronal, Sagittal };
 
-/// @brief "axial", "coronal" or "sagittal". @throw femo::UsageError otherwise
+/// @brief "axial", "coronal" or "sagittal". @throw femo::InvalidInput ("axis") otherwise
 SliceAxis parseSliceAxis(const std::string& name);
 
 /// A sampled plane.
@@ -44,7 +44,12 @@ Slice sliceGrid(const openvdb::GridBase& grid, SliceAxis axis, std::optional<dou
 Slice sliceFile(const std::string& path, SliceAxis axis, std::optional<double> atMm,
                 const TissueTable& tissues, const std::string& gridName = "");
 
+/// @brief Refuse a slice file name other than .png or .exr.
+/// @throw femo::InvalidInput (@a path) for another extension
+void checkSlicePath(const std::string& path);
+
 /// @brief Write a slice as PNG (colours) or EXR (float values), by extension.
+/// @throw femo::InvalidInput as checkSlicePath(); femo::IoError if it cannot be written
 void writeSlice(const std::string& path, const Slice& slice);
 
 }  // namespace femo::io
