@@ -1,5 +1,6 @@
 // Foundation tests (issue 2): transforms, label images, meshes, landmarks, .vdb files,
 // level sets of labels, inspect/slice and the one-line errors.
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <openvdb/tools/Interpolation.h>
 #include <openvdb/tools/LevelSetSphere.h>
@@ -32,6 +33,14 @@ using femo::test::runFemo;
 using femo::test::ScratchDir;
 
 namespace {
+
+/// Matches a call that throws an @a E about @a file whose reason contains @a text.
+template <typename E = femo::InvalidInput>
+auto throwsAbout(const std::string& file, const std::string& text) {
+    return testing::Throws<E>(
+        testing::AllOf(testing::Property(&femo::Error::file, file),
+                       testing::Property(&femo::Error::reason, testing::HasSubstr(text))));
+}
 
 /// A 1 x 1 x 4 mm geometry, oblique (rotated 20 degrees about an axis that is not a basis axis).
 femo::ImageGeometry obliqueGeometry() {
@@ -138,8 +147,10 @@ TEST(Transform, ObliqueRoundTripAndItkFormula) {
 TEST(Transform, RejectsBadSpacing) {
     femo::ImageGeometry g;
     g.spacing = openvdb::Vec3d(1, 0, 1);
-    EXPECT_THROW(femo::makeTransform(g), femo::InvalidInput);
-    EXPECT_THROW(femo::makeIsotropicTransform(-1.0), femo::InvalidInput);
+    EXPECT_THAT([&] { femo::makeTransform(g); },
+                throwsAbout("", "voxel spacing must be positive and finite"));
+    EXPECT_THAT([] { femo::makeIsotropicTransform(-1.0); },
+                throwsAbout("", "voxel size must be positive, got -1"));
 }
 
 TEST(TissueTable, BuiltinHasDesignIds) {
@@ -168,7 +179,8 @@ TEST(TissueTable, UserTableAndErrors) {
     ASSERT_NE(t.byName("gel"), nullptr);
     EXPECT_EQ(t.byName("gel")->color[2], 3);
     writeText(dir.file("bad.json"), R"({"tissues": [ {"id": 5, )");
-    EXPECT_THROW(femo::TissueTable::load(dir.file("bad.json")), femo::IoError);
+    EXPECT_THAT([&] { femo::TissueTable::load(dir.file("bad.json")); },
+                throwsAbout<femo::IoError>(dir.file("bad.json"), "bad JSON: "));
     const auto r = runFemo("--tissues " + dir.file("bad.json") + " inspect " + dir.file("t.json"));
     EXPECT_EQ(r.status, 1);
     EXPECT_EQ(r.err.rfind("femo: error: " + dir.file("bad.json") + ": bad JSON", 0), 0u) << r.err;
@@ -285,15 +297,21 @@ TEST(LabelImage, BadInputsGiveOneLineErrors) {
     empty->setTransform(femo::makeTransform(g));
     femo::io::writeLabelImage(dir.file("empty.nrrd"), *empty, g);
     writeText(dir.file("garbage.mha"), "this is not an image\n");
-    for (const std::string name : {"missing.nii", "trunc.nii.gz", "empty.nrrd", "garbage.mha"}) {
+    const std::pair<std::string, std::string> cases[] = {
+        {"missing.nii", "no such file"},
+        {"trunc.nii.gz", "not an image femo can read (NIfTI, NRRD, MetaImage)"},
+        {"empty.nrrd", "label map has no labels (every voxel is 0)"},
+        {"garbage.mha", "not an image femo can read (NIfTI, NRRD, MetaImage)"}};
+    for (const auto& [name, reason] : cases) {
         const std::string path = dir.file(name);
         const auto r = runFemo("slice " + path + " --axis axial --out " + dir.file("v.png"));
         EXPECT_EQ(r.status, 1) << name;
-        EXPECT_EQ(r.err.rfind("femo: error: " + path + ": ", 0), 0u) << r.err;
+        EXPECT_EQ(r.err.rfind("femo: error: " + path + ": " + reason, 0), 0u) << r.err;
         EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
         EXPECT_FALSE(fs::exists(dir.file("v.png")));
     }
-    EXPECT_THROW(femo::io::readLabelImage(dir.file("empty.nrrd")), femo::InvalidInput);
+    EXPECT_THAT([&] { femo::io::readLabelImage(dir.file("empty.nrrd")); },
+                throwsAbout(dir.file("empty.nrrd"), "label map has no labels (every voxel is 0)"));
 }
 
 TEST(Mesh, RoundTripsEveryFormat) {
@@ -359,8 +377,10 @@ TEST(Mesh, FrameConversionToLps) {
     const auto mirror = femo::io::Frame::parse("units=mm,left=+x,up=+z,anterior=+y");
     EXPECT_TRUE(mirror.mirrors());
     EXPECT_GT(femo::analyzeMesh(femo::io::readMesh(dir.file("c.ply"), mirror)).volumeMm3, 0.0);
-    EXPECT_THROW(femo::io::Frame::parse("units=furlong"), femo::InvalidInput);
-    EXPECT_THROW(femo::io::Frame::parse("left=+x,up=+x,anterior=+z"), femo::InvalidInput);
+    EXPECT_THAT([] { femo::io::Frame::parse("units=furlong"); },
+                throwsAbout("", "frame: unknown units 'furlong' (mm, cm, dm, m, in)"));
+    EXPECT_THAT([] { femo::io::Frame::parse("left=+x,up=+x,anterior=+z"); },
+                throwsAbout("", "frame: left, anterior and up must be three different axes"));
 }
 
 TEST(Mesh, MakeHumanBodyInItsDeclaredFrame) {
@@ -403,16 +423,22 @@ TEST(Mesh, BadMeshesGiveOneLineErrors) {
               "vertex_indices\nend_header\n\x01\x02");
     writeText(dir.file("short.stl"),
               "solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nendloop\n");
-    for (const std::string name :
-         {"range.obj", "nan.obj", "trunc.ply", "short.stl", "missing.ply"}) {
+    const std::pair<std::string, std::string> cases[] = {
+        {"range.obj", "face 0 refers to vertex 3 but there are only 3 vertices"},
+        {"nan.obj", "vertex 1 has a NaN or infinite coordinate"},
+        {"trunc.ply", "PLY: file is truncated"},
+        {"short.stl", "STL: facet without 3 vertices"},
+        {"missing.ply", "no such file"}};
+    for (const auto& [name, reason] : cases) {
         const std::string path = dir.file(name);
         const auto r = runFemo("inspect " + path);
         EXPECT_EQ(r.status, 1) << name << r.out;
-        EXPECT_EQ(r.err.rfind("femo: error: " + path + ": ", 0), 0u) << r.err;
-        EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+        EXPECT_EQ(r.err, "femo: error: " + path + ": " + reason + "\n") << r.err;
     }
-    EXPECT_THROW(femo::io::readMesh(dir.file("range.obj")), femo::InvalidInput);
-    EXPECT_THROW(femo::io::readMesh(dir.file("nan.obj")), femo::InvalidInput);
+    EXPECT_THAT([&] { femo::io::readMesh(dir.file("range.obj")); },
+                throwsAbout(dir.file("range.obj"), cases[0].second));
+    EXPECT_THAT([&] { femo::io::readMesh(dir.file("nan.obj")); },
+                throwsAbout(dir.file("nan.obj"), cases[1].second));
     // An open mesh is reported as open, with its boundary edges.
     femo::TriangleMesh open = unitCubeQuadsAsTriangles(1.0);
     open.triangles.pop_back();
@@ -439,7 +465,7 @@ TEST(Landmarks, FemoJsonAndSlicerMarkups) {
                    "controlPoints": [{"id": "1", "label": "l3_l4_disc", "position": [10.0, -20.0, 30.0]}]}]})");
     const auto slicer = femo::io::readLandmarks(dir.file("f.mrk.json"));
     EXPECT_EQ(slicer.at("l3_l4_disc"), openvdb::Vec3d(-10.0, 20.0, 30.0));  // RAS -> LPS
-    EXPECT_THROW(slicer.at("c7"), femo::InvalidInput);
+    EXPECT_THAT([&] { slicer.at("c7"); }, throwsAbout("", "landmark 'c7' is missing"));
     writeText(dir.file("bad.json"), "{\"landmarks\": {\"a\": [1, 2");
     try {
         femo::io::readLandmarks(dir.file("bad.json"));
@@ -449,7 +475,9 @@ TEST(Landmarks, FemoJsonAndSlicerMarkups) {
         EXPECT_EQ(e.reason().rfind("bad JSON", 0), 0u) << e.reason();
     }
     writeText(dir.file("nonnum.json"), R"({"landmarks": {"a": [1, "x", 3]}})");
-    EXPECT_THROW(femo::io::readLandmarks(dir.file("nonnum.json")), femo::IoError);
+    EXPECT_THAT([&] { femo::io::readLandmarks(dir.file("nonnum.json")); },
+                throwsAbout<femo::IoError>(dir.file("nonnum.json"),
+                                           "landmark 'a' is not three numbers [x, y, z]"));
 }
 
 TEST(Vdb, SeveralGridsWithMetadataListedByVdbPrint) {
@@ -490,7 +518,9 @@ TEST(Vdb, SeveralGridsWithMetadataListedByVdbPrint) {
     writeText(dir.file("t.vdb"), bytes.substr(0, bytes.size() / 3));
     const auto r = runFemo("inspect " + dir.file("t.vdb"));
     EXPECT_EQ(r.status, 1);
-    EXPECT_EQ(r.err.rfind("femo: error: " + dir.file("t.vdb") + ": ", 0), 0u) << r.err;
+    EXPECT_EQ(
+        r.err.rfind("femo: error: " + dir.file("t.vdb") + ": unreadable VDB (truncated?): ", 0), 0u)
+        << r.err;
 }
 
 TEST(LevelSet, LabelLevelSetMatchesVoxelBoxes) {
@@ -512,7 +542,7 @@ TEST(LevelSet, LabelLevelSetMatchesVoxelBoxes) {
     EXPECT_NEAR(s.wsSample(faceCentre), 0.0, 0.2);
     EXPECT_LT(s.wsSample(g.indexToWorld(openvdb::Vec3d(15, 12.5, 4.5))), 0.0);
     EXPECT_GT(s.wsSample(g.indexToWorld(openvdb::Vec3d(8, 12.5, 4.5))), 0.0);
-    EXPECT_THROW(femo::labelLevelSet(*labels, 77), femo::InvalidInput);
+    EXPECT_THAT([&] { femo::labelLevelSet(*labels, 77); }, throwsAbout("", "label 77 is absent"));
     // All labels at once: named after their tissues, stamped with id and priority.
     const auto all = femo::tissueLevelSets(*labels, femo::TissueTable::builtin(), 1.0);
     ASSERT_EQ(all.size(), 3u);
@@ -574,19 +604,36 @@ TEST(Slice, LabelPngColoursAndLevelSetExrValues) {
     // The plane outside the grid: an error, no output.
     r = runFemo("slice " + dir.file("s.vdb") + " --axis axial --at 500 --out " + dir.file("x.png"));
     EXPECT_EQ(r.status, 1);
+    EXPECT_EQ(
+        r.err,
+        "femo: error: " + dir.file("s.vdb") +
+            ": plane z (superior) = 500.000000 mm misses the grid (-11.750000 to 11.750000 mm)\n");
     EXPECT_FALSE(fs::exists(dir.file("x.png")));
+    // A picture of another type is bad usage, refused before the slice is made.
+    r = runFemo("slice " + dir.file("s.vdb") + " --out " + dir.file("x.jpg"));
+    EXPECT_EQ(r.status, 2);
+    EXPECT_EQ(r.err, "femo: error: " + dir.file("x.jpg") + ": must end in .png or .exr\n");
+    EXPECT_THAT([&] { femo::io::writeSlice(dir.file("x.jpg"), s); },
+                throwsAbout(dir.file("x.jpg"), "must end in .png or .exr"));
+    EXPECT_THAT([] { femo::io::parseSliceAxis("oblique"); },
+                throwsAbout("axis", "must be coronal, sagittal or axial, not 'oblique'"));
+    EXPECT_FALSE(fs::exists(dir.file("x.jpg")));
 }
 
 TEST(Cli, BadUsageExitsTwoWithUsageLine) {
     auto r = runFemo("slice");
     EXPECT_EQ(r.status, 2);
-    EXPECT_NE(r.err.find("usage: femo slice"), std::string::npos) << r.err;
+    EXPECT_EQ(r.err.rfind("femo: error: FILE is required\nusage: femo slice", 0), 0u) << r.err;
     r = runFemo("inspect");
     EXPECT_EQ(r.status, 2);
+    EXPECT_EQ(r.err.rfind("femo: error: FILE is required\nusage: femo inspect", 0), 0u) << r.err;
     r = runFemo("nosuchcommand");
     EXPECT_EQ(r.status, 2);
+    EXPECT_EQ(r.err.rfind("femo: error: A subcommand is required\nusage: femo ", 0), 0u) << r.err;
     r = runFemo("slice x.nii --axis diagonal --out v.png");
     EXPECT_EQ(r.status, 2);
+    EXPECT_EQ(r.err.rfind("femo: error: --axis: diagonal not in {coronal,sagittal,axial}\n", 0), 0u)
+        << r.err;
 }
 
 TEST(Cli, InspectVdbJsonHasGridsAndLabelVolumes) {

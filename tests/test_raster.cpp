@@ -1,5 +1,6 @@
 // Rasterization of analytic level sets: volumes, fractions, priorities, overlaps, thin
 // structures, grid alignment, sparsity, model loading and the `femo rasterize` command.
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <openvdb/tools/Interpolation.h>
 #include <openvdb/tools/LevelSetSphere.h>
@@ -26,6 +27,14 @@ using openvdb::Vec3d;
 using openvdb::Vec3f;
 
 namespace {
+
+/// Matches a call that throws an @a E about @a file whose reason contains @a text.
+template <typename E = InvalidInput>
+auto throwsAbout(const std::string& file, const std::string& text) {
+    return testing::Throws<E>(
+        testing::AllOf(testing::Property(&Error::file, file),
+                       testing::Property(&Error::reason, testing::HasSubstr(text))));
+}
 
 constexpr double kPi = std::numbers::pi;
 
@@ -341,28 +350,36 @@ TEST(Raster, MemoryGrowsWithSurfaceNotVolume) {
 
 TEST(Raster, BadInputIsRefused) {
     raster::Model empty;
-    EXPECT_THROW(raster::rasterize(empty, {}), InvalidInput);
+    EXPECT_THAT([&] { raster::rasterize(empty, {}); },
+                throwsAbout("", "empty model: no tissue to rasterize"));
     raster::Model model;
     model.add(entry(sphere(5.0, Vec3f(0.f), 0.5, 1), 1));
     raster::RasterOptions o;
     o.voxelMm = 0.0;
-    EXPECT_THROW(raster::rasterize(model, o), InvalidInput);
+    EXPECT_THAT([&] { raster::rasterize(model, o); },
+                throwsAbout("", "voxel size must be positive (got 0 mm)"));
     o.voxelMm = -1.0;
-    EXPECT_THROW(raster::rasterize(model, o), InvalidInput);
+    EXPECT_THAT([&] { raster::rasterize(model, o); },
+                throwsAbout("", "voxel size must be positive (got -1 mm)"));
     o.voxelMm = 1.0;
     o.supersampling = 0;
-    EXPECT_THROW(raster::rasterize(model, o), InvalidInput);
+    EXPECT_THAT([&] { raster::rasterize(model, o); },
+                throwsAbout("", "supersampling must be 1-8 (got 0)"));
     // A fog volume is not a level set.
     auto fog = openvdb::FloatGrid::create(0.f);
+    fog->setName("fog");
     raster::ModelTissue t;
     t.id = 1;
+    t.name = "maternal_body";
     t.levelSet = fog;
-    EXPECT_THROW(model.add(t), InvalidInput);
+    EXPECT_THAT([&] { model.add(t); },
+                throwsAbout("maternal_body", "grid 'fog' is not a level set"));
     // Outside the validated range: a warning, not an error.
     raster::RasterOptions coarse;
     coarse.voxelMm = 10.0;
     const auto r = raster::rasterize(model, coarse);
     ASSERT_FALSE(r.warnings.empty());
+    EXPECT_EQ(r.warnings[0], "voxel size 10 mm is outside the validated range 0.5-8 mm");
 }
 
 TEST(Raster, ModelFromGridsAndMeshFolder) {
@@ -407,9 +424,10 @@ TEST(Raster, ModelFromGridsAndMeshFolder) {
     const std::string bad = dir.file("bad");
     std::filesystem::create_directories(bad);
     io::writeMesh(bad + "/placenta.ply", open);
-    EXPECT_THROW(raster::loadModel(bad, TissueTable::builtin(), lo), InvalidInput);
-    EXPECT_THROW(raster::loadModel(dir.file("meshes/none.vdb"), TissueTable::builtin(), lo),
-                 IoError);
+    EXPECT_THAT([&] { raster::loadModel(bad, TissueTable::builtin(), lo); },
+                throwsAbout(bad + "/placenta.ply", "mesh is not closed (3 boundary edges"));
+    EXPECT_THAT([&] { raster::loadModel(dir.file("meshes/none.vdb"), TissueTable::builtin(), lo); },
+                throwsAbout<IoError>(dir.file("meshes/none.vdb"), "no such file"));
 }
 
 TEST(RasterCli, RasterizeWritesLabelsFractionsAndReport) {
@@ -437,7 +455,7 @@ TEST(RasterCli, RasterizeWritesLabelsFractionsAndReport) {
     // Existing output: refused without --force.
     run = femo::test::runFemo("rasterize " + dir.file("surfaces.vdb") + " --voxel 2 --out " + out);
     EXPECT_EQ(run.status, 1);
-    EXPECT_NE(run.err.find("exists"), std::string::npos);
+    EXPECT_EQ(run.err, "femo: error: " + out + ": exists (use --force to overwrite)\n");
     run = femo::test::runFemo("rasterize " + dir.file("surfaces.vdb") +
                               " --voxel 2 --force --out " + out);
     EXPECT_EQ(run.status, 0) << run.err;
@@ -445,13 +463,15 @@ TEST(RasterCli, RasterizeWritesLabelsFractionsAndReport) {
     run = femo::test::runFemo("rasterize " + dir.file("surfaces.vdb") + " --voxel 0 --out " +
                               dir.file("z.vdb"));
     EXPECT_EQ(run.status, 1);
-    EXPECT_NE(run.err.find("femo: error:"), std::string::npos);
-    EXPECT_EQ(std::count(run.err.begin(), run.err.end(), '\n'), 1) << run.err;
+    EXPECT_EQ(run.err, "femo: error: " + dir.file("surfaces.vdb") +
+                           ": --voxel must be positive (got 0 mm)\n");
     // Frequency outside the model's range.
     run = femo::test::runFemo("rasterize " + dir.file("surfaces.vdb") +
                               " --voxel 2 --frequency 1e12 --out " + dir.file("z.vdb"));
     EXPECT_EQ(run.status, 1);
-    EXPECT_NE(run.err.find("10 Hz - 100 GHz"), std::string::npos);
+    EXPECT_EQ(run.err,
+              "femo: error: frequency 1e+12 Hz is outside the validity range of the Gabriel 1996 "
+              "model (10 Hz - 100 GHz)\n");
     // Empty model: a file without level sets.
     auto lonely = openvdb::Int32Grid::create(0);
     lonely->setName("labels");
@@ -459,5 +479,6 @@ TEST(RasterCli, RasterizeWritesLabelsFractionsAndReport) {
     run = femo::test::runFemo("rasterize " + dir.file("nothing.vdb") + " --voxel 2 --out " +
                               dir.file("z.vdb"));
     EXPECT_EQ(run.status, 1);
-    EXPECT_NE(run.err.find("empty model"), std::string::npos);
+    EXPECT_EQ(run.err, "femo: error: " + dir.file("nothing.vdb") +
+                           ": empty model: no level set with a tissue in the file\n");
 }
