@@ -10,7 +10,6 @@
 #include "libfemo/io/atomic_file.h"
 #include "libfemo/io/export_support.h"
 #include "libfemo/io/image_io.h"
-#include "libfemo/io/vdb_io.h"
 
 namespace femo::io {
 

@@ -6,7 +6,7 @@
 /// exportLabels() checks the options and the output paths and calls the format's writer; each
 /// writer may also be called alone. The label map stays sparse; a dense slab exists only while
 /// it streams out. The materials come from femo::materialsFor() (core/dielectric.h). The solver
-/// layouts follow the solvers' sources (docs/design.md, "Solver formats"):
+/// layouts follow the solvers' sources (docs/design.md, Solver formats):
 ///  - gprMax #geometry_objects_read: root dataset /data, int16, C-order shape (Nx, Ny, Nz)
 ///    (indexed [x][y][z]); -1 = build nothing; root attribute dx_dy_dz (3 doubles, metres);
 ///    value i = the i-th #material line of the materials file.
