@@ -76,11 +76,8 @@ ExportResult writeGprMax(const openvdb::Int32Grid& labels, const ImageGeometry& 
         const hdf5::Id data =
             hdf5::createDataset(file, "/data", H5T_STD_I16LE, dims, options.compress, h5Path);
         hdf5::writeLabelRows<openvdb::tools::LayoutZYX, std::int16_t>(
-            {{data, H5T_NATIVE_INT16,
-              [&](const std::int32_t* v, std::size_t n, std::int16_t* out) {
-                  for (std::size_t i = 0; i < n; ++i) out[i] = std::int16_t(remap(v[i]));
-              }}},
-            labels, g, interrupter, h5Path);
+            {{data, H5T_NATIVE_INT16, remap.converter<std::int16_t>()}}, labels, g, interrupter,
+            h5Path);
         const std::vector<double> d{g.spacing.x() * 1e-3, g.spacing.y() * 1e-3,
                                     g.spacing.z() * 1e-3};
         const hdf5::Id root = hdf5::openRoot(file, h5Path);

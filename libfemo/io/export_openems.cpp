@@ -102,11 +102,8 @@ ExportResult writeOpenEms(const openvdb::Int32Grid& labels, const ImageGeometry&
         const hdf5::Id data =
             hdf5::createDataset(file, "/DiscData", H5T_STD_U8LE, dims, options.compress, h5Path);
         hdf5::writeLabelRows<openvdb::tools::LayoutXYZ, std::uint8_t>(
-            {{data, H5T_NATIVE_UINT8,
-              [&](const std::int32_t* v, std::size_t n, std::uint8_t* out) {
-                  for (std::size_t i = 0; i < n; ++i) out[i] = std::uint8_t(remap(v[i]));
-              }}},
-            labels, g, interrupter, h5Path);
+            {{data, H5T_NATIVE_UINT8, remap.converter<std::uint8_t>()}}, labels, g, interrupter,
+            h5Path);
         writeMaterialDatabase(data, materials, h5Path);
 
         const hdf5::Id mesh = hdf5::createGroup(file, "/mesh", h5Path);

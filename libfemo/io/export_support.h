@@ -89,6 +89,14 @@ struct LabelRemap {
     std::int32_t operator()(std::int32_t label) const {
         return label >= 0 && label < std::int32_t(table.size()) ? table[label] : missing;
     }
+    /// The remap as a conversion of n labels to values of type T (e.g. for hdf5::LabelRows);
+    /// it refers to this remap.
+    template <typename T>
+    auto converter() const {
+        return [this](const std::int32_t* labels, std::size_t n, T* values) {
+            for (std::size_t i = 0; i < n; ++i) values[i] = static_cast<T>((*this)(labels[i]));
+        };
+    }
 };
 
 /// @brief Remap of @a ids (ascending) to firstIndex, firstIndex + 1, ...; every other label,
