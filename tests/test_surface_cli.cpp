@@ -1,5 +1,5 @@
 // `femo mesh` end to end on a small analytic label map written as NIfTI: the report of
-// DESIGN.md, closed meshes, named and stamped level sets, label ranges, and bad input.
+// docs/design.md, closed meshes, named and stamped level sets, label ranges, and bad input.
 #include <gtest/gtest.h>
 
 #include <filesystem>

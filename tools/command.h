@@ -28,7 +28,7 @@ const femo::TissueTable& activeTissueTable();
 /// A progress bar on a terminal, plain lines in a log, silent with --quiet.
 femo::Progress makeProgress();
 
-/// A subcommand: @a order sorts the help listing (DESIGN.md's order).
+/// A subcommand: @a order sorts the help listing (the order of docs/design.md, The femo command).
 struct CommandEntry {
     std::string name;
     int order;

@@ -1,5 +1,5 @@
 /// @file metadata.h
-/// @brief Metadata keys femo puts on grids and files (DESIGN.md, conventions).
+/// @brief Metadata keys femo puts on grids and files (docs/design.md, Frames and data model).
 #pragma once
 
 #include <openvdb/openvdb.h>
