@@ -15,6 +15,7 @@ inline constexpr const char* kUnits = "units";                ///< string, "mm"
 inline constexpr const char* kVersion = "femo:version";       ///< string
 inline constexpr const char* kImageSize = "femo:image_size";  ///< vec3i, label-map dimensions
 inline constexpr const char* kSource = "femo:source";         ///< string, what produced the grid
+inline constexpr const char* kVoxelMm = "femo:voxel_mm";      ///< double, the grid's voxel, mm
 }  // namespace meta
 
 /// femo's version string.

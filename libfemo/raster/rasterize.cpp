@@ -808,7 +808,7 @@ RasterResult Rasterizer::run() {
                        openvdb::Vec3IMetadata(openvdb::Vec3i(geometry_.size.x(), geometry_.size.y(),
                                                              geometry_.size.z())));
     labels->insertMeta(meta::kSource, openvdb::StringMetadata("femo rasterize"));
-    labels->insertMeta("femo:voxel_mm", openvdb::DoubleMetadata(v_));
+    labels->insertMeta(meta::kVoxelMm, openvdb::DoubleMetadata(v_));
     result_.labels = labels;
 
     if (options_.fractions) {
