@@ -27,6 +27,36 @@ struct Tissue {
     std::string densitySource;    ///< IT'IS row the density comes from
 };
 
+/// @brief The tissue ids femo's builders label, named as in the shipped table
+/// (libfemo/data/tissues.json). A user table given to femo phantom must hold these ids;
+/// tests/test_tissue_ids.cpp checks them against the shipped table's names.
+namespace tissue {
+inline constexpr int kOutside = 0;
+inline constexpr int kMaternalBody = 1;
+inline constexpr int kMaternalFat = 2;
+inline constexpr int kMaternalSkin = 3;
+inline constexpr int kMaternalBladder = 4;
+inline constexpr int kUterineWall = 10;
+inline constexpr int kPlacenta = 11;
+inline constexpr int kAmnioticFluid = 12;
+inline constexpr int kUmbilicalCord = 13;
+inline constexpr int kEndometrium = 14;
+inline constexpr int kTrophoblast = 15;
+inline constexpr int kYolkSac = 16;
+inline constexpr int kGestationalSac = 17;
+inline constexpr int kFetalBody = 20;
+inline constexpr int kFetalBrain = 21;
+inline constexpr int kFetalCsf = 22;
+inline constexpr int kFetalSpine = 23;
+inline constexpr int kFetalEyes = 24;
+inline constexpr int kFetalLungs = 25;
+inline constexpr int kFetalHeart = 26;
+inline constexpr int kFetalStomach = 27;
+inline constexpr int kFetalBladder = 28;
+/// The second twin's tissues are the first's plus this (fetus2_body = 40, ...).
+inline constexpr int kSecondFetusOffset = 20;
+}  // namespace tissue
+
 class TissueTable {
   public:
     TissueTable() = default;
