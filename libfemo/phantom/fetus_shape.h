@@ -1,7 +1,7 @@
 /// @file fetus_shape.h
 /// @brief The articulated implicit fetus: head, neck, thorax, abdomen, pelvis, upper arms,
 /// forearms, hands, thighs, legs and feet as smooth-blended ellipsoids and round cones, placed
-/// by the 22 armature landmarks of the method (DESIGN.md), with the fetal organs inside.
+/// by the 22 armature landmarks of the method (docs/design.md), with the fetal organs inside.
 #pragma once
 
 #include <map>
@@ -19,7 +19,6 @@ using shape::Vec3d;
 /// Size and attitude of one fetus (all lengths mm). Local frame: +x fetal left, +y dorsal,
 /// +z cranial.
 struct FetusParams {
-    double gaWeeks = 30.0;
     double bpd = 76.0;             ///< outer biparietal diameter
     double hc = 284.0;             ///< head circumference (fixes the occipito-frontal diameter)
     double ac = 260.0;             ///< abdominal circumference
