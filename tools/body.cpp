@@ -67,6 +67,15 @@ void setupBody(CLI::App& parent) {
     cmd->add_option("--landmarks", a->landmarks,
                     "Landmarks JSON of --from (femoral heads, L3/L4 disc)");
     cmd->add_option("--out", a->out, "Output folder")->required();
+    // the library's errors name BodyOptions fields; report them under these flags (the range
+    // of --height is reported in mm, heightMm's unit, though the flag takes cm)
+    nameFlags(cmd, {{"heightMm", "--height"},
+                    {"chestGirthMm", "--chest"},
+                    {"waistGirthMm", "--waist"},
+                    {"hipGirthMm", "--hip"},
+                    {"thighGirthMm", "--thigh"},
+                    {"voxelMm", "--voxel"},
+                    {"legGapMm", "--leg-gap"}});
     cmd->callback([a] { run(*a); });
 }
 

@@ -167,6 +167,20 @@ void setupPhantom(CLI::App& parent) {
     cmd->add_option("--holes", a->holes, "Number of small holes");
     cmd->add_option("--missing-slab", a->missingSlab, "Slices emptied through the uterus");
     cmd->add_option("--out", a->out, "Output folder")->required();
+    // the library's errors name PhantomOptions fields; report them under these flags
+    nameFlags(cmd, {{"gaWeeks", "--ga"},
+                    {"modality", "--modality"},
+                    {"presentation", "--presentation"},
+                    {"placenta", "--placenta"},
+                    {"maternalBladder", "--maternal-bladder"},
+                    {"variation", "--variation"},
+                    {"spacingMm", "--spacing"},
+                    {"obliqueXDeg", "--oblique"},
+                    {"obliqueYDeg", "--oblique"},
+                    {"fovMarginMm", "--fov-margin"},
+                    {"truthVoxelMm", "--truth-voxel"},
+                    {"realism.boundaryNoise", "--noise"},
+                    {"realism.islands/holes/missingSlab", "--islands/--holes/--missing-slab"}});
     cmd->callback([a] { run(*a); });
 }
 

@@ -360,17 +360,17 @@ ParametricBody buildParametricBody(const BodyOptions& o,
                                          std::to_string(hi) + " mm");
         }
     };
-    check(o.heightMm, 1300.0, 2100.0, "--height");
-    check(o.chestGirthMm, 650.0, 1500.0, "--chest");
-    check(o.waistGirthMm, 500.0, 1400.0, "--waist");
-    check(o.hipGirthMm, 700.0, 1600.0, "--hip");
-    check(o.thighGirthMm, 400.0, 900.0, "--thigh");
+    check(o.heightMm, 1300.0, 2100.0, "heightMm");
+    check(o.chestGirthMm, 650.0, 1500.0, "chestGirthMm");
+    check(o.waistGirthMm, 500.0, 1400.0, "waistGirthMm");
+    check(o.hipGirthMm, 700.0, 1600.0, "hipGirthMm");
+    check(o.thighGirthMm, 400.0, 900.0, "thighGirthMm");
     if (o.waistGirthMm > o.hipGirthMm * 1.1)
-        throw InvalidInput("--waist", "waist girth far above the hip girth");
+        throw InvalidInput("waistGirthMm", "waist girth far above the hip girth");
     if (!(o.voxelMm >= 0.5 && o.voxelMm <= 10.0))
-        throw InvalidInput("--voxel", "must be 0.5-10 mm");
+        throw InvalidInput("voxelMm", "must be 0.5-10 mm");
     if (o.legGapMm < 3.0 * o.voxelMm) {
-        throw InvalidInput("--leg-gap",
+        throw InvalidInput("legGapMm",
                            "the leg gap must be at least 3 voxels for the legs to stay separate");
     }
     ParametricBody out;

@@ -41,7 +41,8 @@ enum class PlacentaSite { Anterior, Posterior, Fundal, Left, Right };
 enum class BladderState { Empty, Full };
 
 /// @brief Parse "mri"/"us", "cephalic"/"breech"/"transverse", ... (case-sensitive, the CLI's
-/// spelling). @throw femo::InvalidInput naming the accepted values
+/// spelling). @throw femo::InvalidInput naming the PhantomOptions field ("modality", ...) and
+/// the accepted values
 Modality parseModality(const std::string& s);
 Presentation parsePresentation(const std::string& s);
 PlacentaSite parsePlacentaSite(const std::string& s);
@@ -107,8 +108,10 @@ struct Phantom {
 };
 
 /// @brief Build the phantom's geometry from the growth charts.
-/// @throw femo::InvalidInput if the GA is outside the modality's range (MRI 24-40, US 6-13
-/// weeks) or an option is out of range; the tissue table must hold the phantom's ids.
+/// @throw femo::InvalidInput naming the PhantomOptions field (file() is e.g. "gaWeeks",
+/// "realism.boundaryNoise") if the GA is outside the modality's range (MRI 24-40, US 6-13
+/// weeks) or an option is out of range; naming the table if it lacks one of the phantom's ids
+/// (core/tissue.h's femo::tissue constants).
 Phantom buildPhantom(const PhantomOptions& options, const TissueTable& table);
 
 /// @brief Sample the label map over the phantom's geometry (Int32Grid "labels", background 0,
