@@ -110,7 +110,9 @@ TEST(BodyCli, ParametricAndMakeHuman) {
 
     const std::string obj = test::sharedData("body/makehuman-female.obj");
     const std::string lm = test::sharedData("body/makehuman-female.landmarks.json");
-    if (obj.empty() || lm.empty()) GTEST_SKIP() << "../shared absent";
+    if (obj.empty() || lm.empty())
+        GTEST_SKIP() << "../shared/data/body/makehuman-female.{obj,landmarks.json} absent: the "
+                        "--from part is not run";
     auto m = test::runFemo(" body --from " + obj + " --frame makehuman --landmarks " + lm +
                            " --out " + dir.file("mh"));
     ASSERT_EQ(m.status, 0) << m.err;
@@ -141,18 +143,51 @@ TEST(BodyCli, BadMeshesWriteNothing) {
     far.points["l3_l4_disc"] = openvdb::Vec3d(0, 0, 500);
     io::writeLandmarks(dir.file("far.json"), far);
     struct Case {
-        std::string mesh, lms;
+        std::string mesh, lms, reason;
     };
-    for (const Case& k : {Case{"open.ply", "lm.json"}, Case{"inside.ply", "lm.json"},
-                          Case{"cube.ply", "far.json"}}) {
+    for (const Case& k :
+         {Case{"open.ply", "lm.json", "mesh is open (3 boundary edges)"},
+          Case{"inside.ply", "lm.json", "mesh is inside-out (faces wind inward)"},
+          Case{"cube.ply", "far.json", "landmark l3_l4_disc lies outside the body"}}) {
         const std::string out = dir.file("out_" + k.mesh);
         auto r = test::runFemo(" body --from " + dir.file(k.mesh) + " --landmarks " +
                                dir.file(k.lms) + " --out " + out);
         EXPECT_EQ(r.status, 1) << k.mesh << " " << r.err;
         EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+        // the line names the mesh and says what is wrong with it
+        EXPECT_NE(r.err.find(dir.file(k.mesh)), std::string::npos) << r.err;
+        EXPECT_NE(r.err.find(k.reason), std::string::npos) << r.err;
         EXPECT_FALSE(std::filesystem::exists(out));
     }
     auto ok = test::runFemo(" body --from " + dir.file("cube.ply") + " --landmarks " + lmPath +
                             " --out " + dir.file("ok"));
     EXPECT_EQ(ok.status, 0) << ok.err;
+}
+
+TEST(BodyCli, OutOfRangeMeasuresNameTheFlag) {
+    // the library names the BodyOptions field; the command reports it under the flag typed
+    test::ScratchDir dir("body_range");
+    struct Case {
+        const char* args;
+        const char* line;
+    };
+    const Case cases[] = {
+        {" body --height 100 --out ",
+         "femo: error: --height: must be between 1300.000000 and 2100.000000 mm\n"},
+        {" body --chest 2000 --out ",
+         "femo: error: --chest: must be between 650.000000 and 1500.000000 mm\n"},
+        {" body --waist 1300 --hip 1000 --out ",
+         "femo: error: --waist: waist girth far above the hip girth\n"},
+        {" body --voxel 20 --out ", "femo: error: --voxel: must be 0.5-10 mm\n"},
+        {" body --leg-gap 5 --out ",
+         "femo: error: --leg-gap: the leg gap must be at least 3 voxels for the legs to stay "
+         "separate\n"},
+    };
+    for (const Case& c : cases) {
+        const std::string out = dir.file("out");
+        auto r = test::runFemo(std::string(c.args) + out);
+        EXPECT_EQ(r.status, 1) << c.args << r.err;
+        EXPECT_EQ(r.err, c.line) << c.args;
+        EXPECT_FALSE(std::filesystem::exists(out)) << c.args;
+    }
 }

@@ -149,16 +149,40 @@ TEST(Implicit, SuperquadricNearExact) {
 }
 
 TEST(Phantom, BadOptionsAreRejected) {
+    // the library names the PhantomOptions field and says why
+    auto build = [](const PhantomOptions& o) { return [o] { (void)buildPhantom(o, table()); }; };
     PhantomOptions o;
     o.gaWeeks = 45;
-    EXPECT_THROW(buildPhantom(o, table()), femo::InvalidInput);
+    expectInvalidInput(build(o), "gaWeeks", "45.000000 weeks is outside the MRI range 24-40 weeks");
     o.gaWeeks = 20;
-    EXPECT_THROW(buildPhantom(o, table()), femo::InvalidInput);  // MRI range is 24-40
+    expectInvalidInput(build(o), "gaWeeks", "outside the MRI range 24-40 weeks");
     o.modality = Modality::Us;
-    o.gaWeeks = 20;
-    EXPECT_THROW(buildPhantom(o, table()), femo::InvalidInput);  // US range is 6-13
-    EXPECT_THROW(parsePresentation("sideways"), femo::InvalidInput);
-    EXPECT_THROW(parsePlacentaSite("inside"), femo::InvalidInput);
+    expectInvalidInput(build(o), "gaWeeks", "outside the ultrasound range 6-13 weeks");
+    o = PhantomOptions();
+    o.gaWeeks = std::nan("");
+    expectInvalidInput(build(o), "gaWeeks", "gestational age is not a number");
+    o = PhantomOptions();
+    o.obliqueYDeg = 70.0;
+    expectInvalidInput(build(o), "obliqueYDeg", "within +/-60 degrees");
+    o = PhantomOptions();
+    o.spacingMm = openvdb::Vec3d(1.0, 0.01, 1.0);
+    expectInvalidInput(build(o), "spacingMm", "between 0.05 and 20 mm");
+    o = PhantomOptions();
+    o.truthHalfWidthVoxels = 2.0f;
+    expectInvalidInput(build(o), "truthHalfWidthVoxels", ">= 3 voxels");
+    o = PhantomOptions();
+    o.realism.boundaryNoise = 1.5;
+    expectInvalidInput(build(o), "realism.boundaryNoise", "probability (0-1)");
+    o = PhantomOptions();
+    o.realism.holes = -1;
+    expectInvalidInput(build(o), "realism.islands/holes/missingSlab", "counts must be 0-10000");
+    expectInvalidInput([] { parseModality("ct"); }, "modality", "unknown modality 'ct'");
+    expectInvalidInput([] { parsePresentation("sideways"); }, "presentation",
+                       "unknown presentation 'sideways'");
+    expectInvalidInput([] { parsePlacentaSite("inside"); }, "placenta",
+                       "unknown placenta site 'inside'");
+    expectInvalidInput([] { parseBladderState("half"); }, "maternalBladder",
+                       "unknown bladder state 'half'");
 }
 
 TEST(Phantom, UltrasoundBiometryAndLabels) {
@@ -168,17 +192,33 @@ TEST(Phantom, UltrasoundBiometryAndLabels) {
         o.gaWeeks = ga;
         o.seed = 5;
         const Phantom ph = buildPhantom(o, table());
+        // each measurement against the chart's 5th-95th percentiles at this age
         const auto& b = ph.report["biometry"]["fetus1"];
-        EXPECT_TRUE(b["crl_mm"]["within_p5_p95"].get<bool>()) << b.dump();
-        EXPECT_TRUE(
-            ph.report["gestational_sac"]["mean_sac_diameter_mm"]["within_p5_p95"].get<bool>())
-            << ph.report["gestational_sac"].dump();
+        const auto& sac = ph.report["gestational_sac"];
+        EXPECT_TRUE(withinP5P95(b["crl_mm"]["value"].get<double>(), growth::crownRumpLength(ga)))
+            << "CRL at " << ga << " weeks";
+        // mean sac diameter: the mean of the sac's three diameters
+        const auto& semi = sac["semi_axes_mm"];
+        const double msd =
+            2.0 * (semi[0].get<double>() + semi[1].get<double>() + semi[2].get<double>()) / 3.0;
+        EXPECT_TRUE(withinP5P95(msd, growth::meanSacDiameter(ga))) << "MSD at " << ga << " weeks";
+        // yolk sac: the diameter of the yolk-sac tissue (a sphere) from its bounds
+        const TissueShape* yolk = ph.tissue(tissue::kYolkSac);
+        ASSERT_TRUE(yolk);
+        const double ys = yolk->shape->bounds().extents()[0];
+        EXPECT_NEAR(ys, sac["yolk_sac_diameter_mm"]["value"].get<double>(), 1e-6);
+        EXPECT_TRUE(withinP5P95(ys, growth::yolkSacDiameter(ga)))
+            << "yolk sac at " << ga << " weeks";
         EXPECT_NEAR(ph.geometry.spacing[0], 0.6, 1e-12);
         auto labels = sampleLabels(ph);
         const auto counts = labelVoxelCounts(*labels);
-        for (int id : {10, 11, 12, 13, 14, 15, 16, 17, 20})
+        for (int id : {tissue::kUterineWall, tissue::kPlacenta, tissue::kAmnioticFluid,
+                       tissue::kUmbilicalCord, tissue::kEndometrium, tissue::kTrophoblast,
+                       tissue::kYolkSac, tissue::kGestationalSac, tissue::kFetalBody})
             EXPECT_GT(counts.count(id) ? counts.at(id) : 0, 0) << id;
-        for (int id : {1, 21, 25}) EXPECT_EQ(counts.count(id), 0u) << id;  // no MRI-only labels
+        // no MRI-only labels
+        for (int id : {tissue::kMaternalBody, tissue::kFetalBrain, tissue::kFetalLungs})
+            EXPECT_EQ(counts.count(id), 0u) << id;
     }
 }
 
@@ -205,13 +245,35 @@ TEST(PhantomCli, SameSeedSameBytesAndBadInputWritesNothing) {
     const auto rep = io::readJson(a + "/phantom.json");
     EXPECT_EQ(rep["parameters"]["seed"].get<int>(), 4);
     EXPECT_TRUE(rep["biometry"]["fetus1"].contains("crl_mm"));
-    // bad input: one line, exit 1, nothing written
-    for (const char* bad : {" phantom --ga 45 --out ", " phantom --ga 20 --modality us --out ",
-                            " phantom --ga 30 --presentation sideways --out "}) {
+    // bad input: one line naming the flag and why, exit 1, nothing written
+    struct Bad {
+        const char* args;
+        const char* line;
+    };
+    const Bad bads[] = {
+        {" phantom --ga 45 --out ",
+         "femo: error: --ga: gestational age 45.000000 weeks is outside the MRI range 24-40 "
+         "weeks\n"},
+        {" phantom --ga 20 --modality us --out ",
+         "femo: error: --ga: gestational age 20.000000 weeks is outside the ultrasound range 6-13 "
+         "weeks\n"},
+        {" phantom --ga 30 --presentation sideways --out ",
+         "femo: error: --presentation: unknown presentation 'sideways' (expected cephalic, breech "
+         "or transverse)\n"},
+        {" phantom --ga 30 --oblique 0,70 --out ",
+         "femo: error: --oblique: oblique angles must be within +/-60 degrees\n"},
+        {" phantom --ga 30 --spacing 0.01 --out ",
+         "femo: error: --spacing: spacing must be 0 (default) or between 0.05 and 20 mm\n"},
+        {" phantom --ga 30 --noise 2 --out ",
+         "femo: error: --noise: boundary noise is a probability (0-1)\n"},
+        {" phantom --ga 30 --holes 20000 --out ",
+         "femo: error: --islands/--holes/--missing-slab: counts must be 0-10000 (slab 0-1000)\n"},
+    };
+    for (const Bad& bad : bads) {
         const std::string out = dir.file("bad");
-        auto r = test::runFemo(std::string(bad) + out);
-        EXPECT_EQ(r.status, 1) << bad << r.err;
-        EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
-        EXPECT_FALSE(std::filesystem::exists(out)) << bad;
+        auto r = test::runFemo(std::string(bad.args) + out);
+        EXPECT_EQ(r.status, 1) << bad.args << r.err;
+        EXPECT_EQ(r.err, bad.line) << bad.args;
+        EXPECT_FALSE(std::filesystem::exists(out)) << bad.args;
     }
 }

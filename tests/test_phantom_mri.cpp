@@ -1,4 +1,5 @@
-// MRI phantoms: biometry within the charts, landmarks inside their structures.
+// MRI phantoms: biometry within the charts' 5th-95th percentiles (computed here from
+// growth.h), landmarks inside their structures.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -39,27 +40,41 @@ TEST_P(MriBiometry, WithinChartBandsAndLandmarksInside) {
     if (o.seed == 3) o.presentation = Presentation::Breech;
     if (o.seed == 4) o.placenta = PlacentaSite::Posterior;
     const Phantom ph = buildPhantom(o, table());
+    const double ga = o.gaWeeks;
+    // each measurement against the chart's 5th-95th percentiles at this age (Hadlock 1984)
     const auto& b = ph.report["biometry"]["fetus1"];
-    for (const char* k : {"bpd_mm", "hc_mm", "ac_mm", "fl_mm", "efw_g"}) {
-        EXPECT_TRUE(b[k]["within_p5_p95"].get<bool>()) << k << " " << b[k].dump();
-    }
+    auto value = [&](const char* k) { return b[k]["value"].get<double>(); };
+    EXPECT_TRUE(withinP5P95(value("bpd_mm"), growth::biparietalDiameter(ga))) << "BPD";
+    EXPECT_TRUE(withinP5P95(value("hc_mm"), growth::headCircumference(ga))) << "HC";
+    EXPECT_TRUE(withinP5P95(value("ac_mm"), growth::abdominalCircumference(ga))) << "AC";
+    // FL: the hip-knee joint distance of the landmarks, less the epiphyses (thigh = 1.10 FL)
+    const double fl =
+        (ph.landmarks.at("femoral_head_l") - ph.landmarks.at("knee_l")).length() / 1.10;
+    EXPECT_NEAR(fl, value("fl_mm"), 1e-9);
+    EXPECT_TRUE(withinP5P95(fl, growth::femurLength(ga))) << "FL";
+    // EFW: Hadlock 1985 from HC, AC, FL against the Hadlock 1991 weight standard
+    const double efw = growth::hadlockEfw(value("hc_mm"), value("ac_mm"), fl);
+    EXPECT_NEAR(efw, value("efw_g"), 1e-6 * efw);
+    EXPECT_TRUE(withinP5P95(efw, growth::fetalWeight(ga))) << "EFW";
     // fetal weight from the volume is consistent with Hadlock's EFW
-    EXPECT_NEAR(b["mass_vs_efw"].get<double>(), 1.0, 0.2);
-    EXPECT_TRUE(ph.report["volumes_ml"]["amniotic_fluid"]["within_p5_p95"].get<bool>())
-        << ph.report["volumes_ml"].dump();
+    EXPECT_NEAR(b["fetal_mass_g"].get<double>() / efw, 1.0, 0.2);
+    // amniotic fluid per sac (Brace & Wolf 1989)
+    EXPECT_TRUE(withinP5P95(ph.report["volumes_ml"]["amniotic_fluid"]["value"].get<double>(),
+                            growth::amnioticFluidVolume(ga)))
+        << "amniotic fluid";
     // landmarks inside their structures
     for (const char* n : {"femoral_head_left", "femoral_head_right", "l3_l4_disc"}) {
-        EXPECT_EQ(ph.labelAt(ph.landmarks.at(n)), 1) << n;  // maternal tissue, in the FOV
+        EXPECT_EQ(ph.labelAt(ph.landmarks.at(n)), tissue::kMaternalBody) << n;  // in the FOV
     }
-    EXPECT_EQ(ph.labelAt(ph.landmarks.at("cortex_center")), 21);
-    EXPECT_EQ(ph.labelAt(ph.landmarks.at("bladder")), 28);
+    EXPECT_EQ(ph.labelAt(ph.landmarks.at("cortex_center")), tissue::kFetalBrain);
+    EXPECT_EQ(ph.labelAt(ph.landmarks.at("bladder")), tissue::kFetalBladder);
     for (const char* n : io::kFetalLandmarks) {
         const int l = ph.labelAt(ph.landmarks.at(n));
-        EXPECT_TRUE(l >= 20 && l <= 28) << n << " -> " << l;
+        EXPECT_TRUE(l >= tissue::kFetalBody && l <= tissue::kFetalBladder) << n << " -> " << l;
     }
     // the fetus inside the amniotic cavity: a sample of the fetal surface lies in the uterus
-    const TissueShape* body = ph.tissue(20);
-    const TissueShape* wall = ph.tissue(10);
+    const TissueShape* body = ph.tissue(tissue::kFetalBody);
+    const TissueShape* wall = ph.tissue(tissue::kUterineWall);
     ASSERT_TRUE(body && wall);
     const BBoxd bb = body->shape->bounds();
     for (int i = 0; i < 2000; ++i) {

@@ -35,13 +35,17 @@ TEST(Phantom, MriLabelsMatchTruthVolumes) {
     o.seed = 7;
     o.truthVoxelMm = 1.0;
     o.truthMaxVoxelMm = 1.0;
-    o.truthIds = {10, 20, 21, 24};
+    o.truthIds = {tissue::kUterineWall, tissue::kFetalBody, tissue::kFetalBrain,
+                  tissue::kFetalEyes};
     o.fovMarginMm = 5.0;
     o.obliqueXDeg = 15.0;  // oblique slices
     const Phantom ph = buildPhantom(o, table());
     auto labels = sampleLabels(ph);
     const auto counts = labelVoxelCounts(*labels);
-    for (int id : {1, 4, 10, 11, 12, 13, 20, 21, 22, 23, 24, 25, 26, 27, 28}) {
+    using namespace femo::tissue;
+    for (int id : {kMaternalBody, kMaternalBladder, kUterineWall, kPlacenta, kAmnioticFluid,
+                   kUmbilicalCord, kFetalBody, kFetalBrain, kFetalCsf, kFetalSpine, kFetalEyes,
+                   kFetalLungs, kFetalHeart, kFetalStomach, kFetalBladder}) {
         EXPECT_GT(counts.count(id) ? counts.at(id) : 0, 0) << "label " << id << " missing";
     }
     std::vector<TruthInfo> info;
