@@ -126,7 +126,7 @@ void run(const PhantomArgs& a) {
                          "maternal pelvis landmarks and the 22 fetal armature landmarks (twins: "
                          "fetus2_ prefix), LPS mm"}});
     openvdb::MetaMap fileMeta;
-    fileMeta.insertMeta("femo:source", openvdb::StringMetadata("femo phantom"));
+    fileMeta.insertMeta(meta::kSource, openvdb::StringMetadata("femo phantom"));
     io::writeVdb(a.out + "/truth.vdb", truth, fileMeta);
     io::writeJson(a.out + "/phantom.json", report);
     if (!globalOptions().quiet) {

@@ -2,7 +2,7 @@
 /// @brief The tissue table: ids, names, priorities, colours, dielectric model and density.
 ///
 /// Data, not code: the table ships as libfemo/data/tissues.json (installed to share/femo) and a
-/// user may pass their own. Ids follow DESIGN.md.
+/// user may pass their own. Ids follow docs/design.md, Tissues.
 #pragma once
 
 #include <array>

@@ -136,7 +136,7 @@ openvdb::GridPtrVec truthLevelSets(const Phantom& ph, std::vector<TruthInfo>* in
         grid->setName(ts.name);
         stampTissueMetadata(*grid, ts.id, ts.priority);
         grid->insertMeta(meta::kSource, openvdb::StringMetadata("femo phantom analytic truth"));
-        grid->insertMeta("femo:voxel_mm", openvdb::DoubleMetadata(h));
+        grid->insertMeta(meta::kVoxelMm, openvdb::DoubleMetadata(h));
         if (info) {
             TruthInfo ti;
             ti.id = ts.id;
