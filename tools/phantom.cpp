@@ -9,6 +9,7 @@
 
 #include "libfemo/core/error.h"
 #include "libfemo/core/labels.h"
+#include "libfemo/core/metadata.h"
 #include "libfemo/io/atomic_file.h"
 #include "libfemo/io/image_io.h"
 #include "libfemo/io/json_io.h"
