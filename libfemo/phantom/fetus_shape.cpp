@@ -62,18 +62,8 @@ struct SpineCurve {
 
 // Frame with local z = tangent, local y = dorsal (-normal), local x = fetal left.
 Mat3d sectionFrame(const Vec3d& tangent, const Vec3d& normal) {
-    const Vec3d z = tangent, y = -normal, x = y.cross(z);
-    Mat3d m;
-    for (int i = 0; i < 3; ++i) {
-        m(i, 0) = x[i];
-        m(i, 1) = y[i];
-        m(i, 2) = z[i];
-    }
-    return m;
-}
-
-Vec3d col(const Mat3d& m, int k) {
-    return Vec3d(m(0, k), m(1, k), m(2, k));
+    const Vec3d z = tangent, y = -normal;
+    return matrixFromColumns(y.cross(z), y, z);
 }
 
 }  // namespace
@@ -251,8 +241,8 @@ FetusGeometry buildFetus(const FetusParams& P, const Rigid& W) {
     G.headY = W.applyDir(yH);
     G.headZ = W.applyDir(zH);
     G.abdomenCentre = W.apply(abC);
-    G.abdomenX = W.applyDir(col(abR, 0));
-    G.abdomenY = W.applyDir(col(abR, 1));
+    G.abdomenX = W.applyDir(column(abR, 0));
+    G.abdomenY = W.applyDir(column(abR, 1));
     G.umbilicus = W.apply(abC + Na * (0.85 * bAb) - Ta * (0.10 * cAb));
     G.ventral = W.applyDir(Na);
     // CRL end points: the vertex along the body axis and the bottom of the pelvis

@@ -89,13 +89,7 @@ Mat3d presentationRotation(Presentation p) {
             break;
     }
     xf = yf.cross(zf);
-    Mat3d m;
-    for (int i = 0; i < 3; ++i) {
-        m(i, 0) = xf[i];
-        m(i, 1) = yf[i];
-        m(i, 2) = zf[i];
-    }
-    return m;
+    return matrixFromColumns(xf, yf, zf);
 }
 
 void addTissue(Phantom& ph, const TissueTable& table, int id, ShapePtr shape) {
