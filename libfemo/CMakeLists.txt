@@ -2,7 +2,6 @@
 # libfemo/stages.txt lists them; `femo` is the umbrella the tools, tests and benches link.
 # Sources are globbed per stage so a stage adds files without touching this list.
 file(STRINGS ${CMAKE_CURRENT_SOURCE_DIR}/stages.txt FEMO_STAGE_LINES REGEX "^[a-z]+:")
-set(FEMO_STAGE_TARGETS)
 
 # femo_add_stage(NAME) builds libfemo/NAME/*.cpp into femo_NAME, linked PUBLIC to the stages
 # it may use (a stage's headers may include theirs). A stage without sources yet is an INTERFACE
