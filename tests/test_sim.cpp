@@ -34,7 +34,8 @@ struct Init {
 /// A full block of nx x ny x nz cells of edge h from @a origin.
 HexLattice block(int nx, int ny, int nz, double h, const Vec3d& origin = Vec3d(0.0)) {
     const openvdb::BBoxd region(origin, origin + h * Vec3d(nx, ny, nz));
-    return HexLattice::fromPredicate(region, [](const openvdb::BBoxd&) { return true; }, h);
+    return HexLattice::fromPredicate(
+        region, [](const openvdb::BBoxd&) { return true; }, h);
 }
 
 /// Rotation matrix of @a degrees about @a axis (Rodrigues).
@@ -55,7 +56,9 @@ double maxLength(const std::vector<Vec3d>& a) {
     return m;
 }
 
-bool near(double a, double b) { return std::abs(a - b) < 1e-9; }
+bool near(double a, double b) {
+    return std::abs(a - b) < 1e-9;
+}
 
 /// Consistent nodal forces of a uniform traction @a sigma (kPa, along +x) on the x = xMax face:
 /// sigma h^2 / 4 to each node of each element face on it (bilinear face shape functions).
@@ -81,8 +84,8 @@ void supportPatch(HexLattice& L, const Vec3d& o, double zTop) {
 
 /// Largest deviation from the uniaxial solution u = (s x, -nu s y, -nu s z) (relative coords),
 /// relative to the largest exact displacement.
-double uniaxialError(const HexLattice& L, const std::vector<Vec3d>& x, const Vec3d& o, double strain,
-                     double nu) {
+double uniaxialError(const HexLattice& L, const std::vector<Vec3d>& x, const Vec3d& o,
+                     double strain, double nu) {
     double err = 0.0, ref = 0.0;
     for (std::size_t n = 0; n < L.nodeCount(); ++n) {
         const Vec3d X = L.restPositions()[n] - o;
@@ -96,7 +99,8 @@ double uniaxialError(const HexLattice& L, const std::vector<Vec3d>& x, const Vec
 
 TEST(Sim, HexStiffnessIsSymmetricPsdWithSixRigidModes) {
     std::array<Vec3d, 8> cube;
-    for (int a = 0; a < 8; ++a) cube[a] = 10.0 * Vec3d(kHexCorner[a][0], kHexCorner[a][1], kHexCorner[a][2]);
+    for (int a = 0; a < 8; ++a)
+        cube[a] = 10.0 * Vec3d(kHexCorner[a][0], kHexCorner[a][1], kHexCorner[a][2]);
     const HexStiffness K = hexStiffness(cube, 10.0, 0.45);
     EXPECT_LE((K - K.transpose()).cwiseAbs().maxCoeff(), 1e-12 * K.cwiseAbs().maxCoeff());
     Eigen::SelfAdjointEigenSolver<HexStiffness> eig(K);
@@ -110,8 +114,8 @@ TEST(Sim, HexStiffnessIsSymmetricPsdWithSixRigidModes) {
         Eigen::Matrix<double, 24, 1> u;
         for (int a = 0; a < 8; ++a) {
             const Vec3d X = cube[a] - Vec3d(3, 4, 5);
-            const Vec3d d = m < 3 ? Vec3d(m == 0, m == 1, m == 2)
-                                  : Vec3d(m == 3, m == 4, m == 5).cross(X);
+            const Vec3d d =
+                m < 3 ? Vec3d(m == 0, m == 1, m == 2) : Vec3d(m == 3, m == 4, m == 5).cross(X);
             for (int i = 0; i < 3; ++i) u[3 * a + i] = d[i];
         }
         EXPECT_LE((K * u).norm(), 1e-10 * top * u.norm()) << m;
@@ -119,7 +123,8 @@ TEST(Sim, HexStiffnessIsSymmetricPsdWithSixRigidModes) {
     // Energy of an affine field u = G X: trilinear elements represent it exactly, so
     // u^T K u / 2 = V (lambda tr(eps)^2 / 2 + mu eps:eps), eps = sym G (shear included), on the
     // cube and on a parallelepiped (an affine image of it: a non-diagonal Jacobian).
-    const double E = 7.0, nu = 0.3, lambda = E * nu / ((1 + nu) * (1 - 2 * nu)), mu = E / (2 * (1 + nu));
+    const double E = 7.0, nu = 0.3, lambda = E * nu / ((1 + nu) * (1 - 2 * nu)),
+                 mu = E / (2 * (1 + nu));
     Eigen::Matrix3d G, S;
     G << 0.01, 0.03, -0.02, 0.005, -0.015, 0.025, 0.04, -0.01, 0.02;
     S << 1.0, 0.3, 0.1, 0.0, 1.2, -0.2, 0.1, 0.0, 0.9;
@@ -135,8 +140,10 @@ TEST(Sim, HexStiffnessIsSymmetricPsdWithSixRigidModes) {
         }
         const Eigen::Matrix3d eps = 0.5 * (G + G.transpose());
         const double V = 1000.0 * (sheared ? S.determinant() : 1.0);
-        const double exact = V * (0.5 * lambda * eps.trace() * eps.trace() + mu * (eps.array() * eps.array()).sum());
-        EXPECT_NEAR(0.5 * u.dot(Ks * u), exact, 1e-10 * exact) << (sheared ? "parallelepiped" : "cube");
+        const double exact =
+            V * (0.5 * lambda * eps.trace() * eps.trace() + mu * (eps.array() * eps.array()).sum());
+        EXPECT_NEAR(0.5 * u.dot(Ks * u), exact, 1e-10 * exact)
+            << (sheared ? "parallelepiped" : "cube");
     }
     EXPECT_THROW(hexStiffness(cube, 10.0, 0.5), InvalidInput);
     EXPECT_THROW(hexStiffness(cube, -1.0, 0.3), InvalidInput);
@@ -163,7 +170,8 @@ TEST_P(SimPatch, UniformTractionGivesTheAnalyticUniaxialSolution) {
     EXPECT_TRUE(report.converged);
     EXPECT_LE(report.iterations, 3);
     EXPECT_LE(uniaxialError(L, x, o, sigma / E, nu), 1e-6);
-    EXPECT_NEAR(report.maxDisplacement, (sigma / E) * Vec3d(3 * h, nu * 2 * h, nu * 2 * h).length(), 1e-6);
+    EXPECT_NEAR(report.maxDisplacement, (sigma / E) * Vec3d(3 * h, nu * 2 * h, nu * 2 * h).length(),
+                1e-6);
 
     // The same load through backward Euler with damping settles on the same solution.
     opt.method = Integration::BackwardEuler;
@@ -381,8 +389,8 @@ TEST(Sim, FfdReproducesAffineMapsAndLeavesOutsidePointsAlone) {
     ASSERT_GT(L.elementCount(), 0u);
     ASSERT_LT(L.elementCount(), 60u);
     std::mt19937 rng(7);
-    std::uniform_real_distribution<double> ux(o[0] - 5, o[0] + 5 * h + 5), uy(o[1] - 5, o[1] + 4 * h + 5),
-        uz(o[2] - 5, o[2] + 3 * h + 5);
+    std::uniform_real_distribution<double> ux(o[0] - 5, o[0] + 5 * h + 5),
+        uy(o[1] - 5, o[1] + 4 * h + 5), uz(o[2] - 5, o[2] + 3 * h + 5);
     std::vector<Vec3d> pts(4000);
     for (auto& p : pts) p = Vec3d(ux(rng), uy(rng), uz(rng));
     // A point on a face between an element and an empty cell, and one at a lattice node.
@@ -437,7 +445,8 @@ TEST(Sim, SparseLatticeFromALevelSetSphere) {
         float(R), openvdb::Vec3f(float(c[0]), float(c[1]), float(c[2])), 1.0f, 3.0f);
     const Vec3d lo(-57, -62, -55);
     const int n = 12;
-    const HexLattice L = HexLattice::fromLevelSet(*sphere, openvdb::BBoxd(lo, lo + h * Vec3d(n)), h);
+    const HexLattice L =
+        HexLattice::fromLevelSet(*sphere, openvdb::BBoxd(lo, lo + h * Vec3d(n)), h);
 
     // Exact: a cell holds matter iff its closest point to the centre is within R.
     std::size_t surely = 0, maybe = 0;
@@ -450,12 +459,12 @@ TEST(Sim, SparseLatticeFromALevelSetSphere) {
                 const double dist = d.length();
                 const bool kept = L.findElement(openvdb::Coord(i, j, k)) >= 0;
                 if (dist < R - 1.0) {
-                    EXPECT_TRUE(kept) << i << " " << j << " " << k << " reaches " << R - dist
-                                      << " mm inside";
+                    EXPECT_TRUE(kept)
+                        << i << " " << j << " " << k << " reaches " << R - dist << " mm inside";
                     ++surely;
                 } else if (dist > R + 1.0) {
-                    EXPECT_FALSE(kept) << i << " " << j << " " << k << " is " << dist - R
-                                       << " mm outside";
+                    EXPECT_FALSE(kept)
+                        << i << " " << j << " " << k << " is " << dist - R << " mm outside";
                 } else {
                     ++maybe;
                 }
@@ -472,13 +481,16 @@ TEST(Sim, SparseLatticeFromALevelSetSphere) {
     // Node sharing: one node per lattice position, exactly the corners of the kept cells.
     std::set<std::tuple<long, long, long>> positions, corners;
     for (const auto& p : L.restPositions())
-        positions.emplace(std::lround(p[0] * 1000), std::lround(p[1] * 1000), std::lround(p[2] * 1000));
+        positions.emplace(std::lround(p[0] * 1000), std::lround(p[1] * 1000),
+                          std::lround(p[2] * 1000));
     EXPECT_EQ(positions.size(), L.nodeCount());
     for (std::size_t e = 0; e < L.elementCount(); ++e)
         for (int a = 0; a < 8; ++a) {
-            const Vec3d p = L.cellBox(e).min() + h * Vec3d(kHexCorner[a][0], kHexCorner[a][1], kHexCorner[a][2]);
+            const Vec3d p = L.cellBox(e).min() +
+                            h * Vec3d(kHexCorner[a][0], kHexCorner[a][1], kHexCorner[a][2]);
             EXPECT_EQ(L.restPositions()[std::size_t(L.element(e)[a])], p);
-            corners.emplace(std::lround(p[0] * 1000), std::lround(p[1] * 1000), std::lround(p[2] * 1000));
+            corners.emplace(std::lround(p[0] * 1000), std::lround(p[1] * 1000),
+                            std::lround(p[2] * 1000));
         }
     EXPECT_EQ(corners.size(), L.nodeCount());
 
@@ -513,7 +525,8 @@ TEST(Sim, WriteVtuParsesAsXmlWithTheRightCounts) {
               "pts = piece.find('Points/DataArray').text.split()\n"
               "disp = [float(v) for v in arr['displacement']]\n"
               "print(root.get('type'), piece.get('NumberOfPoints'), piece.get('NumberOfCells'),\n"
-              "      len(pts) // 3, len(disp) // 3, len(arr['connectivity']), len(arr['offsets']),\n"
+              "      len(pts) // 3, len(disp) // 3, len(arr['connectivity']), "
+              "len(arr['offsets']),\n"
               "      set(arr['types']) == {'12'}, max(int(v) for v in arr['connectivity']),\n"
               "      '%.6f' % disp[3 * 5], len(arr['fixed']), len(arr['element']))\n";
     }
@@ -536,7 +549,8 @@ TEST(Sim, TimingOfOneStepOnAHalfFullBodySizedBox) {
     HexLattice L = HexLattice::fromPredicate(
         box, [](const openvdb::BBoxd& b) { return b.getCenter()[2] < 300; }, 10.0);
     L.fixWhere([](const Vec3d& p) { return p[2] < 1e-9; });
-    const double tLattice = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const double tLattice =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     ASSERT_EQ(L.elementCount(), 36000u);
     // Backward Euler with CG always; quasi-static Newton with CG and backward Euler with LDLT on
     // request (LDLT's fill-in on a 3-D lattice of 118k dofs takes tens of minutes here).
@@ -562,12 +576,12 @@ TEST(Sim, TimingOfOneStepOnAHalfFullBodySizedBox) {
         const auto g = s.gravity(Vec3d(0, 0, -9810));
         const StepReport first = s.step(g);
         const StepReport second = s.step(g);
-        std::printf("[sim timing] %zu elements, %zu nodes, lattice %.3f s; %s: first step %.3f s "
-                    "(pattern + %d Newton), second %.3f s (%d Newton, %d CG iterations), max |u| "
-                    "%.4f mm\n",
-                    L.elementCount(), L.nodeCount(), tLattice, run.name, first.seconds,
-                    first.iterations, second.seconds, second.iterations, second.linearIterations,
-                    second.maxDisplacement);
+        std::printf(
+            "[sim timing] %zu elements, %zu nodes, lattice %.3f s; %s: first step %.3f s "
+            "(pattern + %d Newton), second %.3f s (%d Newton, %d CG iterations), max |u| "
+            "%.4f mm\n",
+            L.elementCount(), L.nodeCount(), tLattice, run.name, first.seconds, first.iterations,
+            second.seconds, second.iterations, second.linearIterations, second.maxDisplacement);
         std::fflush(stdout);
         EXPECT_GT(second.maxDisplacement, 0.0);
     }

@@ -560,8 +560,8 @@ TEST(Poisson, ClosesAHoleInTheSampling) {
 }
 
 TEST(Reconstruct, ThinShellKeepsBothSurfaces) {
-    // A 7 mm spherical shell (the bar of docs/design.md): thinner than the support, so the two sides must
-    // not be averaged (normal-compatible neighbourhoods) and the band must stay closed.
+    // A 7 mm spherical shell (the bar of docs/design.md): thinner than the support, so the two
+    // sides must not be averaged (normal-compatible neighbourhoods) and the band must stay closed.
     const auto shape = test::shell(Vec3d(1.3, -2.2, 0.7), 16.0, 23.0);
     const ShapeRun r = runShape(shape, {});
     EXPECT_TRUE(r.s.meshReport.closed);

@@ -26,7 +26,9 @@ using Mat3 = Eigen::Matrix3d;
 using Vec24 = Eigen::Matrix<double, 24, 1>;
 
 /// Natural coordinate (+-1) of node a along axis k (Hughes 3.5: xi_a in {-1, 1}^3).
-double naturalCorner(int a, int k) { return kHexCorner[a][k] ? 1.0 : -1.0; }
+double naturalCorner(int a, int k) {
+    return kHexCorner[a][k] ? 1.0 : -1.0;
+}
 
 /// Gradients dN_a/dX of the 8 trilinear shape functions N_a = 1/8 prod_k (1 + xi_k xi_ak) at
 /// natural point @a xi of the hexahedron @a corners, and det J (Hughes 3.5, J = dX/dxi).
@@ -57,7 +59,8 @@ double shapeGradients(const std::array<openvdb::Vec3d, 8>& corners, const openvd
 openvdb::Vec3d gaussPoint(int g) {
     if (g == 8) return openvdb::Vec3d(0.0);
     const double c = 1.0 / std::sqrt(3.0);
-    return openvdb::Vec3d(naturalCorner(g, 0) * c, naturalCorner(g, 1) * c, naturalCorner(g, 2) * c);
+    return openvdb::Vec3d(naturalCorner(g, 0) * c, naturalCorner(g, 1) * c,
+                          naturalCorner(g, 2) * c);
 }
 
 /// Rotation of the polar decomposition F = R S (Eigen SVD: F = U S V^T, R = U V^T, the last
@@ -88,11 +91,11 @@ double maxNorm(const std::vector<openvdb::Vec3d>& a, const std::vector<openvdb::
 HexStiffness hexStiffness(const std::array<openvdb::Vec3d, 8>& corners, double youngKPa,
                           double poisson) {
     if (!(youngKPa > 0.0) || !std::isfinite(youngKPa))
-        throw InvalidInput("", "Young's modulus must be positive (got " + std::to_string(youngKPa) +
-                                   " kPa)");
+        throw InvalidInput(
+            "", "Young's modulus must be positive (got " + std::to_string(youngKPa) + " kPa)");
     if (!(poisson > -1.0 && poisson < 0.5))
-        throw InvalidInput("", "Poisson ratio must be in (-1, 0.5) (got " + std::to_string(poisson) +
-                                   ")");
+        throw InvalidInput(
+            "", "Poisson ratio must be in (-1, 0.5) (got " + std::to_string(poisson) + ")");
     // Isotropic elasticity in Voigt form, engineering shear strains (Hughes 2.7):
     // sigma = D eps, eps = (exx, eyy, ezz, gxy, gyz, gzx).
     const double lambda = youngKPa * poisson / ((1 + poisson) * (1 - 2 * poisson));
@@ -131,16 +134,16 @@ struct CorotationalSolver::Pattern {
     std::vector<std::int32_t> rows;       ///< per node: entries per column
     Eigen::SparseMatrix<double> A;        ///< the pattern (values rewritten by assemble)
     Eigen::Index nFree = 0;
-    std::vector<std::uint8_t> fixed;      ///< the fixed masks it was built for
+    std::vector<std::uint8_t> fixed;  ///< the fixed masks it was built for
 };
 
 /// Per-element state at given positions.
 struct CorotationalSolver::Workspace {
-    std::vector<Mat3> R;        ///< element rotations
-    std::vector<double> f;      ///< element elastic forces, 24 per element
-    std::vector<double> kv;     ///< element R K R^T v, 24 per element (when v is given)
+    std::vector<Mat3> R;     ///< element rotations
+    std::vector<double> f;   ///< element elastic forces, 24 per element
+    std::vector<double> kv;  ///< element R K R^T v, 24 per element (when v is given)
     double minDet = 0.0;
-    std::int64_t worst = -1;    ///< element with the smallest det F
+    std::int64_t worst = -1;  ///< element with the smallest det F
 };
 
 CorotationalSolver::~CorotationalSolver() = default;
@@ -210,8 +213,8 @@ CorotationalSolver::CorotationalSolver(HexLattice lattice, const CorotationalOpt
         for (std::int32_t i = incStart_[n]; i < incStart_[n + 1]; ++i) {
             const auto& el = lattice_.element(std::size_t(incElem_[std::size_t(i)]));
             for (int b = 0; b < 8; ++b)
-                incSlot_[8 * std::size_t(i) + std::size_t(b)] = std::uint8_t(
-                    std::lower_bound(list.begin(), list.end(), el[b]) - list.begin());
+                incSlot_[8 * std::size_t(i) + std::size_t(b)] =
+                    std::uint8_t(std::lower_bound(list.begin(), list.end(), el[b]) - list.begin());
         }
         nbr_.insert(nbr_.end(), list.begin(), list.end());
         nbrStart_[n + 1] = std::int32_t(nbr_.size());
@@ -252,7 +255,8 @@ void CorotationalSolver::setStiffnessScales(std::vector<double> scales) {
 }
 
 void CorotationalSolver::fixNode(std::size_t n, std::uint8_t mask) {
-    if (n >= x_.size()) throw InvalidInput("", "node " + std::to_string(n) + " is not in the lattice");
+    if (n >= x_.size())
+        throw InvalidInput("", "node " + std::to_string(n) + " is not in the lattice");
     const std::uint8_t old = lattice_.fixedMask(n);
     for (int k = 0; k < 3; ++k)
         if ((mask >> k & 1) && !(old >> k & 1)) target_[n][k] = x_[n][k];
@@ -262,7 +266,8 @@ void CorotationalSolver::fixNode(std::size_t n, std::uint8_t mask) {
 
 void CorotationalSolver::prescribe(std::size_t n, const openvdb::Vec3d& position,
                                    std::uint8_t mask) {
-    if (n >= x_.size()) throw InvalidInput("", "node " + std::to_string(n) + " is not in the lattice");
+    if (n >= x_.size())
+        throw InvalidInput("", "node " + std::to_string(n) + " is not in the lattice");
     if (!std::isfinite(position[0]) || !std::isfinite(position[1]) || !std::isfinite(position[2]))
         throw InvalidInput("", "prescribe: non-finite position");
     const std::uint8_t old = lattice_.fixedMask(n);
@@ -316,7 +321,8 @@ std::unique_ptr<CorotationalSolver::Pattern> CorotationalSolver::makePattern(
             outer[c] = int(at);
             for (std::int32_t k = nbrStart_[n]; k < nbrStart_[n + 1]; ++k)
                 for (int i = 0; i < 3; ++i) {
-                    const std::int32_t r = p->freeIndex[3 * std::size_t(nbr_[std::size_t(k)]) + std::size_t(i)];
+                    const std::int32_t r =
+                        p->freeIndex[3 * std::size_t(nbr_[std::size_t(k)]) + std::size_t(i)];
                     if (r >= 0) inner[at++] = r;
                 }
         }
@@ -335,7 +341,8 @@ void CorotationalSolver::evaluate(const std::vector<openvdb::Vec3d>& x,
     const auto& rest = lattice_.restPositions();
     using Best = std::pair<double, std::int64_t>;
     const Best best = tbb::parallel_reduce(
-        tbb::blocked_range<std::size_t>(0, ne, 256), Best(std::numeric_limits<double>::infinity(), -1),
+        tbb::blocked_range<std::size_t>(0, ne, 256),
+        Best(std::numeric_limits<double>::infinity(), -1),
         [&](const tbb::blocked_range<std::size_t>& r, Best acc) {
             for (std::size_t e = r.begin(); e != r.end(); ++e) {
                 const auto& el = lattice_.element(e);
@@ -388,7 +395,8 @@ void CorotationalSolver::evaluate(const std::vector<openvdb::Vec3d>& x,
     w.worst = best.second;
     if (w.worst >= 0 && !(w.minDet > options_.minJacobian)) {
         std::ostringstream msg;
-        msg << "element " << w.worst << " (cell " << cellName(lattice_.elementCell(std::size_t(w.worst)))
+        msg << "element " << w.worst << " (cell "
+            << cellName(lattice_.elementCell(std::size_t(w.worst)))
             << ") is inverted or crushed: det F = " << w.minDet << " at a Gauss point (limit "
             << options_.minJacobian << ")";
         throw TopologyError("", msg.str());
@@ -403,46 +411,50 @@ void CorotationalSolver::assemble(const Pattern& p, const Workspace& w, double c
     const std::size_t nn = x_.size();
     coupling.setZero(p.nFree);
     double* values = A.valuePtr();
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nn, 128), [&](const tbb::blocked_range<std::size_t>& r) {
-        Mat3 G[27];
-        for (std::size_t n = r.begin(); n != r.end(); ++n) {
-            const std::int32_t nb0 = nbrStart_[n], nbCount = nbrStart_[n + 1] - nb0;
-            for (int k = 0; k < nbCount; ++k) G[k].setZero();
-            // G_m = A_{m n} = sum_e s_e R_e K_{b a} R_e^T, b = m's local index, a = n's.
-            for (std::int32_t i = incStart_[n]; i < incStart_[n + 1]; ++i) {
-                const std::size_t e = std::size_t(incElem_[std::size_t(i)]);
-                const int a = incLocal_[std::size_t(i)];
-                const Mat3& R = w.R[e];
-                const double s = cK * scale_[e];
-                for (int b = 0; b < 8; ++b)
-                    G[incSlot_[8 * std::size_t(i) + std::size_t(b)]].noalias() +=
-                        s * (R * k0_.block<3, 3>(3 * b, 3 * a) * R.transpose());
-            }
-            if (cM != 0.0) {
-                const int self = int(std::lower_bound(nbr_.begin() + nb0, nbr_.begin() + nb0 + nbCount,
-                                                      std::int32_t(n)) - (nbr_.begin() + nb0));
-                G[self].diagonal().array() += cM * mass_[n];
-            }
-            int jj = 0;
-            for (int j = 0; j < 3; ++j) {
-                const std::int32_t c = p.freeIndex[3 * n + std::size_t(j)];
-                if (c < 0) continue;
-                std::int64_t at = p.base[n] + std::int64_t(jj++) * p.rows[n];
-                double couple = 0.0;
-                for (int k = 0; k < nbCount; ++k) {
-                    const std::size_t m = std::size_t(nbr_[std::size_t(nb0 + k)]);
-                    const std::uint8_t fixedM = p.fixed[m];
-                    for (int i = 0; i < 3; ++i) {
-                        if (fixedM >> i & 1)
-                            couple += G[k](i, j) * known[3 * m + std::size_t(i)];  // A_{(n,j),(m,i)}
-                        else
-                            values[at++] = G[k](i, j);
-                    }
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, nn, 128), [&](const tbb::blocked_range<std::size_t>& r) {
+            Mat3 G[27];
+            for (std::size_t n = r.begin(); n != r.end(); ++n) {
+                const std::int32_t nb0 = nbrStart_[n], nbCount = nbrStart_[n + 1] - nb0;
+                for (int k = 0; k < nbCount; ++k) G[k].setZero();
+                // G_m = A_{m n} = sum_e s_e R_e K_{b a} R_e^T, b = m's local index, a = n's.
+                for (std::int32_t i = incStart_[n]; i < incStart_[n + 1]; ++i) {
+                    const std::size_t e = std::size_t(incElem_[std::size_t(i)]);
+                    const int a = incLocal_[std::size_t(i)];
+                    const Mat3& R = w.R[e];
+                    const double s = cK * scale_[e];
+                    for (int b = 0; b < 8; ++b)
+                        G[incSlot_[8 * std::size_t(i) + std::size_t(b)]].noalias() +=
+                            s * (R * k0_.block<3, 3>(3 * b, 3 * a) * R.transpose());
                 }
-                coupling[c] = couple;
+                if (cM != 0.0) {
+                    const int self =
+                        int(std::lower_bound(nbr_.begin() + nb0, nbr_.begin() + nb0 + nbCount,
+                                             std::int32_t(n)) -
+                            (nbr_.begin() + nb0));
+                    G[self].diagonal().array() += cM * mass_[n];
+                }
+                int jj = 0;
+                for (int j = 0; j < 3; ++j) {
+                    const std::int32_t c = p.freeIndex[3 * n + std::size_t(j)];
+                    if (c < 0) continue;
+                    std::int64_t at = p.base[n] + std::int64_t(jj++) * p.rows[n];
+                    double couple = 0.0;
+                    for (int k = 0; k < nbCount; ++k) {
+                        const std::size_t m = std::size_t(nbr_[std::size_t(nb0 + k)]);
+                        const std::uint8_t fixedM = p.fixed[m];
+                        for (int i = 0; i < 3; ++i) {
+                            if (fixedM >> i & 1)
+                                couple +=
+                                    G[k](i, j) * known[3 * m + std::size_t(i)];  // A_{(n,j),(m,i)}
+                            else
+                                values[at++] = G[k](i, j);
+                        }
+                    }
+                    coupling[c] = couple;
+                }
             }
-        }
-    });
+        });
 }
 
 Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
@@ -451,7 +463,9 @@ Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
     const double bn = b.norm();
     if (bn == 0.0) return Eigen::VectorXd::Zero(b.size());
     if (options_.linearSolver == LinearSolverKind::SimplicialLDLT) {
-        if (!ldlt_) ldlt_ = std::make_unique<Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower>>();
+        if (!ldlt_)
+            ldlt_ = std::make_unique<
+                Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower>>();
         if (!analysed_) {
             ldlt_->analyzePattern(A);  // AMD ordering + elimination tree, kept while the pattern is
             if (ldlt_->info() != Eigen::Success) throw SolverError("", "LDLT analysis failed");
@@ -459,13 +473,15 @@ Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
         }
         ldlt_->factorize(A);
         if (ldlt_->info() != Eigen::Success)
-            throw SolverError("", "LDLT factorisation failed (is the lattice held against rigid motion?)");
+            throw SolverError(
+                "", "LDLT factorisation failed (is the lattice held against rigid motion?)");
         // A is symmetric positive definite once the rigid modes are held: a pivot that is not
         // clearly positive means a singular system (too few fixed components).
         const Eigen::VectorXd& d = ldlt_->vectorD();
         const double dmax = d.cwiseAbs().maxCoeff();
         if (!(d.minCoeff() > 1e-12 * dmax))
-            throw SolverError("", "singular stiffness system (is the lattice held against rigid motion?)");
+            throw SolverError(
+                "", "singular stiffness system (is the lattice held against rigid motion?)");
         x = ldlt_->solve(b);
         if (ldlt_->info() != Eigen::Success) throw SolverError("", "LDLT solve failed");
     } else {
@@ -488,20 +504,23 @@ Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
 
 namespace {
 /// Internal forces gathered per node from the element forces (or R K R^T v when @a kv).
-void gatherNodes(const std::vector<std::int32_t>& incStart, const std::vector<std::int32_t>& incElem,
-                 const std::vector<std::uint8_t>& incLocal, const std::vector<double>& elementValues,
-                 std::vector<openvdb::Vec3d>& out) {
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, out.size(), 512), [&](const tbb::blocked_range<std::size_t>& r) {
-        for (std::size_t n = r.begin(); n != r.end(); ++n) {
-            openvdb::Vec3d s(0.0);
-            for (std::int32_t i = incStart[n]; i < incStart[n + 1]; ++i) {
-                const double* f = &elementValues[24 * std::size_t(incElem[std::size_t(i)]) +
-                                                 3 * std::size_t(incLocal[std::size_t(i)])];
-                s += openvdb::Vec3d(f[0], f[1], f[2]);
-            }
-            out[n] = s;
-        }
-    });
+void gatherNodes(const std::vector<std::int32_t>& incStart,
+                 const std::vector<std::int32_t>& incElem,
+                 const std::vector<std::uint8_t>& incLocal,
+                 const std::vector<double>& elementValues, std::vector<openvdb::Vec3d>& out) {
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, out.size(), 512),
+                      [&](const tbb::blocked_range<std::size_t>& r) {
+                          for (std::size_t n = r.begin(); n != r.end(); ++n) {
+                              openvdb::Vec3d s(0.0);
+                              for (std::int32_t i = incStart[n]; i < incStart[n + 1]; ++i) {
+                                  const double* f =
+                                      &elementValues[24 * std::size_t(incElem[std::size_t(i)]) +
+                                                     3 * std::size_t(incLocal[std::size_t(i)])];
+                                  s += openvdb::Vec3d(f[0], f[1], f[2]);
+                              }
+                              out[n] = s;
+                          }
+                      });
 }
 }  // namespace
 
@@ -526,11 +545,13 @@ Eigen::SparseMatrix<double> CorotationalSolver::stiffnessMatrix() const {
 
 StepReport CorotationalSolver::step(const std::vector<openvdb::Vec3d>& externalForces,
                                     openvdb::util::NullInterrupter* interrupter) {
-    if (!externalForces.empty()) requireNodeVectors("step: external forces", externalForces, x_.size());
+    if (!externalForces.empty())
+        requireNodeVectors("step: external forces", externalForces, x_.size());
     const auto x0 = x_, v0 = v_;
     try {
-        return stepImpl(externalForces.empty() ? std::vector<openvdb::Vec3d>(x_.size(), openvdb::Vec3d(0.0))
-                                               : externalForces,
+        return stepImpl(externalForces.empty()
+                            ? std::vector<openvdb::Vec3d>(x_.size(), openvdb::Vec3d(0.0))
+                            : externalForces,
                         interrupter);
     } catch (...) {
         x_ = x0;
@@ -644,13 +665,15 @@ StepReport CorotationalSolver::stepImpl(const std::vector<openvdb::Vec3d>& fext,
     report.maxDisplacement = maxNorm(x_, &lattice_.restPositions());
     report.maxStep = maxNorm(x_, &xStart);
     report.maxVelocity = maxNorm(v_, nullptr);
-    report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    report.seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     return report;
 }
 
 std::vector<openvdb::Vec3d> solveQuasiStatic(const HexLattice& lattice,
                                              const std::vector<openvdb::Vec3d>& externalForces,
-                                             const CorotationalOptions& options, StepReport* report) {
+                                             const CorotationalOptions& options,
+                                             StepReport* report) {
     CorotationalOptions o = options;
     o.method = Integration::QuasiStatic;
     CorotationalSolver solver(lattice, o);

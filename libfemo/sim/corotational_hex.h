@@ -69,12 +69,12 @@ struct CorotationalOptions {
     double stiffnessDamping = 0.0;  ///< Rayleigh stiffness damping beta, s
     Integration method = Integration::QuasiStatic;
     LinearSolverKind linearSolver = LinearSolverKind::SimplicialLDLT;
-    int maxIterations = 20;         ///< Newton iterations per QuasiStatic step
-    double tolerance = 1e-8;        ///< Newton stop: |r| <= tolerance * reference force (see step)
-    int linearMaxIterations = 2000; ///< CG iterations per solve
-    double linearTolerance = 1e-10; ///< CG relative residual |A x - b| / |b|
-    double minJacobian = 0.01;      ///< det F at or below this at a Gauss point = inverted element
-    bool corotational = true;       ///< false: plain small-strain linear elements (R = I), to compare
+    int maxIterations = 20;          ///< Newton iterations per QuasiStatic step
+    double tolerance = 1e-8;         ///< Newton stop: |r| <= tolerance * reference force (see step)
+    int linearMaxIterations = 2000;  ///< CG iterations per solve
+    double linearTolerance = 1e-10;  ///< CG relative residual |A x - b| / |b|
+    double minJacobian = 0.01;       ///< det F at or below this at a Gauss point = inverted element
+    bool corotational = true;  ///< false: plain small-strain linear elements (R = I), to compare
 };
 
 /// What one step did.
@@ -179,14 +179,14 @@ class CorotationalSolver {
 
     HexLattice lattice_;
     CorotationalOptions options_;
-    HexStiffness k0_;                          ///< stiffness of a cell at E = options.youngKPa
+    HexStiffness k0_;  ///< stiffness of a cell at E = options.youngKPa
     std::array<std::array<openvdb::Vec3d, 8>, 9> grad_{};  ///< dN_a/dX at 8 Gauss points + centre
     std::vector<double> scale_, mass_;
     std::vector<openvdb::Vec3d> x_, v_, target_;
     // Node -> incident (element, local index) and neighbour lists, CSR.
     std::vector<std::int32_t> incStart_, incElem_, nbrStart_, nbr_;
     std::vector<std::uint8_t> incLocal_, incSlot_;  ///< incSlot_[8 i + b]: neighbour slot of b
-    std::unique_ptr<Pattern> pattern_;              ///< free-dof pattern, rebuilt on constraint change
+    std::unique_ptr<Pattern> pattern_;  ///< free-dof pattern, rebuilt on constraint change
     std::unique_ptr<Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower>> ldlt_;
     bool analysed_ = false;
 };

@@ -1,7 +1,6 @@
 #include "libfemo/sim/hex_lattice.h"
 
 #include <openvdb/tools/Interpolation.h>
-
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
@@ -69,14 +68,13 @@ bool mayReachInside(const openvdb::BBoxd& box, const SampleFn& sampleAt, double 
 
 }  // namespace
 
-HexLattice HexLattice::build(
-    const openvdb::BBoxd& region, double cellMm,
-    const std::function<void(const openvdb::Coord&, std::int64_t, std::int64_t, std::uint8_t*)>&
-        mark,
-    openvdb::util::NullInterrupter* interrupter) {
+HexLattice HexLattice::build(const openvdb::BBoxd& region, double cellMm,
+                             const std::function<void(const openvdb::Coord&, std::int64_t,
+                                                      std::int64_t, std::uint8_t*)>& mark,
+                             openvdb::util::NullInterrupter* interrupter) {
     if (!(cellMm > 0.0) || !std::isfinite(cellMm))
-        throw InvalidInput("", "lattice cell size must be positive (got " + std::to_string(cellMm) +
-                                   " mm)");
+        throw InvalidInput(
+            "", "lattice cell size must be positive (got " + std::to_string(cellMm) + " mm)");
     const openvdb::Vec3d extent = region.max() - region.min();
     if (!(extent[0] > 0.0 && extent[1] > 0.0 && extent[2] > 0.0))
         throw InvalidInput("", "lattice region is empty");
@@ -112,7 +110,8 @@ HexLattice HexLattice::build(
         for (int a = 0; a < 8; ++a) {
             const openvdb::Coord nc =
                 cell.offsetBy(kHexCorner[a][0], kHexCorner[a][1], kHexCorner[a][2]);
-            const auto [it, added] = L.nodeIndex_.try_emplace(keyOf(nc), std::int32_t(L.rest_.size()));
+            const auto [it, added] =
+                L.nodeIndex_.try_emplace(keyOf(nc), std::int32_t(L.rest_.size()));
             if (added) {
                 L.nodeCoords_.push_back(nc);
                 L.rest_.push_back(L.origin_ + cellMm * nc.asVec3d());
@@ -148,7 +147,8 @@ HexLattice HexLattice::fromLevelSet(const openvdb::FloatGrid& levelSet,
                                     openvdb::util::NullInterrupter* interrupter) {
     const double background = levelSet.background();
     if (levelSet.getGridClass() != openvdb::GRID_LEVEL_SET || !(background > 0.0))
-        throw InvalidInput(levelSet.getName(), "not a level set (GRID_LEVEL_SET, positive background)");
+        throw InvalidInput(levelSet.getName(),
+                           "not a level set (GRID_LEVEL_SET, positive background)");
     const openvdb::Vec3d vs = levelSet.voxelSize();
     const double voxel = std::min({vs[0], vs[1], vs[2]});
     const openvdb::Vec3d origin = region.min();
@@ -228,40 +228,42 @@ Embedding embed(const HexLattice& lattice, const std::vector<openvdb::Vec3d>& po
     out.weights.assign(n, {});
     const double h = lattice.cellMm();
     constexpr double kFaceTol = 1e-9;  // in cells: a point this close to a face may use either side
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024),
-                      [&](const tbb::blocked_range<std::size_t>& r) {
-        for (std::size_t i = r.begin(); i != r.end(); ++i) {
-            const openvdb::Vec3d u = (points[i] - lattice.origin()) / h;
-            if (!std::isfinite(u[0]) || !std::isfinite(u[1]) || !std::isfinite(u[2])) continue;
-            if (std::abs(u[0]) > 2e6 || std::abs(u[1]) > 2e6 || std::abs(u[2]) > 2e6) continue;
-            int base[3], alt[3];
-            for (int a = 0; a < 3; ++a) {
-                base[a] = int(std::floor(u[a]));
-                const double f = u[a] - base[a];
-                alt[a] = f < kFaceTol ? base[a] - 1 : (f > 1.0 - kFaceTol ? base[a] + 1 : base[a]);
-            }
-            for (int c = 0; c < 8; ++c) {
-                const openvdb::Coord cell((c & 1) ? alt[0] : base[0], (c & 2) ? alt[1] : base[1],
-                                          (c & 4) ? alt[2] : base[2]);
-                if (c && ((c & 1 && alt[0] == base[0]) || (c & 2 && alt[1] == base[1]) ||
-                          (c & 4 && alt[2] == base[2])))
-                    continue;  // the same cell again
-                const std::int32_t e = lattice.findElement(cell);
-                if (e < 0) continue;
-                openvdb::Vec3d t = u - cell.asVec3d();
-                for (int a = 0; a < 3; ++a) t[a] = std::clamp(t[a], 0.0, 1.0);
-                out.element[i] = e;
-                out.nodes[i] = lattice.element(std::size_t(e));
-                for (int a = 0; a < 8; ++a) {
-                    // Trilinear shape function of corner a (Hughes 3.5), in local [0,1]^3.
-                    double w = 1.0;
-                    for (int k = 0; k < 3; ++k) w *= kHexCorner[a][k] ? t[k] : 1.0 - t[k];
-                    out.weights[i][a] = w;
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, n, 1024), [&](const tbb::blocked_range<std::size_t>& r) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                const openvdb::Vec3d u = (points[i] - lattice.origin()) / h;
+                if (!std::isfinite(u[0]) || !std::isfinite(u[1]) || !std::isfinite(u[2])) continue;
+                if (std::abs(u[0]) > 2e6 || std::abs(u[1]) > 2e6 || std::abs(u[2]) > 2e6) continue;
+                int base[3], alt[3];
+                for (int a = 0; a < 3; ++a) {
+                    base[a] = int(std::floor(u[a]));
+                    const double f = u[a] - base[a];
+                    alt[a] =
+                        f < kFaceTol ? base[a] - 1 : (f > 1.0 - kFaceTol ? base[a] + 1 : base[a]);
                 }
-                break;
+                for (int c = 0; c < 8; ++c) {
+                    const openvdb::Coord cell((c & 1) ? alt[0] : base[0],
+                                              (c & 2) ? alt[1] : base[1],
+                                              (c & 4) ? alt[2] : base[2]);
+                    if (c && ((c & 1 && alt[0] == base[0]) || (c & 2 && alt[1] == base[1]) ||
+                              (c & 4 && alt[2] == base[2])))
+                        continue;  // the same cell again
+                    const std::int32_t e = lattice.findElement(cell);
+                    if (e < 0) continue;
+                    openvdb::Vec3d t = u - cell.asVec3d();
+                    for (int a = 0; a < 3; ++a) t[a] = std::clamp(t[a], 0.0, 1.0);
+                    out.element[i] = e;
+                    out.nodes[i] = lattice.element(std::size_t(e));
+                    for (int a = 0; a < 8; ++a) {
+                        // Trilinear shape function of corner a (Hughes 3.5), in local [0,1]^3.
+                        double w = 1.0;
+                        for (int k = 0; k < 3; ++k) w *= kHexCorner[a][k] ? t[k] : 1.0 - t[k];
+                        out.weights[i][a] = w;
+                    }
+                    break;
+                }
             }
-        }
-    });
+        });
     for (std::size_t i = 0; i < n; ++i) out.outside += out.element[i] < 0;
     return out;
 }
@@ -278,16 +280,17 @@ std::vector<openvdb::Vec3d> deform(const Embedding& embedding,
                                            " of a lattice with " +
                                            std::to_string(nodePositions.size()) + " nodes");
     }
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096),
-                      [&](const tbb::blocked_range<std::size_t>& r) {
-        for (std::size_t i = r.begin(); i != r.end(); ++i) {
-            if (embedding.element[i] < 0) continue;
-            openvdb::Vec3d p(0.0);
-            for (int a = 0; a < 8; ++a)
-                p += embedding.weights[i][a] * nodePositions[std::size_t(embedding.nodes[i][a])];
-            out[i] = p;
-        }
-    });
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, n, 4096), [&](const tbb::blocked_range<std::size_t>& r) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                if (embedding.element[i] < 0) continue;
+                openvdb::Vec3d p(0.0);
+                for (int a = 0; a < 8; ++a)
+                    p +=
+                        embedding.weights[i][a] * nodePositions[std::size_t(embedding.nodes[i][a])];
+                out[i] = p;
+            }
+        });
     return out;
 }
 

@@ -121,11 +121,11 @@ class HexLattice {
 /// @brief Points embedded in a lattice: per point its element, the element's 8 nodes and the
 /// trilinear weights (in [0,1], summing to 1), or element -1 for a point in no element.
 struct Embedding {
-    std::vector<std::int32_t> element;                  ///< element of each point, or -1
-    std::vector<std::array<std::int32_t, 8>> nodes;     ///< its nodes (all -1 if outside)
-    std::vector<std::array<double, 8>> weights;         ///< trilinear weights of those nodes
-    std::vector<openvdb::Vec3d> rest;                   ///< the embedded points as given
-    std::size_t outside = 0;                            ///< points in no element
+    std::vector<std::int32_t> element;               ///< element of each point, or -1
+    std::vector<std::array<std::int32_t, 8>> nodes;  ///< its nodes (all -1 if outside)
+    std::vector<std::array<double, 8>> weights;      ///< trilinear weights of those nodes
+    std::vector<openvdb::Vec3d> rest;                ///< the embedded points as given
+    std::size_t outside = 0;                         ///< points in no element
     std::size_t size() const { return rest.size(); }
 };
 
