@@ -32,6 +32,10 @@ find_package(CLI11 QUIET)
 find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(PNG REQUIRED)
 find_package(Threads REQUIRED)
+# CHOLMOD (SuiteSparse, Debian's libsuitesparse-dev ships no CMake package): the sim stage's
+# supernodal Cholesky, through Eigen's CholmodSupport.
+find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse REQUIRED)
+find_library(CHOLMOD_LIBRARY cholmod REQUIRED)
 
 set(FEMO_DATA_INSTALL_DIR ${CMAKE_INSTALL_PREFIX}/share/femo)
 

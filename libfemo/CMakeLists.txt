@@ -65,6 +65,10 @@ foreach(stage ${FEMO_STAGE_NAMES})
   endif()
 endforeach()
 
+# CHOLMOD for the FEM solver only (its headers stay out of every other stage).
+target_include_directories(femo_sim PRIVATE ${CHOLMOD_INCLUDE_DIR})
+target_link_libraries(femo_sim PRIVATE ${CHOLMOD_LIBRARY})
+
 # The umbrella target: every stage (tools, tests and benches link this).
 add_library(femo INTERFACE)
 foreach(stage ${FEMO_STAGE_NAMES})

@@ -19,6 +19,7 @@
 
 #include "libfemo/core/error.h"
 #include "libfemo/sim/corotational_hex.h"
+#include "libfemo/sim/ffd_pullback.h"
 #include "libfemo/sim/hex_lattice.h"
 #include "tests/test_support.h"
 
@@ -186,9 +187,17 @@ TEST_P(SimPatch, UniformTractionGivesTheAnalyticUniaxialSolution) {
 
 INSTANTIATE_TEST_SUITE_P(Sim, SimPatch,
                          ::testing::Values(LinearSolverKind::SimplicialLDLT,
+                                           LinearSolverKind::Cholmod,
                                            LinearSolverKind::ConjugateGradient),
                          [](const auto& info) {
-                             return info.param == LinearSolverKind::SimplicialLDLT ? "LDLT" : "CG";
+                             switch (info.param) {
+                                 case LinearSolverKind::SimplicialLDLT:
+                                     return "LDLT";
+                                 case LinearSolverKind::Cholmod:
+                                     return "CHOLMOD";
+                                 default:
+                                     return "CG";
+                             }
                          });
 
 TEST(Sim, PrescribedStretchGivesUniformStrain) {
@@ -585,4 +594,115 @@ TEST(Sim, TimingOfOneStepOnAHalfFullBodySizedBox) {
         std::fflush(stdout);
         EXPECT_GT(second.maxDisplacement, 0.0);
     }
+}
+
+// The chord method (factorisation reused) and the line search reach the same equilibrium as
+// full Newton, and linearResponse() solves the tangent system of the current state.
+TEST(Sim, ChordMethodAndLinearResponseAgreeWithFullNewton) {
+    HexLattice L = block(6, 3, 3, 10.0);
+    L.fixWhere([](const Vec3d& p) { return p[0] < 1e-9; });
+    std::vector<Vec3d> f(L.nodeCount(), Vec3d(0.0));
+    for (std::size_t n = 0; n < L.nodeCount(); ++n)
+        if (L.restPositions()[n][0] > 59.0) f[n] = Vec3d(0.0, 0.0, -6.0);  // tip ~10 mm
+    CorotationalOptions full;
+    full.linearSolver = LinearSolverKind::Cholmod;
+    full.maxIterations = 60;
+    full.tolerance = 1e-10;
+    CorotationalOptions chord = full;
+    chord.chordContraction = 0.9;
+    StepReport rf, rc;
+    const auto xf = solveQuasiStatic(L, f, full, &rf);
+    const auto xc = solveQuasiStatic(L, f, chord, &rc);
+    EXPECT_GT(maxLength(xf) - maxLength(L.restPositions()), -1e9);  // both ran
+    double diff = 0.0, tip = 0.0;
+    for (std::size_t n = 0; n < xf.size(); ++n) {
+        diff = std::max(diff, (xf[n] - xc[n]).length());
+        tip = std::max(tip, (xf[n] - L.restPositions()[n]).length());
+    }
+    EXPECT_GT(tip, 5.0);  // a large deformation (~ a sixth of the length): rotations matter
+    EXPECT_LT(diff, 1e-6 * tip);
+    EXPECT_LT(rc.factorisations, rc.iterations);  // the chord method reused factorisations
+    EXPECT_EQ(rf.factorisations, rf.iterations);
+
+    // linearResponse at rest = K^-1 f over the free dofs.
+    CorotationalSolver solver(L, full);
+    const auto u = solver.linearResponse(f);
+    const Eigen::SparseMatrix<double> K = solver.stiffnessMatrix();
+    Eigen::VectorXd uv(3 * L.nodeCount()), fv(3 * L.nodeCount());
+    for (std::size_t n = 0; n < L.nodeCount(); ++n)
+        for (int k = 0; k < 3; ++k) {
+            uv[3 * n + k] = u[n][k];
+            fv[3 * n + k] = f[n][k];
+        }
+    const Eigen::VectorXd r = K * uv - fv;
+    double worst = 0.0;
+    for (std::size_t n = 0; n < L.nodeCount(); ++n)
+        for (int k = 0; k < 3; ++k) {
+            if (L.fixedMask(n) >> k & 1) {
+                EXPECT_EQ(u[n][k], 0.0);
+            } else {
+                worst = std::max(worst, std::abs(r[3 * n + k]));
+            }
+        }
+    EXPECT_LT(worst, 1e-8 * fv.norm());
+    EXPECT_EQ(solver.positions(), L.restPositions());  // the state is unchanged
+}
+
+// The pulled-back level set of a sphere under an affine lattice map (which the trilinear FFD
+// reproduces exactly) has its zero set on the mapped sphere, the ellipsoid, and the
+// incremental PulledBackLevelSet agrees with the one-shot pull-back.
+TEST(Sim, PullBackOfASphereUnderAnAffineMapIsTheEllipsoid) {
+    const double r = 40.0, voxel = 1.0;
+    auto sphere = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(
+        float(r), openvdb::Vec3f(0.0f), float(voxel), 3.0f);
+    const HexLattice L = HexLattice::fromLevelSet(*sphere, 10.0);
+    // x -> A x + t with a stretch along x and a shear, a map the FFD reproduces exactly.
+    Eigen::Matrix3d A;
+    A << 1.25, 0.1, 0.0, 0.0, 1.0, 0.0, 0.0, 0.05, 0.9;
+    const Vec3d t(3.0, -2.0, 1.0);
+    std::vector<Vec3d> moved(L.nodeCount());
+    for (std::size_t n = 0; n < L.nodeCount(); ++n) moved[n] = apply(A, L.restPositions()[n]) + t;
+    PullBackReport rep;
+    const auto pulled = pullBackLevelSet(*sphere, L, moved, {}, &rep);
+    EXPECT_EQ(rep.movedElements, L.elementCount());
+    const Eigen::Matrix3d Ainv = A.inverse();
+    // Every active voxel's value is the rest distance at its pre-image A^-1 (x - t).
+    double worst = 0.0;
+    std::size_t checked = 0;
+    for (auto v = pulled->cbeginValueOn(); v; ++v) {
+        const Vec3d x = pulled->indexToWorld(v.getCoord());
+        const Vec3d X = apply(Ainv, x - t);
+        if (X.length() > r + 2.0 || X.length() < r - 2.0) continue;  // inside the rest band
+        worst = std::max(worst, std::abs(double(*v) - (X.length() - r)));
+        ++checked;
+    }
+    EXPECT_GT(checked, 10000u);
+    EXPECT_LT(worst, 0.05 * voxel);  // trilinear sampling of the rest level set
+    // Signs far from the surface: centre inside, a point beyond the ellipsoid outside.
+    const auto acc = pulled->getConstAccessor();
+    EXPECT_LT(acc.getValue(openvdb::Coord::round(pulled->worldToIndex(t))), 0.0f);
+    EXPECT_GT(
+        acc.getValue(openvdb::Coord::round(pulled->worldToIndex(apply(A, Vec3d(r + 8, 0, 0)) + t))),
+        0.0f);
+    // Inside the rest sphere's image but outside the rest sphere: negative (the old band moved).
+    EXPECT_LT(
+        acc.getValue(openvdb::Coord::round(pulled->worldToIndex(apply(A, Vec3d(r - 5, 0, 0)) + t))),
+        0.0f);
+
+    // The incremental object, moved in two steps, ends within its tolerance of the one-shot.
+    PullBackOptions po;
+    po.movedToleranceMm = 0.05;
+    PulledBackLevelSet inc(sphere, L, po);
+    std::vector<Vec3d> half(L.nodeCount());
+    for (std::size_t n = 0; n < L.nodeCount(); ++n)
+        half[n] = 0.5 * (L.restPositions()[n] + moved[n]);
+    inc.update(half);
+    inc.update(moved);
+    double diff = 0.0;  // over the band of the images (rest band voxels of empty cells, which
+                        // no element maps, may be cleared by one and kept by the other)
+    for (auto v = pulled->cbeginValueOn(); v; ++v)
+        if (std::abs(*v) < 2.0f)
+            diff = std::max(diff, double(std::abs(*v - inc.grid()->tree().getValue(v.getCoord()))));
+    EXPECT_LT(diff, 1e-4);
+    EXPECT_EQ(inc.update(moved).movedElements, 0u);  // nothing moved since
 }

@@ -151,8 +151,10 @@ Slice sliceGrid(const openvdb::GridBase& grid, SliceAxis axis, std::optional<dou
         return s;
     }
     if (auto floats = dynamic_cast<const openvdb::FloatGrid*>(&grid)) {
+        // GridSampler keeps a pointer to the accessor: it must outlive the sampler.
+        const openvdb::FloatGrid::ConstAccessor acc = floats->getConstAccessor();
         openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler>
-            sampler(floats->getConstAccessor(), floats->constTransform());
+            sampler(acc, floats->constTransform());
         Slice s = sample(*floats, axis, atMm,
                          [&](const openvdb::Vec3d& p) { return sampler.wsSample(p); });
         if (floats->getGridClass() == openvdb::GRID_LEVEL_SET) {

@@ -4,9 +4,11 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 
+#include <Eigen/CholmodSupport>
 #include <Eigen/IterativeLinearSolvers>
 #include <Eigen/LU>
 #include <Eigen/SVD>
+#include <Eigen/SparseCholesky>
 #include <algorithm>
 #include <bit>
 #include <chrono>
@@ -137,6 +139,14 @@ struct CorotationalSolver::Pattern {
     std::vector<std::uint8_t> fixed;  ///< the fixed masks it was built for
 };
 
+/// The factorisation of the free-dof system (one of the two direct solvers).
+struct CorotationalSolver::Factor {
+    Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower> ldlt;
+    Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>, Eigen::Lower> cholmod;
+    bool analysed = false;  ///< symbolic analysis of the current pattern done
+    bool valid = false;     ///< holds a numeric factorisation (reusable under the chord method)
+};
+
 /// Per-element state at given positions.
 struct CorotationalSolver::Workspace {
     std::vector<Mat3> R;     ///< element rotations
@@ -165,6 +175,8 @@ CorotationalSolver::CorotationalSolver(HexLattice lattice, const CorotationalOpt
         throw InvalidInput("", "tolerances must be positive");
     if (!(o.minJacobian >= 0.0 && o.minJacobian < 1.0))
         throw InvalidInput("", "minJacobian must be in [0, 1)");
+    if (!(o.chordContraction >= 0.0 && o.chordContraction < 1.0))
+        throw InvalidInput("", "chordContraction must be in [0, 1)");
 
     const double h = lattice_.cellMm();
     std::array<openvdb::Vec3d, 8> cube;
@@ -252,6 +264,7 @@ void CorotationalSolver::setStiffnessScales(std::vector<double> scales) {
         if (!(s > 0.0) || !std::isfinite(s))
             throw InvalidInput("", "stiffness scales must be positive and finite");
     scale_ = std::move(scales);
+    if (factor_) factor_->valid = false;  // the values changed, not the pattern
 }
 
 void CorotationalSolver::fixNode(std::size_t n, std::uint8_t mask) {
@@ -458,32 +471,54 @@ void CorotationalSolver::assemble(const Pattern& p, const Workspace& w, double c
 }
 
 Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
-                                          const Eigen::VectorXd& b, StepReport& report) {
+                                          const Eigen::VectorXd& b, bool refactor,
+                                          StepReport& report) {
     Eigen::VectorXd x;
     const double bn = b.norm();
     if (bn == 0.0) return Eigen::VectorXd::Zero(b.size());
-    if (options_.linearSolver == LinearSolverKind::SimplicialLDLT) {
-        if (!ldlt_)
-            ldlt_ = std::make_unique<
-                Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower>>();
-        if (!analysed_) {
-            ldlt_->analyzePattern(A);  // AMD ordering + elimination tree, kept while the pattern is
-            if (ldlt_->info() != Eigen::Success) throw SolverError("", "LDLT analysis failed");
-            analysed_ = true;
+    if (options_.linearSolver != LinearSolverKind::ConjugateGradient) {
+        if (!factor_) factor_ = std::make_unique<Factor>();
+        Factor& f = *factor_;
+        const bool ldlt = options_.linearSolver == LinearSolverKind::SimplicialLDLT;
+        if (refactor || !f.valid) {
+            f.valid = false;
+            if (!f.analysed) {  // ordering + elimination tree, kept while the pattern is
+                if (ldlt)
+                    f.ldlt.analyzePattern(A);
+                else
+                    f.cholmod.analyzePattern(A);
+                if ((ldlt ? f.ldlt.info() : f.cholmod.info()) != Eigen::Success)
+                    throw SolverError("", "sparse Cholesky analysis failed");
+                f.analysed = true;
+            }
+            if (ldlt) {
+                f.ldlt.factorize(A);
+                if (f.ldlt.info() != Eigen::Success)
+                    throw SolverError(
+                        "",
+                        "LDLT factorisation failed (is the lattice held against rigid motion?)");
+                // A is symmetric positive definite once the rigid modes are held: a pivot that
+                // is not clearly positive means a singular system (too few fixed components).
+                const Eigen::VectorXd& d = f.ldlt.vectorD();
+                const double dmax = d.cwiseAbs().maxCoeff();
+                if (!(d.minCoeff() > 1e-12 * dmax))
+                    throw SolverError(
+                        "",
+                        "singular stiffness system (is the lattice held against rigid motion?)");
+            } else {
+                f.cholmod.factorize(A);  // fails unless A is positive definite
+                if (f.cholmod.info() != Eigen::Success)
+                    throw SolverError("",
+                                      "CHOLMOD factorisation failed: the stiffness is not "
+                                      "positive definite (is the lattice held against rigid "
+                                      "motion?)");
+            }
+            f.valid = true;
+            ++report.factorisations;
         }
-        ldlt_->factorize(A);
-        if (ldlt_->info() != Eigen::Success)
-            throw SolverError(
-                "", "LDLT factorisation failed (is the lattice held against rigid motion?)");
-        // A is symmetric positive definite once the rigid modes are held: a pivot that is not
-        // clearly positive means a singular system (too few fixed components).
-        const Eigen::VectorXd& d = ldlt_->vectorD();
-        const double dmax = d.cwiseAbs().maxCoeff();
-        if (!(d.minCoeff() > 1e-12 * dmax))
-            throw SolverError(
-                "", "singular stiffness system (is the lattice held against rigid motion?)");
-        x = ldlt_->solve(b);
-        if (ldlt_->info() != Eigen::Success) throw SolverError("", "LDLT solve failed");
+        x = ldlt ? Eigen::VectorXd(f.ldlt.solve(b)) : Eigen::VectorXd(f.cholmod.solve(b));
+        if ((ldlt ? f.ldlt.info() : f.cholmod.info()) != Eigen::Success)
+            throw SolverError("", "sparse Cholesky solve failed");
     } else {
         Eigen::ConjugateGradient<Eigen::SparseMatrix<double>, Eigen::Lower | Eigen::Upper> cg;
         cg.setMaxIterations(options_.linearMaxIterations);
@@ -524,6 +559,36 @@ void gatherNodes(const std::vector<std::int32_t>& incStart,
 }
 }  // namespace
 
+std::vector<openvdb::Vec3d> CorotationalSolver::linearResponse(
+    const std::vector<openvdb::Vec3d>& forces) {
+    requireNodeVectors("linearResponse: forces", forces, x_.size());
+    if (!pattern_) {
+        pattern_ = makePattern(lattice_.fixedMasks());
+        factor_.reset();
+    }
+    Pattern& p = *pattern_;
+    Workspace w;
+    evaluate(x_, nullptr, w);  // throws on an inverted element
+    Eigen::VectorXd coupling;
+    const std::vector<double> known(3 * x_.size(), 0.0);
+    assemble(p, w, 0.0, 1.0, known, p.A, coupling);
+    Eigen::VectorXd b(p.nFree);
+    for (std::size_t n = 0; n < x_.size(); ++n)
+        for (int k = 0; k < 3; ++k) {
+            const std::int32_t c = p.freeIndex[3 * n + std::size_t(k)];
+            if (c >= 0) b[c] = forces[n][k];
+        }
+    StepReport report;
+    const Eigen::VectorXd u = solve(p.A, b, options_.chordContraction == 0.0, report);
+    std::vector<openvdb::Vec3d> out(x_.size(), openvdb::Vec3d(0.0));
+    for (std::size_t n = 0; n < x_.size(); ++n)
+        for (int k = 0; k < 3; ++k) {
+            const std::int32_t c = p.freeIndex[3 * n + std::size_t(k)];
+            if (c >= 0) out[n][k] = u[c];
+        }
+    return out;
+}
+
 std::vector<openvdb::Vec3d> CorotationalSolver::internalForces() const {
     Workspace w;
     evaluate(x_, nullptr, w);
@@ -560,12 +625,16 @@ StepReport CorotationalSolver::step(const std::vector<openvdb::Vec3d>& externalF
     }
 }
 
+namespace {
+constexpr int kMaxHalvings = 8;  ///< line-search halvings per Newton iteration
+}  // namespace
+
 StepReport CorotationalSolver::stepImpl(const std::vector<openvdb::Vec3d>& fext,
                                         openvdb::util::NullInterrupter* interrupter) {
     const auto start = std::chrono::steady_clock::now();
     if (!pattern_) {
         pattern_ = makePattern(lattice_.fixedMasks());
-        analysed_ = false;
+        factor_.reset();
     }
     Pattern& p = *pattern_;
     const std::size_t nn = x_.size();
@@ -600,7 +669,7 @@ StepReport CorotationalSolver::stepImpl(const std::vector<openvdb::Vec3d>& fext,
     };
 
     if (options_.method == Integration::QuasiStatic) {
-        double fRef = freeNorm(fext);
+        double fRef = freeNorm(fext), rnPrev = 0.0;
         for (;;) {
             checkInterrupt(interrupter);
             evaluate(x_, nullptr, w);
@@ -623,12 +692,36 @@ StepReport CorotationalSolver::stepImpl(const std::vector<openvdb::Vec3d>& fext,
             assemble(p, w, 0.0, 1.0, known, p.A, coupling);
             const Eigen::VectorXd b = r - coupling;
             fRef = std::max(fRef, b.norm());
-            const Eigen::VectorXd dx = solve(p.A, b, report);
-            for (std::size_t n = 0; n < nn; ++n)
-                for (int k = 0; k < 3; ++k) {
-                    const std::int32_t c = p.freeIndex[3 * n + std::size_t(k)];
-                    x_[n][k] = c >= 0 ? x_[n][k] + dx[c] : target_[n][k];
+            // Chord method: refactorise only when the last iteration contracted too little.
+            const bool refactor =
+                options_.chordContraction == 0.0 ||
+                (report.iterations > 0 && rn > options_.chordContraction * rnPrev);
+            rnPrev = rn;
+            const Eigen::VectorXd dx = solve(p.A, b, refactor, report);
+            // Backtracking line search on |r| (Nocedal & Wright, "Numerical Optimization",
+            // sec. 3.1): the step is halved while it inverts an element or increases the
+            // residual, which the neglected derivative of R can make a full step do at large
+            // rotations. Not with prescribed motion, whose first step may raise |r|.
+            const std::vector<openvdb::Vec3d> xOld = x_;
+            double alpha = 1.0;
+            for (int halvings = 0;; ++halvings) {
+                for (std::size_t n = 0; n < nn; ++n)
+                    for (int k = 0; k < 3; ++k) {
+                        const std::int32_t c = p.freeIndex[3 * n + std::size_t(k)];
+                        x_[n][k] = c >= 0 ? xOld[n][k] + alpha * dx[c] : target_[n][k];
+                    }
+                if (!options_.lineSearch || moving) break;
+                bool accept = false;
+                try {
+                    evaluate(x_, nullptr, w);
+                    accept = residual(nullptr, 0.0) <= rn;
+                } catch (const TopologyError&) {
+                    if (halvings == kMaxHalvings) throw;
                 }
+                if (accept || halvings == kMaxHalvings) break;
+                alpha *= 0.5;
+                ++report.lineSearchHalvings;
+            }
             ++report.iterations;
         }
         if (!std::isfinite(report.residualNorm)) throw SolverError("", "non-finite residual");
@@ -649,7 +742,7 @@ StepReport CorotationalSolver::stepImpl(const std::vector<openvdb::Vec3d>& fext,
                     known[3 * n + std::size_t(k)] = (target_[n][k] - x_[n][k]) / dt - v_[n][k];
             }
         assemble(p, w, 1.0 + dt * alpha, dt * beta + dt * dt, known, p.A, coupling);
-        const Eigen::VectorXd dv = solve(p.A, r - coupling, report);
+        const Eigen::VectorXd dv = solve(p.A, r - coupling, true, report);
         report.iterations = 1;
         for (std::size_t n = 0; n < nn; ++n)
             for (int k = 0; k < 3; ++k) {

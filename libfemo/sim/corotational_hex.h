@@ -24,7 +24,6 @@
 
 #include <Eigen/Core>
 #include <Eigen/Sparse>
-#include <Eigen/SparseCholesky>
 #include <array>
 #include <memory>
 #include <vector>
@@ -50,13 +49,15 @@ enum class Integration {
     BackwardEuler  ///< one linearised backward-Euler step (Baraff & Witkin 1998)
 };
 
-/// Linear solver of every step's system. LDL^T is exact and the default, but its fill-in grows
-/// fast on a 3-D lattice: 36000 cells (118k dofs) did not factorise in 27 minutes here, while
-/// one backward-Euler step with CG took 1.2-2.5 s (test Sim.TimingOfOneStep...). Use CG beyond
-/// a few thousand cells.
+/// Linear solver of every step's system. Eigen's simplicial LDL^T is exact and the default for
+/// small lattices, but its column-by-column factorisation is slow on 3-D lattices: 36000 cells
+/// (118k dofs) did not factorise in 27 minutes here. CHOLMOD's supernodal Cholesky (dense BLAS-3
+/// blocks, METIS/AMD orderings) factorises body-scale lattices in seconds; CG needs no
+/// factorisation but many iterations on stiff, nearly incompressible lattices.
 enum class LinearSolverKind {
-    SimplicialLDLT,    ///< Eigen's sparse LDL^T (symbolic analysis cached, refactorised per solve)
-    ConjugateGradient  ///< Eigen's CG with a Jacobi preconditioner (large lattices)
+    SimplicialLDLT,    ///< Eigen's sparse LDL^T (symbolic analysis cached)
+    Cholmod,           ///< CHOLMOD supernodal LL^T through Eigen::CholmodSupernodalLLT
+    ConjugateGradient  ///< Eigen's CG with a Jacobi preconditioner
 };
 
 /// Options of the corotational solver (units in the file comment).
@@ -75,6 +76,16 @@ struct CorotationalOptions {
     double linearTolerance = 1e-10;  ///< CG relative residual |A x - b| / |b|
     double minJacobian = 0.01;       ///< det F at or below this at a Gauss point = inverted element
     bool corotational = true;  ///< false: plain small-strain linear elements (R = I), to compare
+    /// QuasiStatic with a factorising solver: keep the factorisation of an earlier tangent (from
+    /// this step or an earlier one) while each Newton iteration still divides the residual by at
+    /// least 1 / chordContraction, refactorising otherwise: the chord method (Kelley, "Iterative
+    /// Methods for Linear and Nonlinear Equations", SIAM 1995, sec. 5.4). The residual is always
+    /// the exact corotational one, so the solution is the same; only the convergence rate
+    /// changes. 0 = refactorise every iteration (full Newton). In [0, 1).
+    double chordContraction = 0.0;
+    /// QuasiStatic: halve a Newton step (up to 8 times) while it inverts an element or raises
+    /// the residual norm (backtracking line search).
+    bool lineSearch = true;
 };
 
 /// What one step did.
@@ -86,6 +97,8 @@ struct StepReport {
                                    ///< out-of-balance force the inertia carries)
     double linearResidual = 0.0;   ///< largest |A x - b| / |b| of the step's linear solves
     int linearIterations = 0;      ///< CG iterations, summed (0 for LDLT)
+    int factorisations = 0;        ///< numeric factorisations done (direct solvers)
+    int lineSearchHalvings = 0;    ///< Newton steps halved by the line search, summed
     double maxDisplacement = 0.0;  ///< largest |x - x_rest| over nodes, mm
     double maxStep = 0.0;          ///< largest node motion during the step, mm
     double maxVelocity = 0.0;      ///< largest |v|, mm/s (0 after a QuasiStatic step)
@@ -152,6 +165,13 @@ class CorotationalSolver {
     StepReport step(const std::vector<openvdb::Vec3d>& externalForces,
                     openvdb::util::NullInterrupter* interrupter = nullptr);
 
+    /// @brief The linear response u of the current state to @a forces (mN per node): the solution
+    /// of K_t u = forces over the free dofs, K_t the tangent at the current positions (fixed
+    /// components 0), with the solver of the options (under the chord method the factorisation
+    /// in use, possibly of an earlier tangent). The state is not changed.
+    /// @throw as step()
+    std::vector<openvdb::Vec3d> linearResponse(const std::vector<openvdb::Vec3d>& forces);
+
     /// @brief Elastic forces f_int at the current positions, one per node, mN.
     /// @throw femo::TopologyError for an inverted element
     std::vector<openvdb::Vec3d> internalForces() const;
@@ -166,6 +186,7 @@ class CorotationalSolver {
   private:
     struct Pattern;
     struct Workspace;
+    struct Factor;
     std::unique_ptr<Pattern> makePattern(const std::vector<std::uint8_t>& fixed) const;
     void evaluate(const std::vector<openvdb::Vec3d>& x, const std::vector<openvdb::Vec3d>* v,
                   Workspace& w) const;
@@ -173,7 +194,7 @@ class CorotationalSolver {
                   const std::vector<double>& known, Eigen::SparseMatrix<double>& A,
                   Eigen::VectorXd& coupling) const;
     Eigen::VectorXd solve(const Eigen::SparseMatrix<double>& A, const Eigen::VectorXd& b,
-                          StepReport& report);
+                          bool refactor, StepReport& report);
     StepReport stepImpl(const std::vector<openvdb::Vec3d>& fext,
                         openvdb::util::NullInterrupter* interrupter);
 
@@ -187,8 +208,7 @@ class CorotationalSolver {
     std::vector<std::int32_t> incStart_, incElem_, nbrStart_, nbr_;
     std::vector<std::uint8_t> incLocal_, incSlot_;  ///< incSlot_[8 i + b]: neighbour slot of b
     std::unique_ptr<Pattern> pattern_;  ///< free-dof pattern, rebuilt on constraint change
-    std::unique_ptr<Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower>> ldlt_;
-    bool analysed_ = false;
+    std::unique_ptr<Factor> factor_;    ///< the factorisation (LDLT or CHOLMOD) of the pattern
 };
 
 /// @brief One-call quasi-static solve: the equilibrium positions of @a lattice (its fixed masks

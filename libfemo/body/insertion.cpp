@@ -1,0 +1,670 @@
+// Insertion of the UFU and enlargement of the abdomen (Bibin et al., IEEE TBME 2010, sec. V.A);
+// the algorithm is described in insertion.h.
+#include "libfemo/body/insertion.h"
+
+#include <openvdb/tools/Composite.h>
+#include <openvdb/tools/Interpolation.h>
+#include <openvdb/tools/LevelSetRebuild.h>
+#include <openvdb/tools/SignedFloodFill.h>
+#include <openvdb/tree/LeafManager.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <limits>
+#include <sstream>
+
+#include "libfemo/core/error.h"
+#include "libfemo/core/mesh_quality.h"
+#include "libfemo/core/metadata.h"
+#include "libfemo/core/progress.h"
+#include "libfemo/core/tissue.h"
+#include "libfemo/sim/contact.h"
+#include "libfemo/sim/corotational_hex.h"
+#include "libfemo/sim/ffd_pullback.h"
+
+namespace femo::body {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using openvdb::Vec3d;
+
+double secondsSince(Clock::time_point t0) {
+    return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+void require(bool ok, const std::string& name, const std::string& reason) {
+    if (!ok) throw InvalidInput(name, reason);
+}
+
+void checkOptions(const InsertOptions& o) {
+    require(std::isfinite(o.marginMm) && o.marginMm >= 0.0, "marginMm", "must be >= 0 mm");
+    require(std::isfinite(o.cellMm) && o.cellMm >= 2.0 && o.cellMm <= 100.0, "cellMm",
+            "must be in [2, 100] mm");
+    require(o.trunkBelowMm >= 0.0, "trunkBelowMm", "must be >= 0 mm");
+    require(o.shoulderFraction > 0.0 && o.shoulderFraction <= 1.0, "shoulderFraction",
+            "must be in (0, 1]");
+    require(o.trunkHalfWidthMm >= 0.0, "trunkHalfWidthMm", "must be >= 0 mm (0 = auto)");
+    require(o.posteriorStiffness >= 0.0, "posteriorStiffness", "must be >= 0 (0 = held fixed)");
+    require(std::isfinite(o.marginSafetyMm) && o.marginSafetyMm >= 0.0, "marginSafetyMm",
+            "must be >= 0 mm");
+    require(o.relaxation > 0.0 && o.relaxation < 2.0, "relaxation", "must be in (0, 2)");
+    require(o.growthDepthMm > 0.0, "growthDepthMm", "must be > 0 mm");
+    require(o.maxStepMm >= 0.0, "maxStepMm", "must be >= 0 mm (0 = one cell)");
+    require(o.youngKPa > 0.0, "youngKPa", "must be > 0 kPa");
+    require(o.poisson > -1.0 && o.poisson < 0.5, "poisson", "must be in (-1, 0.5)");
+    require(o.startScale == 0.0 || (o.startScale >= 0.3 && o.startScale <= 1.0), "startScale",
+            "must be 0 (auto) or in [0.3, 1]");
+    require(o.growthSteps >= 1, "growthSteps", "must be >= 1");
+    require(o.maxSteps >= 1, "maxSteps", "must be >= 1");
+    require(o.newtonIterations >= 1, "newtonIterations", "must be >= 1");
+    require(o.yToleranceMm3 > 0.0, "yToleranceMm3", "must be > 0 mm^3");
+    require(o.motionToleranceMm > 0.0, "motionToleranceMm", "must be > 0 mm");
+    require(o.levelSetVoxelMm >= 0.25 && o.levelSetVoxelMm <= 10.0, "levelSetVoxelMm",
+            "must be in [0.25, 10] mm");
+    require(o.contactVoxelMm > 0.0, "contactVoxelMm", "must be > 0 mm");
+}
+
+nlohmann::json vec(const Vec3d& p) {
+    return {p[0], p[1], p[2]};
+}
+
+/// World bounding box of a grid's active voxels (the 8 corners of the index box mapped).
+openvdb::BBoxd worldBounds(const openvdb::GridBase& g) {
+    const openvdb::CoordBBox ib = g.evalActiveVoxelBoundingBox();
+    openvdb::BBoxd b;
+    for (int c = 0; c < 8; ++c) {
+        const Vec3d ijk((c & 1) ? ib.max()[0] : ib.min()[0], (c & 2) ? ib.max()[1] : ib.min()[1],
+                        (c & 4) ? ib.max()[2] : ib.min()[2]);
+        b.expand(g.indexToWorld(ijk));
+    }
+    return b;
+}
+
+const char* solverName(sim::LinearSolverKind k) {
+    switch (k) {
+        case sim::LinearSolverKind::SimplicialLDLT:
+            return "ldlt";
+        case sim::LinearSolverKind::Cholmod:
+            return "cholmod";
+        case sim::LinearSolverKind::ConjugateGradient:
+            return "cg";
+    }
+    return "?";
+}
+
+std::vector<Vec3d> toVec3d(const std::vector<openvdb::Vec3s>& p) {
+    std::vector<Vec3d> out(p.size());
+    for (std::size_t i = 0; i < p.size(); ++i) out[i] = Vec3d(p[i]);
+    return out;
+}
+
+/// @brief The level set @a fine resampled on an axis-aligned grid of voxel @a voxelMm (coarser):
+/// every coarse voxel that holds an active fine voxel takes the fine distance at its centre
+/// (trilinear), the interior is signed by flood fill. The band is the fine band's width, which
+/// the contact's fast-sweeping extension widens; openvdb::tools::levelSetRebuild gives the same
+/// surface through a mesh at several times the cost on a fine UFU grid.
+openvdb::FloatGrid::Ptr resampledLevelSet(const openvdb::FloatGrid& fine, double voxelMm) {
+    auto xf = openvdb::math::Transform::createLinearTransform(voxelMm);
+    const float bg = std::max(fine.background(), float(1.5 * voxelMm));
+    auto out = openvdb::FloatGrid::create(bg);
+    out->setTransform(xf);
+    out->setGridClass(openvdb::GRID_LEVEL_SET);
+    {
+        auto acc = out->getAccessor();
+        for (auto v = fine.cbeginValueOn(); v; ++v) {
+            if (!v.isVoxelValue()) continue;
+            acc.setValueOn(openvdb::Coord::round(xf->worldToIndex(fine.indexToWorld(v.getCoord()))),
+                           0.0f);
+        }
+    }
+    tbb::parallel_for(
+        openvdb::tree::IteratorRange<openvdb::FloatTree::LeafIter>(out->tree().beginLeaf()),
+        [&](auto& range) {
+            // GridSampler keeps a pointer to the accessor: a named one.
+            const openvdb::FloatGrid::ConstAccessor acc = fine.getConstAccessor();
+            openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor,
+                                        openvdb::tools::BoxSampler>
+                sampler(acc, fine.transform());
+            for (; range; ++range)
+                for (auto v = range.iterator()->beginValueOn(); v; ++v) {
+                    const float d = float(sampler.wsSample(xf->indexToWorld(v.getCoord())));
+                    v.setValue(std::clamp(d, -bg, bg));
+                }
+        });
+    openvdb::tools::signedFloodFill(out->tree());
+    out->insertMeta(fine);
+    out->setName(fine.getName());
+    return out;
+}
+
+/// The grid @a g (shallow copy, tree shared) with its transform scaled by @a s about @a c:
+/// the object scaled by s (insertion.h, step 4).
+openvdb::FloatGrid::ConstPtr scaledAbout(const openvdb::FloatGrid& g, const Vec3d& c, double s) {
+    const double v = g.voxelSize()[0];
+    const Vec3d t = g.indexToWorld(Vec3d(0.0));  // world position of index 0
+    auto xf = openvdb::math::Transform::createLinearTransform(s * v);
+    xf->postTranslate(c + s * (t - c));
+    return g.copyReplacingMetadataAndTransform(g, xf);
+}
+
+}  // namespace
+
+void vertexNormalsAndAreas(const TriangleMesh& mesh, const std::vector<Vec3d>& points,
+                           std::vector<Vec3d>& normals, std::vector<double>& areas) {
+    normals.assign(points.size(), Vec3d(0.0));
+    areas.assign(points.size(), 0.0);
+    for (const auto& t : mesh.triangles) {
+        const Vec3d a = points[t[0]], b = points[t[1]], c = points[t[2]];
+        const Vec3d n2 = (b - a).cross(c - a);  // twice the area times the unit normal
+        const double area = 0.5 * n2.length();
+        for (int k = 0; k < 3; ++k) {
+            normals[t[k]] += n2;  // area weighting
+            areas[t[k]] += area / 3.0;
+        }
+    }
+    for (auto& n : normals) {
+        const double l = n.length();
+        n = l > 0.0 ? n / l : Vec3d(0.0);
+    }
+}
+
+InsertResult insertUfu(const TriangleMesh& mesh, const io::Landmarks& bodyLandmarks,
+                       const openvdb::GridPtrVec& ufuGrids, const io::Landmarks* ufuLandmarks,
+                       const InsertOptions& o, const MaternalTissues* maternal,
+                       openvdb::util::NullInterrupter* interrupter) {
+    const auto t0 = Clock::now();
+    checkOptions(o);
+    const MeshReport before = analyzeMesh(mesh);
+    if (!before.closed || before.volumeMm3 <= 0.0)
+        throw TopologyError(o.registration.bodyName, "the body mesh is not closed and outward");
+
+    InsertResult res;
+    nlohmann::json timing;
+    auto tPhase = Clock::now();
+    // 1. Every UFU level set deep-copied; registered, or placed by default (first trimester).
+    std::vector<openvdb::GridBase::Ptr> copies;
+    openvdb::FloatGrid::Ptr wall;
+    std::vector<openvdb::FloatGrid::Ptr> levelSets;
+    nlohmann::json dropped = nlohmann::json::array();
+    for (const auto& g : ufuGrids) {
+        if (!g) continue;
+        // The images' maternal body (tissue 1, around the UFU in an MRI) is replaced by the
+        // whole-body envelope.
+        if (tissueIdOf(*g) == tissue::kMaternalBody) {
+            dropped.push_back(g->getName());
+            continue;
+        }
+        copies.push_back(g->deepCopyGrid());
+        auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(copies.back());
+        if (!f || f->getGridClass() != openvdb::GRID_LEVEL_SET || f->empty()) continue;
+        levelSets.push_back(f);
+        if (tissueIdOf(*f) == tissue::kUterineWall) wall = f;
+    }
+    if (levelSets.empty())
+        throw InvalidInput(o.ufuName, "no level set (FloatGrid of class level set) in the UFU");
+    // 2. The outer surface: the uterine wall, else the union of all (still in the UFU frame).
+    openvdb::FloatGrid::Ptr outer = wall;
+    if (!outer) {
+        outer = levelSets.front()->deepCopy();
+        for (std::size_t i = 1; i < levelSets.size(); ++i)
+            outer = openvdb::tools::csgUnionCopy(*outer, *levelSets[i]);
+    }
+    if (ufuLandmarks) {
+        res.registration = registerLandmarks(*ufuLandmarks, bodyLandmarks, o.registration);
+    } else {
+        res.registration.transform =
+            defaultPelvicPlacement(bodyLandmarks, worldBounds(*outer).getCenter());
+        res.registration.method = "default pelvic placement (no UFU landmarks)";
+    }
+    for (auto& g : copies) applyRigid(*g, res.registration.transform);
+    if (outer != wall) applyRigid(*outer, res.registration.transform);
+    res.ufuGrids.assign(copies.begin(), copies.end());
+    const openvdb::BBoxd ufuBox = worldBounds(*outer);
+    const Vec3d centre = ufuBox.getCenter();  // the scaling centre (bounding-box centre)
+
+    // The contact grid: the outer surface resampled axis-aligned at the contact spacing (a
+    // multiple of its voxel), its exterior band then extended to the largest margin
+    // (m + safety) / s_min.
+    const double uv = outer->voxelSize()[0];
+    const double cv = uv * std::max(1.0, std::round(o.contactVoxelMm / uv));
+    const double simMargin = o.marginMm + o.marginSafetyMm;
+    const double sMin = o.startScale > 0.0 ? o.startScale : 0.3;
+    const double maxMargin = simMargin / sMin;
+    auto xform = openvdb::math::Transform::createLinearTransform(cv);
+    openvdb::FloatGrid::Ptr contactUfu = resampledLevelSet(*outer, cv);
+    {
+        sim::ContactOptions wo;
+        wo.marginMm = maxMargin;
+        contactUfu = sim::widenedForMargin(*contactUfu, wo);
+    }
+    timing["ufu_setup"] = secondsSince(tPhase);
+    tPhase = Clock::now();
+    checkInterrupt(interrupter);
+
+    // 3. Trunk region, lattice, constraints, posterior region, embedding.
+    const Vec3d fl = bodyLandmarks.at("femoral_head_left"),
+                fr = bodyLandmarks.at("femoral_head_right"), disc = bodyLandmarks.at("l3_l4_disc");
+    const Vec3d mid = 0.5 * (fl + fr);
+    const double halfWidth =
+        o.trunkHalfWidthMm > 0.0 ? o.trunkHalfWidthMm : 1.8 * 0.5 * (fl - fr).length();
+    const openvdb::BBoxd& bb = before.bounds;
+    const double stature = bb.max()[2] - bb.min()[2];
+    Vec3d rmin(mid[0] - halfWidth, bb.min()[1] - o.cellMm, std::min(fl[2], fr[2]) - o.trunkBelowMm);
+    Vec3d rmax(mid[0] + halfWidth, bb.max()[1] + o.cellMm,
+               bb.min()[2] + o.shoulderFraction * stature);
+    require(rmax[2] > rmin[2] + 2.0 * o.cellMm, "shoulderFraction",
+            "the trunk region's top is not above its bottom (femoral heads minus trunkBelowMm)");
+    for (int k = 0; k < 3; ++k)  // whole cells, so that the faces are lattice planes
+        rmax[k] = rmin[k] + o.cellMm * std::ceil((rmax[k] - rmin[k]) / o.cellMm - 1e-9);
+    const openvdb::BBoxd region(rmin, rmax);
+
+    openvdb::FloatGrid::ConstPtr restBody = o.bodyLevelSet;
+    const bool reuseLevelSet =
+        restBody && restBody->getGridClass() == openvdb::GRID_LEVEL_SET &&
+        restBody->hasUniformVoxels() &&
+        std::abs(restBody->voxelSize()[0] - o.levelSetVoxelMm) < 1e-6 * o.levelSetVoxelMm;
+    if (!reuseLevelSet) restBody = levelSetFromMesh(mesh, o.levelSetVoxelMm, 3.0f);
+    res.report["body_level_set"] = reuseLevelSet ? "given" : "built from the mesh";
+    timing["body_level_set"] = secondsSince(tPhase);
+    tPhase = Clock::now();
+    checkInterrupt(interrupter);
+    const auto yAt = [&](const openvdb::FloatGrid& body, double s, double margin) {
+        sim::ContactOptions co;
+        co.marginMm = margin / s;
+        return sim::intersectionVolume(*scaledAbout(*contactUfu, centre, s), body, co, interrupter)
+            .volumeMm3;
+    };
+    const double y1 = yAt(*restBody, 1.0, o.marginMm);
+    timing["initial_y"] = secondsSince(tPhase);
+    tPhase = Clock::now();
+    res.report["initial_y_mm3"] = y1;
+    if (!ufuLandmarks && y1 > o.yToleranceMm3) {
+        std::ostringstream msg;
+        msg.precision(0);
+        msg << std::fixed << "without UFU landmarks the UFU is placed at the default pelvic "
+            << "position (first trimester) and must lie inside the body with the " << o.marginMm
+            << " mm margin, but " << y1 << " mm^3 of it does not: give --ufu-landmarks";
+        throw InvalidInput(o.ufuName, msg.str());
+    }
+    // A UFU whose dilated outer surface crosses a fixed face (lateral or top) cannot be held.
+    if (y1 > o.yToleranceMm3) {
+        const openvdb::BBoxd& u = ufuBox;
+        const double m = simMargin;
+        if (u.min()[0] - m <= rmin[0] || u.max()[0] + m >= rmax[0] || u.max()[2] + m >= rmax[2] ||
+            u.min()[2] - m <= rmin[2]) {
+            std::ostringstream msg;
+            msg.precision(1);
+            msg << std::fixed << "the UFU cannot fit: its outer surface plus the " << m
+                << " mm margin spans x [" << u.min()[0] - m << ", " << u.max()[0] + m << "], z ["
+                << u.min()[2] - m << ", " << u.max()[2] + m << "] mm, beyond the trunk region x ["
+                << rmin[0] << ", " << rmax[0] << "], z [" << rmin[2] << ", " << rmax[2]
+                << "] mm whose faces are held fixed";
+            throw InvalidInput(o.ufuName, msg.str());
+        }
+    }
+
+    sim::HexLattice lattice =
+        sim::HexLattice::fromLevelSet(*restBody, region, o.cellMm, interrupter);
+    if (lattice.empty()) throw InvalidInput(o.registration.bodyName, "no body in the trunk region");
+    const double tol = 1e-6 * o.cellMm;
+    const std::size_t faceNodes = lattice.fixWhere([&](const Vec3d& p) {
+        return std::abs(p[0] - rmin[0]) < tol || std::abs(p[0] - rmax[0]) < tol ||
+               std::abs(p[2] - rmin[2]) < tol || std::abs(p[2] - rmax[2]) < tol;
+    });
+    const double spineY = disc[1] - o.spineOffsetMm;
+    std::size_t posteriorNodes = 0, stiff = 0;
+    std::vector<double> scales(lattice.elementCount(), 1.0);
+    if (o.posteriorStiffness == 0.0) {
+        posteriorNodes = lattice.fixWhere([&](const Vec3d& p) { return p[1] > spineY; });
+    } else {
+        for (std::size_t e = 0; e < lattice.elementCount(); ++e)
+            if (lattice.cellBox(e).getCenter()[1] > spineY) {
+                scales[e] = o.posteriorStiffness;
+                ++stiff;
+            }
+    }
+    // Vertices strictly inside the region in x and z move with the lattice; the others never.
+    std::vector<std::size_t> inside;
+    std::vector<Vec3d> insidePts;
+    for (std::size_t i = 0; i < mesh.points.size(); ++i) {
+        const Vec3d p(mesh.points[i]);
+        if (p[0] > rmin[0] && p[0] < rmax[0] && p[2] > rmin[2] && p[2] < rmax[2]) {
+            inside.push_back(i);
+            insidePts.push_back(p);
+        }
+    }
+    const sim::Embedding embedding = sim::embed(lattice, insidePts);
+    timing["lattice"] = secondsSince(tPhase);
+    tPhase = Clock::now();
+
+    res.report["registration"] = res.registration.toJson();
+    res.report["dropped_grids"] = dropped;
+    res.report["parameters"] = {{"margin_mm", o.marginMm},
+                                {"margin_safety_mm", o.marginSafetyMm},
+                                {"cell_mm", o.cellMm},
+                                {"trunk_below_mm", o.trunkBelowMm},
+                                {"shoulder_fraction", o.shoulderFraction},
+                                {"trunk_half_width_mm", halfWidth},
+                                {"spine_offset_mm", o.spineOffsetMm},
+                                {"posterior_stiffness", o.posteriorStiffness},
+                                {"posterior", o.posteriorStiffness == 0.0 ? "fixed" : "stiff"},
+                                {"young_kpa", o.youngKPa},
+                                {"poisson", o.poisson},
+                                {"growth_steps", o.growthSteps},
+                                {"max_steps", o.maxSteps},
+                                {"y_tolerance_mm3", o.yToleranceMm3},
+                                {"motion_tolerance_mm", o.motionToleranceMm},
+                                {"relaxation", o.relaxation},
+                                {"level_set_voxel_mm", o.levelSetVoxelMm},
+                                {"contact_voxel_mm", cv},
+                                {"newton_iterations", o.newtonIterations},
+                                {"linear_solver", solverName(o.linearSolver)}};
+    res.report["trunk_region"] = {{"min", vec(rmin)}, {"max", vec(rmax)}};
+    res.report["lattice"] = {{"elements", lattice.elementCount()},
+                             {"nodes", lattice.nodeCount()},
+                             {"fixed_face_nodes", faceNodes},
+                             {"fixed_posterior_nodes", posteriorNodes},
+                             {"stiff_elements", stiff},
+                             {"embedded_vertices", inside.size() - embedding.outside},
+                             {"vertices_in_no_element", embedding.outside}};
+    res.report["ufu_centre"] = vec(centre);
+
+    // 4. The start scale.
+    double s0 = 1.0;
+    std::string note;
+    if (y1 <= o.yToleranceMm3) {
+        note = "the UFU fits with the margin at full size: no deformation";
+    } else if (o.startScale > 0.0) {
+        s0 = o.startScale;
+    } else {
+        double lo = 0.3, hi = 1.0;
+        if (yAt(*restBody, lo, simMargin) > o.yToleranceMm3) {
+            s0 = lo;
+            note = "the UFU does not fit even at scale 0.3: growth starts there";
+        } else {
+            for (int k = 0; k < 8; ++k) {
+                const double m = 0.5 * (lo + hi);
+                (yAt(*restBody, m, simMargin) <= o.yToleranceMm3 ? lo : hi) = m;
+            }
+            s0 = lo;
+        }
+    }
+    res.report["start_scale"] = s0;
+    timing["start_scale"] = secondsSince(tPhase);
+    tPhase = Clock::now();
+
+    // 5. The enlargement.
+    sim::CorotationalOptions so;
+    so.youngKPa = o.youngKPa;
+    so.poisson = o.poisson;
+    so.method = sim::Integration::QuasiStatic;
+    so.maxIterations = o.newtonIterations;
+    so.linearSolver = o.linearSolver;
+    so.chordContraction = o.linearSolver == sim::LinearSolverKind::ConjugateGradient ? 0.0 : 0.9;
+    sim::CorotationalSolver solver(lattice, so);
+    solver.setStiffnessScales(scales);
+    timing["solver_setup"] = secondsSince(tPhase);
+    tPhase = Clock::now();
+    std::vector<Vec3d> nodes = lattice.restPositions();
+    TriangleMesh current = mesh;
+    double finalY = y1, pressure = 0.0;
+    openvdb::FloatGrid::ConstPtr body = restBody;
+    if (y1 > o.yToleranceMm3) {
+        res.deformed = true;
+        sim::PullBackOptions po;
+        po.movedToleranceMm = 0.05 * o.levelSetVoxelMm;  // each image within 1/20 voxel
+        sim::PulledBackLevelSet pulled(restBody, lattice, po);
+        std::vector<Vec3d> nodeForce(lattice.nodeCount(), Vec3d(0.0));
+        std::vector<Vec3d> normals, allNormals;
+        std::vector<double> areas, allAreas;
+        double lastMotion = std::numeric_limits<double>::infinity();
+        const auto toNodes = [&](const std::vector<Vec3d>& perVertex) {
+            std::vector<Vec3d> f(lattice.nodeCount(), Vec3d(0.0));
+            for (std::size_t j = 0; j < inside.size(); ++j) {
+                if (embedding.element[j] < 0) continue;
+                for (int a = 0; a < 8; ++a)
+                    f[std::size_t(embedding.nodes[j][a])] += embedding.weights[j][a] * perVertex[j];
+            }
+            return f;
+        };
+        const double growthStep = (1.0 - s0) / double(o.growthSteps);
+        const double maxStepMm = o.maxStepMm > 0.0 ? o.maxStepMm : o.cellMm;
+        double s = s0;
+        for (int k = 1; k <= o.maxSteps; ++k) {
+            checkInterrupt(interrupter);
+            const auto ti = Clock::now();
+            InsertIteration it;
+            // Y and g at the current state (the pulled-back body level set).
+            std::vector<Vec3d> pts(inside.size());
+            for (std::size_t j = 0; j < inside.size(); ++j)
+                pts[j] = Vec3d(current.points[inside[j]]);
+            vertexNormalsAndAreas(current, toVec3d(current.points), allNormals, allAreas);
+            normals.resize(inside.size());
+            areas.resize(inside.size());
+            for (std::size_t j = 0; j < inside.size(); ++j) {
+                normals[j] = allNormals[inside[j]];
+                areas[j] = allAreas[inside[j]];
+            }
+            const auto contactAt = [&](double scale) {
+                sim::ContactOptions co;
+                co.marginMm = simMargin / scale;
+                return sim::contactForces(*scaledAbout(*contactUfu, centre, scale), *body, pts,
+                                          normals, areas, co, interrupter);
+            };
+            sim::ContactForces c = contactAt(s);
+            // The UFU grows by one step once the abdomen holds it at the current scale (mean
+            // penetration depth at most growthDepthMm), so that the lattice never lags far.
+            while (s < 1.0 && (c.overlapAreaMm2 <= 0.0 ||
+                               c.volume.volumeMm3 / c.overlapAreaMm2 <= o.growthDepthMm)) {
+                s = std::min(1.0, s + growthStep);
+                if (1.0 - s < 1e-9) s = 1.0;
+                c = contactAt(s);
+                if (c.volume.volumeMm3 > o.yToleranceMm3) break;
+            }
+            it.scale = s;
+            // The vertices' penetration into the dilated UFU, m' - phi_u(x_i) (phi_u of the
+            // scaled UFU is s times the grid's value): its area-weighted mean over the overlap
+            // drives the pressure step, its maximum the stop. Y alone would also count the
+            // sub-voxel disagreement of the pulled-back level set with the mesh.
+            double penetrationSum = 0.0;
+            it.maxPenetrationMm = -std::numeric_limits<double>::infinity();
+            {
+                const auto scaled = scaledAbout(*contactUfu, centre, s);
+                const openvdb::FloatGrid::ConstAccessor acc = scaled->getConstAccessor();
+                openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor,
+                                            openvdb::tools::BoxSampler>
+                    phiU(acc, scaled->transform());
+                for (std::size_t j = 0; j < inside.size(); ++j) {
+                    const double pen = simMargin - s * double(phiU.wsSample(pts[j]));
+                    it.maxPenetrationMm = std::max(it.maxPenetrationMm, pen);
+                    if (pen > 0.0) penetrationSum += c.gradient[j].length() * pen;
+                }
+            }
+            it.contactSeconds = secondsSince(ti);
+            it.yMm3 = finalY = c.volume.volumeMm3;
+            it.overlapAreaMm2 = c.overlapAreaMm2;
+            const bool holds =
+                it.yMm3 <= o.yToleranceMm3 || it.maxPenetrationMm <= o.marginSafetyMm;
+            if (s == 1.0 && holds && lastMotion <= o.motionToleranceMm) {
+                res.converged = true;
+                it.pressureKPa = pressure;
+                it.seconds = secondsSince(ti);
+                res.iterations.push_back(it);
+                break;
+            }
+            const auto ts = Clock::now();
+            // The pressure increment dp (insertion.h, step 5), capped so that no node is
+            // predicted to move more than maxStepMm, halved while the step inverts an element.
+            double dp = 0.0;
+            std::vector<Vec3d> loadNodes;
+            if (!holds && it.yMm3 > 0.0 && c.overlapAreaMm2 > 0.0) {
+                std::vector<Vec3d> unitLoad(inside.size());
+                for (std::size_t j = 0; j < inside.size(); ++j) unitLoad[j] = -c.gradient[j];
+                loadNodes = toNodes(unitLoad);
+                const std::vector<Vec3d> response = solver.linearResponse(loadNodes);
+                const std::vector<Vec3d> u = sim::deform(embedding, response);
+                double work = 0.0, largest = 0.0;  // sum_i G_i . u_G(x_i); max_n |u_G,n|
+                for (std::size_t j = 0; j < inside.size(); ++j)
+                    if (embedding.element[j] >= 0) work += unitLoad[j].dot(u[j]);
+                for (const auto& r : response) largest = std::max(largest, r.length());
+                const double delta = work / c.overlapAreaMm2;  // mm per kPa
+                const double depth = penetrationSum / c.overlapAreaMm2;
+                if (delta > 0.0) {
+                    dp = o.relaxation * depth / delta;
+                    if (largest * dp > maxStepMm) dp = maxStepMm / largest;
+                }
+            }
+            sim::StepReport step;
+            for (int attempt = 0;; ++attempt) {
+                std::vector<Vec3d> f = nodeForce;
+                if (dp > 0.0)
+                    for (std::size_t n = 0; n < f.size(); ++n) f[n] += dp * loadNodes[n];
+                try {
+                    step = solver.step(f, interrupter);  // the state is kept on failure
+                    nodeForce = std::move(f);
+                    break;
+                } catch (const TopologyError& e) {
+                    if (attempt == 4 || dp == 0.0)
+                        throw InvalidInput(o.ufuName, "the UFU cannot fit: " + e.reason());
+                    dp *= 0.5;
+                }
+            }
+            if (dp > 0.0) {
+                it.lambda = dp / it.yMm3;
+                pressure += dp;
+            }
+            it.newtonIterations = step.iterations;
+            it.factorisations = step.factorisations;
+            lastMotion = it.maxNodeDisplacementMm = step.maxStep;
+            it.solverSeconds = secondsSince(ts);
+            it.pressureKPa = pressure;
+            nodes = solver.positions();
+            const std::vector<Vec3d> moved = sim::deform(embedding, nodes);
+            for (std::size_t j = 0; j < inside.size(); ++j)
+                current.points[inside[j]] = openvdb::Vec3s(moved[j]);
+            const auto tp = Clock::now();
+            pulled.update(nodes, interrupter);
+            body = pulled.grid();
+            it.pullBackSeconds = secondsSince(tp);
+            it.seconds = secondsSince(ti);
+            res.iterations.push_back(it);
+            if (std::getenv("FEMO_INSERT_TRACE"))
+                std::fprintf(
+                    stderr,
+                    "it %d s %.3f Y %.0f pen %.2f A %.0f P %.3f mv %.2f newton %d nf %d t %.2f\n",
+                    k, s, it.yMm3, it.maxPenetrationMm, it.overlapAreaMm2, pressure,
+                    it.maxNodeDisplacementMm, it.newtonIterations, it.factorisations, it.seconds);
+        }
+        if (!res.converged && note.empty())
+            note = "not converged within maxSteps: the last state is returned";
+    } else {
+        res.converged = true;
+    }
+    checkInterrupt(interrupter);
+
+    timing["iterations"] = secondsSince(tPhase);
+    tPhase = Clock::now();
+    // 6. Outputs and measurements.
+    res.mesh = current;
+    res.levelSet =
+        res.deformed ? levelSetFromMesh(current, o.levelSetVoxelMm, 3.0f) : restBody->deepCopy();
+    res.levelSet->setName("body");
+    stampTissueMetadata(*res.levelSet, tissue::kMaternalBody,
+                        TissueTable::builtin().priorityOf(tissue::kMaternalBody));
+    res.levelSet->insertMeta(meta::kSource, openvdb::StringMetadata("femo insert"));
+    res.lattice = lattice;
+    res.nodePositions = nodes;
+    // The final Y with the real margin on the exact level set of the deformed mesh.
+    const double finalExactY = yAt(*res.levelSet, 1.0, o.marginMm);
+
+    // Least wall margin: the least distance from the skin to the outer UFU surface, the minimum
+    // over the body's vertices of phi_u (the outer UFU's signed distance, exact in its widened
+    // band, which reaches past the margin); where phi_u < 0 the skin cuts the UFU.
+    double least = std::numeric_limits<double>::infinity();
+    Vec3d leastAt(0.0);
+    {
+        const openvdb::FloatGrid::ConstAccessor acc = contactUfu->getConstAccessor();
+        openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler>
+            sampler(acc, contactUfu->transform());
+        for (const auto& p : current.points) {
+            const double d = sampler.wsSample(Vec3d(p));
+            if (d < least) {
+                least = d;
+                leastAt = Vec3d(p);
+            }
+        }
+    }
+    const MeshReport after = analyzeMesh(current);
+    // Self-intersections and folds, on the faces that moved (the rest did not change).
+    std::vector<std::uint8_t> movedFaces(current.triangles.size(), 0);
+    for (std::size_t f = 0; f < current.triangles.size(); ++f)
+        for (int k = 0; k < 3; ++k) {
+            const auto v = current.triangles[f][k];
+            if (current.points[v] != mesh.points[v]) movedFaces[f] = 1;
+        }
+    const SelfIntersectionReport selfX =
+        res.deformed ? findSelfIntersections(current, &movedFaces) : SelfIntersectionReport{};
+    const BendReport bendAfter = maxBendAngle(current, &movedFaces);
+    const BendReport bendBefore = maxBendAngle(mesh, &movedFaces);
+    double outsideMove = 0.0;
+    {
+        std::vector<char> isInside(mesh.points.size(), 0);
+        for (auto i : inside) isInside[i] = 1;
+        for (std::size_t i = 0; i < mesh.points.size(); ++i)
+            if (!isInside[i])
+                outsideMove =
+                    std::max(outsideMove, double((current.points[i] - mesh.points[i]).length()));
+    }
+    nlohmann::json rows = nlohmann::json::array();
+    for (const auto& it : res.iterations)
+        rows.push_back({{"y_mm3", it.yMm3},
+                        {"scale", it.scale},
+                        {"max_node_displacement_mm", it.maxNodeDisplacementMm},
+                        {"overlap_area_mm2", it.overlapAreaMm2},
+                        {"max_penetration_mm", it.maxPenetrationMm},
+                        {"lambda_kpa_per_mm3", it.lambda},
+                        {"pressure_kpa", it.pressureKPa},
+                        {"contact_seconds", it.contactSeconds},
+                        {"solver_seconds", it.solverSeconds},
+                        {"pull_back_seconds", it.pullBackSeconds},
+                        {"newton_iterations", it.newtonIterations},
+                        {"factorisations", it.factorisations},
+                        {"seconds", it.seconds}});
+    res.report["deformed"] = res.deformed;
+    res.report["note"] = note;
+    res.report["iterations"] = rows;
+    res.report["converged"] = res.converged;
+    res.report["final_y_mm3"] = finalY;
+    res.report["final_y_exact_mm3"] = finalExactY;
+    res.report["least_wall_margin_mm"] = least;
+    res.report["least_wall_margin_at"] = vec(leastAt);
+    res.report["body_volume_ml"] = {{"before", before.volumeMm3 / 1000.0},
+                                    {"after", after.volumeMm3 / 1000.0}};
+    res.report["outside_region_max_displacement_mm"] = outsideMove;
+    double maxDisp = 0.0;
+    for (std::size_t n = 0; n < nodes.size(); ++n)
+        maxDisp = std::max(maxDisp, (nodes[n] - lattice.restPositions()[n]).length());
+    res.report["max_node_displacement_mm"] = maxDisp;
+    nlohmann::json examples = nlohmann::json::array();
+    for (const auto& pr : selfX.examples) examples.push_back({pr[0], pr[1]});
+    res.report["deformed_mesh"] = {
+        {"closed", after.closed},
+        {"components", after.components},
+        {"moved_faces", std::count(movedFaces.begin(), movedFaces.end(), 1)},
+        {"self_intersecting_pairs", selfX.pairs},
+        {"self_intersection_examples", examples},
+        {"self_intersection_count_truncated", selfX.truncated},
+        {"largest_bend_deg", bendAfter.maxBendDegrees},
+        {"largest_bend_at", {bendAfter.at[0], bendAfter.at[1], bendAfter.at[2]}},
+        {"largest_bend_before_deg", bendBefore.maxBendDegrees}};
+    timing["measurements"] = secondsSince(tPhase);
+    res.report["timing_seconds"] = timing;
+    res.report["seconds"] = secondsSince(t0);
+    return res;
+}
+
+}  // namespace femo::body

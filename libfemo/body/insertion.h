@@ -1,0 +1,204 @@
+/// @file insertion.h
+/// @brief Insertion of the uterofetal unit (UFU) into a whole body and enlargement of the abdomen
+/// until it holds the UFU: section V.A of Bibin et al. ("Whole-body pregnant woman modeling by
+/// digital geometry processing with detailed uterofetal unit based on medical images", IEEE TBME
+/// 57(10), 2010).
+///
+/// The method registers the rigid UFU on the three maternal pelvic landmarks, then deforms the
+/// body's trunk with a physics simulation (an FFD lattice driven by corotational FEM, SOFA in the
+/// paper) under penalty forces f_i = -lambda Y dY/dx_i, where Y is the volume of the UFU outside
+/// the body, while the UFU grows from a reduced size to its full size. insertUfu() does:
+///
+///  1. Registration (registerLandmarks()), or without UFU landmarks the default pelvic placement
+///     of a first-trimester UFU (defaultPelvicPlacement()), which must then fit as it is. Every
+///     UFU grid is deep-copied and moved by applyRigid() (its transform only).
+///  2. The outer UFU surface: the grid of tissue 10 (uterine wall, which encloses the rest by the
+///     nesting rule) or, if absent, the CSG union of every grid. It is rebuilt at the contact
+///     spacing with an exterior band that covers the largest margin of the growth
+///     (sim::widenedForMargin()).
+///  3. The lattice (sim::HexLattice::fromLevelSet) over the trunk region of the body's rest level
+///     set: from the femoral heads' height minus trunkBelowMm up to shoulderFraction x stature
+///     above the soles, |x - x_mid| <= trunkHalfWidthMm, the whole depth of the body; rounded up to
+///     whole cells so that its faces are lattice planes. The nodes on its top, bottom and lateral
+///     faces are fixed (the head and limbs cannot move). The posterior region (node or element
+///     centre behind, LPS +y, the L3/L4 disc's y minus spineOffsetMm) is held fixed by default
+///     (posteriorStiffness = 0: the limit of a stiff spine and back), or has its Young's modulus
+///     scaled by posteriorStiffness. The body's vertices inside the region are embedded
+///     (trilinear FFD); the others are never touched (bit-identical on output).
+///  4. The UFU scale s: startScale, or (0 = auto) the largest s in [0.3, 1] at which the UFU,
+///     scaled by s about its bounding-box centre c, has Y = 0 at rest (bisection). It grows
+///     linearly to 1 over growthSteps iterations. Scaling costs no copy: the contact grid's
+///     transform is scaled about c (x -> c + s (x - c)) and the margin becomes m / s in its value
+///     units, so the contact returns the real Y and dY/dx_i directly.
+///  5. Each iteration: the body level set of the current lattice state by pulling the rest level
+///     set back through the FFD, only in the elements that moved (sim::pullBackLevelSet); Y and
+///     g_i = dY/dx_i (sim::contactForces at the embedded vertices, with their area-weighted
+///     normals and dual areas A_i) with the margin m + marginSafetyMm; the method's penalty
+///     force f_i = -lambda Y g_i = lambda Y A_i H_i n_i, a pressure lambda Y on the part of the
+///     body surface inside the dilated UFU, mapped to the lattice nodes by the transpose of the
+///     FFD (node force = sum_i w_ia f_i) and ACCUMULATED over the iterations (an Uzawa /
+///     augmented-Lagrangian multiplier update: Uzawa 1958; Nocedal & Wright, "Numerical
+///     Optimization", 2nd ed., sec. 17.3), so that the abdomen is held out once Y reaches 0.
+///     The paper leaves lambda to the user; here each iteration's lambda is a Newton step on
+///     the mean penetration depth d = Y / A (A the overlap area): the linear response u_G of the
+///     lattice to the unit-pressure load G_i = A_i H_i n_i (one solve with the current
+///     factorisation) gives the mean normal motion per unit pressure
+///     delta = sum_i G_i . u_G(x_i) / A, and lambda Y = relaxation x d / delta. Then quasi-static
+///     corotational Newton (chord) iterations (sim::CorotationalSolver) and the FFD of the
+///     vertices.
+///  6. Stop when s = 1, Y <= yToleranceMm3 and the largest node motion of the last step is at
+///     most motionToleranceMm (converged), or after maxSteps iterations (converged = false, the
+///     last state is returned). If the UFU fits at s = 1 from the start (e.g. first trimester),
+///     nothing is deformed.
+///
+/// Not done (compared with the paper): no self-collision of the abdomen, no friction; the UFU's
+/// pose is held by its landmarks (no 6-DOF rigid motion).
+#pragma once
+
+#include <openvdb/openvdb.h>
+#include <openvdb/util/NullInterrupter.h>
+
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "libfemo/body/registration.h"
+#include "libfemo/core/mesh.h"
+#include "libfemo/io/landmarks.h"
+#include "libfemo/sim/corotational_hex.h"
+#include "libfemo/sim/hex_lattice.h"
+
+namespace femo::body {
+
+/// Options of insertUfu() (lengths mm, Young's modulus kPa).
+struct InsertOptions {
+    RegistrationOptions registration;  ///< method, residual tolerance, names of the two sets
+    /// Least depth of the outer UFU surface under the skin, mm (the abdominal wall).
+    double marginMm = 10.0;
+    /// The penalty pushes the skin to marginMm plus this, mm, and stops pushing once every
+    /// vertex is at least marginMm from the UFU (the lattice then settles): a target beyond the
+    /// stop converges in fewer iterations than one at it.
+    double marginSafetyMm = 1.0;
+    /// Lattice cell edge, mm.
+    double cellMm = 10.0;
+    /// The trunk region starts this far below the lower femoral head, mm.
+    double trunkBelowMm = 60.0;
+    /// Its top: this fraction of the stature above the soles (the shoulders), in (0, 1].
+    double shoulderFraction = 0.80;
+    /// Half its width about the femoral-head midpoint, mm; 0 = 1.8 x half the inter-femoral-head
+    /// distance (about the hip breadth, so that the arms stay outside).
+    double trunkHalfWidthMm = 0.0;
+    /// The posterior region: behind the L3/L4 disc's y minus this, mm.
+    double spineOffsetMm = 10.0;
+    /// Young's modulus scale of the posterior elements; 0 = its nodes are held fixed (default).
+    double posteriorStiffness = 0.0;
+    /// Young's modulus of the trunk, kPa. 15 kPa: abdominal soft tissue (fat and muscle in
+    /// compression) lies at about 5-30 kPa (Samur et al., "A robotic indenter for minimally
+    /// invasive measurement and characterization of soft tissue response", Med. Image Anal. 11,
+    /// 2007; Song et al., J. Biomech. 39, 2006, abdominal wall ~ 10-40 kPa). The equilibrium
+    /// shape under a prescribed contact does not depend on it (only the forces do).
+    double youngKPa = 15.0;
+    /// Poisson ratio (nearly incompressible soft tissue).
+    double poisson = 0.45;
+    /// Initial UFU scale in [0.3, 1]; 0 = auto (see the file comment).
+    double startScale = 0.0;
+    /// Iterations over which the scale grows linearly to 1 (>= 1).
+    int growthSteps = 6;
+    /// Iteration cap.
+    int maxSteps = 40;
+    /// Convergence: Y (with the safety margin) at most this, mm^3.
+    double yToleranceMm3 = 20.0;
+    /// Convergence: the largest node motion of the last step at most this, mm.
+    double motionToleranceMm = 0.05;
+    /// Fraction of the Newton pressure step taken per iteration, in (0, 2).
+    double relaxation = 1.0;
+    /// The UFU grows by one step when the mean penetration depth Y / A at its current scale is
+    /// at most this, mm.
+    double growthDepthMm = 2.0;
+    /// Cap on the predicted motion of any node per iteration, mm (0 = one cell).
+    double maxStepMm = 0.0;
+    /// Voxel of the body level sets, mm (femo body's default).
+    double levelSetVoxelMm = 2.5;
+    /// The body's level set if the caller has it (femo body's body.vdb: the level set of the
+    /// same mesh), used when its voxel is levelSetVoxelMm; otherwise built from the mesh.
+    openvdb::FloatGrid::ConstPtr bodyLevelSet;
+    /// Spacing of the contact integration, mm: the multiple of the outer UFU grid's voxel nearest
+    /// to this (at least one voxel).
+    double contactVoxelMm = 2.0;
+    /// Linear solver of the FEM (CHOLMOD's supernodal Cholesky, factorisation reused by the
+    /// chord method while it converges).
+    sim::LinearSolverKind linearSolver = sim::LinearSolverKind::Cholmod;
+    /// Newton (chord) iterations per quasi-static step (the outer iterations continue the solve).
+    int newtonIterations = 2;
+    /// Name the UFU's errors are given (the command passes the file path).
+    std::string ufuName = "ufuGrids";
+};
+
+/// A label map of the non-pregnant body's internal tissues (`--maternal`), warped with the
+/// abdomen.
+struct MaternalTissues {
+    openvdb::Int32Grid::Ptr labels;  ///< in the body's frame (LPS mm), 0 = not a listed tissue
+    std::string name = "maternal";   ///< for errors and the report
+};
+
+/// One iteration of the enlargement.
+struct InsertIteration {
+    double yMm3 = 0.0;                   ///< Y at the iteration's scale, before its step
+    double scale = 1.0;                  ///< UFU scale s
+    double maxNodeDisplacementMm = 0.0;  ///< largest node motion during the step, mm
+    double overlapAreaMm2 = 0.0;         ///< body surface inside the dilated UFU, mm^2
+    double maxPenetrationMm = 0.0;       ///< largest depth of a vertex inside the dilated UFU, mm
+    double contactSeconds = 0.0;         ///< of which the body level set and the contact
+    double solverSeconds = 0.0;          ///< of which the solver step
+    int newtonIterations = 0;            ///< Newton iterations of the step
+    int factorisations = 0;              ///< numeric factorisations of the step
+    double lambda = 0.0;                 ///< the penalty parameter of the step, kPa / mm^3
+    double pressureKPa = 0.0;            ///< the accumulated penalty pressure after the step
+    double pullBackSeconds = 0.0;        ///< of which the level-set pull-back
+    double seconds = 0.0;                ///< wall time of the iteration
+};
+
+/// What insertUfu() returns.
+struct InsertResult {
+    TriangleMesh mesh;                 ///< the deformed body, LPS mm
+    openvdb::FloatGrid::Ptr levelSet;  ///< its level set: "body", tissue 1
+    openvdb::GridPtrVec ufuGrids;      ///< every UFU grid in the body frame (metadata kept)
+    Registration registration;
+    sim::HexLattice lattice;                    ///< the trunk lattice at rest (fixed masks set)
+    std::vector<openvdb::Vec3d> nodePositions;  ///< its final node positions
+    std::vector<InsertIteration> iterations;
+    openvdb::Int32Grid::Ptr maternalLabels;  ///< the warped --maternal labels (if given)
+    bool converged = false;
+    bool deformed = false;  ///< false when the UFU fitted from the start
+    nlohmann::json report;  ///< see insertUfu()
+};
+
+/// @brief Register the UFU into the body and enlarge the abdomen until it holds it (see the file
+/// comment).
+/// @param mesh the body, closed and outward, LPS mm
+/// @param bodyLandmarks its maternal landmarks
+/// @param ufuGrids the UFU's level sets (FloatGrid, GRID_LEVEL_SET, in the UFU images' frame),
+/// e.g. the grids of `femo mesh`'s surfaces.vdb
+/// @param ufuLandmarks the maternal landmarks in the UFU images' frame
+/// @param interrupter polled between iterations and inside the contact evaluation, may be null
+/// @return the result; report = {"registration", "parameters", "start_scale", "deformed",
+/// "note", "iterations" [{y_mm3, scale, max_node_displacement_mm, overlap_area_mm2, seconds}],
+/// "converged", "final_y_mm3", "least_wall_margin_mm", "least_wall_margin_at",
+/// "body_volume_ml" {before, after}, "outside_region_max_displacement_mm", "deformed_mesh"
+/// {closed, components}, "trunk_region" {min, max}, "lattice" {elements, nodes, fixed_nodes,
+/// stiff_elements}, "seconds"}
+/// @throw femo::InvalidInput (file = the option's name) for an option out of range; (file =
+/// options.ufuName) for no usable UFU grid, or "the UFU cannot fit: ..." when the dilated UFU
+/// reaches beyond the trunk region's fixed faces or the solver inverts an element; as
+/// registerLandmarks(); femo::TopologyError if the body mesh is not closed; femo::Interrupted
+InsertResult insertUfu(const TriangleMesh& mesh, const io::Landmarks& bodyLandmarks,
+                       const openvdb::GridPtrVec& ufuGrids, const io::Landmarks* ufuLandmarks,
+                       const InsertOptions& options = {}, const MaternalTissues* maternal = nullptr,
+                       openvdb::util::NullInterrupter* interrupter = nullptr);
+
+/// @brief Area-weighted vertex normals (unit, outward for an outward mesh) and dual areas (a
+/// third of the incident triangles' areas) of @a mesh at @a points (one per mesh vertex).
+void vertexNormalsAndAreas(const TriangleMesh& mesh, const std::vector<openvdb::Vec3d>& points,
+                           std::vector<openvdb::Vec3d>& normals, std::vector<double>& areas);
+
+}  // namespace femo::body

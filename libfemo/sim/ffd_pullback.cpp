@@ -1,0 +1,307 @@
+#include "libfemo/sim/ffd_pullback.h"
+
+#include <openvdb/tools/Interpolation.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+
+#include "libfemo/core/error.h"
+#include "libfemo/core/progress.h"
+
+namespace femo::sim {
+
+bool inverseTrilinear(const std::array<openvdb::Vec3d, 8>& x, const openvdb::Vec3d& p,
+                      openvdb::Vec3d& xi, int iterations) {
+    for (int it = 0; it < iterations; ++it) {
+        // x(xi) = sum_a N_a(xi) x_a, N_a = prod_k (c_ak ? xi_k : 1 - xi_k) (Hughes 3.5 on [0,1]).
+        openvdb::Vec3d r(-p);
+        Eigen::Matrix3d J = Eigen::Matrix3d::Zero();
+        for (int a = 0; a < 8; ++a) {
+            double f[3], d[3];
+            for (int k = 0; k < 3; ++k) {
+                f[k] = kHexCorner[a][k] ? xi[k] : 1.0 - xi[k];
+                d[k] = kHexCorner[a][k] ? 1.0 : -1.0;
+            }
+            const double n = f[0] * f[1] * f[2];
+            const double dn[3] = {d[0] * f[1] * f[2], f[0] * d[1] * f[2], f[0] * f[1] * d[2]};
+            r += n * x[std::size_t(a)];
+            for (int i = 0; i < 3; ++i)
+                for (int j = 0; j < 3; ++j) J(i, j) += x[std::size_t(a)][i] * dn[j];
+        }
+        const double det = J.determinant();
+        if (!(std::abs(det) > 1e-12)) return false;
+        const Eigen::Vector3d step = J.inverse() * Eigen::Vector3d(r[0], r[1], r[2]);
+        xi -= openvdb::Vec3d(step[0], step[1], step[2]);
+        if (!xi.isFinite() || std::abs(xi[0] - 0.5) > 4 || std::abs(xi[1] - 0.5) > 4 ||
+            std::abs(xi[2] - 0.5) > 4)
+            return false;  // diverging: far outside this element
+        if (step.cwiseAbs().maxCoeff() < 1e-10) break;
+    }
+    constexpr double tol = 1e-6;
+    for (int k = 0; k < 3; ++k)
+        if (xi[k] < -tol || xi[k] > 1.0 + tol) return false;
+    return true;
+}
+
+namespace {
+
+template <typename GridT>
+struct Write {
+    openvdb::Coord ijk;
+    typename GridT::ValueType value;
+    bool active;
+};
+
+/// Index box of the voxels whose centres may lie in the world box @a w.
+openvdb::CoordBBox indexBox(const openvdb::math::Transform& xf, const openvdb::BBoxd& w) {
+    openvdb::BBoxd ib;
+    for (int c = 0; c < 8; ++c)
+        ib.expand(xf.worldToIndex(openvdb::Vec3d(c & 1 ? w.max()[0] : w.min()[0],
+                                                 c & 2 ? w.max()[1] : w.min()[1],
+                                                 c & 4 ? w.max()[2] : w.min()[2])));
+    return openvdb::CoordBBox(openvdb::Coord::floor(ib.min()), openvdb::Coord::ceil(ib.max()));
+}
+
+/// The voxels (centres) of @a xf inside the hexahedron @a corners, with their natural
+/// coordinates.
+template <typename Fn>
+void forEachVoxelIn(const openvdb::math::Transform& xf,
+                    const std::array<openvdb::Vec3d, 8>& corners, int iterations, const Fn& fn) {
+    openvdb::BBoxd box;
+    for (const auto& c : corners) box.expand(c);
+    const openvdb::CoordBBox ib = indexBox(xf, box);
+    openvdb::Vec3d xi(0.5);
+    for (auto it = ib.begin(); it; ++it) {
+        const openvdb::Vec3d p = xf.indexToWorld(*it);
+        if (!box.isInside(p)) continue;
+        openvdb::Vec3d guess = xi;
+        if (!inverseTrilinear(corners, p, guess, iterations)) {
+            xi = openvdb::Vec3d(0.5);
+            continue;
+        }
+        xi = guess;  // warm start for the next voxel of the row
+        fn(*it, guess);
+    }
+}
+
+/// Re-map the elements @a changed of @a lattice in @a out from their corner positions
+/// @a oldCorners to @a newCorners (a function of the element index each): the voxels of the old
+/// image are cleared (@a cleared, inactive), then those of the new image take the rest value at
+/// their pre-image (@a makeSampler() makes, per task, a callable giving the rest value at a
+/// world point and whether it is active). All clears before all fills, each in element order.
+/// The elements of @a halo (unchanged neighbours of changed ones) are filled again at
+/// @a oldCorners without clearing: a changed element's cleared old image may reach into a
+/// neighbour's image by up to the motion tolerance along their shared face.
+template <typename GridT, typename OldCorners, typename NewCorners, typename SamplerFactory>
+void remap(GridT& out, const HexLattice& lattice, const std::vector<std::int32_t>& changed,
+           const std::vector<std::int32_t>& halo, const OldCorners& oldCorners,
+           const NewCorners& newCorners, const PullBackOptions& options,
+           typename GridT::ValueType cleared, const SamplerFactory& makeSampler,
+           PullBackReport& rep, openvdb::util::NullInterrupter* interrupter) {
+    const openvdb::math::Transform& xf = out.transform();
+    const std::size_t nc = changed.size();
+    std::vector<std::vector<openvdb::Coord>> clears(nc);
+    std::vector<std::vector<Write<GridT>>> fills(nc + halo.size());
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, nc + halo.size(), 16),
+        [&](const tbb::blocked_range<std::size_t>& r) {
+            auto sample = makeSampler();
+            for (std::size_t m = r.begin(); m != r.end(); ++m) {
+                if (interrupter && interrupter->wasInterrupted()) return;
+                const bool isChanged = m < nc;
+                const std::size_t e = std::size_t(isChanged ? changed[m] : halo[m - nc]);
+                if (isChanged)
+                    forEachVoxelIn(xf, oldCorners(e), options.newtonIterations,
+                                   [&](const openvdb::Coord& ijk, const openvdb::Vec3d&) {
+                                       clears[m].push_back(ijk);
+                                   });
+                const openvdb::Vec3d origin = lattice.cellBox(e).min();
+                forEachVoxelIn(xf, isChanged ? newCorners(e) : oldCorners(e),
+                               options.newtonIterations,
+                               [&](const openvdb::Coord& ijk, const openvdb::Vec3d& xi) {
+                                   Write<GridT> w{ijk, {}, false};
+                                   sample(origin + xi * lattice.cellMm(), w.value, w.active);
+                                   fills[m].push_back(w);
+                               });
+            }
+        });
+    checkInterrupt(interrupter);
+    auto acc = out.getAccessor();
+    for (const auto& list : clears) {
+        rep.voxelsCleared += list.size();
+        for (const auto& c : list) acc.setValueOff(c, cleared);
+    }
+    for (const auto& list : fills) {
+        rep.voxelsWritten += list.size();
+        for (const auto& w : list) {
+            if (w.active)
+                acc.setValueOn(w.ijk, w.value);
+            else
+                acc.setValueOff(w.ijk, w.value);
+        }
+    }
+    out.tree().prune();
+}
+
+std::array<openvdb::Vec3d, 8> cornersOf(const HexLattice& lattice, std::size_t e,
+                                        const std::vector<openvdb::Vec3d>& positions) {
+    std::array<openvdb::Vec3d, 8> c;
+    for (int a = 0; a < 8; ++a)
+        c[std::size_t(a)] = positions[std::size_t(lattice.element(e)[std::size_t(a)])];
+    return c;
+}
+
+void requirePositions(const HexLattice& lattice, const std::vector<openvdb::Vec3d>& positions) {
+    if (positions.size() != lattice.nodeCount())
+        throw InvalidInput("positions", std::to_string(positions.size()) + " positions for " +
+                                            std::to_string(lattice.nodeCount()) + " nodes");
+}
+
+/// Elements with a node farther than @a tol from its position in @a reference.
+std::vector<std::int32_t> movedElements(const HexLattice& lattice,
+                                        const std::vector<openvdb::Vec3d>& positions,
+                                        const std::vector<openvdb::Vec3d>& reference, double tol) {
+    std::vector<std::int32_t> moved;
+    for (std::size_t e = 0; e < lattice.elementCount(); ++e)
+        for (const std::int32_t n : lattice.element(e))
+            if ((positions[std::size_t(n)] - reference[std::size_t(n)]).length() > tol) {
+                moved.push_back(std::int32_t(e));
+                break;
+            }
+    return moved;
+}
+
+/// The sampler factory of a level set (trilinear in the band; beyond it the background with
+/// the sign of the tile, inactive).
+auto levelSetSampler(const openvdb::FloatGrid& rest) {
+    return [&rest] {
+        const float bg = rest.background();
+        return [&rest, bg, acc = openvdb::FloatGrid::ConstAccessor(rest.tree())](
+                   const openvdb::Vec3d& X, float& value, bool& active) {
+            value = openvdb::tools::BoxSampler::sample(acc, rest.worldToIndex(X));
+            active = std::abs(value) < bg;
+            if (!active) value = value < 0.0f ? -bg : bg;
+        };
+    };
+}
+
+void requireLevelSet(const openvdb::FloatGrid& rest) {
+    if (rest.getGridClass() != openvdb::GRID_LEVEL_SET || !(rest.background() > 0.0f))
+        throw InvalidInput("rest", "not a level set (class level set, positive background)");
+}
+
+}  // namespace
+
+openvdb::FloatGrid::Ptr pullBackLevelSet(const openvdb::FloatGrid& rest, const HexLattice& lattice,
+                                         const std::vector<openvdb::Vec3d>& positions,
+                                         const PullBackOptions& options, PullBackReport* report,
+                                         openvdb::util::NullInterrupter* interrupter) {
+    requireLevelSet(rest);
+    requirePositions(lattice, positions);
+    const auto moved =
+        movedElements(lattice, positions, lattice.restPositions(), options.movedToleranceMm);
+    auto out = rest.deepCopy();
+    PullBackReport rep;
+    rep.movedElements = moved.size();
+    const auto restCorners = [&](std::size_t e) {
+        return cornersOf(lattice, e, lattice.restPositions());
+    };
+    const auto newCorners = [&](std::size_t e) { return cornersOf(lattice, e, positions); };
+    remap(*out, lattice, moved, {}, restCorners, newCorners, options, rest.background(),
+          levelSetSampler(rest), rep, interrupter);
+    if (report) *report = rep;
+    return out;
+}
+
+openvdb::Int32Grid::Ptr pullBackLabels(const openvdb::Int32Grid& rest, const HexLattice& lattice,
+                                       const std::vector<openvdb::Vec3d>& positions,
+                                       const PullBackOptions& options, PullBackReport* report,
+                                       openvdb::util::NullInterrupter* interrupter) {
+    requirePositions(lattice, positions);
+    const auto moved =
+        movedElements(lattice, positions, lattice.restPositions(), options.movedToleranceMm);
+    auto out = rest.deepCopy();
+    PullBackReport rep;
+    rep.movedElements = moved.size();
+    const auto restCorners = [&](std::size_t e) {
+        return cornersOf(lattice, e, lattice.restPositions());
+    };
+    const auto newCorners = [&](std::size_t e) { return cornersOf(lattice, e, positions); };
+    remap(
+        *out, lattice, moved, {}, restCorners, newCorners, options, rest.background(),
+        [&rest] {
+            return [&rest, acc = openvdb::Int32Grid::ConstAccessor(rest.tree())](
+                       const openvdb::Vec3d& X, std::int32_t& value, bool& active) {
+                active = acc.probeValue(openvdb::Coord::round(rest.worldToIndex(X)), value);
+            };
+        },
+        rep, interrupter);
+    if (report) *report = rep;
+    return out;
+}
+
+PulledBackLevelSet::PulledBackLevelSet(openvdb::FloatGrid::ConstPtr rest, const HexLattice& lattice,
+                                       const PullBackOptions& options)
+    : rest_(std::move(rest)), lattice_(&lattice), options_(options) {
+    if (!rest_) throw InvalidInput("rest", "no grid");
+    requireLevelSet(*rest_);
+    grid_ = rest_->deepCopy();
+    incStart_.assign(lattice.nodeCount() + 1, 0);
+    for (const auto& el : lattice.elements())
+        for (const std::int32_t n : el) ++incStart_[std::size_t(n) + 1];
+    for (std::size_t n = 0; n < lattice.nodeCount(); ++n) incStart_[n + 1] += incStart_[n];
+    incElem_.resize(std::size_t(incStart_.back()));
+    std::vector<std::int32_t> fill(incStart_.begin(), incStart_.end() - 1);
+    for (std::size_t e = 0; e < lattice.elementCount(); ++e)
+        for (const std::int32_t n : lattice.element(e))
+            incElem_[std::size_t(fill[std::size_t(n)]++)] = std::int32_t(e);
+    corners_.resize(lattice.elementCount());
+    for (std::size_t e = 0; e < lattice.elementCount(); ++e)
+        corners_[e] = cornersOf(lattice, e, lattice.restPositions());
+}
+
+PullBackReport PulledBackLevelSet::update(const std::vector<openvdb::Vec3d>& positions,
+                                          openvdb::util::NullInterrupter* interrupter) {
+    requirePositions(*lattice_, positions);
+    const HexLattice& lattice = *lattice_;
+    std::vector<std::int32_t> changed;
+    for (std::size_t e = 0; e < lattice.elementCount(); ++e)
+        for (int a = 0; a < 8; ++a)
+            if ((positions[std::size_t(lattice.element(e)[std::size_t(a)])] -
+                 corners_[e][std::size_t(a)])
+                    .length() > options_.movedToleranceMm) {
+                changed.push_back(std::int32_t(e));
+                break;
+            }
+    // The halo: unchanged elements sharing a node with a changed one.
+    std::vector<std::uint8_t> mark(lattice.elementCount(), 0);
+    for (const std::int32_t e : changed) mark[std::size_t(e)] = 1;
+    std::vector<std::int32_t> halo;
+    for (const std::int32_t e : changed)
+        for (const std::int32_t n : lattice.element(std::size_t(e)))
+            for (std::int32_t i = incStart_[std::size_t(n)]; i < incStart_[std::size_t(n) + 1];
+                 ++i) {
+                const std::int32_t f = incElem_[std::size_t(i)];
+                if (!mark[std::size_t(f)]) {
+                    mark[std::size_t(f)] = 2;
+                    halo.push_back(f);
+                }
+            }
+    std::sort(halo.begin(), halo.end());
+    PullBackReport rep;
+    rep.movedElements = changed.size();
+    const auto oldCorners = [&](std::size_t e) { return corners_[e]; };
+    const auto newCorners = [&](std::size_t e) { return cornersOf(lattice, e, positions); };
+    auto next = grid_->deepCopy();  // the current grid stays valid if this is interrupted
+    remap(*next, lattice, changed, halo, oldCorners, newCorners, options_, rest_->background(),
+          levelSetSampler(*rest_), rep, interrupter);
+    for (const std::int32_t e : changed)
+        corners_[std::size_t(e)] = cornersOf(lattice, std::size_t(e), positions);
+    grid_ = next;
+    return rep;
+}
+
+}  // namespace femo::sim

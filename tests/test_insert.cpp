@@ -1,0 +1,255 @@
+// Tests of the UFU insertion and abdomen enlargement (body/insertion.h) and of `femo insert`.
+#include <gtest/gtest.h>
+#include <openvdb/tools/Interpolation.h>
+#include <openvdb/tools/LevelSetSphere.h>
+
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+
+#include "libfemo/body/insertion.h"
+#include "libfemo/core/error.h"
+#include "libfemo/core/mesh.h"
+#include "libfemo/core/metadata.h"
+#include "libfemo/io/json_io.h"
+#include "libfemo/io/landmarks.h"
+#include "libfemo/io/mesh_io.h"
+#include "libfemo/io/vdb_io.h"
+#include "tests/test_support.h"
+
+using namespace femo;
+using openvdb::Vec3d;
+
+namespace {
+
+/// Closed, outward box [lo, hi] triangulated on a grid of @a step mm.
+TriangleMesh boxMesh(const Vec3d& lo, const Vec3d& hi, double step) {
+    int n[3];
+    for (int a = 0; a < 3; ++a) n[a] = int(std::lround((hi[a] - lo[a]) / step));
+    TriangleMesh m;
+    std::map<std::array<int, 3>, unsigned> index;
+    auto vertex = [&](std::array<int, 3> ijk) {
+        auto it = index.find(ijk);
+        if (it != index.end()) return it->second;
+        Vec3d p;
+        for (int a = 0; a < 3; ++a) p[a] = lo[a] + (hi[a] - lo[a]) * ijk[a] / n[a];
+        m.points.emplace_back(p);
+        index[ijk] = unsigned(m.points.size() - 1);
+        return unsigned(m.points.size() - 1);
+    };
+    for (int a = 0; a < 3; ++a) {
+        const int b = (a + 1) % 3, c = (a + 2) % 3;
+        for (int side = 0; side < 2; ++side) {
+            for (int u = 0; u < n[b]; ++u) {
+                for (int v = 0; v < n[c]; ++v) {
+                    std::array<unsigned, 4> q;
+                    const int uv[4][2] = {{u, v}, {u + 1, v}, {u + 1, v + 1}, {u, v + 1}};
+                    for (int k = 0; k < 4; ++k) {
+                        std::array<int, 3> ijk;
+                        ijk[a] = side ? n[a] : 0;
+                        ijk[b] = uv[k][0];
+                        ijk[c] = uv[k][1];
+                        q[k] = vertex(ijk);
+                    }
+                    if (side) {  // b x c = a: counter-clockwise seen from +a
+                        m.triangles.emplace_back(q[0], q[1], q[2]);
+                        m.triangles.emplace_back(q[0], q[2], q[3]);
+                    } else {
+                        m.triangles.emplace_back(q[0], q[2], q[1]);
+                        m.triangles.emplace_back(q[0], q[3], q[2]);
+                    }
+                }
+            }
+        }
+    }
+    return m;
+}
+
+struct SmallCase {
+    TriangleMesh body;
+    io::Landmarks bodyLm, ufuLm;
+    openvdb::GridPtrVec ufu;
+    Vec3d shift{20.0, -10.0, 30.0};   ///< the UFU images' frame = body frame + shift
+    Vec3d centre{0.0, -40.0, 180.0};  ///< sphere centre in the body frame
+};
+
+/// A 300 x 200 x 400 mm box body; a sphere of radius @a radius whose front pokes out of the
+/// box's front (y = -100) by radius - 60 mm, given in a frame shifted by SmallCase::shift.
+SmallCase smallCase(double radius = 75.0) {
+    openvdb::initialize();
+    SmallCase c;
+    c.body = boxMesh(Vec3d(-150, -100, 0), Vec3d(150, 100, 400), 10.0);
+    c.bodyLm.points["femoral_head_left"] = Vec3d(60, 0, 100);
+    c.bodyLm.points["femoral_head_right"] = Vec3d(-60, 0, 100);
+    c.bodyLm.points["l3_l4_disc"] = Vec3d(0, 30, 220);
+    for (const auto& [n, p] : c.bodyLm.points) c.ufuLm.points[n] = p + c.shift;
+    auto s = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(
+        float(radius), openvdb::Vec3f(c.centre + c.shift), 1.0f, 3.0f);
+    s->setName("uterine_wall");
+    stampTissueMetadata(*s, 10, 40);
+    c.ufu.push_back(s);
+    return c;
+}
+
+void writeCase(const SmallCase& c, const test::ScratchDir& dir) {
+    io::writeMesh(dir.file("body.ply"), c.body);
+    io::writeLandmarks(dir.file("body_landmarks.json"), c.bodyLm);
+    io::writeLandmarks(dir.file("ufu_landmarks.json"), c.ufuLm);
+    io::writeVdb(dir.file("surfaces.vdb"), c.ufu);
+}
+
+}  // namespace
+
+TEST(Insert, BoxMeshIsClosed) {
+    const SmallCase c = smallCase();
+    const MeshReport r = analyzeMesh(c.body);
+    EXPECT_TRUE(r.closed);
+    EXPECT_EQ(r.components, 1);
+    EXPECT_NEAR(r.volumeMm3, 300.0 * 200.0 * 400.0, 1.0);
+}
+
+TEST(Insert, SmallInsertionHoldsTheUfu) {
+    const SmallCase c = smallCase();
+    body::InsertOptions o;
+    if (const char* e = std::getenv("FEMO_INSERT_STEPS")) o.maxSteps = std::atoi(e);
+    o.cellMm = 20.0;  // a small lattice (~2k nodes) keeps the test short
+    const auto t0 = std::chrono::steady_clock::now();
+    const body::InsertResult r = body::insertUfu(c.body, c.bodyLm, c.ufu, &c.ufuLm, o);
+    const double secs =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::printf("small insertion: %.2f s, %zu iterations, report %s\n", secs, r.iterations.size(),
+                r.report.dump().c_str());
+    ASSERT_TRUE(r.converged);
+    EXPECT_TRUE(r.deformed);
+    // (a) the analytic truth: every body vertex at least the margin from the sphere (vertices
+    // only: a flat triangle between two of them may sag inside by its chord height).
+    double least = 1e9;
+    for (const auto& p : r.mesh.points) least = std::min(least, (Vec3d(p) - c.centre).length());
+    EXPECT_GE(least, 75.0 + o.marginMm - 0.05);
+    EXPECT_NEAR(r.report["least_wall_margin_mm"].get<double>(), least - 75.0, 0.1);
+    EXPECT_LE(r.iterations.back().maxPenetrationMm, o.marginSafetyMm);
+    // (b) the registration undoes the shift; the report carries its residuals.
+    EXPECT_LT(r.registration.maxResidualMm, 1e-6);
+    for (const auto& [name, mm] : r.registration.residualMm)
+        EXPECT_DOUBLE_EQ(r.report["registration"]["residual_mm"][name].get<double>(), mm);
+    const auto moved = openvdb::gridPtrCast<openvdb::FloatGrid>(r.ufuGrids.at(0));
+    ASSERT_TRUE(moved);
+    // Moved by its transform: the surface point c + (75, 0, 0) of the body frame is on it.
+    openvdb::tools::GridSampler<openvdb::FloatGrid::TreeType, openvdb::tools::BoxSampler> at(
+        moved->tree(), moved->transform());
+    EXPECT_NEAR(at.wsSample(c.centre + Vec3d(75.0, 0.0, 0.0)), 0.0, 0.05);
+    EXPECT_LT(at.wsSample(c.centre), 0.0);
+    EXPECT_EQ(tissueIdOf(*moved), 10);
+    // The deformed mesh: closed, the same topology, the front pushed out.
+    const MeshReport mr = analyzeMesh(r.mesh);
+    EXPECT_TRUE(mr.closed);
+    EXPECT_EQ(mr.components, 1);
+    EXPECT_EQ(r.mesh.triangles, c.body.triangles);
+    EXPECT_LT(mr.bounds.min()[1], -100.0 - 20.0);
+    EXPECT_GT(mr.volumeMm3, analyzeMesh(c.body).volumeMm3);
+    // Vertices outside the trunk region are bit-identical.
+    const auto& reg = r.report["trunk_region"];
+    const double x0 = reg["min"][0], x1 = reg["max"][0], z0 = reg["min"][2], z1 = reg["max"][2];
+    std::size_t outside = 0;
+    for (std::size_t i = 0; i < c.body.points.size(); ++i) {
+        const auto& p = c.body.points[i];
+        if (p[0] > x0 && p[0] < x1 && p[2] > z0 && p[2] < z1) continue;
+        ++outside;
+        ASSERT_EQ(r.mesh.points[i], p) << "vertex " << i;
+    }
+    EXPECT_GT(outside, 1000u);
+    EXPECT_EQ(r.report["outside_region_max_displacement_mm"].get<double>(), 0.0);
+    EXPECT_EQ(r.nodePositions.size(), r.lattice.nodeCount());
+    EXPECT_EQ(r.levelSet->getName(), "body");
+    EXPECT_EQ(tissueIdOf(*r.levelSet), 1);
+    EXPECT_LT(secs, 40.0);
+}
+
+TEST(Insert, FitsWithoutDeformation) {
+    SmallCase c = smallCase(40.0);  // well inside the box, margin included
+    const body::InsertResult r = body::insertUfu(c.body, c.bodyLm, c.ufu, &c.ufuLm);
+    EXPECT_TRUE(r.converged);
+    EXPECT_FALSE(r.deformed);
+    EXPECT_TRUE(r.iterations.empty());
+    EXPECT_EQ(r.mesh.points, c.body.points);
+    EXPECT_NE(r.report["note"].get<std::string>().find("no deformation"), std::string::npos);
+    EXPECT_GE(r.report["least_wall_margin_mm"].get<double>(), 10.0);
+}
+
+TEST(Insert, TooLargeUfuIsAClearError) {
+    const SmallCase c = smallCase(200.0);
+    body::InsertOptions o;
+    o.ufuName = "big.vdb";
+    try {
+        body::insertUfu(c.body, c.bodyLm, c.ufu, &c.ufuLm, o);
+        FAIL() << "no error";
+    } catch (const InvalidInput& e) {
+        EXPECT_EQ(e.file(), "big.vdb");
+        EXPECT_NE(e.reason().find("the UFU cannot fit"), std::string::npos) << e.reason();
+    }
+}
+
+TEST(Insert, BadOptionsNameTheParameter) {
+    const SmallCase c = smallCase();
+    body::InsertOptions o;
+    o.cellMm = -1;
+    try {
+        body::insertUfu(c.body, c.bodyLm, c.ufu, &c.ufuLm, o);
+        FAIL() << "no error";
+    } catch (const InvalidInput& e) {
+        EXPECT_EQ(e.file(), "cellMm");
+    }
+}
+
+TEST(Insert, CommandEndToEnd) {
+    const SmallCase c = smallCase();
+    test::ScratchDir dir("insert_cli");
+    writeCase(c, dir);
+    const std::string out = dir.file("out");
+    const auto run =
+        test::runFemo("-q insert --body " + dir.file("body.ply") + " --landmarks " +
+                      dir.file("body_landmarks.json") + " --ufu " + dir.file("surfaces.vdb") +
+                      " --ufu-landmarks " + dir.file("ufu_landmarks.json") + " --out " + out);
+    ASSERT_EQ(run.status, 0) << run.err;
+    for (const char* f : {"landmarks.json", "body.ply", "model.vdb", "lattice.vtu", "report.json"})
+        EXPECT_TRUE(std::filesystem::exists(out + "/" + f)) << f;
+    const auto report = io::readJson(out + "/report.json");
+    EXPECT_TRUE(report["converged"].get<bool>());
+    EXPECT_EQ(report["command"], "insert");
+    const auto grids = io::readVdb(out + "/model.vdb");
+    ASSERT_EQ(grids.size(), 2u);
+    EXPECT_EQ(grids[0]->getName(), "body");
+    EXPECT_EQ(tissueIdOf(*grids[1]), 10);
+    const auto lm = io::readLandmarks(out + "/landmarks.json");
+    EXPECT_EQ(lm.at("l3_l4_disc"), c.bodyLm.at("l3_l4_disc"));
+    const auto ras = test::runFemo("-q rasterize " + out + "/model.vdb --voxel 2 --out " +
+                                   dir.file("labels.vdb"));
+    EXPECT_EQ(ras.status, 0) << ras.err;
+    EXPECT_TRUE(std::filesystem::exists(dir.file("labels.vdb")));
+}
+
+TEST(Insert, CommandBadInputWritesNothing) {
+    const SmallCase c = smallCase(200.0);
+    test::ScratchDir dir("insert_cli_bad");
+    writeCase(c, dir);
+    const std::string base = "-q insert --body " + dir.file("body.ply") + " --landmarks " +
+                             dir.file("body_landmarks.json") + " --ufu " +
+                             dir.file("surfaces.vdb") + " --ufu-landmarks ";
+    struct Case {
+        std::string args, file, what;
+    } cases[] = {
+        {dir.file("ufu_landmarks.json"), dir.file("surfaces.vdb"), "the UFU cannot fit"},
+        {dir.file("missing.json"), dir.file("missing.json"), ""},
+        {dir.file("ufu_landmarks.json") + " --cell 0", "--cell", ""},
+    };
+    for (const auto& k : cases) {
+        const std::string out = dir.file("out");
+        const auto run = test::runFemo(base + k.args + " --out " + out);
+        EXPECT_EQ(run.status, 1) << k.args << ": " << run.err;
+        EXPECT_EQ(run.err.rfind("femo: error: " + k.file + ": ", 0), 0u) << run.err;
+        EXPECT_NE(run.err.find(k.what), std::string::npos) << run.err;
+        EXPECT_EQ(std::count(run.err.begin(), run.err.end(), '\n'), 1) << run.err;
+        EXPECT_FALSE(std::filesystem::exists(out)) << k.args;
+    }
+}
