@@ -113,13 +113,14 @@ TEST(Insert, SmallInsertionHoldsTheUfu) {
     const SmallCase c = smallCase();
     body::InsertOptions o;
     if (const char* e = std::getenv("FEMO_INSERT_STEPS")) o.maxSteps = std::atoi(e);
-    o.cellMm = 20.0;  // a small lattice (~2k nodes) keeps the test short
+    o.cellMm = 20.0;       // a small lattice (~2k nodes) keeps the test short
+    o.refineEdgeMm = 0.0;  // keep the box's topology, which the test compares
     const auto t0 = std::chrono::steady_clock::now();
     const body::InsertResult r = body::insertUfu(c.body, c.bodyLm, c.ufu, &c.ufuLm, o);
     const double secs =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    std::printf("small insertion: %.2f s, %zu iterations, report %s\n", secs, r.iterations.size(),
-                r.report.dump().c_str());
+    std::printf("small insertion: %.2f s, %zu iterations, least wall margin %.2f mm\n", secs,
+                r.iterations.size(), r.report["least_wall_margin_mm"].get<double>());
     ASSERT_TRUE(r.converged);
     EXPECT_TRUE(r.deformed);
     // (a) the analytic truth: every body vertex at least the margin from the sphere (vertices
@@ -252,4 +253,53 @@ TEST(Insert, CommandBadInputWritesNothing) {
         EXPECT_EQ(std::count(run.err.begin(), run.err.end(), '\n'), 1) << run.err;
         EXPECT_FALSE(std::filesystem::exists(out)) << k.args;
     }
+}
+
+// --maternal: a tissue in the anterior wall that the abdomen carries out is displaced, one in
+// the fixed posterior region is left exactly as it was, and no maternal voxel stays inside the
+// UFU (those the UFU takes are counted as overwritten).
+TEST(Insert, MaternalTissuesAreWarpedAndPushedAside) {
+    const SmallCase c = smallCase();
+    auto labels = openvdb::Int32Grid::create(0);
+    labels->setTransform(openvdb::math::Transform::createLinearTransform(2.0));
+    labels->setName("labels");
+    auto acc = labels->getAccessor();
+    const auto fillBox = [&](const Vec3d& lo, const Vec3d& hi, int label) {
+        for (int i = int(lo[0] / 2); i <= int(hi[0] / 2); ++i)
+            for (int j = int(lo[1] / 2); j <= int(hi[1] / 2); ++j)
+                for (int k = int(lo[2] / 2); k <= int(hi[2] / 2); ++k)
+                    acc.setValueOn(openvdb::Coord(i, j, k), label);
+    };
+    fillBox(Vec3d(-30, -98, 160), Vec3d(30, -80, 200), 4);  // anterior wall over the sphere
+    fillBox(Vec3d(-20, 60, 150), Vec3d(20, 90, 210), 5);    // behind the spine: held fixed
+    body::MaternalTissues m;
+    m.labels = labels;
+    m.name = "maternal.nii.gz";
+    body::InsertOptions o;
+    o.cellMm = 20.0;
+    o.refineEdgeMm = 0.0;
+    const body::InsertResult r = body::insertUfu(c.body, c.bodyLm, c.ufu, &c.ufuLm, o, &m);
+    ASSERT_TRUE(r.converged);
+    ASSERT_TRUE(r.maternalLabels);
+    const auto& t = r.report["maternal"]["tissues"];
+    EXPECT_GT(t["4"]["mean_displacement_mm"].get<double>(), 1.0);
+    EXPECT_LT(t["5"]["max_displacement_mm"].get<double>(), 1e-9);  // rounding of the FFD only
+    EXPECT_EQ(t["5"]["volume_after_ml"].get<double>(), t["5"]["volume_before_ml"].get<double>());
+    EXPECT_EQ(t["5"]["overwritten_by_ufu_ml"].get<double>(), 0.0);
+    std::size_t inUfu = 0, five = 0, four = 0;
+    for (auto v = r.maternalLabels->cbeginValueOn(); v; ++v) {
+        ASSERT_TRUE(v.isVoxelValue());
+        const Vec3d x = r.maternalLabels->indexToWorld(v.getCoord());
+        if ((x - c.centre).length() < 75.0 - 1.5) ++inUfu;
+        (*v == 5 ? five : four) += 1;
+    }
+    EXPECT_EQ(inUfu, 0u);
+    for (auto v = labels->cbeginValueOn(); v; ++v)
+        if (*v == 5 && r.maternalLabels->tree().getValue(v.getCoord()) != 5)
+            ADD_FAILURE() << "tissue 5 voxel lost at " << labels->indexToWorld(v.getCoord());
+    EXPECT_DOUBLE_EQ(double(five) * 8.0 / 1000.0, t["5"]["volume_after_ml"].get<double>());
+    EXPECT_DOUBLE_EQ(double(four) * 8.0 / 1000.0, t["4"]["volume_after_ml"].get<double>());
+    EXPECT_NEAR(
+        t["4"]["volume_warped_ml"].get<double>() - t["4"]["overwritten_by_ufu_ml"].get<double>(),
+        t["4"]["volume_after_ml"].get<double>(), 1e-9);
 }

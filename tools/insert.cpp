@@ -1,7 +1,7 @@
 // femo insert --body DIR|MESH [--frame F --landmarks JSON] --ufu SURFACES.vdb
-//             --ufu-landmarks JSON [--margin MM] [--cell MM] [--method method|least-squares]
-//             --out DIR
+//             [--ufu-landmarks JSON] [--margin MM] [--cell MM] [--maternal LABELS] ... --out DIR
 // -> DIR/landmarks.json, DIR/body.ply, DIR/model.vdb, DIR/lattice.vtu, DIR/report.json
+//    (+ DIR/maternal.nii.gz with --maternal); not converged: the same under DIR/unconverged/
 // (Bibin et al., IEEE TBME 2010, sec. V.A; the algorithm is in libfemo/body/insertion.h)
 #include <chrono>
 #include <cstdio>
@@ -12,7 +12,9 @@
 #include "libfemo/body/insertion.h"
 #include "libfemo/core/error.h"
 #include "libfemo/core/metadata.h"
+#include "libfemo/core/transform.h"
 #include "libfemo/io/atomic_file.h"
+#include "libfemo/io/image_io.h"
 #include "libfemo/io/json_io.h"
 #include "libfemo/io/landmarks.h"
 #include "libfemo/io/mesh_io.h"
@@ -24,7 +26,8 @@ namespace femo::tools {
 namespace {
 
 struct InsertArgs {
-    std::string body, frame, landmarks, ufu, ufuLandmarks, method = "method", out;
+    std::string body, frame, landmarks, ufu, ufuLandmarks, maternal, method = "method",
+                                                                     solver = "cholmod", out;
     body::InsertOptions options;
 };
 
@@ -39,8 +42,14 @@ void writeOutputs(const std::string& dir, const body::InsertResult& r,
     for (const auto& g : r.ufuGrids) grids.push_back(g);
     openvdb::MetaMap fileMeta;
     fileMeta.insertMeta(meta::kSource, openvdb::StringMetadata("femo insert"));
+    nlohmann::json lm = nlohmann::json::object();  // the later steps' (posture) landmarks
+    for (const auto& [name, p] : bodyLandmarks.points) lm[name] = {p[0], p[1], p[2]};
+    fileMeta.insertMeta("femo:maternal_landmarks", openvdb::StringMetadata(lm.dump()));
     io::writeVdb(dir + "/model.vdb", grids, fileMeta);
     sim::writeVtu(dir + "/lattice.vtu", r.lattice, r.nodePositions);
+    if (r.maternalLabels)
+        io::writeLabelImage(dir + "/maternal.nii.gz", *r.maternalLabels,
+                            geometryOfGrid(*r.maternalLabels));
     io::writeJson(dir + "/report.json", report);
 }
 
@@ -53,6 +62,15 @@ void run(InsertArgs a) {
         a.options.registration.method = body::RegistrationMethod::LeastSquares;
     } else {
         throw UsageError("--method", "must be method or least-squares, not '" + a.method + "'");
+    }
+    if (a.solver == "cholmod") {
+        a.options.linearSolver = sim::LinearSolverKind::Cholmod;
+    } else if (a.solver == "ldlt") {
+        a.options.linearSolver = sim::LinearSolverKind::SimplicialLDLT;
+    } else if (a.solver == "cg") {
+        a.options.linearSolver = sim::LinearSolverKind::ConjugateGradient;
+    } else {
+        throw UsageError("--solver", "must be cholmod, ldlt or cg, not '" + a.solver + "'");
     }
     // The body: a `femo body` folder or a mesh with its frame and landmarks.
     std::string meshPath = a.body, lmPath = a.landmarks;
@@ -81,6 +99,12 @@ void run(InsertArgs a) {
     a.options.registration.ufuName = a.ufuLandmarks;
     a.options.registration.bodyName = lmPath;
 
+    body::MaternalTissues maternal;
+    if (!a.maternal.empty()) {
+        maternal.labels = io::readLabelImage(a.maternal);
+        maternal.name = a.maternal;
+    }
+
     auto progress = makeProgress();
     auto* intr = globalOptions().quiet ? nullptr : &progress;
     if (intr) intr->start("insert: register and enlarge the abdomen");
@@ -94,7 +118,8 @@ void run(InsertArgs a) {
     report["inputs"] = {{"body", meshPath},
                         {"landmarks", lmPath},
                         {"ufu", a.ufu},
-                        {"ufu_landmarks", a.ufuLandmarks}};
+                        {"ufu_landmarks", a.ufuLandmarks},
+                        {"maternal", a.maternal}};
     report["seconds_total"] =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!r.converged) {
@@ -131,14 +156,49 @@ void setupInsert(CLI::App& parent) {
     cmd->add_option("--ufu-landmarks", a->ufuLandmarks,
                     "The maternal landmarks in the UFU images' frame (without: the default "
                     "first-trimester placement in the pelvis, no deformation)");
-    cmd->add_option("--margin", a->options.marginMm,
+    auto& o = a->options;
+    cmd->add_option("--margin", o.marginMm,
                     "Least depth of the UFU under the skin, mm (default 10)");
-    cmd->add_option("--cell", a->options.cellMm, "FFD lattice cell, mm (default 10)");
+    cmd->add_option("--cell", o.cellMm, "FFD lattice cell, mm (default 10)");
+    cmd->add_option("--maternal", a->maternal,
+                    "Label map of the body's internal tissues (body frame), warped with the "
+                    "abdomen -> maternal.nii.gz");
     cmd->add_option("--method", a->method,
                     "Registration: method (the paper's) or least-squares (Kabsch)");
-    cmd->add_option("--max-steps", a->options.maxSteps, "Iteration cap (default 60)");
+    cmd->add_option("--max-residual", o.registration.maxResidualMm,
+                    "Largest registration residual accepted, mm (default 15)");
+    cmd->add_option("--trunk-below", o.trunkBelowMm,
+                    "Trunk region starts this far below the femoral heads, mm (default 60)");
+    cmd->add_option("--shoulder-fraction", o.shoulderFraction,
+                    "Trunk region top, as a fraction of the stature (default 0.80)");
+    cmd->add_option(
+        "--trunk-half-width", o.trunkHalfWidthMm,
+        "Trunk region half width, mm (default 0: 1.8 x half the femoral-head distance)");
+    cmd->add_option("--spine-offset", o.spineOffsetMm,
+                    "Posterior region: behind the L3/L4 disc's y minus this, mm (default 10)");
+    cmd->add_option("--posterior-stiffness", o.posteriorStiffness,
+                    "Young's modulus factor of the posterior region (default 0: held fixed)");
+    cmd->add_option("--young", o.youngKPa, "Young's modulus of the trunk, kPa (default 15)");
+    cmd->add_option("--poisson", o.poisson, "Poisson ratio of the trunk (default 0.45)");
+    cmd->add_option("--start-scale", o.startScale,
+                    "Initial UFU scale in [0.3, 1] (default 0: the largest that fits)");
+    cmd->add_option("--growth-steps", o.growthSteps,
+                    "Scale increments from the start scale to 1 (default 6)");
+    cmd->add_option("--max-steps", o.maxSteps, "Iteration cap (default 40)");
+    cmd->add_option("--solver", a->solver, "FEM linear solver: cholmod (default), ldlt or cg");
     cmd->add_option("--out", a->out, "Output folder")->required();
-    nameFlags(cmd, {{"marginMm", "--margin"}, {"cellMm", "--cell"}, {"maxSteps", "--max-steps"}});
+    nameFlags(cmd, {{"marginMm", "--margin"},
+                    {"cellMm", "--cell"},
+                    {"maxSteps", "--max-steps"},
+                    {"trunkBelowMm", "--trunk-below"},
+                    {"shoulderFraction", "--shoulder-fraction"},
+                    {"trunkHalfWidthMm", "--trunk-half-width"},
+                    {"posteriorStiffness", "--posterior-stiffness"},
+                    {"youngKPa", "--young"},
+                    {"poisson", "--poisson"},
+                    {"startScale", "--start-scale"},
+                    {"growthSteps", "--growth-steps"},
+                    {"maxResidualMm", "--max-residual"}});
     cmd->callback([a] { run(*a); });
 }
 

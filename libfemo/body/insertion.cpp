@@ -15,6 +15,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <limits>
+#include <map>
 #include <sstream>
 
 #include "libfemo/core/error.h"
@@ -54,6 +55,7 @@ void checkOptions(const InsertOptions& o) {
     require(o.relaxation > 0.0 && o.relaxation < 2.0, "relaxation", "must be in (0, 2)");
     require(o.growthDepthMm > 0.0, "growthDepthMm", "must be > 0 mm");
     require(o.maxStepMm >= 0.0, "maxStepMm", "must be >= 0 mm (0 = one cell)");
+    require(o.refineEdgeMm >= 0.0, "refineEdgeMm", "must be >= 0 mm (0 = never subdivide)");
     require(o.youngKPa > 0.0, "youngKPa", "must be > 0 kPa");
     require(o.poisson > -1.0 && o.poisson < 0.5, "poisson", "must be in (-1, 0.5)");
     require(o.startScale == 0.0 || (o.startScale >= 0.3 && o.startScale <= 1.0), "startScale",
@@ -151,6 +153,73 @@ openvdb::FloatGrid::ConstPtr scaledAbout(const openvdb::FloatGrid& g, const Vec3
     return g.copyReplacingMetadataAndTransform(g, xf);
 }
 
+/// The --maternal labels warped by the final FFD (nearest label, sim::pullBackLabels), then
+/// removed where the UFU's outer surface (@a outer, phi < 0) takes their place; res gets the
+/// warped grid, the return value the per-tissue figures.
+nlohmann::json warpMaternal(const MaternalTissues& maternal, const sim::HexLattice& lattice,
+                            const std::vector<Vec3d>& nodes, const openvdb::FloatGrid& outer,
+                            InsertResult& res) {
+    // Voxels, not tiles, so that every count below is a voxel count.
+    const auto restCopy = maternal.labels->deepCopy();
+    restCopy->tree().voxelizeActiveTiles();
+    const openvdb::Int32Grid& rest = *restCopy;
+    auto warped = sim::pullBackLabels(rest, lattice, nodes);
+    warped->tree().voxelizeActiveTiles();
+    const openvdb::Vec3d vs = rest.voxelSize();
+    const double voxelMl = vs[0] * vs[1] * vs[2] / 1000.0;
+    struct Tally {
+        std::size_t before = 0, warped = 0, overwritten = 0;
+        double motionSum = 0.0, motionMax = 0.0;
+    };
+    std::map<int, Tally> tally;
+    {  // the FFD motion of each tissue's voxel centres
+        std::vector<Vec3d> centres;
+        std::vector<int> labelOf;
+        for (auto v = rest.cbeginValueOn(); v; ++v) {
+            if (!v.isVoxelValue() || *v == 0) continue;
+            ++tally[*v].before;
+            centres.push_back(rest.indexToWorld(v.getCoord()));
+            labelOf.push_back(*v);
+        }
+        const sim::Embedding em = sim::embed(lattice, centres);
+        const std::vector<Vec3d> moved = sim::deform(em, nodes);
+        for (std::size_t i = 0; i < centres.size(); ++i) {
+            const double d = (moved[i] - centres[i]).length();
+            Tally& t = tally[labelOf[i]];
+            t.motionSum += d;
+            t.motionMax = std::max(t.motionMax, d);
+        }
+    }
+    const openvdb::FloatGrid::ConstAccessor ua = outer.getConstAccessor();
+    openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> phi(
+        ua, outer.transform());
+    std::vector<openvdb::Coord> removed;
+    for (auto v = warped->cbeginValueOn(); v; ++v) {
+        if (!v.isVoxelValue() || *v == 0) continue;
+        ++tally[*v].warped;
+        if (phi.wsSample(warped->indexToWorld(v.getCoord())) < 0.0) {
+            ++tally[*v].overwritten;
+            removed.push_back(v.getCoord());
+        }
+    }
+    for (const auto& c : removed) warped->tree().setValueOff(c, 0);
+    nlohmann::json tissues = nlohmann::json::object();
+    for (const auto& [label, t] : tally)
+        tissues[std::to_string(label)] = {
+            {"volume_before_ml", double(t.before) * voxelMl},
+            {"volume_warped_ml", double(t.warped) * voxelMl},
+            {"overwritten_by_ufu_ml", double(t.overwritten) * voxelMl},
+            {"volume_after_ml", double(t.warped - t.overwritten) * voxelMl},
+            {"mean_displacement_mm", t.before ? t.motionSum / double(t.before) : 0.0},
+            {"max_displacement_mm", t.motionMax}};
+    warped->setName(rest.getName());
+    warped->insertMeta(rest);
+    res.maternalLabels = warped;
+    return {{"source", maternal.name},
+            {"method", "nearest label at the inverse FFD of each voxel; removed inside the UFU"},
+            {"tissues", tissues}};
+}
+
 }  // namespace
 
 void vertexNormalsAndAreas(const TriangleMesh& mesh, const std::vector<Vec3d>& points,
@@ -172,13 +241,13 @@ void vertexNormalsAndAreas(const TriangleMesh& mesh, const std::vector<Vec3d>& p
     }
 }
 
-InsertResult insertUfu(const TriangleMesh& mesh, const io::Landmarks& bodyLandmarks,
+InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyLandmarks,
                        const openvdb::GridPtrVec& ufuGrids, const io::Landmarks* ufuLandmarks,
                        const InsertOptions& o, const MaternalTissues* maternal,
                        openvdb::util::NullInterrupter* interrupter) {
     const auto t0 = Clock::now();
     checkOptions(o);
-    const MeshReport before = analyzeMesh(mesh);
+    const MeshReport before = analyzeMesh(inputMesh);
     if (!before.closed || before.volumeMm3 <= 0.0)
         throw TopologyError(o.registration.bodyName, "the body mesh is not closed and outward");
 
@@ -206,36 +275,40 @@ InsertResult insertUfu(const TriangleMesh& mesh, const io::Landmarks& bodyLandma
     }
     if (levelSets.empty())
         throw InvalidInput(o.ufuName, "no level set (FloatGrid of class level set) in the UFU");
-    // 2. The outer surface: the uterine wall, else the union of all (still in the UFU frame).
-    openvdb::FloatGrid::Ptr outer = wall;
-    if (!outer) {
-        outer = levelSets.front()->deepCopy();
-        for (std::size_t i = 1; i < levelSets.size(); ++i)
-            outer = openvdb::tools::csgUnionCopy(*outer, *levelSets[i]);
-    }
+    // 2. The outer surface: the uterine wall united with the images' maternal organs (tissue ids
+    // below 10, e.g. the bladder), which the wall does not enclose; every id from 10 up is
+    // nested in the wall by the tissue table's nesting rule. Without a wall, every level set.
+    std::vector<openvdb::FloatGrid::Ptr> outerParts;
+    for (const auto& g : levelSets)
+        if (!wall || g == wall || tissueIdOf(*g) < tissue::kUterineWall) outerParts.push_back(g);
+    openvdb::BBoxd ufuImageBox;
+    for (const auto& g : outerParts) ufuImageBox.expand(worldBounds(*g));
     if (ufuLandmarks) {
         res.registration = registerLandmarks(*ufuLandmarks, bodyLandmarks, o.registration);
     } else {
-        res.registration.transform =
-            defaultPelvicPlacement(bodyLandmarks, worldBounds(*outer).getCenter());
+        res.registration.transform = defaultPelvicPlacement(bodyLandmarks, ufuImageBox.getCenter());
         res.registration.method = "default pelvic placement (no UFU landmarks)";
     }
     for (auto& g : copies) applyRigid(*g, res.registration.transform);
-    if (outer != wall) applyRigid(*outer, res.registration.transform);
     res.ufuGrids.assign(copies.begin(), copies.end());
-    const openvdb::BBoxd ufuBox = worldBounds(*outer);
+    openvdb::BBoxd ufuBox;
+    for (const auto& g : outerParts) ufuBox.expand(worldBounds(*g));
     const Vec3d centre = ufuBox.getCenter();  // the scaling centre (bounding-box centre)
 
     // The contact grid: the outer surface resampled axis-aligned at the contact spacing (a
-    // multiple of its voxel), its exterior band then extended to the largest margin
-    // (m + safety) / s_min.
-    const double uv = outer->voxelSize()[0];
+    // multiple of the first part's voxel), its exterior band then extended to the largest
+    // margin (m + safety) / s_min.
+    const double uv = outerParts.front()->voxelSize()[0];
     const double cv = uv * std::max(1.0, std::round(o.contactVoxelMm / uv));
     const double simMargin = o.marginMm + o.marginSafetyMm;
     const double sMin = o.startScale > 0.0 ? o.startScale : 0.3;
     const double maxMargin = simMargin / sMin;
-    auto xform = openvdb::math::Transform::createLinearTransform(cv);
-    openvdb::FloatGrid::Ptr contactUfu = resampledLevelSet(*outer, cv);
+    openvdb::FloatGrid::Ptr contactUfu = resampledLevelSet(*outerParts.front(), cv);
+    for (std::size_t i = 1; i < outerParts.size(); ++i)
+        openvdb::tools::csgUnion(*contactUfu, *resampledLevelSet(*outerParts[i], cv));
+    nlohmann::json outerNames = nlohmann::json::array();
+    for (const auto& g : outerParts) outerNames.push_back(g->getName());
+    res.report["outer_surface"] = outerNames;
     {
         sim::ContactOptions wo;
         wo.marginMm = maxMargin;
@@ -261,6 +334,8 @@ InsertResult insertUfu(const TriangleMesh& mesh, const io::Landmarks& bodyLandma
     for (int k = 0; k < 3; ++k)  // whole cells, so that the faces are lattice planes
         rmax[k] = rmin[k] + o.cellMm * std::ceil((rmax[k] - rmin[k]) / o.cellMm - 1e-9);
     const openvdb::BBoxd region(rmin, rmax);
+
+    TriangleMesh mesh = inputMesh;
 
     openvdb::FloatGrid::ConstPtr restBody = o.bodyLevelSet;
     const bool reuseLevelSet =
@@ -307,6 +382,27 @@ InsertResult insertUfu(const TriangleMesh& mesh, const io::Landmarks& bodyLandma
         }
     }
 
+    // The contact is sampled at the vertices, so a coarse body (a game-resolution mesh) is
+    // subdivided at its edge midpoints until its trunk-region edges average at most
+    // refineEdgeMm: the same surface, with vertices dense enough to feel the UFU and to bend
+    // smoothly with the lattice.
+    int refinements = 0;
+    for (; y1 > o.yToleranceMm3 && o.refineEdgeMm > 0.0 && refinements < 4; ++refinements) {
+        double sum = 0.0;
+        std::size_t count = 0;
+        for (const auto& t : mesh.triangles) {
+            const Vec3d a(mesh.points[t[0]]), b(mesh.points[t[1]]), c(mesh.points[t[2]]);
+            if (!region.isInside(a)) continue;
+            sum += (b - a).length() + (c - b).length() + (a - c).length();
+            count += 3;
+        }
+        if (count == 0 || sum / double(count) <= o.refineEdgeMm) break;
+        mesh = subdivideMidpoint(mesh);
+    }
+    res.report["body_mesh"] = {{"input_vertices", inputMesh.points.size()},
+                               {"input_faces", inputMesh.triangles.size()},
+                               {"midpoint_subdivisions", refinements},
+                               {"faces", mesh.triangles.size()}};
     sim::HexLattice lattice =
         sim::HexLattice::fromLevelSet(*restBody, region, o.cellMm, interrupter);
     if (lattice.empty()) throw InvalidInput(o.registration.bodyName, "no body in the trunk region");
@@ -434,8 +530,13 @@ InsertResult insertUfu(const TriangleMesh& mesh, const io::Landmarks& bodyLandma
         const double growthStep = (1.0 - s0) / double(o.growthSteps);
         const double maxStepMm = o.maxStepMm > 0.0 ? o.maxStepMm : o.cellMm;
         double s = s0;
+        // The bar: the growth to 80 %, then the settling (the inner loops' own percentages
+        // say nothing of the whole).
+        SerialInterrupter bar(interrupter);
         for (int k = 1; k <= o.maxSteps; ++k) {
-            checkInterrupt(interrupter);
+            const double grown = s0 < 1.0 ? (s - s0) / (1.0 - s0) : 1.0;
+            bar.setPercent(std::min(99, int(80.0 * grown + 20.0 * double(k) / o.maxSteps)));
+            checkInterrupt(&bar);
             const auto ti = Clock::now();
             InsertIteration it;
             // Y and g at the current state (the pulled-back body level set).
@@ -449,41 +550,48 @@ InsertResult insertUfu(const TriangleMesh& mesh, const io::Landmarks& bodyLandma
                 normals[j] = allNormals[inside[j]];
                 areas[j] = allAreas[inside[j]];
             }
-            const auto contactAt = [&](double scale) {
+            // Y and g at a scale, and the vertices' penetration into the dilated UFU,
+            // m' - phi_u(x_i) (phi_u of the scaled UFU is s times the grid's value): its
+            // area-weighted mean over the overlap drives the pressure step, its maximum the
+            // stop. Y alone would also count the sub-voxel disagreement of the pulled-back level
+            // set with the mesh, and the overlap of the smoothed Heavisides where the skin lies
+            // within a sample voxel of the margin.
+            struct Eval {
+                sim::ContactForces c;
+                double meanPen = 0.0, maxPen = 0.0;
+            };
+            const auto evaluateAt = [&](double scale) {
+                Eval e;
                 sim::ContactOptions co;
                 co.marginMm = simMargin / scale;
-                return sim::contactForces(*scaledAbout(*contactUfu, centre, scale), *body, pts,
-                                          normals, areas, co, interrupter);
-            };
-            sim::ContactForces c = contactAt(s);
-            // The UFU grows by one step once the abdomen holds it at the current scale (mean
-            // penetration depth at most growthDepthMm), so that the lattice never lags far.
-            while (s < 1.0 && (c.overlapAreaMm2 <= 0.0 ||
-                               c.volume.volumeMm3 / c.overlapAreaMm2 <= o.growthDepthMm)) {
-                s = std::min(1.0, s + growthStep);
-                if (1.0 - s < 1e-9) s = 1.0;
-                c = contactAt(s);
-                if (c.volume.volumeMm3 > o.yToleranceMm3) break;
-            }
-            it.scale = s;
-            // The vertices' penetration into the dilated UFU, m' - phi_u(x_i) (phi_u of the
-            // scaled UFU is s times the grid's value): its area-weighted mean over the overlap
-            // drives the pressure step, its maximum the stop. Y alone would also count the
-            // sub-voxel disagreement of the pulled-back level set with the mesh.
-            double penetrationSum = 0.0;
-            it.maxPenetrationMm = -std::numeric_limits<double>::infinity();
-            {
-                const auto scaled = scaledAbout(*contactUfu, centre, s);
+                const auto scaled = scaledAbout(*contactUfu, centre, scale);
+                e.c = sim::contactForces(*scaled, *body, pts, normals, areas, co, &bar);
                 const openvdb::FloatGrid::ConstAccessor acc = scaled->getConstAccessor();
                 openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor,
                                             openvdb::tools::BoxSampler>
                     phiU(acc, scaled->transform());
+                double sum = 0.0;
+                e.maxPen = -std::numeric_limits<double>::infinity();
                 for (std::size_t j = 0; j < inside.size(); ++j) {
-                    const double pen = simMargin - s * double(phiU.wsSample(pts[j]));
-                    it.maxPenetrationMm = std::max(it.maxPenetrationMm, pen);
-                    if (pen > 0.0) penetrationSum += c.gradient[j].length() * pen;
+                    const double pen = simMargin - scale * double(phiU.wsSample(pts[j]));
+                    e.maxPen = std::max(e.maxPen, pen);
+                    if (pen > 0.0) sum += e.c.gradient[j].length() * pen;
                 }
+                e.meanPen = e.c.overlapAreaMm2 > 0.0 ? sum / e.c.overlapAreaMm2 : 0.0;
+                return e;
+            };
+            Eval e = evaluateAt(s);
+            // The UFU grows by one step once the abdomen holds it at the current scale (mean
+            // vertex penetration at most growthDepthMm), so that the lattice never lags far.
+            while (s < 1.0 && e.meanPen <= o.growthDepthMm) {
+                s = std::min(1.0, s + growthStep);
+                if (1.0 - s < 1e-9) s = 1.0;
+                e = evaluateAt(s);
+                if (e.c.volume.volumeMm3 > o.yToleranceMm3) break;
             }
+            const sim::ContactForces& c = e.c;
+            it.scale = s;
+            it.maxPenetrationMm = e.maxPen;
             it.contactSeconds = secondsSince(ti);
             it.yMm3 = finalY = c.volume.volumeMm3;
             it.overlapAreaMm2 = c.overlapAreaMm2;
@@ -512,7 +620,7 @@ InsertResult insertUfu(const TriangleMesh& mesh, const io::Landmarks& bodyLandma
                     if (embedding.element[j] >= 0) work += unitLoad[j].dot(u[j]);
                 for (const auto& r : response) largest = std::max(largest, r.length());
                 const double delta = work / c.overlapAreaMm2;  // mm per kPa
-                const double depth = penetrationSum / c.overlapAreaMm2;
+                const double depth = e.meanPen;
                 if (delta > 0.0) {
                     dp = o.relaxation * depth / delta;
                     if (largest * dp > maxStepMm) dp = maxStepMm / largest;
@@ -524,7 +632,7 @@ InsertResult insertUfu(const TriangleMesh& mesh, const io::Landmarks& bodyLandma
                 if (dp > 0.0)
                     for (std::size_t n = 0; n < f.size(); ++n) f[n] += dp * loadNodes[n];
                 try {
-                    step = solver.step(f, interrupter);  // the state is kept on failure
+                    step = solver.step(f, &bar);  // the state is kept on failure
                     nodeForce = std::move(f);
                     break;
                 } catch (const TopologyError& e) {
@@ -547,17 +655,11 @@ InsertResult insertUfu(const TriangleMesh& mesh, const io::Landmarks& bodyLandma
             for (std::size_t j = 0; j < inside.size(); ++j)
                 current.points[inside[j]] = openvdb::Vec3s(moved[j]);
             const auto tp = Clock::now();
-            pulled.update(nodes, interrupter);
+            pulled.update(nodes, &bar);
             body = pulled.grid();
             it.pullBackSeconds = secondsSince(tp);
             it.seconds = secondsSince(ti);
             res.iterations.push_back(it);
-            if (std::getenv("FEMO_INSERT_TRACE"))
-                std::fprintf(
-                    stderr,
-                    "it %d s %.3f Y %.0f pen %.2f A %.0f P %.3f mv %.2f newton %d nf %d t %.2f\n",
-                    k, s, it.yMm3, it.maxPenetrationMm, it.overlapAreaMm2, pressure,
-                    it.maxNodeDisplacementMm, it.newtonIterations, it.factorisations, it.seconds);
         }
         if (!res.converged && note.empty())
             note = "not converged within maxSteps: the last state is returned";
@@ -606,8 +708,11 @@ InsertResult insertUfu(const TriangleMesh& mesh, const io::Landmarks& bodyLandma
             const auto v = current.triangles[f][k];
             if (current.points[v] != mesh.points[v]) movedFaces[f] = 1;
         }
+    // The same faces of the input: a fold the body mesh came with is not the FFD's.
     const SelfIntersectionReport selfX =
         res.deformed ? findSelfIntersections(current, &movedFaces) : SelfIntersectionReport{};
+    const SelfIntersectionReport selfXBefore =
+        res.deformed ? findSelfIntersections(mesh, &movedFaces) : SelfIntersectionReport{};
     const BendReport bendAfter = maxBendAngle(current, &movedFaces);
     const BendReport bendBefore = maxBendAngle(mesh, &movedFaces);
     double outsideMove = 0.0;
@@ -658,9 +763,12 @@ InsertResult insertUfu(const TriangleMesh& mesh, const io::Landmarks& bodyLandma
         {"self_intersecting_pairs", selfX.pairs},
         {"self_intersection_examples", examples},
         {"self_intersection_count_truncated", selfX.truncated},
+        {"self_intersecting_pairs_before", selfXBefore.pairs},
         {"largest_bend_deg", bendAfter.maxBendDegrees},
         {"largest_bend_at", {bendAfter.at[0], bendAfter.at[1], bendAfter.at[2]}},
         {"largest_bend_before_deg", bendBefore.maxBendDegrees}};
+    if (maternal && maternal->labels)
+        res.report["maternal"] = warpMaternal(*maternal, lattice, nodes, *contactUfu, res);
     timing["measurements"] = secondsSince(tPhase);
     res.report["timing_seconds"] = timing;
     res.report["seconds"] = secondsSince(t0);

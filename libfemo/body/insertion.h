@@ -115,6 +115,9 @@ struct InsertOptions {
     /// The UFU grows by one step when the mean penetration depth Y / A at its current scale is
     /// at most this, mm.
     double growthDepthMm = 2.0;
+    /// The body mesh is subdivided (midpoints, up to 4 times) until the mean edge of its
+    /// trunk-region faces is at most this, mm; 0 = never (the output keeps the input topology).
+    double refineEdgeMm = 6.0;
     /// Cap on the predicted motion of any node per iteration, mm (0 = one cell).
     double maxStepMm = 0.0;
     /// Voxel of the body level sets, mm (femo body's default).

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <numeric>
+#include <unordered_map>
 
 #include "error.h"
 
@@ -127,6 +128,28 @@ TriangleMesh meshFromLevelSet(const openvdb::FloatGrid& grid, double isovalue) {
         }
     }
     return mesh;
+}
+
+TriangleMesh subdivideMidpoint(const TriangleMesh& mesh) {
+    TriangleMesh out;
+    out.points = mesh.points;
+    out.triangles.reserve(4 * mesh.triangles.size());
+    std::unordered_map<std::uint64_t, unsigned> midpoint;
+    midpoint.reserve(3 * mesh.triangles.size() / 2);
+    const auto mid = [&](unsigned a, unsigned b) {
+        const std::uint64_t key = std::uint64_t(std::min(a, b)) << 32 | std::max(a, b);
+        const auto [it, inserted] = midpoint.try_emplace(key, unsigned(out.points.size()));
+        if (inserted) out.points.push_back(0.5f * (mesh.points[a] + mesh.points[b]));
+        return it->second;
+    };
+    for (const auto& t : mesh.triangles) {
+        const unsigned ab = mid(t[0], t[1]), bc = mid(t[1], t[2]), ca = mid(t[2], t[0]);
+        out.triangles.emplace_back(t[0], ab, ca);
+        out.triangles.emplace_back(ab, t[1], bc);
+        out.triangles.emplace_back(ca, bc, t[2]);
+        out.triangles.emplace_back(ab, bc, ca);
+    }
+    return out;
 }
 
 openvdb::FloatGrid::Ptr levelSetFromMesh(const TriangleMesh& mesh, double voxelMm,

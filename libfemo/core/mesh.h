@@ -46,6 +46,12 @@ double enclosedVolume(const TriangleMesh& mesh);
 /// @brief Reverse the winding of every triangle (turns inside-out meshes outward).
 void flipOrientation(TriangleMesh& mesh);
 
+/// @brief One level of midpoint subdivision: every triangle split into four at its edge
+/// midpoints (shared edges share their midpoint, so a closed manifold mesh stays closed and
+/// manifold). The surface does not change: the new vertices lie on the old faces, the old
+/// vertices keep their positions and indices (new ones are appended).
+TriangleMesh subdivideMidpoint(const TriangleMesh& mesh);
+
 /// @brief Closed triangle mesh of the zero (or @a isovalue) crossing of a level set, in world
 /// coordinates; quads are split into triangles (adaptivity 0, which never self-intersects).
 TriangleMesh meshFromLevelSet(const openvdb::FloatGrid& grid, double isovalue = 0.0);
