@@ -1,8 +1,12 @@
-// bench_insert BODY_DIR SURFACES.vdb UFU_LANDMARKS.json [cell_mm]
-// Runs body::insertUfu on a `femo body` folder and a `femo mesh` surfaces.vdb (e.g. a 30 WG
-// phantom: femo phantom --ga 30 --out P; femo mesh P/labels.nii.gz --labels 10-28 --out M;
-// femo body --out B; bench_insert B M/surfaces.vdb P/landmarks.json) and prints one JSON object:
-// time, iterations, Y, least wall margin, displacement outside the trunk region.
+// bench_insert BODY_MESH BODY_LANDMARKS FRAME SURFACES.vdb UFU_LANDMARKS.json CELL_MM [BODY.vdb]
+// One body::insertUfu run (the library call of `femo insert`) on a body mesh with its landmarks
+// and a `femo mesh` surfaces.vdb, printing one JSON object: the time (total and per
+// iteration), the peak memory of the process, the lattice size and the checks of the issue's
+// goal (UFU inside with the margin, envelope closed and free of self-intersections, limbs and
+// head not moved, largest bend). bench/insert.sh makes the inputs (a 30 WG phantom, the default
+// body, the MakeHuman body when ../shared has it) and runs it for 20, 10 and 5 mm cells.
+#include <sys/resource.h>
+
 #include <chrono>
 #include <cstdio>
 #include <string>
@@ -11,40 +15,55 @@
 #include "libfemo/body/insertion.h"
 #include "libfemo/core/error.h"
 #include "libfemo/io/landmarks.h"
-#include "libfemo/io/mesh_io.h"
 #include "libfemo/io/vdb_io.h"
 
 int main(int argc, char** argv) {
     using namespace femo;
-    if (argc < 4) {
+    if (argc < 7) {
         std::fprintf(stderr,
-                     "usage: bench_insert BODY_DIR SURFACES.vdb UFU_LANDMARKS.json [cell]\n");
+                     "usage: bench_insert BODY_MESH BODY_LANDMARKS FRAME SURFACES.vdb "
+                     "UFU_LANDMARKS.json CELL_MM [BODY.vdb]\n");
         return 2;
     }
     try {
-        const std::string dir = argv[1];
-        const auto b =
-            body::loadBodyMesh(dir + "/body.ply", io::Frame::parse("lps"), dir + "/landmarks.json");
-        const auto ufu = io::readVdb(argv[2]);
-        const auto lm = io::readLandmarks(argv[3]);
+        openvdb::initialize();
+        const auto b = body::loadBodyMesh(argv[1], io::Frame::parse(argv[3]), argv[2]);
+        const auto ufu = io::readVdb(argv[4]);
+        const auto lm = io::readLandmarks(argv[5]);
         body::InsertOptions o;
-        if (argc > 4) o.cellMm = std::stod(argv[4]);
+        o.cellMm = std::stod(argv[6]);
+        if (argc > 7)
+            for (const auto& g : io::readVdb(argv[7]))
+                if (auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g)) o.bodyLevelSet = f;
         const auto t0 = std::chrono::steady_clock::now();
-        const auto r = body::insertUfu(b.mesh, b.landmarks, ufu, lm, o);
+        const auto r = body::insertUfu(b.mesh, b.landmarks, ufu, &lm, o);
         const double secs =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        rusage ru{};
+        getrusage(RUSAGE_SELF, &ru);
+        double iterSecs = 0.0;
+        for (const auto& it : r.iterations) iterSecs += it.seconds;
+        const auto& rep = r.report;
         nlohmann::json out = {
             {"bench", "insert"},
+            {"body", argv[1]},
+            {"cell_mm", o.cellMm},
             {"seconds", secs},
             {"iterations", r.iterations.size()},
+            {"seconds_per_iteration", r.iterations.empty() ? 0.0 : iterSecs / r.iterations.size()},
+            {"timing_seconds", rep["timing_seconds"]},
+            {"peak_rss_mb", double(ru.ru_maxrss) / 1024.0},
             {"converged", r.converged},
-            {"final_y_mm3", r.report["final_y_mm3"]},
-            {"least_wall_margin_mm", r.report["least_wall_margin_mm"]},
-            {"outside_region_max_displacement_mm", r.report["outside_region_max_displacement_mm"]},
-            {"lattice", r.report["lattice"]},
-            {"start_scale", r.report["start_scale"]},
-            {"body_volume_ml", r.report["body_volume_ml"]}};
-        std::printf("%s\n", out.dump(2).c_str());
+            {"least_wall_margin_mm", rep["least_wall_margin_mm"]},
+            {"final_y_exact_mm3", rep["final_y_exact_mm3"]},
+            {"outside_region_max_displacement_mm", rep["outside_region_max_displacement_mm"]},
+            {"deformed_mesh", rep["deformed_mesh"]},
+            {"lattice", rep["lattice"]},
+            {"body_mesh", rep["body_mesh"]},
+            {"start_scale", rep["start_scale"]},
+            {"body_volume_ml", rep["body_volume_ml"]},
+            {"registration_max_residual_mm", rep["registration"]["max_residual_mm"]}};
+        std::printf("%s\n", out.dump().c_str());
         return r.converged ? 0 : 1;
     } catch (const Error& e) {
         std::fprintf(stderr, "bench_insert: error: %s\n", e.what());
