@@ -12,6 +12,8 @@
 #include "libfemo/core/error.h"
 #include "libfemo/core/mesh.h"
 #include "libfemo/core/metadata.h"
+#include "libfemo/core/transform.h"
+#include "libfemo/io/image_io.h"
 #include "libfemo/io/json_io.h"
 #include "libfemo/io/landmarks.h"
 #include "libfemo/io/mesh_io.h"
@@ -302,4 +304,104 @@ TEST(Insert, MaternalTissuesAreWarpedAndPushedAside) {
     EXPECT_NEAR(
         t["4"]["volume_warped_ml"].get<double>() - t["4"]["overwritten_by_ufu_ml"].get<double>(),
         t["4"]["volume_after_ml"].get<double>(), 1e-9);
+}
+
+// Not converged within --max-steps: the best state under DIR/unconverged/ with its report, exit
+// 1, one line, nothing at DIR's top level.
+TEST(Insert, CommandUnconvergedWritesTheStateAside) {
+    const SmallCase c = smallCase();
+    test::ScratchDir dir("insert_cli_unconverged");
+    writeCase(c, dir);
+    const std::string out = dir.file("out");
+    const auto run =
+        test::runFemo("-q insert --body " + dir.file("body.ply") + " --landmarks " +
+                      dir.file("body_landmarks.json") + " --ufu " + dir.file("surfaces.vdb") +
+                      " --ufu-landmarks " + dir.file("ufu_landmarks.json") +
+                      " --cell 20 --max-steps 2 --out " + out);
+    EXPECT_EQ(run.status, 1) << run.err;
+    EXPECT_EQ(std::count(run.err.begin(), run.err.end(), '\n'), 1) << run.err;
+    EXPECT_NE(run.err.find("did not converge in 2 iterations"), std::string::npos) << run.err;
+    EXPECT_FALSE(std::filesystem::exists(out + "/report.json"));
+    const auto report = io::readJson(out + "/unconverged/report.json");
+    EXPECT_FALSE(report["converged"].get<bool>());
+    EXPECT_EQ(report["iterations"].size(), 2u);
+    EXPECT_TRUE(std::filesystem::exists(out + "/unconverged/model.vdb"));
+}
+
+// Without UFU landmarks: the first-trimester default placement in the pelvis, no deformation;
+// a UFU that does not fit there is refused with a line that says what to give.
+TEST(Insert, CommandWithoutUfuLandmarksPlacesInThePelvis) {
+    test::ScratchDir dir("insert_cli_default");
+    SmallCase small = smallCase(30.0);
+    writeCase(small, dir);
+    const std::string base = "-q insert --body " + dir.file("body.ply") + " --landmarks " +
+                             dir.file("body_landmarks.json") + " --ufu " + dir.file("surfaces.vdb");
+    const auto ok = test::runFemo(base + " --out " + dir.file("out"));
+    ASSERT_EQ(ok.status, 0) << ok.err;
+    const auto report = io::readJson(dir.file("out") + "/report.json");
+    EXPECT_FALSE(report["deformed"].get<bool>());
+    EXPECT_NE(report["registration"]["method"].get<std::string>().find("default"),
+              std::string::npos);
+    EXPECT_GE(report["least_wall_margin_mm"].get<double>(), 10.0);
+
+    test::ScratchDir big("insert_cli_default_big");
+    writeCase(smallCase(120.0), big);
+    const auto bad = test::runFemo("-q insert --body " + big.file("body.ply") + " --landmarks " +
+                                   big.file("body_landmarks.json") + " --ufu " +
+                                   big.file("surfaces.vdb") + " --out " + big.file("out"));
+    EXPECT_EQ(bad.status, 1);
+    EXPECT_NE(bad.err.find("give --ufu-landmarks"), std::string::npos) << bad.err;
+    EXPECT_FALSE(std::filesystem::exists(big.file("out")));
+}
+
+// A registration residual above --max-residual (landmarks that no rigid motion maps) is one line.
+TEST(Insert, CommandRefusesALargeRegistrationResidual) {
+    SmallCase c = smallCase();
+    c.ufuLm.points["femoral_head_left"] += Vec3d(25.0, 0.0, 0.0);  // a wider pelvis in the images
+    test::ScratchDir dir("insert_cli_residual");
+    writeCase(c, dir);
+    const auto run =
+        test::runFemo("-q insert --body " + dir.file("body.ply") + " --landmarks " +
+                      dir.file("body_landmarks.json") + " --ufu " + dir.file("surfaces.vdb") +
+                      " --ufu-landmarks " + dir.file("ufu_landmarks.json") +
+                      " --max-residual 5 --out " + dir.file("out"));
+    EXPECT_EQ(run.status, 1);
+    EXPECT_EQ(std::count(run.err.begin(), run.err.end(), '\n'), 1) << run.err;
+    EXPECT_NE(run.err.find("residual"), std::string::npos) << run.err;
+    EXPECT_FALSE(std::filesystem::exists(dir.file("out")));
+}
+
+// --maternal through the command: a NIfTI in the body frame comes back warped as
+// maternal.nii.gz, with the per-tissue figures in the report.
+TEST(Insert, CommandMaternalLabels) {
+    const SmallCase c = smallCase();
+    test::ScratchDir dir("insert_cli_maternal");
+    writeCase(c, dir);
+    ImageGeometry geo;
+    geo.origin = Vec3d(-150.0, -100.0, 0.0);
+    geo.spacing = Vec3d(2.0, 2.0, 2.0);
+    geo.size = openvdb::Coord(151, 101, 201);
+    auto labels = openvdb::Int32Grid::create(0);
+    labels->setTransform(makeTransform(geo));
+    // Beside the sphere (x 80-100 mm: outside it), in the anterior wall the abdomen moves.
+    for (int i = 115; i < 125; ++i)
+        for (int j = 5; j < 15; ++j)
+            for (int k = 85; k < 95; ++k) labels->tree().setValueOn(openvdb::Coord(i, j, k), 4);
+    io::writeLabelImage(dir.file("maternal.nii.gz"), *labels, geo);
+    const std::string out = dir.file("out");
+    const auto run =
+        test::runFemo("-q insert --body " + dir.file("body.ply") + " --landmarks " +
+                      dir.file("body_landmarks.json") + " --ufu " + dir.file("surfaces.vdb") +
+                      " --ufu-landmarks " + dir.file("ufu_landmarks.json") +
+                      " --cell 20 --maternal " + dir.file("maternal.nii.gz") + " --out " + out);
+    ASSERT_EQ(run.status, 0) << run.err;
+    const auto warped = io::readLabelImage(out + "/maternal.nii.gz");
+    const auto report = io::readJson(out + "/report.json");
+    const auto& t = report["maternal"]["tissues"]["4"];
+    EXPECT_DOUBLE_EQ(t["volume_before_ml"].get<double>(), 10 * 10 * 10 * 8.0 / 1000.0);
+    EXPECT_GT(t["mean_displacement_mm"].get<double>(), 0.1);
+    EXPECT_EQ(t["overwritten_by_ufu_ml"].get<double>(), 0.0);
+    std::size_t n = 0;
+    for (auto v = warped->cbeginValueOn(); v; ++v) n += *v == 4 ? v.getVoxelCount() : 0;
+    EXPECT_DOUBLE_EQ(double(n) * 8.0 / 1000.0, t["volume_after_ml"].get<double>());
 }

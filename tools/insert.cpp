@@ -108,8 +108,9 @@ void run(InsertArgs a) {
     auto progress = makeProgress();
     auto* intr = globalOptions().quiet ? nullptr : &progress;
     if (intr) intr->start("insert: register and enlarge the abdomen");
-    body::InsertResult r = body::insertUfu(b.mesh, b.landmarks, ufu, ufuLm ? &*ufuLm : nullptr,
-                                           a.options, nullptr, intr);
+    body::InsertResult r =
+        body::insertUfu(b.mesh, b.landmarks, ufu, ufuLm ? &*ufuLm : nullptr, a.options,
+                        a.maternal.empty() ? nullptr : &maternal, intr);
     if (intr) intr->end();
 
     nlohmann::json report = r.report;
