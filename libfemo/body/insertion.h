@@ -182,18 +182,31 @@ struct InsertResult {
 /// @param bodyLandmarks its maternal landmarks
 /// @param ufuGrids the UFU's level sets (FloatGrid, GRID_LEVEL_SET, in the UFU images' frame),
 /// e.g. the grids of `femo mesh`'s surfaces.vdb
-/// @param ufuLandmarks the maternal landmarks in the UFU images' frame
+/// @param ufuLandmarks the maternal landmarks in the UFU images' frame, or null for the
+/// first-trimester default pelvic placement (the UFU must then fit without deformation)
+/// @param maternal the body's internal tissues to warp with the abdomen, may be null
 /// @param interrupter polled between iterations and inside the contact evaluation, may be null
-/// @return the result; report = {"registration", "parameters", "start_scale", "deformed",
-/// "note", "iterations" [{y_mm3, scale, max_node_displacement_mm, overlap_area_mm2, seconds}],
-/// "converged", "final_y_mm3", "least_wall_margin_mm", "least_wall_margin_at",
-/// "body_volume_ml" {before, after}, "outside_region_max_displacement_mm", "deformed_mesh"
-/// {closed, components}, "trunk_region" {min, max}, "lattice" {elements, nodes, fixed_nodes,
-/// stiff_elements}, "seconds"}
+/// @return the result; report = {"registration", "dropped_grids", "outer_surface",
+/// "body_level_set", "body_mesh" {input_vertices, input_faces, midpoint_subdivisions, faces},
+/// "parameters", "trunk_region" {min, max}, "lattice" {elements, nodes, fixed_face_nodes,
+/// fixed_posterior_nodes, stiff_elements, embedded_vertices, vertices_in_no_element},
+/// "ufu_centre", "initial_y_mm3", "start_scale", "deformed", "note", "iterations" [{y_mm3,
+/// scale, max_penetration_mm, overlap_area_mm2, lambda_kpa_per_mm3, pressure_kpa,
+/// max_node_displacement_mm, newton_iterations, factorisations, contact_seconds,
+/// solver_seconds, pull_back_seconds, seconds}], "converged", "final_y_mm3",
+/// "final_y_exact_mm3", "least_wall_margin_mm", "least_wall_margin_at", "body_volume_ml"
+/// {before, after}, "outside_region_max_displacement_mm", "max_node_displacement_mm",
+/// "deformed_mesh" {closed, components, moved_faces, self_intersecting_pairs[_before],
+/// self_intersection_examples, largest_bend_deg, largest_bend_at, largest_bend_before_deg},
+/// "maternal" (with --maternal: per tissue volume_before_ml, volume_warped_ml,
+/// overwritten_by_ufu_ml, volume_after_ml, mean/max_displacement_mm), "timing_seconds",
+/// "seconds"}
 /// @throw femo::InvalidInput (file = the option's name) for an option out of range; (file =
-/// options.ufuName) for no usable UFU grid, or "the UFU cannot fit: ..." when the dilated UFU
-/// reaches beyond the trunk region's fixed faces or the solver inverts an element; as
-/// registerLandmarks(); femo::TopologyError if the body mesh is not closed; femo::Interrupted
+/// options.ufuName) for no usable UFU grid, a default-placed UFU that does not fit, or "the UFU
+/// cannot fit: ..." when the dilated UFU reaches beyond the trunk region's fixed faces or the
+/// solver inverts an element even with halved steps; as registerLandmarks();
+/// femo::TopologyError if the body mesh is not closed; femo::SolverError from the FEM;
+/// femo::Interrupted
 InsertResult insertUfu(const TriangleMesh& mesh, const io::Landmarks& bodyLandmarks,
                        const openvdb::GridPtrVec& ufuGrids, const io::Landmarks* ufuLandmarks,
                        const InsertOptions& options = {}, const MaternalTissues* maternal = nullptr,
