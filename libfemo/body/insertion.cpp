@@ -661,8 +661,9 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
             it.seconds = secondsSince(ti);
             res.iterations.push_back(it);
         }
-        if (!res.converged && note.empty())
-            note = "not converged within maxSteps: the last state is returned";
+        if (!res.converged)
+            note += std::string(note.empty() ? "" : "; ") +
+                    "not converged within maxSteps: the last state is returned";
     } else {
         res.converged = true;
     }
