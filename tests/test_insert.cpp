@@ -405,3 +405,37 @@ TEST(Insert, CommandMaternalLabels) {
     for (auto v = warped->cbeginValueOn(); v; ++v) n += *v == 4 ? v.getVoxelCount() : 0;
     EXPECT_DOUBLE_EQ(double(n) * 8.0 / 1000.0, t["volume_after_ml"].get<double>());
 }
+
+// The free UFU (6 DOF, tethered at the landmarks): the abdominal wall's reaction pushes it
+// posteriorly (+y) and it still ends inside with the margin, measured from where it moved; a
+// stiffer tether lets it move less.
+TEST(Insert, FreeUfuMovesBackUnderTheWallAndStaysInside) {
+    const SmallCase c = smallCase();
+    body::InsertOptions o;
+    o.cellMm = 20.0;
+    o.refineEdgeMm = 0.0;
+    o.freeUfu = true;
+    o.tetherNPerMm = 0.5;
+    const body::InsertResult soft = body::insertUfu(c.body, c.bodyLm, c.ufu, &c.ufuLm, o);
+    ASSERT_TRUE(soft.converged);
+    const auto& pose = soft.report["ufu_pose"];
+    const Vec3d motion(pose["centre_motion_mm"][0].get<double>(),
+                       pose["centre_motion_mm"][1].get<double>(),
+                       pose["centre_motion_mm"][2].get<double>());
+    EXPECT_GT(motion[1], 0.5) << soft.report["ufu_pose"].dump();
+    const Vec3d moved = c.centre + motion;
+    double least = 1e9;
+    for (const auto& p : soft.mesh.points) least = std::min(least, (Vec3d(p) - moved).length());
+    EXPECT_GE(least, 75.0 + o.marginMm - 0.1);
+    // The output UFU grid moved with it: its surface point along +x from the moved centre.
+    const auto g = openvdb::gridPtrCast<openvdb::FloatGrid>(soft.ufuGrids.at(0));
+    openvdb::tools::GridSampler<openvdb::FloatGrid::TreeType, openvdb::tools::BoxSampler> at(
+        g->tree(), g->transform());
+    EXPECT_NEAR(at.wsSample(moved + Vec3d(75.0, 0.0, 0.0)), 0.0, 0.3);
+
+    o.tetherNPerMm = 5.0;
+    const body::InsertResult stiff = body::insertUfu(c.body, c.bodyLm, c.ufu, &c.ufuLm, o);
+    ASSERT_TRUE(stiff.converged);
+    const auto& m2 = stiff.report["ufu_pose"]["centre_motion_mm"];
+    EXPECT_LT(std::abs(m2[1].get<double>()), 0.5 * motion[1]);
+}

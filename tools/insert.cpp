@@ -193,6 +193,10 @@ void setupInsert(CLI::App& parent) {
     cmd->add_option("--growth-steps", o.growthSteps,
                     "Scale increments from the start scale to 1 (default 6)");
     cmd->add_option("--max-steps", o.maxSteps, "Iteration cap (default 40)");
+    cmd->add_flag("--free-ufu", o.freeUfu,
+                  "Let the UFU move as a rigid body, tethered to its registered pose");
+    cmd->add_option("--tether", o.tetherNPerMm,
+                    "Stiffness of each landmark tether of --free-ufu, N/mm (default 50)");
     cmd->add_option("--solver", a->solver, "FEM linear solver: cholmod (default), ldlt or cg");
     cmd->add_option("--out", a->out, "Output folder")->required();
     nameFlags(cmd, {{"marginMm", "--margin"},
@@ -206,7 +210,8 @@ void setupInsert(CLI::App& parent) {
                     {"poisson", "--poisson"},
                     {"startScale", "--start-scale"},
                     {"growthSteps", "--growth-steps"},
-                    {"maxResidualMm", "--max-residual"}});
+                    {"maxResidualMm", "--max-residual"},
+                    {"tetherNPerMm", "--tether"}});
     cmd->callback([a] { run(*a); });
 }
 

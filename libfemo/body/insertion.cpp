@@ -9,6 +9,7 @@
 #include <openvdb/tree/LeafManager.h>
 #include <tbb/parallel_for.h>
 
+#include <Eigen/Dense>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -55,6 +56,7 @@ void checkOptions(const InsertOptions& o) {
     require(o.relaxation > 0.0 && o.relaxation < 2.0, "relaxation", "must be in (0, 2)");
     require(o.growthDepthMm > 0.0, "growthDepthMm", "must be > 0 mm");
     require(o.maxStepMm >= 0.0, "maxStepMm", "must be >= 0 mm (0 = one cell)");
+    require(o.tetherNPerMm > 0.0, "tetherNPerMm", "must be > 0 N/mm");
     require(o.refineEdgeMm >= 0.0, "refineEdgeMm", "must be >= 0 mm (0 = never subdivide)");
     require(o.youngKPa > 0.0, "youngKPa", "must be > 0 kPa");
     require(o.poisson > -1.0 && o.poisson < 0.5, "poisson", "must be in (-1, 0.5)");
@@ -145,12 +147,65 @@ openvdb::FloatGrid::Ptr resampledLevelSet(const openvdb::FloatGrid& fine, double
 
 /// The grid @a g (shallow copy, tree shared) with its transform scaled by @a s about @a c:
 /// the object scaled by s (insertion.h, step 4).
-openvdb::FloatGrid::ConstPtr scaledAbout(const openvdb::FloatGrid& g, const Vec3d& c, double s) {
+openvdb::FloatGrid::ConstPtr scaledAbout(const openvdb::FloatGrid& g, const Vec3d& c, double s,
+                                         const shape::Rigid& pose = {}) {
+    // x = pose(c + s (x0 - c)), x0 the grid's own world position (axis-aligned, no rotation).
     const double v = g.voxelSize()[0];
-    const Vec3d t = g.indexToWorld(Vec3d(0.0));  // world position of index 0
-    auto xf = openvdb::math::Transform::createLinearTransform(s * v);
-    xf->postTranslate(c + s * (t - c));
-    return g.copyReplacingMetadataAndTransform(g, xf);
+    const Vec3d t = g.indexToWorld(Vec3d(0.0));     // world position of index 0
+    openvdb::Mat4d m = openvdb::Mat4d::identity();  // row-vector convention: x' = x m
+    for (int r = 0; r < 3; ++r)
+        for (int k = 0; k < 3; ++k) m(r, k) = s * v * pose.rotation(k, r);
+    const Vec3d origin = pose.apply(c + s * (t - c));
+    m.setTranslation(origin);
+    return g.copyReplacingMetadataAndTransform(g,
+                                               openvdb::math::Transform::createLinearTransform(m));
+}
+
+/// The tethered rigid UFU (InsertOptions::freeUfu): the quasi-static pose under the contact's
+/// reaction force @a force and torque @a torque (about @a c; mN, mN mm) against three springs of
+/// stiffness @a k (mN/mm) at the landmarks @a p, zero-length at the registered pose. A motion
+/// (d, w) moves landmark l by d + w x r_l (r_l = p_l - c), and the linearised equilibrium
+///     k sum_l (d + w x r_l) = F,   k sum_l r_l x (d + w x r_l) = T
+/// is a 6 x 6 system (w x r = -[r]x w). Returns (d, w).
+Eigen::Matrix<double, 6, 1> tetheredMotion(const std::array<Vec3d, 3>& p, const Vec3d& c, double k,
+                                           const Vec3d& force, const Vec3d& torque) {
+    const auto cross = [](const Vec3d& r) {
+        Eigen::Matrix3d X;
+        X << 0, -r[2], r[1], r[2], 0, -r[0], -r[1], r[0], 0;
+        return X;
+    };
+    Eigen::Matrix3d sumX = Eigen::Matrix3d::Zero(), sumXX = Eigen::Matrix3d::Zero();
+    for (const Vec3d& pl : p) {
+        const Eigen::Matrix3d X = cross(pl - c);
+        sumX += X;
+        sumXX += X * X;
+    }
+    Eigen::Matrix<double, 6, 6> A;
+    A.topLeftCorner<3, 3>() = 3.0 * k * Eigen::Matrix3d::Identity();
+    A.topRightCorner<3, 3>() = -k * sumX;
+    A.bottomLeftCorner<3, 3>() = k * sumX;
+    A.bottomRightCorner<3, 3>() = -k * sumXX;
+    Eigen::Matrix<double, 6, 1> b;
+    b << force[0], force[1], force[2], torque[0], torque[1], torque[2];
+    const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> lu(A);
+    if (!lu.isInvertible())
+        throw SolverError("tether", "the landmark springs do not hold the UFU (collinear?)");
+    return lu.solve(b);
+}
+
+/// The rigid map of a motion (d, w): rotation by |w| about w / |w| through @a c, then d.
+shape::Rigid rigidOfMotion(const Eigen::Matrix<double, 6, 1>& m, const Vec3d& c) {
+    const Vec3d d(m[0], m[1], m[2]), w(m[3], m[4], m[5]);
+    shape::Rigid r;
+    const double angle = w.length();
+    if (angle > 0.0) {  // Eigen's angle-axis: column vectors, as shape::Rigid
+        const Eigen::Matrix3d R =
+            Eigen::AngleAxisd(angle, Eigen::Vector3d(w[0], w[1], w[2]) / angle).toRotationMatrix();
+        for (int i = 0; i < 3; ++i)
+            for (int j = 0; j < 3; ++j) r.rotation(i, j) = R(i, j);
+    }
+    r.translation = c + d - r.rotation * c;
+    return r;
 }
 
 /// The --maternal labels warped by the final FFD (nearest label, sim::pullBackLabels), then
@@ -347,10 +402,12 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
     timing["body_level_set"] = secondsSince(tPhase);
     tPhase = Clock::now();
     checkInterrupt(interrupter);
+    shape::Rigid ufuPose;  // the free UFU's motion from its registered pose (identity if held)
     const auto yAt = [&](const openvdb::FloatGrid& body, double s, double margin) {
         sim::ContactOptions co;
         co.marginMm = margin / s;
-        return sim::intersectionVolume(*scaledAbout(*contactUfu, centre, s), body, co, interrupter)
+        return sim::intersectionVolume(*scaledAbout(*contactUfu, centre, s, ufuPose), body, co,
+                                       interrupter)
             .volumeMm3;
     };
     const double y1 = yAt(*restBody, 1.0, o.marginMm);
@@ -515,6 +572,10 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
         po.movedToleranceMm = 0.05 * o.levelSetVoxelMm;  // each image within 1/20 voxel
         sim::PulledBackLevelSet pulled(restBody, lattice, po);
         std::vector<Vec3d> nodeForce(lattice.nodeCount(), Vec3d(0.0));
+        std::vector<Vec3d> vertexForce(inside.size(), Vec3d(0.0));  // accumulated f_i, mN
+        const std::array<Vec3d, 3> tether = {fl, fr, disc};         // the springs' anchors
+        Eigen::Matrix<double, 6, 1> motion = Eigen::Matrix<double, 6, 1>::Zero();
+        double lastPoseMotion = 0.0;
         std::vector<Vec3d> normals, allNormals;
         std::vector<double> areas, allAreas;
         double lastMotion = std::numeric_limits<double>::infinity();
@@ -564,7 +625,7 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
                 Eval e;
                 sim::ContactOptions co;
                 co.marginMm = simMargin / scale;
-                const auto scaled = scaledAbout(*contactUfu, centre, scale);
+                const auto scaled = scaledAbout(*contactUfu, centre, scale, ufuPose);
                 e.c = sim::contactForces(*scaled, *body, pts, normals, areas, co, &bar);
                 const openvdb::FloatGrid::ConstAccessor acc = scaled->getConstAccessor();
                 openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor,
@@ -597,7 +658,8 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
             it.overlapAreaMm2 = c.overlapAreaMm2;
             const bool holds =
                 it.yMm3 <= o.yToleranceMm3 || it.maxPenetrationMm <= o.marginSafetyMm;
-            if (s == 1.0 && holds && lastMotion <= o.motionToleranceMm) {
+            if (s == 1.0 && holds && lastMotion <= o.motionToleranceMm &&
+                lastPoseMotion <= o.motionToleranceMm) {
                 res.converged = true;
                 it.pressureKPa = pressure;
                 it.seconds = secondsSince(ti);
@@ -608,9 +670,9 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
             // The pressure increment dp (insertion.h, step 5), capped so that no node is
             // predicted to move more than maxStepMm, halved while the step inverts an element.
             double dp = 0.0;
-            std::vector<Vec3d> loadNodes;
+            std::vector<Vec3d> loadNodes, unitLoad;
             if (!holds && it.yMm3 > 0.0 && c.overlapAreaMm2 > 0.0) {
-                std::vector<Vec3d> unitLoad(inside.size());
+                unitLoad.resize(inside.size());
                 for (std::size_t j = 0; j < inside.size(); ++j) unitLoad[j] = -c.gradient[j];
                 loadNodes = toNodes(unitLoad);
                 const std::vector<Vec3d> response = solver.linearResponse(loadNodes);
@@ -644,6 +706,26 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
             if (dp > 0.0) {
                 it.lambda = dp / it.yMm3;
                 pressure += dp;
+                for (std::size_t j = 0; j < inside.size(); ++j) vertexForce[j] += dp * unitLoad[j];
+            }
+            if (o.freeUfu) {
+                // The reaction of the accumulated penalty on the UFU, about its centre, and the
+                // tethered pose it takes, half-way each iteration (the contact moves with it).
+                Vec3d F(0.0), T(0.0);
+                for (std::size_t j = 0; j < inside.size(); ++j) {
+                    F -= vertexForce[j];
+                    T += (Vec3d(current.points[inside[j]]) - centre).cross(-vertexForce[j]);
+                }
+                const Eigen::Matrix<double, 6, 1> target =
+                    tetheredMotion(tether, centre, 1000.0 * o.tetherNPerMm, F, T);
+                const Eigen::Matrix<double, 6, 1> next = 0.5 * (motion + target);
+                const double radius = 0.5 * (ufuBox.max() - ufuBox.min()).length();
+                lastPoseMotion =
+                    (next - motion).head<3>().norm() + radius * (next - motion).tail<3>().norm();
+                motion = next;
+                ufuPose = rigidOfMotion(motion, centre);
+                it.ufuTranslationMm = motion.head<3>().norm();
+                it.ufuRotationDeg = motion.tail<3>().norm() * 180.0 / M_PI;
             }
             it.newtonIterations = step.iterations;
             it.factorisations = step.factorisations;
@@ -671,7 +753,10 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
 
     timing["iterations"] = secondsSince(tPhase);
     tPhase = Clock::now();
-    // 6. Outputs and measurements.
+    // 6. Outputs and measurements (the free UFU's grids moved to its final pose).
+    if (o.freeUfu)
+        for (auto& g : res.ufuGrids) applyRigid(*g, ufuPose);
+    const openvdb::FloatGrid::ConstPtr posedUfu = scaledAbout(*contactUfu, centre, 1.0, ufuPose);
     res.mesh = current;
     res.levelSet =
         res.deformed ? levelSetFromMesh(current, o.levelSetVoxelMm, 3.0f) : restBody->deepCopy();
@@ -690,9 +775,9 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
     double least = std::numeric_limits<double>::infinity();
     Vec3d leastAt(0.0);
     {
-        const openvdb::FloatGrid::ConstAccessor acc = contactUfu->getConstAccessor();
+        const openvdb::FloatGrid::ConstAccessor acc = posedUfu->getConstAccessor();
         openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler>
-            sampler(acc, contactUfu->transform());
+            sampler(acc, posedUfu->transform());
         for (const auto& p : current.points) {
             const double d = sampler.wsSample(Vec3d(p));
             if (d < least) {
@@ -737,9 +822,20 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
                         {"contact_seconds", it.contactSeconds},
                         {"solver_seconds", it.solverSeconds},
                         {"pull_back_seconds", it.pullBackSeconds},
+                        {"ufu_translation_mm", it.ufuTranslationMm},
+                        {"ufu_rotation_deg", it.ufuRotationDeg},
                         {"newton_iterations", it.newtonIterations},
                         {"factorisations", it.factorisations},
                         {"seconds", it.seconds}});
+    res.report["ufu_pose"] = {
+        {"free", o.freeUfu},
+        {"tether_n_per_mm", o.tetherNPerMm},
+        {"rotation",
+         {{ufuPose.rotation(0, 0), ufuPose.rotation(0, 1), ufuPose.rotation(0, 2)},
+          {ufuPose.rotation(1, 0), ufuPose.rotation(1, 1), ufuPose.rotation(1, 2)},
+          {ufuPose.rotation(2, 0), ufuPose.rotation(2, 1), ufuPose.rotation(2, 2)}}},
+        {"translation_mm", vec(ufuPose.translation)},
+        {"centre_motion_mm", vec(ufuPose.apply(centre) - centre)}};
     res.report["deformed"] = res.deformed;
     res.report["note"] = note;
     res.report["iterations"] = rows;
@@ -769,7 +865,7 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
         {"largest_bend_at", {bendAfter.at[0], bendAfter.at[1], bendAfter.at[2]}},
         {"largest_bend_before_deg", bendBefore.maxBendDegrees}};
     if (maternal && maternal->labels)
-        res.report["maternal"] = warpMaternal(*maternal, lattice, nodes, *contactUfu, res);
+        res.report["maternal"] = warpMaternal(*maternal, lattice, nodes, *posedUfu, res);
     timing["measurements"] = secondsSince(tPhase);
     res.report["timing_seconds"] = timing;
     res.report["seconds"] = secondsSince(t0);

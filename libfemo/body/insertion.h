@@ -51,8 +51,8 @@
 ///     last state is returned). If the UFU fits at s = 1 from the start (e.g. first trimester),
 ///     nothing is deformed.
 ///
-/// Not done (compared with the paper): no self-collision of the abdomen, no friction; the UFU's
-/// pose is held by its landmarks (no 6-DOF rigid motion).
+/// The UFU's pose is held by its landmarks, or (freeUfu) it moves as a tethered rigid body.
+/// Not done (compared with the paper): no self-collision of the abdomen, no friction.
 #pragma once
 
 #include <openvdb/openvdb.h>
@@ -118,6 +118,14 @@ struct InsertOptions {
     /// The body mesh is subdivided (midpoints, up to 4 times) until the mean edge of its
     /// trunk-region faces is at most this, mm; 0 = never (the output keeps the input topology).
     double refineEdgeMm = 6.0;
+    /// The UFU as a rigid body (6 degrees of freedom, as in the method) instead of held at its
+    /// registered pose: quasi-static under the reaction of the penalty forces, tethered to its
+    /// registered pose by three springs at the pelvic landmarks (the contact is with the skin
+    /// only, the inside being homogeneous as in the method, so an untethered UFU would be pushed
+    /// back without bound).
+    bool freeUfu = false;
+    /// Stiffness of each tether spring, N/mm.
+    double tetherNPerMm = 50.0;
     /// Cap on the predicted motion of any node per iteration, mm (0 = one cell).
     double maxStepMm = 0.0;
     /// Voxel of the body level sets, mm (femo body's default).
@@ -158,6 +166,8 @@ struct InsertIteration {
     double lambda = 0.0;                 ///< the penalty parameter of the step, kPa / mm^3
     double pressureKPa = 0.0;            ///< the accumulated penalty pressure after the step
     double pullBackSeconds = 0.0;        ///< of which the level-set pull-back
+    double ufuTranslationMm = 0.0;       ///< free UFU: its translation after the step
+    double ufuRotationDeg = 0.0;         ///< free UFU: its rotation after the step
     double seconds = 0.0;                ///< wall time of the iteration
 };
 
