@@ -101,6 +101,14 @@ void writeCase(const SmallCase& c, const test::ScratchDir& dir) {
     io::writeVdb(dir.file("surfaces.vdb"), c.ufu);
 }
 
+/// `femo insert` on the case written by writeCase() into @a dir, before the extra flags.
+std::string insertCommand(const test::ScratchDir& dir, bool withUfuLandmarks = true) {
+    std::string cmd = "-q insert --body " + dir.file("body.ply") + " --landmarks " +
+                      dir.file("body_landmarks.json") + " --ufu " + dir.file("surfaces.vdb");
+    if (withUfuLandmarks) cmd += " --ufu-landmarks " + dir.file("ufu_landmarks.json");
+    return cmd;
+}
+
 }  // namespace
 
 TEST(Insert, BoxMeshIsClosed) {
@@ -210,10 +218,7 @@ TEST(Insert, CommandEndToEnd) {
     test::ScratchDir dir("insert_cli");
     writeCase(c, dir);
     const std::string out = dir.file("out");
-    const auto run =
-        test::runFemo("-q insert --body " + dir.file("body.ply") + " --landmarks " +
-                      dir.file("body_landmarks.json") + " --ufu " + dir.file("surfaces.vdb") +
-                      " --ufu-landmarks " + dir.file("ufu_landmarks.json") + " --out " + out);
+    const auto run = test::runFemo(insertCommand(dir) + " --out " + out);
     ASSERT_EQ(run.status, 0) << run.err;
     for (const char* f : {"landmarks.json", "body.ply", "model.vdb", "lattice.vtu", "report.json"})
         EXPECT_TRUE(std::filesystem::exists(out + "/" + f)) << f;
@@ -236,9 +241,7 @@ TEST(Insert, CommandBadInputWritesNothing) {
     const SmallCase c = smallCase(200.0);
     test::ScratchDir dir("insert_cli_bad");
     writeCase(c, dir);
-    const std::string base = "-q insert --body " + dir.file("body.ply") + " --landmarks " +
-                             dir.file("body_landmarks.json") + " --ufu " +
-                             dir.file("surfaces.vdb") + " --ufu-landmarks ";
+    const std::string base = insertCommand(dir, false) + " --ufu-landmarks ";
     struct Case {
         std::string args, file, what;
     } cases[] = {
@@ -313,11 +316,7 @@ TEST(Insert, CommandUnconvergedWritesTheStateAside) {
     test::ScratchDir dir("insert_cli_unconverged");
     writeCase(c, dir);
     const std::string out = dir.file("out");
-    const auto run =
-        test::runFemo("-q insert --body " + dir.file("body.ply") + " --landmarks " +
-                      dir.file("body_landmarks.json") + " --ufu " + dir.file("surfaces.vdb") +
-                      " --ufu-landmarks " + dir.file("ufu_landmarks.json") +
-                      " --cell 20 --max-steps 2 --out " + out);
+    const auto run = test::runFemo(insertCommand(dir) + " --cell 20 --max-steps 2 --out " + out);
     EXPECT_EQ(run.status, 1) << run.err;
     EXPECT_EQ(std::count(run.err.begin(), run.err.end(), '\n'), 1) << run.err;
     EXPECT_NE(run.err.find("did not converge in 2 iterations"), std::string::npos) << run.err;
@@ -334,9 +333,7 @@ TEST(Insert, CommandWithoutUfuLandmarksPlacesInThePelvis) {
     test::ScratchDir dir("insert_cli_default");
     SmallCase small = smallCase(30.0);
     writeCase(small, dir);
-    const std::string base = "-q insert --body " + dir.file("body.ply") + " --landmarks " +
-                             dir.file("body_landmarks.json") + " --ufu " + dir.file("surfaces.vdb");
-    const auto ok = test::runFemo(base + " --out " + dir.file("out"));
+    const auto ok = test::runFemo(insertCommand(dir, false) + " --out " + dir.file("out"));
     ASSERT_EQ(ok.status, 0) << ok.err;
     const auto report = io::readJson(dir.file("out") + "/report.json");
     EXPECT_FALSE(report["deformed"].get<bool>());
@@ -346,9 +343,7 @@ TEST(Insert, CommandWithoutUfuLandmarksPlacesInThePelvis) {
 
     test::ScratchDir big("insert_cli_default_big");
     writeCase(smallCase(120.0), big);
-    const auto bad = test::runFemo("-q insert --body " + big.file("body.ply") + " --landmarks " +
-                                   big.file("body_landmarks.json") + " --ufu " +
-                                   big.file("surfaces.vdb") + " --out " + big.file("out"));
+    const auto bad = test::runFemo(insertCommand(big, false) + " --out " + big.file("out"));
     EXPECT_EQ(bad.status, 1);
     EXPECT_NE(bad.err.find("give --ufu-landmarks"), std::string::npos) << bad.err;
     EXPECT_FALSE(std::filesystem::exists(big.file("out")));
@@ -361,10 +356,7 @@ TEST(Insert, CommandRefusesALargeRegistrationResidual) {
     test::ScratchDir dir("insert_cli_residual");
     writeCase(c, dir);
     const auto run =
-        test::runFemo("-q insert --body " + dir.file("body.ply") + " --landmarks " +
-                      dir.file("body_landmarks.json") + " --ufu " + dir.file("surfaces.vdb") +
-                      " --ufu-landmarks " + dir.file("ufu_landmarks.json") +
-                      " --max-residual 5 --out " + dir.file("out"));
+        test::runFemo(insertCommand(dir) + " --max-residual 5 --out " + dir.file("out"));
     EXPECT_EQ(run.status, 1);
     EXPECT_EQ(std::count(run.err.begin(), run.err.end(), '\n'), 1) << run.err;
     EXPECT_NE(run.err.find("residual"), std::string::npos) << run.err;
@@ -389,11 +381,8 @@ TEST(Insert, CommandMaternalLabels) {
             for (int k = 85; k < 95; ++k) labels->tree().setValueOn(openvdb::Coord(i, j, k), 4);
     io::writeLabelImage(dir.file("maternal.nii.gz"), *labels, geo);
     const std::string out = dir.file("out");
-    const auto run =
-        test::runFemo("-q insert --body " + dir.file("body.ply") + " --landmarks " +
-                      dir.file("body_landmarks.json") + " --ufu " + dir.file("surfaces.vdb") +
-                      " --ufu-landmarks " + dir.file("ufu_landmarks.json") +
-                      " --cell 20 --maternal " + dir.file("maternal.nii.gz") + " --out " + out);
+    const auto run = test::runFemo(insertCommand(dir) + " --cell 20 --maternal " +
+                                   dir.file("maternal.nii.gz") + " --out " + out);
     ASSERT_EQ(run.status, 0) << run.err;
     const auto warped = io::readLabelImage(out + "/maternal.nii.gz");
     const auto report = io::readJson(out + "/report.json");

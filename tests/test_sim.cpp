@@ -613,7 +613,6 @@ TEST(Sim, ChordMethodAndLinearResponseAgreeWithFullNewton) {
     StepReport rf, rc;
     const auto xf = solveQuasiStatic(L, f, full, &rf);
     const auto xc = solveQuasiStatic(L, f, chord, &rc);
-    EXPECT_GT(maxLength(xf) - maxLength(L.restPositions()), -1e9);  // both ran
     double diff = 0.0, tip = 0.0;
     for (std::size_t n = 0; n < xf.size(); ++n) {
         diff = std::max(diff, (xf[n] - xc[n]).length());

@@ -24,6 +24,7 @@
 #include "libfemo/core/metadata.h"
 #include "libfemo/core/progress.h"
 #include "libfemo/core/tissue.h"
+#include "libfemo/core/transform.h"
 #include "libfemo/sim/contact.h"
 #include "libfemo/sim/corotational_hex.h"
 #include "libfemo/sim/ffd_pullback.h"
@@ -76,16 +77,9 @@ nlohmann::json vec(const Vec3d& p) {
     return {p[0], p[1], p[2]};
 }
 
-/// World bounding box of a grid's active voxels (the 8 corners of the index box mapped).
-openvdb::BBoxd worldBounds(const openvdb::GridBase& g) {
-    const openvdb::CoordBBox ib = g.evalActiveVoxelBoundingBox();
-    openvdb::BBoxd b;
-    for (int c = 0; c < 8; ++c) {
-        const Vec3d ijk((c & 1) ? ib.max()[0] : ib.min()[0], (c & 2) ? ib.max()[1] : ib.min()[1],
-                        (c & 4) ? ib.max()[2] : ib.min()[2]);
-        b.expand(g.indexToWorld(ijk));
-    }
-    return b;
+/// World box of a grid's active voxel centres.
+openvdb::BBoxd activeWorldBounds(const openvdb::GridBase& g) {
+    return worldBounds(g.transform(), g.evalActiveVoxelBoundingBox(), 0.0);
 }
 
 const char* solverName(sim::LinearSolverKind k) {
@@ -337,7 +331,7 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
     for (const auto& g : levelSets)
         if (!wall || g == wall || tissueIdOf(*g) < tissue::kUterineWall) outerParts.push_back(g);
     openvdb::BBoxd ufuImageBox;
-    for (const auto& g : outerParts) ufuImageBox.expand(worldBounds(*g));
+    for (const auto& g : outerParts) ufuImageBox.expand(activeWorldBounds(*g));
     if (ufuLandmarks) {
         res.registration = registerLandmarks(*ufuLandmarks, bodyLandmarks, o.registration);
     } else {
@@ -347,7 +341,7 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
     for (auto& g : copies) applyRigid(*g, res.registration.transform);
     res.ufuGrids.assign(copies.begin(), copies.end());
     openvdb::BBoxd ufuBox;
-    for (const auto& g : outerParts) ufuBox.expand(worldBounds(*g));
+    for (const auto& g : outerParts) ufuBox.expand(activeWorldBounds(*g));
     const Vec3d centre = ufuBox.getCenter();  // the scaling centre (bounding-box centre)
 
     // The contact grid: the outer surface resampled axis-aligned at the contact spacing (a

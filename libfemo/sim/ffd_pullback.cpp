@@ -195,11 +195,14 @@ void requireLevelSet(const openvdb::FloatGrid& rest) {
 
 }  // namespace
 
-openvdb::FloatGrid::Ptr pullBackLevelSet(const openvdb::FloatGrid& rest, const HexLattice& lattice,
-                                         const std::vector<openvdb::Vec3d>& positions,
-                                         const PullBackOptions& options, PullBackReport* report,
-                                         openvdb::util::NullInterrupter* interrupter) {
-    requireLevelSet(rest);
+namespace {
+/// The one-shot pull-back from the rest state (pullBackLevelSet, pullBackLabels).
+template <typename GridT, typename SamplerFactory>
+typename GridT::Ptr pullBackFromRest(const GridT& rest, const HexLattice& lattice,
+                                     const std::vector<openvdb::Vec3d>& positions,
+                                     const PullBackOptions& options, PullBackReport* report,
+                                     openvdb::util::NullInterrupter* interrupter,
+                                     const SamplerFactory& makeSampler) {
     requirePositions(lattice, positions);
     const auto moved =
         movedElements(lattice, positions, lattice.restPositions(), options.movedToleranceMm);
@@ -211,36 +214,31 @@ openvdb::FloatGrid::Ptr pullBackLevelSet(const openvdb::FloatGrid& rest, const H
     };
     const auto newCorners = [&](std::size_t e) { return cornersOf(lattice, e, positions); };
     remap(*out, lattice, moved, {}, restCorners, newCorners, options, rest.background(),
-          levelSetSampler(rest), rep, interrupter);
+          makeSampler, rep, interrupter);
     if (report) *report = rep;
     return out;
+}
+}  // namespace
+
+openvdb::FloatGrid::Ptr pullBackLevelSet(const openvdb::FloatGrid& rest, const HexLattice& lattice,
+                                         const std::vector<openvdb::Vec3d>& positions,
+                                         const PullBackOptions& options, PullBackReport* report,
+                                         openvdb::util::NullInterrupter* interrupter) {
+    requireLevelSet(rest);
+    return pullBackFromRest(rest, lattice, positions, options, report, interrupter,
+                            levelSetSampler(rest));
 }
 
 openvdb::Int32Grid::Ptr pullBackLabels(const openvdb::Int32Grid& rest, const HexLattice& lattice,
                                        const std::vector<openvdb::Vec3d>& positions,
                                        const PullBackOptions& options, PullBackReport* report,
                                        openvdb::util::NullInterrupter* interrupter) {
-    requirePositions(lattice, positions);
-    const auto moved =
-        movedElements(lattice, positions, lattice.restPositions(), options.movedToleranceMm);
-    auto out = rest.deepCopy();
-    PullBackReport rep;
-    rep.movedElements = moved.size();
-    const auto restCorners = [&](std::size_t e) {
-        return cornersOf(lattice, e, lattice.restPositions());
-    };
-    const auto newCorners = [&](std::size_t e) { return cornersOf(lattice, e, positions); };
-    remap(
-        *out, lattice, moved, {}, restCorners, newCorners, options, rest.background(),
-        [&rest] {
-            return [&rest, acc = openvdb::Int32Grid::ConstAccessor(rest.tree())](
-                       const openvdb::Vec3d& X, std::int32_t& value, bool& active) {
-                active = acc.probeValue(openvdb::Coord::round(rest.worldToIndex(X)), value);
-            };
-        },
-        rep, interrupter);
-    if (report) *report = rep;
-    return out;
+    return pullBackFromRest(rest, lattice, positions, options, report, interrupter, [&rest] {
+        return [&rest, acc = openvdb::Int32Grid::ConstAccessor(rest.tree())](
+                   const openvdb::Vec3d& X, std::int32_t& value, bool& active) {
+            active = acc.probeValue(openvdb::Coord::round(rest.worldToIndex(X)), value);
+        };
+    });
 }
 
 PulledBackLevelSet::PulledBackLevelSet(openvdb::FloatGrid::ConstPtr rest, const HexLattice& lattice,
