@@ -36,6 +36,8 @@ find_package(Threads REQUIRED)
 # supernodal Cholesky, through Eigen's CholmodSupport.
 find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse REQUIRED)
 find_library(CHOLMOD_LIBRARY cholmod REQUIRED)
+# tinygltf (Debian's libtinygltf-dev, header-only): the fetus stage's glTF export.
+find_path(TINYGLTF_INCLUDE_DIR tiny_gltf.h REQUIRED)
 
 set(FEMO_DATA_INSTALL_DIR ${CMAKE_INSTALL_PREFIX}/share/femo)
 

@@ -68,6 +68,8 @@ endforeach()
 # CHOLMOD for the FEM solver only (its headers stay out of every other stage).
 target_include_directories(femo_sim PRIVATE ${CHOLMOD_INCLUDE_DIR})
 target_link_libraries(femo_sim PRIVATE ${CHOLMOD_LIBRARY})
+# tinygltf for the fetus stage's glTF export only.
+target_include_directories(femo_fetus PRIVATE ${TINYGLTF_INCLUDE_DIR})
 
 # The umbrella target: every stage (tools, tests and benches link this).
 add_library(femo INTERFACE)

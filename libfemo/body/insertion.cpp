@@ -25,6 +25,7 @@
 #include "libfemo/core/progress.h"
 #include "libfemo/core/tissue.h"
 #include "libfemo/core/transform.h"
+#include "libfemo/shape/level_set.h"
 #include "libfemo/sim/contact.h"
 #include "libfemo/sim/corotational_hex.h"
 #include "libfemo/sim/ffd_pullback.h"
@@ -97,45 +98,6 @@ const char* solverName(sim::LinearSolverKind k) {
 std::vector<Vec3d> toVec3d(const std::vector<openvdb::Vec3s>& p) {
     std::vector<Vec3d> out(p.size());
     for (std::size_t i = 0; i < p.size(); ++i) out[i] = Vec3d(p[i]);
-    return out;
-}
-
-/// @brief The level set @a fine resampled on an axis-aligned grid of voxel @a voxelMm (coarser):
-/// every coarse voxel that holds an active fine voxel takes the fine distance at its centre
-/// (trilinear), the interior is signed by flood fill. The band is the fine band's width, which
-/// the contact's fast-sweeping extension widens; openvdb::tools::levelSetRebuild gives the same
-/// surface through a mesh at several times the cost on a fine UFU grid.
-openvdb::FloatGrid::Ptr resampledLevelSet(const openvdb::FloatGrid& fine, double voxelMm) {
-    auto xf = openvdb::math::Transform::createLinearTransform(voxelMm);
-    const float bg = std::max(fine.background(), float(1.5 * voxelMm));
-    auto out = openvdb::FloatGrid::create(bg);
-    out->setTransform(xf);
-    out->setGridClass(openvdb::GRID_LEVEL_SET);
-    {
-        auto acc = out->getAccessor();
-        for (auto v = fine.cbeginValueOn(); v; ++v) {
-            if (!v.isVoxelValue()) continue;
-            acc.setValueOn(openvdb::Coord::round(xf->worldToIndex(fine.indexToWorld(v.getCoord()))),
-                           0.0f);
-        }
-    }
-    tbb::parallel_for(
-        openvdb::tree::IteratorRange<openvdb::FloatTree::LeafIter>(out->tree().beginLeaf()),
-        [&](auto& range) {
-            // GridSampler keeps a pointer to the accessor: a named one.
-            const openvdb::FloatGrid::ConstAccessor acc = fine.getConstAccessor();
-            openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor,
-                                        openvdb::tools::BoxSampler>
-                sampler(acc, fine.transform());
-            for (; range; ++range)
-                for (auto v = range.iterator()->beginValueOn(); v; ++v) {
-                    const float d = float(sampler.wsSample(xf->indexToWorld(v.getCoord())));
-                    v.setValue(std::clamp(d, -bg, bg));
-                }
-        });
-    openvdb::tools::signedFloodFill(out->tree());
-    out->insertMeta(fine);
-    out->setName(fine.getName());
     return out;
 }
 
@@ -352,9 +314,9 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
     const double simMargin = o.marginMm + o.marginSafetyMm;
     const double sMin = o.startScale > 0.0 ? o.startScale : 0.3;
     const double maxMargin = simMargin / sMin;
-    openvdb::FloatGrid::Ptr contactUfu = resampledLevelSet(*outerParts.front(), cv);
+    openvdb::FloatGrid::Ptr contactUfu = shape::resampledLevelSet(*outerParts.front(), cv);
     for (std::size_t i = 1; i < outerParts.size(); ++i)
-        openvdb::tools::csgUnion(*contactUfu, *resampledLevelSet(*outerParts[i], cv));
+        openvdb::tools::csgUnion(*contactUfu, *shape::resampledLevelSet(*outerParts[i], cv));
     nlohmann::json outerNames = nlohmann::json::array();
     for (const auto& g : outerParts) outerNames.push_back(g->getName());
     res.report["outer_surface"] = outerNames;

@@ -156,12 +156,18 @@ openvdb::FloatGrid::Ptr levelSetFromMesh(const TriangleMesh& mesh, double voxelM
                                          float halfWidthVoxels) {
     if (mesh.empty()) throw InvalidInput("", "mesh has no faces");
     if (!(voxelMm > 0.0)) throw InvalidInput("", "voxel size must be positive");
-    auto xform = openvdb::math::Transform::createLinearTransform(voxelMm);
+    return levelSetFromMesh(mesh, *openvdb::math::Transform::createLinearTransform(voxelMm),
+                            halfWidthVoxels);
+}
+
+openvdb::FloatGrid::Ptr levelSetFromMesh(const TriangleMesh& mesh,
+                                         const openvdb::math::Transform& transform,
+                                         float halfWidthVoxels) {
+    if (mesh.empty()) throw InvalidInput("", "mesh has no faces");
     const float hw = std::max(halfWidthVoxels, 3.0f);
     // meshToLevelSet takes world-space points and handles the sign by inside/outside flood fill.
-    auto grid =
-        openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(*xform, mesh.points, mesh.triangles, hw);
-    return grid;
+    return openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(transform, mesh.points,
+                                                              mesh.triangles, hw);
 }
 
 }  // namespace femo

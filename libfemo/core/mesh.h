@@ -61,5 +61,10 @@ TriangleMesh meshFromLevelSet(const openvdb::FloatGrid& grid, double isovalue = 
 /// @param halfWidthVoxels narrow-band half width, in voxels (>= 3)
 openvdb::FloatGrid::Ptr levelSetFromMesh(const TriangleMesh& mesh, double voxelMm,
                                          float halfWidthVoxels = 3.0f);
+/// @brief The same on the voxels of @a transform (a linear, uniform-scale transform), so the
+/// result composes with grids that share it (CSG needs one transform).
+openvdb::FloatGrid::Ptr levelSetFromMesh(const TriangleMesh& mesh,
+                                         const openvdb::math::Transform& transform,
+                                         float halfWidthVoxels = 3.0f);
 
 }  // namespace femo

@@ -470,6 +470,19 @@ SelfIntersectionReport findSelfIntersections(const TriangleMesh& mesh,
         maxPairs != 0 && (found.size() > maxPairs || (found.size() == maxPairs && stoppedEarly));
     const std::size_t shown = std::min<std::size_t>(8, report.pairs);
     report.examples.assign(found.begin(), found.begin() + std::ptrdiff_t(shown));
+    // Contact area: every face in a reported pair, counted once.
+    std::vector<std::uint32_t> faces;
+    for (std::size_t k = 0; k < report.pairs; ++k) {
+        faces.push_back(found[k][0]);
+        faces.push_back(found[k][1]);
+    }
+    std::sort(faces.begin(), faces.end());
+    faces.erase(std::unique(faces.begin(), faces.end()), faces.end());
+    for (std::uint32_t f : faces) {
+        const auto& t = mesh.triangles[f];
+        const openvdb::Vec3d a(mesh.points[t[0]]), b(mesh.points[t[1]]), c(mesh.points[t[2]]);
+        report.intersectingAreaMm2 += 0.5 * (b - a).cross(c - a).length();
+    }
     return report;
 }
 

@@ -22,6 +22,8 @@ struct SelfIntersectionReport {
     std::vector<std::array<std::uint32_t, 2>> examples;
     /// The search stopped at maxPairs: there may be more pairs than @ref pairs.
     bool truncated = false;
+    /// Area of the faces in the reported pairs, each counted once (the contact area), mm^2.
+    double intersectingAreaMm2 = 0.0;
 };
 
 /// @brief Pairs of non-adjacent triangles of @a mesh that intersect (cross or touch).

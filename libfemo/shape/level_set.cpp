@@ -1,6 +1,8 @@
 #include "libfemo/shape/level_set.h"
 
+#include <openvdb/tools/Interpolation.h>
 #include <openvdb/tools/SignedFloodFill.h>
+#include <openvdb/tree/LeafManager.h>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
@@ -124,6 +126,40 @@ openvdb::FloatGrid::Ptr levelSetOfShape(const Shape& shape, double h, float half
     }
     openvdb::tools::signedFloodFill(grid->tree());
     return grid;
+}
+
+openvdb::FloatGrid::Ptr resampledLevelSet(const openvdb::FloatGrid& fine, double voxelMm) {
+    auto xf = openvdb::math::Transform::createLinearTransform(voxelMm);
+    const float bg = std::max(fine.background(), float(1.5 * voxelMm));
+    auto out = openvdb::FloatGrid::create(bg);
+    out->setTransform(xf);
+    out->setGridClass(openvdb::GRID_LEVEL_SET);
+    {
+        auto acc = out->getAccessor();
+        for (auto v = fine.cbeginValueOn(); v; ++v) {
+            if (!v.isVoxelValue()) continue;
+            acc.setValueOn(openvdb::Coord::round(xf->worldToIndex(fine.indexToWorld(v.getCoord()))),
+                           0.0f);
+        }
+    }
+    tbb::parallel_for(
+        openvdb::tree::IteratorRange<openvdb::FloatTree::LeafIter>(out->tree().beginLeaf()),
+        [&](auto& range) {
+            // GridSampler keeps a pointer to the accessor: a named one.
+            const openvdb::FloatGrid::ConstAccessor acc = fine.getConstAccessor();
+            openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor,
+                                        openvdb::tools::BoxSampler>
+                sampler(acc, fine.transform());
+            for (; range; ++range)
+                for (auto v = range.iterator()->beginValueOn(); v; ++v) {
+                    const float d = float(sampler.wsSample(xf->indexToWorld(v.getCoord())));
+                    v.setValue(std::clamp(d, -bg, bg));
+                }
+        });
+    openvdb::tools::signedFloodFill(out->tree());
+    out->insertMeta(fine);
+    out->setName(fine.getName());
+    return out;
 }
 
 }  // namespace femo::shape

@@ -1,0 +1,638 @@
+#include "libfemo/fetus/reposition.h"
+
+#include <openvdb/tools/Composite.h>
+#include <openvdb/tools/Interpolation.h>
+#include <openvdb/tools/LevelSetRebuild.h>
+#include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+
+#include <Eigen/Dense>
+#include <chrono>
+#include <openvdb/tools/FastSweeping.h>
+#include <openvdb/tools/Prune.h>
+#include <openvdb/tools/SignedFloodFill.h>
+#include <openvdb/tree/LeafManager.h>
+
+#include "libfemo/core/error.h"
+#include "libfemo/core/mesh_quality.h"
+#include "libfemo/core/metadata.h"
+#include "libfemo/shape/implicit.h"
+#include "libfemo/shape/level_set.h"
+
+namespace femo::fetus {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t0) {
+    return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+Eigen::Vector3d toEigen(const openvdb::Vec3s& v) { return {v[0], v[1], v[2]}; }
+Eigen::Vector3d toEigen(const openvdb::Vec3d& v) { return {v[0], v[1], v[2]}; }
+openvdb::Vec3d toVdb(const Eigen::Vector3d& v) { return {v[0], v[1], v[2]}; }
+void poll(openvdb::util::NullInterrupter* interrupter) {
+    if (interrupter && interrupter->wasInterrupted()) throw Interrupted("pose", "interrupted");
+}
+
+constexpr int kFetalBody = 20, kFluid = 12, kCord = 13, kPlacenta = 11, kSecondFetus = 40;
+constexpr int kAxialBones = 5;  // pelvis, abdomen, thorax, neck, head: kBones[0..4]
+
+openvdb::FloatGrid::Ptr levelSetOf(const openvdb::GridPtrVec& grids, int tissue) {
+    for (const auto& g : grids)
+        if (tissueIdOf(*g) == tissue)
+            if (auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
+                f && f->getGridClass() == openvdb::GRID_LEVEL_SET)
+                return f;
+    return nullptr;
+}
+
+/// Trilinear samples and central-difference gradients of a level set in world space; one per
+/// thread (the accessor caches).
+struct Probe {
+    const openvdb::FloatGrid* grid;
+    openvdb::FloatGrid::ConstAccessor acc;
+    double h;
+    explicit Probe(const openvdb::FloatGrid& g)
+        : grid(&g), acc(g.getConstAccessor()), h(0.5 * g.voxelSize()[0]) {}
+    double operator()(const Eigen::Vector3d& p) {
+        const openvdb::Vec3d i = grid->worldToIndex(toVdb(p));
+        return openvdb::tools::BoxSampler::sample(acc, i);
+    }
+    Eigen::Vector3d gradient(const Eigen::Vector3d& p) {
+        Eigen::Vector3d g;
+        for (int k = 0; k < 3; ++k) {
+            Eigen::Vector3d a = p, b = p;
+            a[k] += h;
+            b[k] -= h;
+            g[k] = ((*this)(a) - (*this)(b)) / (2 * h);
+        }
+        return g;
+    }
+};
+
+/// The same grid on @a xform's voxels (level sets of one UFU share a transform; a user's may not).
+openvdb::FloatGrid::Ptr onTransform(const openvdb::FloatGrid::Ptr& g,
+                                    const openvdb::math::Transform& xform) {
+    if (g->transform() == xform) return g;
+    return openvdb::tools::levelSetRebuild(*g, 0.f, 3.f, 3.f, &xform);
+}
+
+/// @a g resampled on voxels of @a v mm with its band widened by fast sweeping (Zhao 2004, as
+/// OpenVDB's dilateSdf) to @a outsideMm outside and @a insideMm inside.
+openvdb::FloatGrid::Ptr widened(const openvdb::FloatGrid& g, double v, double outsideMm,
+                                double insideMm) {
+    // The band resampled (trilinear) and widened by sweeping: levelSetRebuild would mesh the
+    // fine grid first, several times slower on a 0.5 mm UFU.
+    openvdb::FloatGrid::Ptr out = shape::resampledLevelSet(g, v);
+    if (outsideMm > 3 * v)
+        out = openvdb::tools::dilateSdf(*out, int(std::ceil(outsideMm / v)) - 3,
+                                        openvdb::tools::NN_FACE_EDGE, 1,
+                                        openvdb::tools::FastSweepingDomain::SWEEP_GREATER_THAN_ISOVALUE);
+    if (insideMm > 3 * v)
+        out = openvdb::tools::dilateSdf(*out, int(std::ceil(insideMm / v)) - 3,
+                                        openvdb::tools::NN_FACE_EDGE, 1,
+                                        openvdb::tools::FastSweepingDomain::SWEEP_LESS_THAN_ISOVALUE);
+    // The sweeping leaves the inactive values at +background: the interior is signed again.
+    openvdb::tools::signedFloodFill(out->tree());
+    out->setGridClass(openvdb::GRID_LEVEL_SET);
+    return out;
+}
+
+/// A level set copy that keeps @a like's name, class and metadata.
+openvdb::FloatGrid::Ptr stampedLike(openvdb::FloatGrid::Ptr g, const openvdb::GridBase& like) {
+    g->setName(like.getName());
+    g->setGridClass(openvdb::GRID_LEVEL_SET);
+    for (auto it = like.beginMeta(); it != like.endMeta(); ++it)
+        g->insertMeta(it->first, *it->second);
+    g->insertMeta(meta::kSource, openvdb::StringMetadata("femo pose"));
+    return g;
+}
+
+/// Voxels of @a organ (interior) that lie outside @a envelope: count.
+std::int64_t voxelsOutside(const openvdb::FloatGrid& organ, const openvdb::FloatGrid& envelope) {
+    using Range = openvdb::tree::IteratorRange<openvdb::FloatGrid::TreeType::LeafCIter>;
+    return tbb::parallel_reduce(
+        Range(organ.tree().cbeginLeaf()), std::int64_t(0),
+        [&](Range& r, std::int64_t n) {
+            auto acc = envelope.getConstAccessor();
+            for (; r; ++r)
+                for (auto v = r.iterator()->cbeginValueOn(); v; ++v) {
+                    if (!(*v < 0.f)) continue;
+                    const openvdb::Vec3d w = organ.indexToWorld(v.getCoord());
+                    if (openvdb::tools::BoxSampler::sample(acc, envelope.worldToIndex(w)) > 0.0)
+                        ++n;
+                }
+            return n;
+        },
+        std::plus<>());
+}
+
+/// Interior voxel positions of a level set (world mm) and their values.
+void interiorVoxels(const openvdb::FloatGrid& g, std::vector<Eigen::Vector3d>& pts) {
+    for (auto v = g.cbeginValueOn(); v; ++v)
+        if (*v < 0.f) pts.push_back(toEigen(g.indexToWorld(v.getCoord())));
+}
+
+}  // namespace
+
+double leastClearance(const std::vector<openvdb::Vec3s>& points, const openvdb::FloatGrid& levelSet,
+                      openvdb::Vec3d* where) {
+    struct Best {
+        double phi = -1e300;
+        std::size_t at = 0;
+    };
+    const Best b = tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, points.size(), 8192), Best{},
+        [&](const auto& r, Best best) {
+            Probe probe(levelSet);
+            for (std::size_t v = r.begin(); v != r.end(); ++v) {
+                const double phi = probe(toEigen(points[v]));
+                if (phi > best.phi || (phi == best.phi && v < best.at)) best = {phi, v};
+            }
+            return best;
+        },
+        [](const Best& a, const Best& c) {
+            return (a.phi > c.phi || (a.phi == c.phi && a.at < c.at)) ? a : c;
+        });
+    if (where && !points.empty()) *where = openvdb::Vec3d(points[b.at]);
+    return -b.phi;
+}
+
+Eigen::Vector3d uterusAxis(const openvdb::FloatGrid& cavity, const io::Landmarks& landmarks) {
+    std::vector<Eigen::Vector3d> pts;
+    interiorVoxels(cavity, pts);
+    if (pts.size() < 10) throw InvalidInput("amniotic cavity", "empty: no uterus axis");
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    for (const auto& p : pts) c += p;
+    c /= double(pts.size());
+    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+    for (const auto& p : pts) cov += (p - c) * (p - c).transpose();
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+    if (eig.info() != Eigen::Success)
+        throw SolverError("amniotic cavity", "principal axes failed");
+    Eigen::Vector3d u = eig.eigenvectors().col(2);  // largest eigenvalue last
+    Eigen::Vector3d away(0, 0, 1);
+    if (landmarks.has("femoral_head_left") && landmarks.has("femoral_head_right"))
+        away = c - 0.5 * (toEigen(landmarks.at("femoral_head_left")) +
+                          toEigen(landmarks.at("femoral_head_right")));
+    return u.dot(away) < 0 ? Eigen::Vector3d(-u) : u;
+}
+
+Eigen::Isometry3d fitInside(const std::vector<openvdb::Vec3s>& points,
+                            const openvdb::FloatGrid& cavity, double clearanceMm, int iterations,
+                            double maxTranslationMm, double maxRotationDeg, double* least) {
+    const double maxRotationRad = maxRotationDeg * M_PI / 180.0;
+    // A subsample of at most ~30k points drives the fit; the caller checks all of them.
+    const std::size_t stride = std::max<std::size_t>(1, points.size() / 30000);
+    std::vector<Eigen::Vector3d> p;
+    for (std::size_t v = 0; v < points.size(); v += stride) p.push_back(toEigen(points[v]));
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    const auto energyAt = [&](const Eigen::Isometry3d& X, Eigen::Matrix<double, 6, 6>* JtJ,
+                              Eigen::Matrix<double, 6, 1>* Jtr, const Eigen::Vector3d& pivot) {
+        struct Acc {
+            double e = 0;
+            Eigen::Matrix<double, 6, 6> A = Eigen::Matrix<double, 6, 6>::Zero();
+            Eigen::Matrix<double, 6, 1> b = Eigen::Matrix<double, 6, 1>::Zero();
+        };
+        const Acc a = tbb::parallel_reduce(
+            tbb::blocked_range<std::size_t>(0, p.size(), 2048), Acc{},
+            [&](const auto& r, Acc acc) {
+                Probe probe(cavity);
+                for (std::size_t k = r.begin(); k != r.end(); ++k) {
+                    const Eigen::Vector3d x = X * p[k];
+                    const double res = probe(x) + clearanceMm;
+                    if (res <= 0) continue;
+                    acc.e += res * res;
+                    if (!JtJ) continue;
+                    const Eigen::Vector3d g = probe.gradient(x);
+                    // d phi / d(omega, t) of x -> R(omega)(x - pivot) + pivot + t.
+                    Eigen::Matrix<double, 6, 1> j;
+                    j << (x - pivot).cross(g), g;
+                    acc.A += j * j.transpose();
+                    acc.b += j * res;
+                }
+                return acc;
+            },
+            [](Acc x, const Acc& y) {
+                x.e += y.e;
+                x.A += y.A;
+                x.b += y.b;
+                return x;
+            });
+        if (JtJ) *JtJ = a.A, *Jtr = a.b;
+        return a.e;
+    };
+    Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+    for (const auto& x : p) centroid += x;
+    centroid /= double(std::max<std::size_t>(1, p.size()));
+    double mu = 1e-3;
+    for (int it = 0; it < iterations; ++it) {
+        const Eigen::Vector3d pivot = T * centroid;
+        Eigen::Matrix<double, 6, 6> A;
+        Eigen::Matrix<double, 6, 1> b;
+        const double e = energyAt(T, &A, &b, pivot);
+        if (e == 0) break;
+        // Levenberg-Marquardt: (J^T J + mu diag) delta = -J^T r, mu adapted on success.
+        bool improved = false;
+        for (int tries = 0; tries < 8 && !improved; ++tries) {
+            Eigen::Matrix<double, 6, 6> M = A;
+            M.diagonal() += mu * (A.diagonal().array() + 1e-9).matrix();
+            const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(M);
+            if (ldlt.info() != Eigen::Success) throw SolverError("cavity fit", "step failed");
+            const Eigen::Matrix<double, 6, 1> d = -ldlt.solve(b);
+            Eigen::Isometry3d step = Eigen::Isometry3d::Identity();
+            const double angle = d.head<3>().norm();
+            if (angle > 0) step.linear() = Eigen::AngleAxisd(angle, d.head<3>() / angle).toRotationMatrix();
+            step.translation() = pivot - step.linear() * pivot + d.tail<3>();
+            const Eigen::Isometry3d next = step * T;
+            // A small correction only: a step beyond the reach is refused like a worse one
+            // (a large rotation would undo the pose, e.g. turn a transverse lie back).
+            const bool inReach =
+                Eigen::AngleAxisd(next.linear()).angle() <= maxRotationRad &&
+                (next * centroid - centroid).norm() <= maxTranslationMm;
+            if (inReach && energyAt(next, nullptr, nullptr, pivot) < e) {
+                T = next;
+                mu = std::max(1e-6, mu * 0.3);
+                improved = true;
+            } else {
+                mu *= 10;
+            }
+        }
+        if (!improved) break;
+    }
+    if (least) {
+        std::vector<openvdb::Vec3s> moved(points.size());
+        for (std::size_t v = 0; v < points.size(); ++v) {
+            const Eigen::Vector3d x = T * toEigen(points[v]);
+            moved[v] = openvdb::Vec3s(float(x[0]), float(x[1]), float(x[2]));
+        }
+        *least = leastClearance(moved, cavity);
+    }
+    return T;
+}
+
+RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landmarks& landmarks,
+                                 const PoseRequest& request, const RepositionOptions& options,
+                                 openvdb::util::NullInterrupter* interrupter) {
+    const auto tStart = Clock::now();
+    if (!(options.clearanceMm >= 0)) throw InvalidInput("clearanceMm", "must be >= 0");
+    if (!(options.cavityVoxelMm > 0)) throw InvalidInput("cavityVoxelMm", "must be positive");
+    if (options.cordSegments < 4) throw InvalidInput("cordSegments", "must be at least 4");
+    const openvdb::FloatGrid::Ptr envelope = levelSetOf(ufu, kFetalBody);
+    if (!envelope) throw InvalidInput("fetal_body", "the UFU has no fetal body level set (tissue 20)");
+    if (levelSetOf(ufu, kSecondFetus))
+        throw InvalidInput("fetal_body_2", "twins: femo pose poses a single fetus (tissue 20); "
+                                           "the second fetus (40-48) is not supported");
+    const openvdb::math::Transform& xform = envelope->transform();
+    const double voxel = envelope->voxelSize()[0];
+    RepositionResult res;
+    nlohmann::json& rep = res.report;
+    nlohmann::json timing;
+
+    // 1. Armature and weights on the envelope as segmented.
+    auto t0 = Clock::now();
+    res.restEnvelope = meshFromLevelSet(*envelope);
+    res.armature = buildArmature(landmarks, envelope.get(), readJointLimits(options.jointLimits));
+    const Armature& arm = res.armature;
+    timing["mesh_seconds"] = since(t0);
+    poll(interrupter);
+    BoneHeatReport heat;
+    res.weights =
+        boneHeatWeights(res.restEnvelope, arm, envelope.get(), options.heat, &heat, interrupter);
+    timing["weights_seconds"] = heat.remeshSeconds + heat.laplacianSeconds +
+                                heat.visibilitySeconds + heat.factorSeconds + heat.solveSeconds +
+                                heat.transferSeconds;
+    {
+        nlohmann::json bones = nlohmann::json::array();
+        std::array<double, kBoneCount> maxW{}, area{};
+        for (std::size_t v = 0; v < res.weights.size(); ++v)
+            for (int s = 0; s < SkinWeights::kMaxInfluences; ++s) {
+                const int j = res.weights.bones[v][s];
+                maxW[j] = std::max(maxW[j], double(res.weights.weights[v][s]));
+                if (s == 0) area[j] += 1;
+            }
+        for (int j = 0; j < kBoneCount; ++j)
+            bones.push_back({{"name", kBones[j].name},
+                             {"parent", kBones[j].parent < 0 ? "" : kBones[kBones[j].parent].name},
+                             {"length_mm", arm.bones[j].length()},
+                             {"dominant_vertices", area[j]},
+                             {"max_weight", maxW[j]}});
+        rep["bones"] = bones;
+        rep["weights"] = {{"vertices", heat.vertices},
+                          {"components", heat.components},
+                          {"vertices_seeing_no_bone", heat.verticesSeeingNoBone},
+                          {"components_seeing_no_bone", heat.componentsSeeingNoBone},
+                          {"max_influences", options.heat.maxInfluences},
+                          {"pruned_below", options.heat.pruneBelow},
+                          {"solve_vertices", heat.solveVertices},
+                          {"solve_voxel_mm", options.heat.solveVoxelMm},
+                          {"solver", heat.backend},
+                          {"remesh_seconds", heat.remeshSeconds},
+                          {"transfer_seconds", heat.transferSeconds},
+                          {"visibility_seconds", heat.visibilitySeconds},
+                          {"laplacian_seconds", heat.laplacianSeconds},
+                          {"factor_seconds", heat.factorSeconds},
+                          {"solve_seconds", heat.solveSeconds}};
+    }
+    poll(interrupter);
+
+    // 2. The cavity (fluid, fetus and cord as segmented) at the UFU's voxel, and on a coarser
+    // grid with a wide outer band for the fit.
+    t0 = Clock::now();
+    openvdb::FloatGrid::Ptr cavity = envelope->deepCopy();
+    for (int id : {kFluid, kCord})
+        if (auto g = levelSetOf(ufu, id))
+            openvdb::tools::csgUnion(*cavity, *onTransform(g, xform)->deepCopy());
+    timing["cavity_union_seconds"] = since(t0);
+    const openvdb::FloatGrid::Ptr cavityWide =
+        widened(*cavity, options.cavityVoxelMm, options.maxFitTranslationMm + 5.0, 3.0 * options.cavityVoxelMm);
+    timing["cavity_wide_seconds"] = since(t0);
+    const Eigen::Vector3d uAxis = uterusAxis(*cavityWide, landmarks);
+    timing["cavity_seconds"] = since(t0);
+    poll(interrupter);
+
+    // 3. The pose: bones (limits), presentation, the user's root motion, IK.
+    Pose pose = request.spec.pose;
+    const std::vector<ClampedJoint> clamped = clampToLimits(arm, pose);
+    if (options.strict && !clamped.empty()) {
+        const auto& c = clamped.front();
+        throw InvalidInput(c.bone, "the pose exceeds the joint limits (requested [" +
+                                       std::to_string(c.requestedDeg[0]) + ", " +
+                                       std::to_string(c.requestedDeg[1]) + ", " +
+                                       std::to_string(c.requestedDeg[2]) +
+                                       "] deg); without --strict it is clamped");
+    }
+    {
+        const auto G = forwardKinematics(arm, pose);
+        const Eigen::Vector3d centroid = armatureCentroid(arm, &G);
+        Eigen::Isometry3d user = Eigen::Isometry3d::Identity();
+        user.linear() = request.spec.rootRotation;
+        user.translation() =
+            centroid - request.spec.rootRotation * centroid + request.spec.rootTranslationMm;
+        pose.root = user * presentationRoot(request.spec.presentation, posedCranialAxis(arm, G),
+                                            uAxis, centroid);
+    }
+    std::vector<IkResult> ik;
+    if (!request.targets.empty()) ik = solveIk(arm, pose, request.targets, options.ik);
+    nlohmann::json clampedJson = nlohmann::json::array();
+    for (const auto& c : clamped)
+        clampedJson.push_back({{"bone", c.bone},
+                               {"requested_deg", {c.requestedDeg[0], c.requestedDeg[1], c.requestedDeg[2]}},
+                               {"applied_deg", {c.appliedDeg[0], c.appliedDeg[1], c.appliedDeg[2]}}});
+    rep["joint_limits_clamped"] = clampedJson;
+    nlohmann::json ikJson = nlohmann::json::array();
+    for (const auto& r : ik)
+        ikJson.push_back({{"effector", r.effector},
+                          {"target_mm", {r.target[0], r.target[1], r.target[2]}},
+                          {"reached_mm", {r.reached[0], r.reached[1], r.reached[2]}},
+                          {"residual_mm", r.residualMm},
+                          {"iterations", r.iterations}});
+    rep["ik"] = ikJson;
+    poll(interrupter);
+
+    // 4. Skin the envelope; fit it into the cavity (the correction becomes part of the root).
+    t0 = Clock::now();
+    auto G = forwardKinematics(arm, pose);
+    TriangleMesh posed = skinMesh(res.restEnvelope, res.weights, G, options.skinning);
+    // The check is on the UFU's own voxels, to within half of one (the resolution of the
+    // segmentation); the fit samples the coarser wide grid and aims a quarter voxel beyond.
+    const double restClearance = leastClearance(res.restEnvelope.points, *cavity);
+    const double wanted = std::min(options.clearanceMm, restClearance);
+    openvdb::Vec3d where;
+    double finalClearance = leastClearance(posed.points, *cavity, &where);
+    Eigen::Isometry3d fit = Eigen::Isometry3d::Identity();
+    if (finalClearance < wanted) {  // the correction only where the pose needs it
+        double fitted = 0;
+        fit = fitInside(posed.points, *cavityWide, wanted + 0.25 * voxel, options.fitIterations,
+                        options.maxFitTranslationMm, options.maxFitRotationDeg, &fitted);
+        pose.root = fit * pose.root;
+        G = forwardKinematics(arm, pose);
+        posed = skinMesh(res.restEnvelope, res.weights, G, options.skinning);
+        finalClearance = leastClearance(posed.points, *cavity, &where);
+    }
+    const bool fits = finalClearance >= wanted - 0.5 * voxel;
+    const Eigen::Vector3d centroidBefore = armatureCentroid(arm, &G);  // G includes the fit
+    const Eigen::Vector3d fitShift = centroidBefore - fit.inverse() * centroidBefore;
+    {
+        const Eigen::AngleAxisd aa(fit.linear());
+        rep["cavity"] = {{"clearance_wanted_mm", options.clearanceMm},
+                         {"clearance_as_segmented_mm", restClearance},
+                         {"clearance_required_mm", wanted},
+                         {"least_clearance_mm", finalClearance},
+                         {"least_clearance_at", {where[0], where[1], where[2]}},
+                         {"fits", fits},
+                         {"fit_rotation_deg", aa.angle() * 180.0 / M_PI},
+                         {"fit_centroid_shift_mm", fitShift.norm()},
+                         {"uterus_axis", {uAxis[0], uAxis[1], uAxis[2]}}};
+    }
+    if (!fits && !options.allowOutside)
+        throw InvalidInput(request.spec.name.empty() ? "pose" : request.spec.name,
+                           "the posed fetus does not fit in the amniotic cavity (least "
+                           "clearance " + std::to_string(finalClearance) + " mm, needs " +
+                           std::to_string(wanted) + " mm); --allow-outside keeps it");
+    timing["skin_fit_seconds"] = since(t0);
+    res.pose = pose;
+    res.bones = G;
+    poll(interrupter);
+
+    // 5. Envelope checks: volume, inverted faces, self-intersections.
+    t0 = Clock::now();
+    const double volRest = enclosedVolume(res.restEnvelope), volPosed = enclosedVolume(posed);
+    std::size_t inverted = 0;
+    std::vector<std::uint8_t> moved(posed.triangles.size(), 0);
+    for (std::size_t f = 0; f < posed.triangles.size(); ++f) {
+        const auto& t = posed.triangles[f];
+        const Eigen::Vector3d a = toEigen(res.restEnvelope.points[t[0]]),
+                              b = toEigen(res.restEnvelope.points[t[1]]),
+                              c = toEigen(res.restEnvelope.points[t[2]]);
+        const Eigen::Vector3d a2 = toEigen(posed.points[t[0]]), b2 = toEigen(posed.points[t[1]]),
+                              c2 = toEigen(posed.points[t[2]]);
+        const Eigen::Vector3d n = (b - a).cross(c - a), n2 = (b2 - a2).cross(c2 - a2);
+        const Eigen::Vector3d nr = G[res.weights.dominant(t[0])].linear() * n;
+        if (n.norm() > 1e-12 && nr.dot(n2) < 0) ++inverted;
+        // Faces whose shape changed (not a rigid copy of the rest) are checked for contact.
+        const Eigen::Isometry3d& g = G[res.weights.dominant(t[0])];
+        if ((g * a - a2).norm() + (g * b - b2).norm() + (g * c - c2).norm() > 1e-4) moved[f] = 1;
+    }
+    const SelfIntersectionReport si = findSelfIntersections(posed, &moved, 200000);
+    const MeshReport posedTopology = analyzeMesh(posed);
+    rep["envelope"] = {{"vertices", posed.points.size()},
+                       {"faces", posed.triangles.size()},
+                       {"closed", posedTopology.closed},
+                       {"volume_rest_ml", volRest / 1000.0},
+                       {"volume_posed_ml", volPosed / 1000.0},
+                       {"volume_change_percent", 100.0 * (volPosed - volRest) / volRest},
+                       {"inverted_faces", inverted},
+                       {"self_intersecting_pairs", si.pairs},
+                       {"self_intersection_search_truncated", si.truncated},
+                       {"contact_area_mm2", si.intersectingAreaMm2},
+                       {"skinning", skinningMethodName(options.skinning)}};
+    timing["checks_seconds"] = since(t0);
+    poll(interrupter);
+
+    // 6. Posed level sets: the envelope, the organs (rigid or skinned, reposition.h).
+    t0 = Clock::now();
+    const bool unchanged = pose.isIdentity();
+    openvdb::FloatGrid::Ptr posedEnvelope =
+        unchanged ? envelope : stampedLike(levelSetFromMesh(posed, xform, 3.f), *envelope);
+    std::array<bool, kBoneCount> axial{};
+    for (int j = 0; j < kAxialBones; ++j) axial[j] = true;
+    nlohmann::json organs = nlohmann::json::array();
+    std::map<int, openvdb::FloatGrid::Ptr> posedGrids{{kFetalBody, posedEnvelope}};
+    for (const auto& g : ufu) {
+        const int id = tissueIdOf(*g);
+        if (id <= kFetalBody || id > 28) continue;
+        auto organ = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
+        if (!organ || organ->getGridClass() != openvdb::GRID_LEVEL_SET) continue;
+        const TriangleMesh mesh = meshFromLevelSet(*organ);
+        if (mesh.empty()) continue;
+        const SkinWeights w =
+            interpolateWeights(res.restEnvelope.points, res.weights, mesh.points, arm, 8, &axial);
+        std::array<double, kAxialBones> total{};
+        for (std::size_t v = 0; v < w.size(); ++v)
+            for (int s = 0; s < SkinWeights::kMaxInfluences; ++s)
+                if (w.bones[v][s] < kAxialBones) total[w.bones[v][s]] += w.weights[v][s];
+        const int dominant = int(std::max_element(total.begin(), total.end()) - total.begin());
+        const double share = total[dominant] / std::max(1e-12, double(w.size()));
+        const bool rigid = share >= options.rigidOrganShare;
+        TriangleMesh moved;
+        if (rigid) {
+            moved.triangles = mesh.triangles;
+            moved.points.resize(mesh.points.size());
+            for (std::size_t v = 0; v < mesh.points.size(); ++v) {
+                const Eigen::Vector3d x = G[dominant] * toEigen(mesh.points[v]);
+                moved.points[v] = openvdb::Vec3s(float(x[0]), float(x[1]), float(x[2]));
+            }
+        } else {
+            moved = skinMesh(mesh, w, G, options.skinning);
+        }
+        openvdb::FloatGrid::Ptr posedOrgan =
+            unchanged ? organ
+                      : stampedLike(levelSetFromMesh(moved, organ->transform(), 3.f), *organ);
+        const std::int64_t outside = voxelsOutside(*posedOrgan, *posedEnvelope);
+        const double vRest = enclosedVolume(mesh), vPosed = enclosedVolume(moved);
+        organs.push_back({{"tissue_id", id},
+                          {"name", organ->getName()},
+                          {"follows", rigid ? std::string("rigid:") + kBones[dominant].name
+                                            : std::string("skinned")},
+                          {"dominant_share", share},
+                          {"volume_rest_ml", vRest / 1000.0},
+                          {"volume_posed_ml", vPosed / 1000.0},
+                          {"voxels_outside_envelope", outside},
+                          {"ml_outside_envelope",
+                           double(outside) * std::pow(posedOrgan->voxelSize()[0], 3) / 1000.0}});
+        posedGrids[id] = posedOrgan;
+        res.posedOrgans[id] = std::move(moved);
+        poll(interrupter);
+    }
+    rep["organs"] = organs;
+    timing["organs_seconds"] = since(t0);
+
+    // 7. The UFU around the posed fetus: the cord re-routed, the fluid recomputed.
+    t0 = Clock::now();
+    openvdb::FloatGrid::Ptr cord = levelSetOf(ufu, kCord), fluid = levelSetOf(ufu, kFluid);
+    const openvdb::FloatGrid::Ptr placenta = levelSetOf(ufu, kPlacenta);
+    if (!unchanged && cord && placenta) {
+        std::vector<Eigen::Vector3d> inside;
+        interiorVoxels(*cord, inside);
+        if (inside.empty()) throw InvalidInput(cord->getName(), "the umbilical cord is empty");
+        Probe placentaProbe(*placenta), fetusProbe(*envelope);
+        Eigen::Vector3d insertion = inside[0], umbilicus = inside[0];
+        double bestP = 1e300, bestF = 1e300;
+        for (const auto& p : inside) {
+            const double a = placentaProbe(p), b = fetusProbe(p);
+            if (a < bestP) bestP = a, insertion = p;
+            if (b < bestF) bestF = b, umbilicus = p;
+        }
+        // Radius of a tube from its volume and area: V = pi r^2 L, A = 2 pi r L -> r = 2V/A.
+        const MeshReport cm = analyzeMesh(meshFromLevelSet(*cord));
+        const double radius = std::clamp(2.0 * std::abs(cm.volumeMm3) / cm.areaMm2, voxel, 20.0);
+        const Eigen::Vector3d target = G[1] * umbilicus;  // the abdomen bone carries it
+        // The path: a polyline relaxed (Laplacian smoothing) away from the posed fetus and
+        // inside the cavity, its ends held, re-spaced along its length every step.
+        const openvdb::FloatGrid::Ptr fetusWide = widened(*posedEnvelope, options.cavityVoxelMm, 10.0, 80.0);
+        Probe fp(*fetusWide), cp(*cavityWide);
+        const int n = options.cordSegments;
+        std::vector<Eigen::Vector3d> path(std::size_t(n) + 1);
+        for (int i = 0; i <= n; ++i) path[i] = insertion + (target - insertion) * (double(i) / n);
+        const double keep = radius + options.clearanceMm;
+        for (int it = 0; it < 300; ++it) {
+            std::vector<Eigen::Vector3d> next = path;
+            for (int i = 1; i < n; ++i) {
+                Eigen::Vector3d x = path[i] + 0.5 * (0.5 * (path[i - 1] + path[i + 1]) - path[i]);
+                const bool nearUmbilicus = (x - target).norm() < 3.0 * radius;
+                const double df = fp(x);
+                if (!nearUmbilicus && df < keep) {
+                    const Eigen::Vector3d g = fp.gradient(x);
+                    if (g.norm() > 1e-9) x += (keep - df) * g.normalized();
+                }
+                const double dc = cp(x);
+                if (dc > -radius) {
+                    const Eigen::Vector3d g = cp.gradient(x);
+                    if (g.norm() > 1e-9) x -= (dc + radius) * g.normalized();
+                }
+                next[i] = x;
+            }
+            // Re-space by arc length so the segments stay even.
+            std::vector<double> s(std::size_t(n) + 1, 0.0);
+            for (int i = 1; i <= n; ++i) s[i] = s[i - 1] + (next[i] - next[i - 1]).norm();
+            for (int i = 1; i < n; ++i) {
+                const double want = s[n] * double(i) / n;
+                int k = 1;
+                while (k < n && s[k] < want) ++k;
+                const double f = (want - s[k - 1]) / std::max(1e-12, s[k] - s[k - 1]);
+                path[i] = next[k - 1] + f * (next[k] - next[k - 1]);
+            }
+        }
+        std::vector<shape::ShapePtr> pieces;
+        double length = 0, least = 1e300;
+        for (int i = 0; i < n; ++i) {
+            pieces.push_back(shape::capsule(toVdb(path[i]), toVdb(path[i + 1]), radius));
+            length += (path[i + 1] - path[i]).norm();
+            if ((path[i] - target).norm() >= 3.0 * radius) least = std::min(least, fp(path[i]) - radius);
+        }
+        const shape::ShapePtr tube = shape::unite(pieces);
+        openvdb::FloatGrid::Ptr tubeGrid =
+            onTransform(shape::levelSetOfShape(*tube, voxel, 3.f, interrupter), xform)->deepCopy();
+        openvdb::FloatGrid::Ptr inCavity = cavity->deepCopy();
+        openvdb::tools::csgIntersection(*tubeGrid, *inCavity);
+        cord = stampedLike(tubeGrid, *cord);
+        rep["cord"] = {{"rerouted", true},
+                       {"radius_mm", radius},
+                       {"length_mm", length},
+                       {"placental_insertion", {insertion[0], insertion[1], insertion[2]}},
+                       {"umbilicus_rest", {umbilicus[0], umbilicus[1], umbilicus[2]}},
+                       {"umbilicus_posed", {target[0], target[1], target[2]}},
+                       {"least_clearance_to_fetus_mm", least}};
+        posedGrids[kCord] = cord;
+    } else {
+        rep["cord"] = {{"rerouted", false},
+                       {"why", unchanged ? "identity pose" : "the UFU has no cord or placenta"}};
+    }
+    if (!unchanged && fluid) {
+        openvdb::FloatGrid::Ptr f = cavity->deepCopy();
+        openvdb::tools::csgDifference(*f, *posedEnvelope->deepCopy());
+        if (cord) openvdb::tools::csgDifference(*f, *onTransform(cord, xform)->deepCopy());
+        posedGrids[kFluid] = stampedLike(f, *fluid);
+    }
+    timing["ufu_seconds"] = since(t0);
+
+    // 8. The whole UFU, posed grids in place of the originals.
+    for (const auto& g : ufu) {
+        const int id = tissueIdOf(*g);
+        auto it = posedGrids.find(id);
+        res.grids.push_back(it != posedGrids.end() && (id == kFetalBody || id == kFluid ||
+                                                       id == kCord || (id > kFetalBody && id <= 28))
+                                ? openvdb::GridBase::Ptr(it->second)
+                                : g);
+    }
+    res.posedEnvelope = std::move(posed);
+    timing["total_seconds"] = since(tStart);
+    rep["timing"] = timing;
+    rep["pose"] = poseToJson(res.pose);
+    return res;
+}
+
+}  // namespace femo::fetus
