@@ -40,3 +40,6 @@ add_test(NAME StageRule.CatchesViolations
           ${CMAKE_CURRENT_SOURCE_DIR}/data/include_check)
 set_tests_properties(StageRule.CatchesViolations PROPERTIES PASS_REGULAR_EXPRESSION
   "core/upward.h:3: stage 'core' includes 'libfemo/io/mesh_io.h'.*shape/sideways.cpp:3: stage 'shape' includes 'libfemo/io/vdb_io.h'.*surface/itk.cpp:2: ITK header.*3 violations")
+
+# The fetus tests read the glTF they write with tinygltf (header-only, Debian's libtinygltf-dev).
+target_include_directories(test_fetus PRIVATE ${TINYGLTF_INCLUDE_DIR})

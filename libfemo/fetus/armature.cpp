@@ -192,11 +192,13 @@ std::array<Eigen::Isometry3d, kBoneCount> forwardKinematics(const Armature& arma
     std::array<Eigen::Isometry3d, kBoneCount> G;
     for (int j = 0; j < kBoneCount; ++j) {
         const Bone& b = armature.bones[j];
-        const Eigen::Matrix3d D =
-            b.frame * rotationFromEulerXyzDeg(pose.eulerDeg[j]) * b.frame.transpose();
         Eigen::Isometry3d local = Eigen::Isometry3d::Identity();  // rotate about the rest pivot
-        local.linear() = D;
-        local.translation() = b.joint - D * b.joint;
+        if (pose.eulerDeg[j] != Eigen::Vector3d::Zero()) {  // B B^T is I only to rounding
+            const Eigen::Matrix3d D =
+                b.frame * rotationFromEulerXyzDeg(pose.eulerDeg[j]) * b.frame.transpose();
+            local.linear() = D;
+            local.translation() = b.joint - D * b.joint;
+        }
         G[j] = (kBones[j].parent < 0 ? pose.root : G[kBones[j].parent]) * local;
     }
     return G;

@@ -12,6 +12,7 @@
 #include <chrono>
 #include <openvdb/tools/FastSweeping.h>
 #include <openvdb/tools/Prune.h>
+#include <openvdb/tools/ValueTransformer.h>
 #include <openvdb/tools/SignedFloodFill.h>
 #include <openvdb/tree/LeafManager.h>
 
@@ -341,10 +342,21 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
     // 2. The cavity (fluid, fetus and cord as segmented) at the UFU's voxel, and on a coarser
     // grid with a wide outer band for the fit.
     t0 = Clock::now();
+    // The parts share their interfaces, where the union's distance is ~0 (a seam along the
+    // fetal skin): the union is rebuilt at the half-voxel iso-surface, which holds the seams
+    // inside, and shifted back by the half voxel (a closing by half a voxel).
     openvdb::FloatGrid::Ptr cavity = envelope->deepCopy();
     for (int id : {kFluid, kCord})
         if (auto g = levelSetOf(ufu, id))
             openvdb::tools::csgUnion(*cavity, *onTransform(g, xform)->deepCopy());
+    {
+        const float half = float(0.5 * voxel);
+        cavity = openvdb::tools::levelSetRebuild(*cavity, half, 3.f, 3.f, &xform);
+        openvdb::tools::foreach(cavity->beginValueAll(),
+                                [half](const openvdb::FloatGrid::ValueAllIter& it) {
+                                    it.setValue(*it + half);
+                                });
+    }
     timing["cavity_union_seconds"] = since(t0);
     const openvdb::FloatGrid::Ptr cavityWide =
         widened(*cavity, options.cavityVoxelMm, options.maxFitTranslationMm + 5.0, 3.0 * options.cavityVoxelMm);
@@ -558,10 +570,13 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
         std::vector<Eigen::Vector3d> path(std::size_t(n) + 1);
         for (int i = 0; i <= n; ++i) path[i] = insertion + (target - insertion) * (double(i) / n);
         const double keep = radius + options.clearanceMm;
-        for (int it = 0; it < 300; ++it) {
+        for (int it = 0; it < 340; ++it) {
+            // The last 40 steps only project (no smoothing), so the constraints hold at the end.
+            const double smoothing = it < 300 ? 0.5 : 0.0;
             std::vector<Eigen::Vector3d> next = path;
             for (int i = 1; i < n; ++i) {
-                Eigen::Vector3d x = path[i] + 0.5 * (0.5 * (path[i - 1] + path[i + 1]) - path[i]);
+                Eigen::Vector3d x =
+                    path[i] + smoothing * (0.5 * (path[i - 1] + path[i + 1]) - path[i]);
                 const bool nearUmbilicus = (x - target).norm() < 3.0 * radius;
                 const double df = fp(x);
                 if (!nearUmbilicus && df < keep) {
