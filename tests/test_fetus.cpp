@@ -35,18 +35,28 @@ using openvdb::Vec3d;
 /// A stick-figure fetus standing head up (fetal frame = world: x left, y dorsal, z cranial),
 /// limbs held away from the trunk so each segment's skin is its own.
 io::Landmarks stickLandmarks(const Vec3d& offset = Vec3d(0.0)) {
-    const std::map<std::string, Vec3d> p = {
-        {"sacrum", {0, 0, 0}},          {"bladder", {0, -12, -8}},
-        {"t10", {0, 0, 45}},            {"c7", {0, 0, 90}},
-        {"c1", {0, 0, 104}},            {"cortex_center", {0, -4, 128}},
-        {"humeral_head_l", {22, 0, 86}}, {"elbow_l", {48, 0, 70}},
-        {"wrist_l", {72, 0, 56}},       {"metacarpus_l", {82, 0, 50}},
-        {"humeral_head_r", {-22, 0, 86}}, {"elbow_r", {-48, 0, 70}},
-        {"wrist_r", {-72, 0, 56}},      {"metacarpus_r", {-82, 0, 50}},
-        {"femoral_head_l", {14, 0, -6}}, {"knee_l", {26, 0, -50}},
-        {"ankle_l", {34, 0, -92}},      {"metatarsus_l", {34, -14, -98}},
-        {"femoral_head_r", {-14, 0, -6}}, {"knee_r", {-26, 0, -50}},
-        {"ankle_r", {-34, 0, -92}},     {"metatarsus_r", {-34, -14, -98}}};
+    const std::map<std::string, Vec3d> p = {{"sacrum", {0, 0, 0}},
+                                            {"bladder", {0, -12, -8}},
+                                            {"t10", {0, 0, 45}},
+                                            {"c7", {0, 0, 90}},
+                                            {"c1", {0, 0, 104}},
+                                            {"cortex_center", {0, -4, 128}},
+                                            {"humeral_head_l", {22, 0, 86}},
+                                            {"elbow_l", {48, 0, 70}},
+                                            {"wrist_l", {72, 0, 56}},
+                                            {"metacarpus_l", {82, 0, 50}},
+                                            {"humeral_head_r", {-22, 0, 86}},
+                                            {"elbow_r", {-48, 0, 70}},
+                                            {"wrist_r", {-72, 0, 56}},
+                                            {"metacarpus_r", {-82, 0, 50}},
+                                            {"femoral_head_l", {14, 0, -6}},
+                                            {"knee_l", {26, 0, -50}},
+                                            {"ankle_l", {34, 0, -92}},
+                                            {"metatarsus_l", {34, -14, -98}},
+                                            {"femoral_head_r", {-14, 0, -6}},
+                                            {"knee_r", {-26, 0, -50}},
+                                            {"ankle_r", {-34, 0, -92}},
+                                            {"metatarsus_r", {-34, -14, -98}}};
     io::Landmarks lm;
     for (const auto& [k, v] : p) lm.points[k] = v + offset;
     return lm;
@@ -55,18 +65,24 @@ io::Landmarks stickLandmarks(const Vec3d& offset = Vec3d(0.0)) {
 /// The envelope: round cones along the bones, a head sphere, a thick trunk.
 shape::ShapePtr stickBody(const io::Landmarks& lm) {
     const auto P = [&](const char* n) { return lm.at(n); };
-    std::vector<shape::ShapePtr> parts = {
-        shape::roundCone(P("sacrum"), P("c7"), 20, 17), shape::sphere(P("cortex_center"), 24),
-        shape::capsule(P("c7"), P("c1"), 9)};
+    std::vector<shape::ShapePtr> parts = {shape::roundCone(P("sacrum"), P("c7"), 20, 17),
+                                          shape::sphere(P("cortex_center"), 24),
+                                          shape::capsule(P("c7"), P("c1"), 9)};
     for (const char* s : {"l", "r"}) {
         const std::string x(s);
         parts.push_back(shape::capsule(P("c7"), P(("humeral_head_" + x).c_str()), 8));
-        parts.push_back(shape::roundCone(P(("humeral_head_" + x).c_str()), P(("elbow_" + x).c_str()), 7, 6));
-        parts.push_back(shape::roundCone(P(("elbow_" + x).c_str()), P(("wrist_" + x).c_str()), 6, 5));
-        parts.push_back(shape::roundCone(P(("wrist_" + x).c_str()), P(("metacarpus_" + x).c_str()), 5, 4));
-        parts.push_back(shape::roundCone(P(("femoral_head_" + x).c_str()), P(("knee_" + x).c_str()), 9, 7));
-        parts.push_back(shape::roundCone(P(("knee_" + x).c_str()), P(("ankle_" + x).c_str()), 7, 5));
-        parts.push_back(shape::roundCone(P(("ankle_" + x).c_str()), P(("metatarsus_" + x).c_str()), 5, 4));
+        parts.push_back(
+            shape::roundCone(P(("humeral_head_" + x).c_str()), P(("elbow_" + x).c_str()), 7, 6));
+        parts.push_back(
+            shape::roundCone(P(("elbow_" + x).c_str()), P(("wrist_" + x).c_str()), 6, 5));
+        parts.push_back(
+            shape::roundCone(P(("wrist_" + x).c_str()), P(("metacarpus_" + x).c_str()), 5, 4));
+        parts.push_back(
+            shape::roundCone(P(("femoral_head_" + x).c_str()), P(("knee_" + x).c_str()), 9, 7));
+        parts.push_back(
+            shape::roundCone(P(("knee_" + x).c_str()), P(("ankle_" + x).c_str()), 7, 5));
+        parts.push_back(
+            shape::roundCone(P(("ankle_" + x).c_str()), P(("metatarsus_" + x).c_str()), 5, 4));
     }
     return shape::smoothUnion(parts, 2.0);
 }
@@ -112,8 +128,9 @@ TEST(Armature, BonesFollowTheLandmarksAndTheHierarchy) {
                         (a.bones[j].joint - a.bones[p].joint).norm() < 1e-12)
                 << kBones[j].name;
         EXPECT_NEAR(a.bones[j].frame.determinant(), 1.0, 1e-12);
-        EXPECT_NEAR((a.bones[j].frame.transpose() * a.bones[j].frame -
-                     Eigen::Matrix3d::Identity()).norm(), 0.0, 1e-12);
+        EXPECT_NEAR(
+            (a.bones[j].frame.transpose() * a.bones[j].frame - Eigen::Matrix3d::Identity()).norm(),
+            0.0, 1e-12);
     }
     EXPECT_NEAR(a.cranial.dot(Eigen::Vector3d(0, 0, 1)), 1.0, 1e-12);
     EXPECT_NEAR(a.left.dot(Eigen::Vector3d(1, 0, 0)), 1.0, 1e-12);
@@ -149,8 +166,10 @@ TEST(Armature, EulerRoundTripAndForwardKinematicsMovesOnlyTheSubtree) {
         bool inSubtree = false;
         for (int k = j; k >= 0; k = kBones[k].parent) inSubtree |= k == thigh;
         const double moved = (G[j] * a.bones[j].end - a.bones[j].end).norm();
-        if (inSubtree) EXPECT_GT(moved, 5.0) << kBones[j].name;
-        else EXPECT_EQ(moved, 0.0) << kBones[j].name;
+        if (inSubtree)
+            EXPECT_GT(moved, 5.0) << kBones[j].name;
+        else
+            EXPECT_EQ(moved, 0.0) << kBones[j].name;
     }
     // +X flexes the hip: the knee swings ventrally (-y), about the femoral head.
     const Eigen::Vector3d knee = G[thigh] * a.bones[thigh].end;
@@ -168,8 +187,10 @@ TEST(Armature, JointLimitsClampAndReport) {
     EXPECT_EQ(clamped[0].bone, "leg_l");
     // "straight" reference: the knee's range [-150, 10] counts the rest bend (the angle
     // between thigh and leg, a knee bends with -X) against it.
-    const Eigen::Vector3d th = (a.bones[boneIndex("thigh_l")].end - a.bones[boneIndex("thigh_l")].joint).normalized();
-    const Eigen::Vector3d lg = (a.bones[boneIndex("leg_l")].end - a.bones[boneIndex("leg_l")].joint).normalized();
+    const Eigen::Vector3d th =
+        (a.bones[boneIndex("thigh_l")].end - a.bones[boneIndex("thigh_l")].joint).normalized();
+    const Eigen::Vector3d lg =
+        (a.bones[boneIndex("leg_l")].end - a.bones[boneIndex("leg_l")].joint).normalized();
     const double rest = std::acos(th.dot(lg)) * 180.0 / M_PI;
     EXPECT_NEAR(pose.eulerDeg[boneIndex("leg_l")][0], 10.0 + rest, 1e-6);
     EXPECT_EQ(pose.eulerDeg[boneIndex("neck")][0], 20.0);
@@ -216,7 +237,8 @@ TEST(BoneHeat, ACoarseSolveInterpolatedAgreesWithTheFullSolve) {
     double worst = 0, mean = 0;
     for (std::size_t v = 0; v < full.size(); ++v) {
         double diff = 0;
-        for (int j = 0; j < kBoneCount; ++j) diff += std::abs(full.weight(v, j) - coarse.weight(v, j));
+        for (int j = 0; j < kBoneCount; ++j)
+            diff += std::abs(full.weight(v, j) - coarse.weight(v, j));
         worst = std::max(worst, diff);
         mean += diff;
     }
@@ -246,8 +268,10 @@ TEST(Skinning, ABoneMovesOnlyTheVerticesItsSubtreeWeighs) {
     for (std::size_t v = 0; v < out.points.size(); ++v) {
         const float sub = w.weight(v, boneIndex("forearm_l")) + w.weight(v, boneIndex("hand_l"));
         const double d = (out.points[v] - stick().mesh.points[v]).length();
-        if (sub == 0.f) ASSERT_EQ(d, 0.0) << v;
-        else if (d > 1.0) ++moved;
+        if (sub == 0.f)
+            ASSERT_EQ(d, 0.0) << v;
+        else if (d > 1.0)
+            ++moved;
     }
     EXPECT_GT(moved, 200u);
 }
@@ -298,7 +322,7 @@ TEST(Skinning, DualQuaternionsKeepTheVolumeOfABentTwistedTubeWhereLinearBlending
         enclosedVolume(skinMesh(tube, w, G, SkinningMethod::DualQuaternion)) / v0 - 1;
     std::printf("bent twisted tube: volume change LBS %.2f %%, DQS %.2f %%\n", 100 * lbs,
                 100 * dqs);
-    EXPECT_LT(lbs, -0.05);              // linear blending collapses the joint
+    EXPECT_LT(lbs, -0.05);  // linear blending collapses the joint
     EXPECT_LT(std::abs(dqs), 0.5 * std::abs(lbs));
 }
 
@@ -368,7 +392,8 @@ TEST(Gltf, TheFileValidatesAndRoundTripsAPose) {
     Pose pose;
     pose.eulerDeg[boneIndex("thigh_r")] = Eigen::Vector3d(35, 10, -5);
     pose.eulerDeg[boneIndex("neck")] = Eigen::Vector3d(-10, 20, 0);
-    pose.root.linear() = Eigen::AngleAxisd(0.4, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+    pose.root.linear() =
+        Eigen::AngleAxisd(0.4, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
     pose.root.translation() = Eigen::Vector3d(5, -7, 11);
     const std::string path = dir.file("fetus.gltf");
     writeRiggedGltf(path, stick().mesh, stickWeights(), stick().armature, pose);
@@ -422,20 +447,21 @@ openvdb::GridPtrVec stickUfu(const io::Landmarks& lm, double semiZ = 150) {
     const shape::ShapePtr cord = shape::capsule(site, lm.at("t10") + Vec3d(0, -18, -15), 4);
     const double v = 1.0;
     openvdb::GridPtrVec out;
-    out.push_back(stamp(shape::levelSetOfShape(
-                            *shape::subtract(shape::offset(cavity, 8), {cavity}), v, 3.f),
-                        10));
+    out.push_back(stamp(
+        shape::levelSetOfShape(*shape::subtract(shape::offset(cavity, 8), {cavity}), v, 3.f), 10));
     out.push_back(stamp(shape::levelSetOfShape(*placenta, v, 3.f), 11));
-    out.push_back(stamp(shape::levelSetOfShape(
-                            *shape::subtract(cavity, {body, placenta, cord}), v, 3.f),
-                        12));
-    out.push_back(stamp(shape::levelSetOfShape(*shape::subtract(cord, {body, placenta}), v, 3.f), 13));
+    out.push_back(stamp(
+        shape::levelSetOfShape(*shape::subtract(cavity, {body, placenta, cord}), v, 3.f), 12));
+    out.push_back(
+        stamp(shape::levelSetOfShape(*shape::subtract(cord, {body, placenta}), v, 3.f), 13));
     out.push_back(stamp(shape::levelSetOfShape(*body, v, 3.f), 20));
-    out.push_back(stamp(shape::levelSetOfShape(*shape::sphere(lm.at("cortex_center"), 15), v, 3.f), 21));
-    out.push_back(stamp(shape::levelSetOfShape(
-                            *shape::ellipsoid(lm.at("t10") + Vec3d(0, 0, 22), shape::Mat3d::identity(), Vec3d(12, 8, 12)),
-                            v, 3.f),
-                        25));
+    out.push_back(
+        stamp(shape::levelSetOfShape(*shape::sphere(lm.at("cortex_center"), 15), v, 3.f), 21));
+    out.push_back(
+        stamp(shape::levelSetOfShape(*shape::ellipsoid(lm.at("t10") + Vec3d(0, 0, 22),
+                                                       shape::Mat3d::identity(), Vec3d(12, 8, 12)),
+                                     v, 3.f),
+              25));
     return out;
 }
 
@@ -497,7 +523,8 @@ TEST(Reposition, BreechTurnsTheFetusKeepsItsVolumeAndTheUfuConsistent) {
     const double cavity = 4.0 / 3.0 * M_PI * 110 * 90 * 150;
     double placenta = 0;
     for (const auto& g : ufu)
-        if (tissueIdOf(*g) == 11) placenta = levelSetVolume(*openvdb::gridPtrCast<openvdb::FloatGrid>(g));
+        if (tissueIdOf(*g) == 11)
+            placenta = levelSetVolume(*openvdb::gridPtrCast<openvdb::FloatGrid>(g));
     EXPECT_NEAR(fluid + fetus + cord + placenta, cavity, 0.02 * cavity);
 }
 
@@ -530,7 +557,8 @@ TEST(PoseCli, WritesTheModelAndRefusesBadInput) {
     const std::string bad = out.file("bad.json");
     io::writeLandmarks(bad, lm);
     const std::string none = out.file("none");
-    r = test::runFemo("-q pose " + f.vdb + " --landmarks " + bad + " --preset flexed --out " + none);
+    r = test::runFemo("-q pose " + f.vdb + " --landmarks " + bad + " --preset flexed --out " +
+                      none);
     EXPECT_EQ(r.status, 1);
     EXPECT_NE(r.err.find("femo: error: ankle_l:"), std::string::npos) << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;

@@ -58,8 +58,8 @@ void run(PoseArgs a) {
         openvdb::FloatGrid::Ptr body;
         for (const auto& g : ufu)
             if (tissueIdOf(*g) == 20) body = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
-        const fetus::Armature arm = fetus::buildArmature(
-            lm, body.get(), fetus::readJointLimits(a.options.jointLimits));
+        const fetus::Armature arm =
+            fetus::buildArmature(lm, body.get(), fetus::readJointLimits(a.options.jointLimits));
         request.spec.pose = fetus::readGltfPose(a.pose, arm);
         // The file's root motion, about the centroid as pose files give it.
         request.spec.rootRotation = request.spec.pose.root.linear();
@@ -118,15 +118,18 @@ void run(PoseArgs a) {
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     io::writeJson(a.out + "/report.json", report);
     if (ikShort)
-        std::fprintf(stderr, "femo: warning: %s: an IK target was not reached within 1 mm (see "
-                             "report.json, ik)\n", a.ik.c_str());
+        std::fprintf(stderr,
+                     "femo: warning: %s: an IK target was not reached within 1 mm (see "
+                     "report.json, ik)\n",
+                     a.ik.c_str());
     if (!globalOptions().quiet)
-        std::printf("femo pose: volume %+.2f %%, least clearance %.2f mm, %zu clamped joints, "
-                    "%.1f s -> %s\n",
-                    report["envelope"]["volume_change_percent"].get<double>(),
-                    report["cavity"]["least_clearance_mm"].get<double>(),
-                    report["joint_limits_clamped"].size(), report["seconds_total"].get<double>(),
-                    a.out.c_str());
+        std::printf(
+            "femo pose: volume %+.2f %%, least clearance %.2f mm, %zu clamped joints, "
+            "%.1f s -> %s\n",
+            report["envelope"]["volume_change_percent"].get<double>(),
+            report["cavity"]["least_clearance_mm"].get<double>(),
+            report["joint_limits_clamped"].size(), report["seconds_total"].get<double>(),
+            a.out.c_str());
 }
 
 void setupPose(CLI::App& parent) {
@@ -136,8 +139,9 @@ void setupPose(CLI::App& parent) {
         "Pose a segmented fetus with its 21-bone armature and make its UFU consistent (sec. VI)");
     cmd->add_option("input", a->input, "The UFU's level sets (surfaces.vdb) or a femo mesh folder")
         ->required();
-    cmd->add_option("--landmarks", a->landmarks,
-                    "The 22 fetal landmarks (landmarks.json of femo phantom, or a Slicer .mrk.json)")
+    cmd->add_option(
+           "--landmarks", a->landmarks,
+           "The 22 fetal landmarks (landmarks.json of femo phantom, or a Slicer .mrk.json)")
         ->required();
     cmd->add_option("--pose", a->pose,
                     "Pose file (JSON: bone rotations, presentation, root) or a glTF pose");

@@ -81,8 +81,7 @@ std::array<JointLimit, kBoneCount> readJointLimits(const std::string& path) {
             throw IoError(file, "bones." + name + ".reference must be \"rest\" or \"straight\"");
         l.fromStraight = ref == "straight";
         for (int k = 0; k < 3; ++k)
-            if (l.minDeg[k] > l.maxDeg[k])
-                throw IoError(file, "bones." + name + ": min above max");
+            if (l.minDeg[k] > l.maxDeg[k]) throw IoError(file, "bones." + name + ": min above max");
         if (l.minDeg[1] < -90 || l.maxDeg[1] > 90)
             throw IoError(file, "bones." + name + ": the Y (middle Euler) angle lies in [-90, 90]");
         seen[j] = true;
@@ -94,7 +93,9 @@ std::array<JointLimit, kBoneCount> readJointLimits(const std::string& path) {
 
 namespace {
 
-Eigen::Vector3d toEigen(const openvdb::Vec3d& v) { return {v[0], v[1], v[2]}; }
+Eigen::Vector3d toEigen(const openvdb::Vec3d& v) {
+    return {v[0], v[1], v[2]};
+}
 
 /// Rest frame of a bone along @a y: z = @a ventral made orthogonal to y (or @a cranial when
 /// the bone points ventrally), x = y cross z (docs in armature.h).
@@ -137,8 +138,8 @@ Armature buildArmature(const io::Landmarks& landmarks, const openvdb::FloatGrid*
     if (cr.norm() < options.minBoneMm)
         throw InvalidInput("c7", "coincides with the sacrum: no cranial axis");
     a.cranial = cr.normalized();
-    Eigen::Vector3d left = (p["humeral_head_l"] - p["humeral_head_r"]) +
-                           (p["femoral_head_l"] - p["femoral_head_r"]);
+    Eigen::Vector3d left =
+        (p["humeral_head_l"] - p["humeral_head_r"]) + (p["femoral_head_l"] - p["femoral_head_r"]);
     left -= left.dot(a.cranial) * a.cranial;
     if (left.norm() < options.minBoneMm)
         throw InvalidInput("humeral_head_l", "left and right landmarks coincide: no lateral axis");
@@ -151,8 +152,8 @@ Armature buildArmature(const io::Landmarks& landmarks, const openvdb::FloatGrid*
         b.end = p[kBones[j].end];
         if (b.length() < options.minBoneMm)
             throw InvalidInput(kBones[j].end, std::string("bone ") + kBones[j].name +
-                                                  " has zero length (" + kBones[j].joint +
-                                                  " and " + kBones[j].end + " coincide)");
+                                                  " has zero length (" + kBones[j].joint + " and " +
+                                                  kBones[j].end + " coincide)");
         b.frame = restFrame((b.end - b.joint).normalized(), a.ventral, a.cranial);
     }
     return a;
@@ -193,7 +194,7 @@ std::array<Eigen::Isometry3d, kBoneCount> forwardKinematics(const Armature& arma
     for (int j = 0; j < kBoneCount; ++j) {
         const Bone& b = armature.bones[j];
         Eigen::Isometry3d local = Eigen::Isometry3d::Identity();  // rotate about the rest pivot
-        if (pose.eulerDeg[j] != Eigen::Vector3d::Zero()) {  // B B^T is I only to rounding
+        if (pose.eulerDeg[j] != Eigen::Vector3d::Zero()) {        // B B^T is I only to rounding
             const Eigen::Matrix3d D =
                 b.frame * rotationFromEulerXyzDeg(pose.eulerDeg[j]) * b.frame.transpose();
             local.linear() = D;
@@ -215,13 +216,11 @@ std::vector<ClampedJoint> clampToLimits(const Armature& armature, Pose& pose) {
         // extends further to: + for elbows and the spine, - for knees) uses part of it.
         Eigen::Vector3d lo = l.minDeg, hi = l.maxDeg;
         if (l.fromStraight && parent >= 0) {
-            const Eigen::Vector3d a = (armature.bones[parent].end - armature.bones[parent].joint)
-                                          .normalized(),
-                                  b = (armature.bones[j].end - armature.bones[j].joint)
-                                          .normalized();
-            const double rest =
-                std::acos(std::clamp(a.dot(b), -1.0, 1.0)) * 180.0 / M_PI *
-                (std::abs(l.maxDeg[0]) >= std::abs(l.minDeg[0]) ? 1.0 : -1.0);
+            const Eigen::Vector3d
+                a = (armature.bones[parent].end - armature.bones[parent].joint).normalized(),
+                b = (armature.bones[j].end - armature.bones[j].joint).normalized();
+            const double rest = std::acos(std::clamp(a.dot(b), -1.0, 1.0)) * 180.0 / M_PI *
+                                (std::abs(l.maxDeg[0]) >= std::abs(l.minDeg[0]) ? 1.0 : -1.0);
             lo[0] -= rest;
             hi[0] -= rest;
         }

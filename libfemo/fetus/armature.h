@@ -13,7 +13,6 @@
 #pragma once
 
 #include <Eigen/Geometry>
-
 #include <array>
 #include <map>
 #include <string>
@@ -74,8 +73,8 @@ struct Armature {
 
 /// Options of buildArmature().
 struct ArmatureOptions {
-    double minBoneMm = 1.0;   ///< shorter bones are an error (coincident landmarks)
-    double insideTolMm = 2.0; ///< landmarks may lie this far outside the fetal envelope
+    double minBoneMm = 1.0;    ///< shorter bones are an error (coincident landmarks)
+    double insideTolMm = 2.0;  ///< landmarks may lie this far outside the fetal envelope
 };
 
 /// @brief Place the generic armature on a fetus: the bones between its landmarks, rest frames

@@ -21,7 +21,9 @@ using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t0) {
     return std::chrono::duration<double>(Clock::now() - t0).count();
 }
-Eigen::Vector3d toEigen(const openvdb::Vec3s& v) { return {v[0], v[1], v[2]}; }
+Eigen::Vector3d toEigen(const openvdb::Vec3s& v) {
+    return {v[0], v[1], v[2]};
+}
 void poll(openvdb::util::NullInterrupter* interrupter, const char* what) {
     if (interrupter && interrupter->wasInterrupted()) throw Interrupted(what, "interrupted");
 }
@@ -46,9 +48,8 @@ SkinWeights solveBoneHeat(const TriangleMesh& mesh, const Armature& armature,
 
 SkinWeights interpolateWeights(const std::vector<openvdb::Vec3s>& sourcePoints,
                                const SkinWeights& source,
-                               const std::vector<openvdb::Vec3s>& targets,
-                               const Armature& armature, int neighbours,
-                               const std::array<bool, kBoneCount>* allowed) {
+                               const std::vector<openvdb::Vec3s>& targets, const Armature& armature,
+                               int neighbours, const std::array<bool, kBoneCount>* allowed) {
     if (sourcePoints.size() != source.size() || sourcePoints.empty())
         throw InvalidInput("skin weights", "no source weights to interpolate");
     const int k = std::clamp(neighbours, 1, 32);
@@ -277,8 +278,10 @@ SkinWeights solveBoneHeat(const TriangleMesh& mesh, const Armature& armature,
     rep.components = std::size_t(components);
     std::vector<char> componentSees(std::size_t(components), 0);
     for (std::size_t v = 0; v < n; ++v) {
-        if (sawBone[v]) componentSees[comp[v]] = 1;
-        else ++rep.verticesSeeingNoBone;
+        if (sawBone[v])
+            componentSees[comp[v]] = 1;
+        else
+            ++rep.verticesSeeingNoBone;
     }
     rep.componentsSeeingNoBone =
         std::size_t(std::count(componentSees.begin(), componentSees.end(), 0));
@@ -337,7 +340,8 @@ SkinWeights solveBoneHeat(const TriangleMesh& mesh, const Armature& armature,
             double sum = 0;
             int used = 0;
             for (int k = 0; k < keep; ++k)
-                if (-w[k].first >= options.pruneBelow && -w[k].first > 0) sum += -w[k].first, ++used;
+                if (-w[k].first >= options.pruneBelow && -w[k].first > 0)
+                    sum += -w[k].first, ++used;
             auto& bo = out.bones[v];
             auto& wo = out.weights[v];
             bo.fill(0);

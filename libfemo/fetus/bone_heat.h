@@ -11,7 +11,6 @@
 #include <openvdb/util/NullInterrupter.h>
 
 #include <Eigen/SparseCore>
-
 #include <array>
 #include <cstdint>
 #include <vector>
@@ -36,10 +35,10 @@ struct SkinWeights {
 
 /// Options of boneHeatWeights().
 struct BoneHeatOptions {
-    double heat = 1.0;          ///< c of H_ii = c / d_i^2 (Baran & Popovic use 1)
-    float pruneBelow = 0.01f;   ///< weights below this are dropped before renormalising
-    int maxInfluences = 4;      ///< bones kept per vertex, 1..4
-    bool visibility = true;     ///< false: the nearest bone, seen or not
+    double heat = 1.0;             ///< c of H_ii = c / d_i^2 (Baran & Popovic use 1)
+    float pruneBelow = 0.01f;      ///< weights below this are dropped before renormalising
+    int maxInfluences = 4;         ///< bones kept per vertex, 1..4
+    bool visibility = true;        ///< false: the nearest bone, seen or not
     int visibilityCandidates = 4;  ///< nearest bones tried for visibility before falling back
     /// Voxel of the envelope the weights are solved on, mm: the level set is rebuilt at this
     /// voxel, meshed, solved there and the weights interpolated back to the input mesh (skin
@@ -78,8 +77,8 @@ SkinWeights boneHeatWeights(const TriangleMesh& mesh, const Armature& armature,
 /// neighbours hold none of the allowed bones takes the nearest allowed bone of @a armature.
 SkinWeights interpolateWeights(const std::vector<openvdb::Vec3s>& sourcePoints,
                                const SkinWeights& source,
-                               const std::vector<openvdb::Vec3s>& targets,
-                               const Armature& armature, int neighbours = 4,
+                               const std::vector<openvdb::Vec3s>& targets, const Armature& armature,
+                               int neighbours = 4,
                                const std::array<bool, kBoneCount>* allowed = nullptr);
 
 /// @brief Distance from @a p to the segment [a, b] and the closest point on it.

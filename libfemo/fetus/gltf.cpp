@@ -70,8 +70,8 @@ Eigen::Isometry3d localOf(const tinygltf::Node& node) {
                          .normalized()
                          .toRotationMatrix();
     if (node.translation.size() == 3)
-        m.translation() = Eigen::Vector3d(node.translation[0], node.translation[1],
-                                          node.translation[2]);
+        m.translation() =
+            Eigen::Vector3d(node.translation[0], node.translation[1], node.translation[2]);
     return m;
 }
 
@@ -137,20 +137,21 @@ void writeRiggedGltf(const std::string& path, const TriangleMesh& mesh, const Sk
                                  TINYGLTF_TARGET_ARRAY_BUFFER);
     model.accessors[aPos].minValues = lo;
     model.accessors[aPos].maxValues = hi;
-    const int aIdx = addAccessor(model, idx, TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT,
-                                 TINYGLTF_TYPE_SCALAR, idx.size(), TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER);
+    const int aIdx =
+        addAccessor(model, idx, TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, TINYGLTF_TYPE_SCALAR,
+                    idx.size(), TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER);
     const int aJoints = addAccessor(model, joints, TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE,
                                     TINYGLTF_TYPE_VEC4, n, TINYGLTF_TARGET_ARRAY_BUFFER);
-    const int aWeights = addAccessor(model, w, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC4,
-                                     n, TINYGLTF_TARGET_ARRAY_BUFFER);
+    const int aWeights = addAccessor(model, w, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC4, n,
+                                     TINYGLTF_TARGET_ARRAY_BUFFER);
     std::vector<float> ibm;
     for (int j = 0; j < kBoneCount; ++j) {
         const Eigen::Matrix4d M = bindFrame(armature, j).inverse().matrix();
         for (int c = 0; c < 4; ++c)
             for (int r = 0; r < 4; ++r) ibm.push_back(float(M(r, c)));  // column-major
     }
-    const int aIbm = addAccessor(model, ibm, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_MAT4,
-                                 kBoneCount, 0);
+    const int aIbm =
+        addAccessor(model, ibm, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_MAT4, kBoneCount, 0);
 
     tinygltf::Primitive prim;
     prim.attributes["POSITION"] = aPos;
@@ -213,8 +214,8 @@ Pose readGltfPose(const std::string& path, const Armature& armature) {
                            : loader.LoadASCIIFromFile(&model, &err, &warn, path);
     if (!ok) {
         const auto nl = err.find('\n');
-        throw IoError(path, "not a readable glTF file: " + (err.empty() ? std::string("?")
-                                                                      : err.substr(0, nl)));
+        throw IoError(path, "not a readable glTF file: " +
+                                (err.empty() ? std::string("?") : err.substr(0, nl)));
     }
     if (model.skins.empty()) throw IoError(path, "the glTF file has no skin");
     const tinygltf::Skin& skin = model.skins[0];

@@ -1,7 +1,6 @@
 #include "libfemo/fetus/pose.h"
 
 #include <Eigen/Dense>
-
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
@@ -16,8 +15,7 @@ namespace femo::fetus {
 namespace {
 
 Eigen::Vector3d vec3(const nlohmann::json& v, const std::string& file, const std::string& key) {
-    if (!v.is_array() || v.size() != 3)
-        throw IoError(file, key + " must be an array of 3 numbers");
+    if (!v.is_array() || v.size() != 3) throw IoError(file, key + " must be an array of 3 numbers");
     Eigen::Vector3d out;
     for (int k = 0; k < 3; ++k) {
         if (!v[k].is_number()) throw IoError(file, key + " must hold numbers");
@@ -99,14 +97,17 @@ PoseSpec poseFromJson(const nlohmann::json& doc, const std::string& name) {
             if (value.contains("translation_mm"))
                 spec.rootTranslationMm = vec3(value["translation_mm"], name, "root.translation_mm");
         } else if (key != "notes" && key != "source" && key != "convention") {
-            throw IoError(name, "unknown key \"" + key + "\" (pose files hold presentation, "
-                                "bones, root, notes)");
+            throw IoError(name, "unknown key \"" + key +
+                                    "\" (pose files hold presentation, "
+                                    "bones, root, notes)");
         }
     }
     return spec;
 }
 
-PoseSpec readPoseFile(const std::string& path) { return poseFromJson(io::readJson(path), path); }
+PoseSpec readPoseFile(const std::string& path) {
+    return poseFromJson(io::readJson(path), path);
+}
 
 nlohmann::json poseToJson(const Pose& pose) {
     nlohmann::json bones = nlohmann::json::object();
@@ -152,7 +153,8 @@ Eigen::Vector3d armatureCentroid(const Armature& armature,
     Eigen::Vector3d c = Eigen::Vector3d::Zero();
     for (int j = 0; j < kBoneCount; ++j) {
         const Bone& b = armature.bones[j];
-        c += G ? Eigen::Vector3d((*G)[j] * b.joint + (*G)[j] * b.end) : Eigen::Vector3d(b.joint + b.end);
+        c += G ? Eigen::Vector3d((*G)[j] * b.joint + (*G)[j] * b.end)
+               : Eigen::Vector3d(b.joint + b.end);
     }
     return c / (2.0 * kBoneCount);
 }
@@ -171,9 +173,14 @@ Eigen::Isometry3d presentationRoot(Presentation presentation, const Eigen::Vecto
     const Eigen::Vector3d u = uterusAxis.normalized();
     Eigen::Vector3d want;
     switch (presentation) {
-        case Presentation::Keep: return Eigen::Isometry3d::Identity();
-        case Presentation::Cephalic: want = -u; break;
-        case Presentation::Breech: want = u; break;
+        case Presentation::Keep:
+            return Eigen::Isometry3d::Identity();
+        case Presentation::Cephalic:
+            want = -u;
+            break;
+        case Presentation::Breech:
+            want = u;
+            break;
         case Presentation::Transverse: {
             want = cranial - cranial.dot(u) * u;
             if (want.norm() < 1e-3) want = u.unitOrthogonal();  // exactly longitudinal now
@@ -196,8 +203,7 @@ std::vector<int> ikChain(const std::string& effector) {
     if (effector == "foot_l") return {14, 15, 16};
     if (effector == "foot_r") return {18, 19, 20};
     if (effector == "head") return {3, 4};
-    throw InvalidInput(effector,
-                       "not an IK end effector (hand_l, hand_r, foot_l, foot_r, head)");
+    throw InvalidInput(effector, "not an IK end effector (hand_l, hand_r, foot_l, foot_r, head)");
 }
 
 std::vector<IkTarget> readIkTargets(const std::string& path) {
@@ -205,8 +211,7 @@ std::vector<IkTarget> readIkTargets(const std::string& path) {
     if (!doc.is_object() || !doc.contains("targets") || !doc["targets"].is_object())
         throw IoError(path, "IK targets need a \"targets\" object {effector: [x, y, z]}");
     for (const auto& [key, unused] : doc.items())
-        if (key != "targets" && key != "notes")
-            throw IoError(path, "unknown key \"" + key + "\"");
+        if (key != "targets" && key != "notes") throw IoError(path, "unknown key \"" + key + "\"");
     std::vector<IkTarget> out;
     for (const auto& [name, value] : doc["targets"].items()) {
         try {
@@ -252,9 +257,9 @@ std::vector<IkResult> solveIk(const Armature& armature, Pose& pose,
             // Damped least squares: dq = J^T (J J^T + lambda^2 I)^-1 e (Buss 2004, eq. 11),
             // lambda in mm as the error; J in mm per degree.
             const Eigen::Vector3d e = t.target - x;
-            const Eigen::Matrix3d JJt =
-                J * J.transpose() + options.dampingMm * options.dampingMm * (M_PI / 180.0) * (M_PI / 180.0) *
-                                        Eigen::Matrix3d::Identity();
+            const Eigen::Matrix3d JJt = J * J.transpose() + options.dampingMm * options.dampingMm *
+                                                                (M_PI / 180.0) * (M_PI / 180.0) *
+                                                                Eigen::Matrix3d::Identity();
             const Eigen::LDLT<Eigen::Matrix3d> ldlt(JJt);
             if (ldlt.info() != Eigen::Success) throw SolverError(t.effector, "IK step failed");
             Eigen::VectorXd dq = J.transpose() * ldlt.solve(e);

@@ -13,9 +13,8 @@
 /// axes about the fetal centroid, its translation in world mm. Unknown keys are errors.
 #pragma once
 
-#include <nlohmann/json.hpp>
-
 #include <map>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
@@ -64,8 +63,7 @@ std::vector<std::string> presetNames();
 /// perpendicular to U, on the side the fetus leans to already. The smallest such rotation, so the
 /// fetal back keeps its side.
 Eigen::Isometry3d presentationRoot(Presentation presentation, const Eigen::Vector3d& cranial,
-                                   const Eigen::Vector3d& uterusAxis,
-                                   const Eigen::Vector3d& pivot);
+                                   const Eigen::Vector3d& uterusAxis, const Eigen::Vector3d& pivot);
 
 /// End effectors of inverse kinematics and the chains that move them.
 /// "hand_l"/"hand_r": arm, forearm, hand -> the metacarpus; "foot_l"/"foot_r": thigh, leg,

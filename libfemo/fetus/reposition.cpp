@@ -1,8 +1,13 @@
 #include "libfemo/fetus/reposition.h"
 
 #include <openvdb/tools/Composite.h>
+#include <openvdb/tools/FastSweeping.h>
 #include <openvdb/tools/Interpolation.h>
 #include <openvdb/tools/LevelSetRebuild.h>
+#include <openvdb/tools/Prune.h>
+#include <openvdb/tools/SignedFloodFill.h>
+#include <openvdb/tools/ValueTransformer.h>
+#include <openvdb/tree/LeafManager.h>
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
@@ -10,13 +15,9 @@
 
 #include <Eigen/Dense>
 #include <chrono>
-#include <openvdb/tools/FastSweeping.h>
-#include <openvdb/tools/Prune.h>
-#include <openvdb/tools/ValueTransformer.h>
-#include <openvdb/tools/SignedFloodFill.h>
-#include <openvdb/tree/LeafManager.h>
 
 #include "libfemo/core/error.h"
+#include "libfemo/core/labels.h"
 #include "libfemo/core/mesh_quality.h"
 #include "libfemo/core/metadata.h"
 #include "libfemo/shape/implicit.h"
@@ -30,9 +31,15 @@ using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t0) {
     return std::chrono::duration<double>(Clock::now() - t0).count();
 }
-Eigen::Vector3d toEigen(const openvdb::Vec3s& v) { return {v[0], v[1], v[2]}; }
-Eigen::Vector3d toEigen(const openvdb::Vec3d& v) { return {v[0], v[1], v[2]}; }
-openvdb::Vec3d toVdb(const Eigen::Vector3d& v) { return {v[0], v[1], v[2]}; }
+Eigen::Vector3d toEigen(const openvdb::Vec3s& v) {
+    return {v[0], v[1], v[2]};
+}
+Eigen::Vector3d toEigen(const openvdb::Vec3d& v) {
+    return {v[0], v[1], v[2]};
+}
+openvdb::Vec3d toVdb(const Eigen::Vector3d& v) {
+    return {v[0], v[1], v[2]};
+}
 void poll(openvdb::util::NullInterrupter* interrupter) {
     if (interrupter && interrupter->wasInterrupted()) throw Interrupted("pose", "interrupted");
 }
@@ -88,13 +95,13 @@ openvdb::FloatGrid::Ptr widened(const openvdb::FloatGrid& g, double v, double ou
     // fine grid first, several times slower on a 0.5 mm UFU.
     openvdb::FloatGrid::Ptr out = shape::resampledLevelSet(g, v);
     if (outsideMm > 3 * v)
-        out = openvdb::tools::dilateSdf(*out, int(std::ceil(outsideMm / v)) - 3,
-                                        openvdb::tools::NN_FACE_EDGE, 1,
-                                        openvdb::tools::FastSweepingDomain::SWEEP_GREATER_THAN_ISOVALUE);
+        out = openvdb::tools::dilateSdf(
+            *out, int(std::ceil(outsideMm / v)) - 3, openvdb::tools::NN_FACE_EDGE, 1,
+            openvdb::tools::FastSweepingDomain::SWEEP_GREATER_THAN_ISOVALUE);
     if (insideMm > 3 * v)
-        out = openvdb::tools::dilateSdf(*out, int(std::ceil(insideMm / v)) - 3,
-                                        openvdb::tools::NN_FACE_EDGE, 1,
-                                        openvdb::tools::FastSweepingDomain::SWEEP_LESS_THAN_ISOVALUE);
+        out = openvdb::tools::dilateSdf(
+            *out, int(std::ceil(insideMm / v)) - 3, openvdb::tools::NN_FACE_EDGE, 1,
+            openvdb::tools::FastSweepingDomain::SWEEP_LESS_THAN_ISOVALUE);
     // The sweeping leaves the inactive values at +background: the interior is signed again.
     openvdb::tools::signedFloodFill(out->tree());
     out->setGridClass(openvdb::GRID_LEVEL_SET);
@@ -171,8 +178,7 @@ Eigen::Vector3d uterusAxis(const openvdb::FloatGrid& cavity, const io::Landmarks
     Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
     for (const auto& p : pts) cov += (p - c) * (p - c).transpose();
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
-    if (eig.info() != Eigen::Success)
-        throw SolverError("amniotic cavity", "principal axes failed");
+    if (eig.info() != Eigen::Success) throw SolverError("amniotic cavity", "principal axes failed");
     Eigen::Vector3d u = eig.eigenvectors().col(2);  // largest eigenvalue last
     Eigen::Vector3d away(0, 0, 1);
     if (landmarks.has("femoral_head_left") && landmarks.has("femoral_head_right"))
@@ -245,14 +251,14 @@ Eigen::Isometry3d fitInside(const std::vector<openvdb::Vec3s>& points,
             const Eigen::Matrix<double, 6, 1> d = -ldlt.solve(b);
             Eigen::Isometry3d step = Eigen::Isometry3d::Identity();
             const double angle = d.head<3>().norm();
-            if (angle > 0) step.linear() = Eigen::AngleAxisd(angle, d.head<3>() / angle).toRotationMatrix();
+            if (angle > 0)
+                step.linear() = Eigen::AngleAxisd(angle, d.head<3>() / angle).toRotationMatrix();
             step.translation() = pivot - step.linear() * pivot + d.tail<3>();
             const Eigen::Isometry3d next = step * T;
             // A small correction only: a step beyond the reach is refused like a worse one
             // (a large rotation would undo the pose, e.g. turn a transverse lie back).
-            const bool inReach =
-                Eigen::AngleAxisd(next.linear()).angle() <= maxRotationRad &&
-                (next * centroid - centroid).norm() <= maxTranslationMm;
+            const bool inReach = Eigen::AngleAxisd(next.linear()).angle() <= maxRotationRad &&
+                                 (next * centroid - centroid).norm() <= maxTranslationMm;
             if (inReach && energyAt(next, nullptr, nullptr, pivot) < e) {
                 T = next;
                 mu = std::max(1e-6, mu * 0.3);
@@ -282,10 +288,12 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
     if (!(options.cavityVoxelMm > 0)) throw InvalidInput("cavityVoxelMm", "must be positive");
     if (options.cordSegments < 4) throw InvalidInput("cordSegments", "must be at least 4");
     const openvdb::FloatGrid::Ptr envelope = levelSetOf(ufu, kFetalBody);
-    if (!envelope) throw InvalidInput("fetal_body", "the UFU has no fetal body level set (tissue 20)");
+    if (!envelope)
+        throw InvalidInput("fetal_body", "the UFU has no fetal body level set (tissue 20)");
     if (levelSetOf(ufu, kSecondFetus))
-        throw InvalidInput("fetal_body_2", "twins: femo pose poses a single fetus (tissue 20); "
-                                           "the second fetus (40-48) is not supported");
+        throw InvalidInput("fetal_body_2",
+                           "twins: femo pose poses a single fetus (tissue 20); "
+                           "the second fetus (40-48) is not supported");
     const openvdb::math::Transform& xform = envelope->transform();
     const double voxel = envelope->voxelSize()[0];
     RepositionResult res;
@@ -352,14 +360,14 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
     {
         const float half = float(0.5 * voxel);
         cavity = openvdb::tools::levelSetRebuild(*cavity, half, 3.f, 3.f, &xform);
-        openvdb::tools::foreach(cavity->beginValueAll(),
-                                [half](const openvdb::FloatGrid::ValueAllIter& it) {
-                                    it.setValue(*it + half);
-                                });
+        openvdb::tools::foreach (
+            cavity->beginValueAll(),
+            [half](const openvdb::FloatGrid::ValueAllIter& it) { it.setValue(*it + half); });
     }
     timing["cavity_union_seconds"] = since(t0);
     const openvdb::FloatGrid::Ptr cavityWide =
-        widened(*cavity, options.cavityVoxelMm, options.maxFitTranslationMm + 5.0, 3.0 * options.cavityVoxelMm);
+        widened(*cavity, options.cavityVoxelMm, options.maxFitTranslationMm + 5.0,
+                3.0 * options.cavityVoxelMm);
     timing["cavity_wide_seconds"] = since(t0);
     const Eigen::Vector3d uAxis = uterusAxis(*cavityWide, landmarks);
     timing["cavity_seconds"] = since(t0);
@@ -390,9 +398,10 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
     if (!request.targets.empty()) ik = solveIk(arm, pose, request.targets, options.ik);
     nlohmann::json clampedJson = nlohmann::json::array();
     for (const auto& c : clamped)
-        clampedJson.push_back({{"bone", c.bone},
-                               {"requested_deg", {c.requestedDeg[0], c.requestedDeg[1], c.requestedDeg[2]}},
-                               {"applied_deg", {c.appliedDeg[0], c.appliedDeg[1], c.appliedDeg[2]}}});
+        clampedJson.push_back(
+            {{"bone", c.bone},
+             {"requested_deg", {c.requestedDeg[0], c.requestedDeg[1], c.requestedDeg[2]}},
+             {"applied_deg", {c.appliedDeg[0], c.appliedDeg[1], c.appliedDeg[2]}}});
     rep["joint_limits_clamped"] = clampedJson;
     nlohmann::json ikJson = nlohmann::json::array();
     for (const auto& r : ik)
@@ -442,8 +451,9 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
     if (!fits && !options.allowOutside)
         throw InvalidInput(request.spec.name.empty() ? "pose" : request.spec.name,
                            "the posed fetus does not fit in the amniotic cavity (least "
-                           "clearance " + std::to_string(finalClearance) + " mm, needs " +
-                           std::to_string(wanted) + " mm); --allow-outside keeps it");
+                           "clearance " +
+                               std::to_string(finalClearance) + " mm, needs " +
+                               std::to_string(wanted) + " mm); --allow-outside keeps it");
     timing["skin_fit_seconds"] = since(t0);
     res.pose = pose;
     res.bones = G;
@@ -523,6 +533,18 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
         openvdb::FloatGrid::Ptr posedOrgan =
             unchanged ? organ
                       : stampedLike(levelSetFromMesh(moved, organ->transform(), 3.f), *organ);
+        // Where the segmented envelope is fused (a chin on the chest, a thigh on the belly) the
+        // skin folds under a flexion while a rigid organ keeps its shape, and can cross it: the
+        // organ is clipped to the posed envelope, and the clipped volume reported.
+        const std::int64_t crossed = voxelsOutside(*posedOrgan, *posedEnvelope);
+        double clippedMl = 0;
+        if (crossed > 0) {
+            const double before = levelSetVolume(*posedOrgan);
+            posedOrgan = posedOrgan->deepCopy();
+            openvdb::tools::csgIntersection(
+                *posedOrgan, *onTransform(posedEnvelope, posedOrgan->transform())->deepCopy());
+            clippedMl = (before - levelSetVolume(*posedOrgan)) / 1000.0;
+        }
         const std::int64_t outside = voxelsOutside(*posedOrgan, *posedEnvelope);
         const double vRest = enclosedVolume(mesh), vPosed = enclosedVolume(moved);
         organs.push_back({{"tissue_id", id},
@@ -532,14 +554,22 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
                           {"dominant_share", share},
                           {"volume_rest_ml", vRest / 1000.0},
                           {"volume_posed_ml", vPosed / 1000.0},
-                          {"voxels_outside_envelope", outside},
-                          {"ml_outside_envelope",
-                           double(outside) * std::pow(posedOrgan->voxelSize()[0], 3) / 1000.0}});
+                          {"voxels_crossing_envelope", crossed},
+                          {"ml_clipped_to_envelope", clippedMl},
+                          {"voxels_outside_envelope", outside}});
         posedGrids[id] = posedOrgan;
         res.posedOrgans[id] = std::move(moved);
         poll(interrupter);
     }
     rep["organs"] = organs;
+    // The volume the model holds: the level set's (a self-overlapping skin counts once there,
+    // twice in the mesh's signed volume).
+    {
+        const double before = levelSetVolume(*envelope), after = levelSetVolume(*posedEnvelope);
+        rep["envelope"]["level_set_volume_rest_ml"] = before / 1000.0;
+        rep["envelope"]["level_set_volume_posed_ml"] = after / 1000.0;
+        rep["envelope"]["level_set_volume_change_percent"] = 100.0 * (after - before) / before;
+    }
     timing["organs_seconds"] = since(t0);
 
     // 7. The UFU around the posed fetus: the cord re-routed, the fluid recomputed.
@@ -564,7 +594,8 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
         const Eigen::Vector3d target = G[1] * umbilicus;  // the abdomen bone carries it
         // The path: a polyline relaxed (Laplacian smoothing) away from the posed fetus and
         // inside the cavity, its ends held, re-spaced along its length every step.
-        const openvdb::FloatGrid::Ptr fetusWide = widened(*posedEnvelope, options.cavityVoxelMm, 10.0, 80.0);
+        const openvdb::FloatGrid::Ptr fetusWide =
+            widened(*posedEnvelope, options.cavityVoxelMm, 10.0, 80.0);
         Probe fp(*fetusWide), cp(*cavityWide);
         const int n = options.cordSegments;
         std::vector<Eigen::Vector3d> path(std::size_t(n) + 1);
@@ -606,7 +637,8 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
         for (int i = 0; i < n; ++i) {
             pieces.push_back(shape::capsule(toVdb(path[i]), toVdb(path[i + 1]), radius));
             length += (path[i + 1] - path[i]).norm();
-            if ((path[i] - target).norm() >= 3.0 * radius) least = std::min(least, fp(path[i]) - radius);
+            if ((path[i] - target).norm() >= 3.0 * radius)
+                least = std::min(least, fp(path[i]) - radius);
         }
         const shape::ShapePtr tube = shape::unite(pieces);
         openvdb::FloatGrid::Ptr tubeGrid =

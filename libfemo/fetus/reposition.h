@@ -8,9 +8,9 @@
 /// neck, head) only: each organ vertex takes the skin weights of its nearest envelope vertices
 /// with the limb bones removed (where an arm lies against the chest the nearest skin is the
 /// arm's, whose weights must not drag the lungs along). An organ whose dominant axial bone holds
-/// at least `rigidOrganShare` (0.75) of its weight moves rigidly with that bone (the brain, eyes, CSF:
-/// shape and volume kept exactly); the others (the spine, spanning four bones) are skinned with
-/// those interpolated weights so they bend with the trunk.
+/// at least `rigidOrganShare` (0.75) of its weight moves rigidly with that bone (the brain, eyes,
+/// CSF: shape and volume kept exactly); the others (the spine, spanning four bones) are skinned
+/// with those interpolated weights so they bend with the trunk.
 ///
 /// Cavity. The amniotic cavity is the uterine wall's interior minus the placenta, i.e. the union
 /// of the fluid, the fetus (with its organs) and the cord as segmented. The posed fetus must keep
@@ -45,27 +45,27 @@ struct RepositionOptions {
     SkinningMethod skinning = SkinningMethod::DualQuaternion;  ///< [dqs]
     BoneHeatOptions heat;
     IkOptions ik;
-    std::string jointLimits;        ///< joint-limit file ["" = femo's data/joint_limits.json]
-    bool strict = false;            ///< a pose outside the joint limits is an error [clamped]
-    double clearanceMm = 1.0;       ///< least distance of the fetus to the cavity wall [1]
-    bool allowOutside = false;      ///< a pose that cannot be fitted is kept, not an error
-    double cavityVoxelMm = 1.0;     ///< voxel of the cavity's fitting level set [1]
+    std::string jointLimits;            ///< joint-limit file ["" = femo's data/joint_limits.json]
+    bool strict = false;                ///< a pose outside the joint limits is an error [clamped]
+    double clearanceMm = 1.0;           ///< least distance of the fetus to the cavity wall [1]
+    bool allowOutside = false;          ///< a pose that cannot be fitted is kept, not an error
+    double cavityVoxelMm = 1.0;         ///< voxel of the cavity's fitting level set [1]
     double maxFitTranslationMm = 20.0;  ///< the rigid correction's reach: centroid shift [20]
     double maxFitRotationDeg = 15.0;    ///< and rotation [15]
-    int fitIterations = 40;         ///< Gauss-Newton steps of the rigid correction [40]
-    double rigidOrganShare = 0.75;  ///< organs this dominated by one bone move rigidly [0.75]
-    int cordSegments = 48;          ///< polyline segments of the re-routed cord [48]
+    int fitIterations = 40;             ///< Gauss-Newton steps of the rigid correction [40]
+    double rigidOrganShare = 0.75;      ///< organs this dominated by one bone move rigidly [0.75]
+    int cordSegments = 48;              ///< polyline segments of the re-routed cord [48]
 };
 
 /// The posed UFU.
 struct RepositionResult {
     Armature armature;
     SkinWeights weights;
-    Pose pose;                                    ///< final (limits, presentation, IK, fit)
+    Pose pose;                                        ///< final (limits, presentation, IK, fit)
     std::array<Eigen::Isometry3d, kBoneCount> bones;  ///< rest -> posed per bone
     TriangleMesh restEnvelope, posedEnvelope;
-    std::map<int, TriangleMesh> posedOrgans;      ///< by tissue id (21-28)
-    openvdb::GridPtrVec grids;                    ///< the whole UFU, posed, same names/metadata
+    std::map<int, TriangleMesh> posedOrgans;  ///< by tissue id (21-28)
+    openvdb::GridPtrVec grids;                ///< the whole UFU, posed, same names/metadata
     nlohmann::json report;
 };
 
@@ -93,8 +93,7 @@ Eigen::Vector3d uterusAxis(const openvdb::FloatGrid& cavity, const io::Landmarks
 /// @param leastClearance set to the least clearance -max phi after the motion
 Eigen::Isometry3d fitInside(const std::vector<openvdb::Vec3s>& points,
                             const openvdb::FloatGrid& cavity, double clearanceMm, int iterations,
-                            double maxTranslationMm, double maxRotationDeg,
-                            double* leastClearance);
+                            double maxTranslationMm, double maxRotationDeg, double* leastClearance);
 
 /// @brief Least clearance -max phi of @a points in @a levelSet (negative when outside).
 double leastClearance(const std::vector<openvdb::Vec3s>& points, const openvdb::FloatGrid& levelSet,

@@ -2,7 +2,6 @@
 
 #include <Eigen/CholmodSupport>
 #include <Eigen/SparseCholesky>
-
 #include <cmath>
 
 #include "libfemo/core/error.h"
@@ -24,7 +23,9 @@ struct SparseCholesky::Impl {
 SparseCholesky::SparseCholesky() : impl_(std::make_unique<Impl>()) {}
 SparseCholesky::~SparseCholesky() = default;
 
-const char* SparseCholesky::backend() const { return impl_->useCholmod ? "cholmod" : "ldlt"; }
+const char* SparseCholesky::backend() const {
+    return impl_->useCholmod ? "cholmod" : "ldlt";
+}
 
 void SparseCholesky::factorize(const Eigen::SparseMatrix<double>& A, const std::string& what) {
     what_ = what;
@@ -55,8 +56,7 @@ void SparseCholesky::factorize(const Eigen::SparseMatrix<double>& A, const std::
             throw SolverError(what, "Cholesky factorisation failed: not positive definite");
     } else {
         f.ldlt.compute(A);
-        if (f.ldlt.info() != Eigen::Success)
-            throw SolverError(what, "LDL^T factorisation failed");
+        if (f.ldlt.info() != Eigen::Success) throw SolverError(what, "LDL^T factorisation failed");
         // Positive definite means every pivot clearly positive; a tiny or negative one is a
         // singular system (a component with nothing to hold it).
         const Eigen::VectorXd& d = f.ldlt.vectorD();
