@@ -550,6 +550,14 @@ TEST(PoseCli, WritesTheModelAndRefusesBadInput) {
     const nlohmann::json rep2 = io::readJson(again + "/report.json");
     EXPECT_NEAR(rep2["envelope"]["volume_posed_ml"].get<double>(),
                 rep["envelope"]["volume_posed_ml"].get<double>(), 0.01);
+    // The same final pose: the file's root and bones, and no further fit needed.
+    const auto& p1 = rep["pose"]["root_world"];
+    const auto& p2 = rep2["pose"]["root_world"];
+    EXPECT_NEAR(p1["angle_deg"].get<double>(), p2["angle_deg"].get<double>(), 1e-3);
+    for (int k = 0; k < 3; ++k)
+        EXPECT_NEAR(p1["translation_mm"][k].get<double>(), p2["translation_mm"][k].get<double>(),
+                    1e-2);
+    EXPECT_EQ(rep2["cavity"]["fit_rotation_deg"].get<double>(), 0.0);
 
     // Bad input: one line, exit 1, nothing written.
     io::Landmarks lm = stickLandmarks();

@@ -61,11 +61,7 @@ void run(PoseArgs a) {
         const fetus::Armature arm =
             fetus::buildArmature(lm, body.get(), fetus::readJointLimits(a.options.jointLimits));
         request.spec.pose = fetus::readGltfPose(a.pose, arm);
-        // The file's root motion, about the centroid as pose files give it.
-        request.spec.rootRotation = request.spec.pose.root.linear();
-        const Eigen::Vector3d c = fetus::armatureCentroid(arm);
-        request.spec.rootTranslationMm =
-            request.spec.pose.root * c - c;  // root(c) = R c + t = c + (R c + t - c)
+        request.spec.absoluteRoot = request.spec.pose.root;  // the file's root, in world terms
         request.spec.pose.root = Eigen::Isometry3d::Identity();
         request.spec.name = a.pose;
     }

@@ -32,6 +32,9 @@ struct PoseSpec {
     Presentation presentation = Presentation::Keep;
     Eigen::Matrix3d rootRotation = Eigen::Matrix3d::Identity();  ///< world axes, about the centroid
     Eigen::Vector3d rootTranslationMm = Eigen::Vector3d::Zero();
+    /// A root motion given in world terms (a glTF pose): used as it is, instead of the
+    /// presentation and the centroid-relative rotation above.
+    std::optional<Eigen::Isometry3d> absoluteRoot;
     std::string name;  ///< file or preset name
 };
 

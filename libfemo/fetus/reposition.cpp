@@ -384,7 +384,9 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
                                        std::to_string(c.requestedDeg[2]) +
                                        "] deg); without --strict it is clamped");
     }
-    {
+    if (request.spec.absoluteRoot) {
+        pose.root = *request.spec.absoluteRoot;
+    } else {
         const auto G = forwardKinematics(arm, pose);
         const Eigen::Vector3d centroid = armatureCentroid(arm, &G);
         Eigen::Isometry3d user = Eigen::Isometry3d::Identity();
