@@ -31,6 +31,7 @@ find_package(nlohmann_json REQUIRED)
 find_package(CLI11 QUIET)
 find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(PNG REQUIRED)
+find_package(ZLIB REQUIRED)  # image_completeness: inflating compressed image data to check it
 find_package(Threads REQUIRED)
 # CHOLMOD (SuiteSparse, Debian's libsuitesparse-dev ships no CMake package): the sim stage's
 # supernodal Cholesky, through Eigen's CholmodSupport.

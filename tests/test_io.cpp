@@ -629,6 +629,11 @@ TEST(Cli, BadUsageExitsTwoWithUsageLine) {
     EXPECT_EQ(r.err.rfind("femo: error: FILE is required\nusage: femo inspect", 0), 0u) << r.err;
     r = runFemo("nosuchcommand");
     EXPECT_EQ(r.status, 2);
+    EXPECT_EQ(r.err.rfind("femo: error: nosuchcommand: unknown command (commands: inspect, ", 0),
+              0u)
+        << r.err;
+    r = runFemo("");
+    EXPECT_EQ(r.status, 2);
     EXPECT_EQ(r.err.rfind("femo: error: A subcommand is required\nusage: femo ", 0), 0u) << r.err;
     r = runFemo("slice x.nii --axis diagonal --out v.png");
     EXPECT_EQ(r.status, 2);

@@ -113,6 +113,24 @@ int main(int argc, char** argv) {
     } catch (const CLI::CallForVersion& e) {
         return app.exit(e);
     } catch (const CLI::ParseError& e) {
+        // A mistyped command: say so and list the commands (CLI11 says "A subcommand is
+        // required" or "The following arguments were not expected").
+        if (app.get_subcommands().empty()) {
+            for (int i = 1; i < argc; ++i) {
+                const std::string arg = argv[i];
+                if (arg == "--tissues") {
+                    ++i;
+                    continue;
+                }
+                if (arg.empty() || arg[0] == '-') continue;
+                std::string names;
+                for (const auto& entry : registry)
+                    names += (names.empty() ? "" : ", ") + entry.name;
+                std::fprintf(stderr, "femo: error: %s: unknown command (commands: %s)\n",
+                             arg.c_str(), names.c_str());
+                return 2;
+            }
+        }
         // Bad usage: one line and the usage of the (sub)command, exit 2.
         std::fprintf(stderr, "femo: error: %s\n", e.what());
         const CLI::App* failing = &app;

@@ -158,7 +158,7 @@ void setupPose(CLI::App& parent) {
     cmd->callback([a] { run(*a); });
 }
 
-CommandRegistrar reg("pose", 53, &setupPose);
+CommandRegistrar reg("pose", 57, &setupPose);
 
 }  // namespace
 }  // namespace femo::tools

@@ -1,21 +1,26 @@
 // ITK lives here only (its headers take ~30 s and 1.4 GB to compile).
 #include "image_io.h"
 
+#include <fcntl.h>
 #include <itkImage.h>
 #include <itkImageFileReader.h>
 #include <itkImageFileWriter.h>
 #include <itkImageIOBase.h>
 #include <itkImageIOFactory.h>
 #include <itkImageRegionConstIteratorWithIndex.h>
+#include <itkOutputWindow.h>
 #include <itkVectorImage.h>
+#include <nifti1_io.h>
 #include <tbb/parallel_for.h>
 #include <unistd.h>
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <limits>
 
 #include "atomic_file.h"
+#include "image_completeness.h"
 #include "libfemo/core/error.h"
 #include "libfemo/core/metadata.h"
 #include "vdb_io.h"
@@ -25,17 +30,69 @@ namespace {
 
 constexpr unsigned kDim = 3;
 
-/// First line of an ITK exception, without the file/line prefix ITK adds.
-std::string itkReason(const itk::ExceptionObject& e) {
+/// First line of an ITK exception in plain words: without the "ITK ERROR: Class(0x...): "
+/// prefix (an object address means nothing to a user) and without the file name, which the
+/// caller prints before the reason.
+std::string itkReason(const itk::ExceptionObject& e, const std::string& path = "") {
     std::string d = e.GetDescription();
     const auto nl = d.find('\n');
     if (nl != std::string::npos) d = d.substr(0, nl);
     while (!d.empty() && (d.back() == ' ' || d.back() == '\r')) d.pop_back();
+    if (d.rfind("ITK ERROR: ", 0) == 0) {
+        const auto close = d.find("): ");
+        d = close != std::string::npos ? d.substr(close + 3) : d.substr(11);
+    }
+    for (const std::string& name : {path, std::filesystem::path(path).filename().string()})
+        if (!name.empty() && d.rfind(name, 0) == 0) {
+            d = d.substr(name.size());
+            while (!d.empty() && (d.front() == ' ' || d.front() == ':')) d.erase(0, 1);
+            if (d.rfind("is ", 0) == 0) d.erase(0, 3);  // "x.nii is not recognized ..."
+        }
     return d.empty() ? std::string("unreadable image") : d;
 }
 
+/// ITK's warnings (its output window) and nifticlib's own messages go to the terminal
+/// unasked, over several lines; femo's one error line says what matters. Silenced once.
+void silenceThirdPartyMessages() {
+    static const bool once = [] {
+        itk::OutputWindow::SetGlobalWarningDisplay(false);
+        itk::Object::GlobalWarningDisplayOff();
+        nifti_set_debug_level(0);
+        return true;
+    }();
+    (void)once;
+}
+
+/// Standard error pointed at /dev/null while ITK reads a header or voxels: nifticlib prints
+/// some errors ("** ERROR: nifti_convert_nhdr2nim: bad datatype") whatever its debug level.
+/// femo's own line follows from the exception, after the stream is restored.
+class QuietStderr {
+  public:
+    QuietStderr() {
+        std::fflush(stderr);
+        saved_ = dup(2);
+        const int null = open("/dev/null", O_WRONLY);
+        if (saved_ >= 0 && null >= 0) dup2(null, 2);
+        if (null >= 0) close(null);
+    }
+    ~QuietStderr() {
+        std::fflush(stderr);
+        if (saved_ >= 0) {
+            dup2(saved_, 2);
+            close(saved_);
+        }
+    }
+    QuietStderr(const QuietStderr&) = delete;
+    QuietStderr& operator=(const QuietStderr&) = delete;
+
+  private:
+    int saved_ = -1;
+};
+
 itk::ImageIOBase::Pointer openImageIO(const std::string& path) {
     requireFile(path);
+    silenceThirdPartyMessages();
+    const QuietStderr quiet;
     auto imageIO = itk::ImageIOFactory::CreateImageIO(
         path.c_str(), itk::ImageIOFactory::IOFileModeEnum::ReadMode);
     if (!imageIO) throw IoError(path, "not an image femo can read (NIfTI, NRRD, MetaImage)");
@@ -43,7 +100,7 @@ itk::ImageIOBase::Pointer openImageIO(const std::string& path) {
     try {
         imageIO->ReadImageInformation();
     } catch (const itk::ExceptionObject& e) {
-        throw IoError(path, itkReason(e));
+        throw IoError(path, itkReason(e, path));
     }
     return imageIO;
 }
@@ -110,9 +167,10 @@ typename itk::Image<PixelT, kDim>::Pointer readScalar(const std::string& path) {
     auto reader = itk::ImageFileReader<ImageT>::New();
     reader->SetFileName(path);
     try {
+        const QuietStderr quiet;
         reader->Update();
     } catch (const itk::ExceptionObject& e) {
-        throw IoError(path, itkReason(e));
+        throw IoError(path, itkReason(e, path));
     }
     return reader->GetOutput();
 }
@@ -193,7 +251,7 @@ void writeDense(const std::string& path, const GridT& grid, const ImageGeometry&
         try {
             writer->Update();
         } catch (const itk::ExceptionObject& e) {
-            throw IoError(path, itkReason(e));
+            throw IoError(path, itkReason(e, path));
         }
     };
     const std::string ext = extensionOf(path);
@@ -237,6 +295,8 @@ bool isImagePath(const std::string& path) {
 
 ImageInfo probeImage(const std::string& path) {
     auto io = openImageIO(path);
+    // ITK pads a file cut short with zeros (or warns and goes on): refuse it first.
+    requireCompleteImage(path, std::uint64_t(io->GetImageSizeInBytes()));
     if (io->GetNumberOfDimensions() != 3 &&
         !(io->GetNumberOfDimensions() == 4 && io->GetDimensions(3) == 1)) {
         throw IoError(path, "not a 3-D image (" + std::to_string(io->GetNumberOfDimensions()) +
@@ -252,9 +312,10 @@ ImageInfo probeImage(const std::string& path) {
     auto reader = itk::ImageFileReader<ImageT>::New();
     reader->SetFileName(path);
     try {
+        const QuietStderr quiet;
         reader->UpdateOutputInformation();
     } catch (const itk::ExceptionObject& e) {
-        throw IoError(path, itkReason(e));
+        throw IoError(path, itkReason(e, path));
     }
     info.geometry = geometryOfImage(*reader->GetOutput());
     return info;
@@ -279,9 +340,10 @@ openvdb::Int32Grid::Ptr readLabelImage(const std::string& path, bool allowEmpty)
         auto reader = itk::ImageFileReader<VImageT>::New();
         reader->SetFileName(path);
         try {
+            const QuietStderr quiet;
             reader->Update();
         } catch (const itk::ExceptionObject& e) {
-            throw IoError(path, itkReason(e));
+            throw IoError(path, itkReason(e, path));
         }
         auto image = reader->GetOutput();
         const ImageGeometry g = geometryOfImage(*image);
