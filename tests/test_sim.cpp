@@ -695,8 +695,24 @@ TEST(Sim, PullBackOfASphereUnderAnAffineMapIsTheEllipsoid) {
     std::vector<Vec3d> half(L.nodeCount());
     for (std::size_t n = 0; n < L.nodeCount(); ++n)
         half[n] = 0.5 * (L.restPositions()[n] + moved[n]);
-    inc.update(half);
+    EXPECT_GT(inc.update(half).deepElements, 0u);  // the interior takes the short cut
     inc.update(moved);
+    // Signs everywhere, the deep interior included: inside the ellipsoid (pre-image within
+    // the sphere, clear of the band) negative, outside positive.
+    std::size_t wrong = 0, tested = 0;
+    const auto iacc = inc.grid()->getConstAccessor();
+    for (int i = -70; i <= 70; i += 2)
+        for (int j = -60; j <= 60; j += 2)
+            for (int k = -60; k <= 60; k += 2) {
+                const Vec3d x(i, j, k);
+                const double R = apply(Ainv, x - t).length();
+                if (std::abs(R - r) < 2.0) continue;
+                const float v = iacc.getValue(openvdb::Coord::round(inc.grid()->worldToIndex(x)));
+                wrong += (R < r) != (v < 0.0f);
+                ++tested;
+            }
+    EXPECT_GT(tested, 50000u);
+    EXPECT_EQ(wrong, 0u);
     double diff = 0.0;  // over the band of the images (rest band voxels of empty cells, which
                         // no element maps, may be cleared by one and kept by the other)
     for (auto v = pulled->cbeginValueOn(); v; ++v)

@@ -95,16 +95,27 @@ void forEachVoxelIn(const openvdb::math::Transform& xf,
 /// The elements of @a halo (unchanged neighbours of changed ones) are filled again at
 /// @a oldCorners without clearing: a changed element's cleared old image may reach into a
 /// neighbour's image by up to the motion tolerance along their shared face.
+///
+/// @a deep (may be null) marks the elements whose rest cell, widened by a voxel, holds no active
+/// voxel of the rest level set: their whole image is inside (the value -@a deepValue, inactive).
+/// They are not mapped voxel by voxel: their old image needs no clearing (it stays inside, or
+/// another element's image overwrites it), and their new image only has to turn back to inside
+/// the voxels this remap cleared and no mapped element refilled. Every such voxel lies in some
+/// element's image (the interior has no gaps), so the box of each deep image, restricted to
+/// the cleared voxels, is exact.
 template <typename GridT, typename OldCorners, typename NewCorners, typename SamplerFactory>
 void remap(GridT& out, const HexLattice& lattice, const std::vector<std::int32_t>& changed,
            const std::vector<std::int32_t>& halo, const OldCorners& oldCorners,
            const NewCorners& newCorners, const PullBackOptions& options,
            typename GridT::ValueType cleared, const SamplerFactory& makeSampler,
-           PullBackReport& rep, openvdb::util::NullInterrupter* interrupter) {
+           PullBackReport& rep, openvdb::util::NullInterrupter* interrupter,
+           const std::vector<std::uint8_t>* deep = nullptr,
+           typename GridT::ValueType deepValue = {}) {
     const openvdb::math::Transform& xf = out.transform();
     const std::size_t nc = changed.size();
     std::vector<std::vector<openvdb::Coord>> clears(nc);
     std::vector<std::vector<Write<GridT>>> fills(nc + halo.size());
+    std::vector<openvdb::CoordBBox> deepBoxes(nc + halo.size());
     tbb::parallel_for(
         tbb::blocked_range<std::size_t>(0, nc + halo.size(), 16),
         [&](const tbb::blocked_range<std::size_t>& r) {
@@ -113,6 +124,12 @@ void remap(GridT& out, const HexLattice& lattice, const std::vector<std::int32_t
                 if (interrupter && interrupter->wasInterrupted()) return;
                 const bool isChanged = m < nc;
                 const std::size_t e = std::size_t(isChanged ? changed[m] : halo[m - nc]);
+                if (deep && (*deep)[e]) {
+                    openvdb::BBoxd box;
+                    for (const auto& c : isChanged ? newCorners(e) : oldCorners(e)) box.expand(c);
+                    deepBoxes[m] = indexBox(xf, box);
+                    continue;
+                }
                 if (isChanged)
                     forEachVoxelIn(xf, oldCorners(e), options.newtonIterations,
                                    [&](const openvdb::Coord& ijk, const openvdb::Vec3d&) {
@@ -130,10 +147,23 @@ void remap(GridT& out, const HexLattice& lattice, const std::vector<std::int32_t
         });
     checkInterrupt(interrupter);
     auto acc = out.getAccessor();
+    openvdb::BoolGrid clearedMask(false);
+    auto cacc = clearedMask.getAccessor();
     for (const auto& list : clears) {
         rep.voxelsCleared += list.size();
-        for (const auto& c : list) acc.setValueOff(c, cleared);
+        for (const auto& c : list) {
+            acc.setValueOff(c, cleared);
+            if (deep) cacc.setValueOn(c, true);
+        }
     }
+    if (deep)
+        for (std::size_t m = 0; m < nc; ++m) rep.deepElements += (*deep)[std::size_t(changed[m])];
+    if (deep)
+        for (const auto& box : deepBoxes) {
+            if (box.empty()) continue;
+            for (auto it = box.begin(); it; ++it)
+                if (cacc.isValueOn(*it)) acc.setValueOff(*it, deepValue);
+        }
     for (const auto& list : fills) {
         rep.voxelsWritten += list.size();
         for (const auto& w : list) {
@@ -259,6 +289,28 @@ PulledBackLevelSet::PulledBackLevelSet(openvdb::FloatGrid::ConstPtr rest, const 
     corners_.resize(lattice.elementCount());
     for (std::size_t e = 0; e < lattice.elementCount(); ++e)
         corners_[e] = cornersOf(lattice, e, lattice.restPositions());
+    // Deep elements: no active rest voxel within a voxel of the rest cell, and inside. Each
+    // active voxel marks the cells its one-voxel neighbourhood touches.
+    deep_.assign(lattice.elementCount(), 1);
+    const double v = rest_->voxelSize()[0], cell = lattice.cellMm();
+    const openvdb::Vec3d o = lattice.origin();
+    for (auto it = rest_->cbeginValueOn(); it; ++it) {
+        const openvdb::Vec3d w = rest_->indexToWorld(it.getCoord());
+        const openvdb::Coord lo = openvdb::Coord::floor((w - o - openvdb::Vec3d(v)) / cell),
+                             hi = openvdb::Coord::floor((w - o + openvdb::Vec3d(v)) / cell);
+        for (int i = lo.x(); i <= hi.x(); ++i)
+            for (int j = lo.y(); j <= hi.y(); ++j)
+                for (int k = lo.z(); k <= hi.z(); ++k)
+                    if (const std::int32_t e = lattice.findElement(openvdb::Coord(i, j, k)); e >= 0)
+                        deep_[std::size_t(e)] = 0;
+    }
+    // A cell with no band voxel near it is wholly inside or wholly outside: only inside ones
+    // are deep (an element holds matter, but check the sign at its centre).
+    const auto racc = rest_->getConstAccessor();
+    for (std::size_t e = 0; e < lattice.elementCount(); ++e)
+        if (deep_[e] && !(openvdb::tools::BoxSampler::sample(
+                              racc, rest_->worldToIndex(lattice.cellBox(e).getCenter())) < 0.0f))
+            deep_[e] = 0;
 }
 
 PullBackReport PulledBackLevelSet::update(const std::vector<openvdb::Vec3d>& positions,
@@ -295,7 +347,7 @@ PullBackReport PulledBackLevelSet::update(const std::vector<openvdb::Vec3d>& pos
     const auto newCorners = [&](std::size_t e) { return cornersOf(lattice, e, positions); };
     auto next = grid_->deepCopy();  // the current grid stays valid if this is interrupted
     remap(*next, lattice, changed, halo, oldCorners, newCorners, options_, rest_->background(),
-          levelSetSampler(*rest_), rep, interrupter);
+          levelSetSampler(*rest_), rep, interrupter, &deep_, -rest_->background());
     for (const std::int32_t e : changed)
         corners_[std::size_t(e)] = cornersOf(lattice, std::size_t(e), positions);
     grid_ = next;

@@ -40,6 +40,7 @@ struct PullBackReport {
     std::size_t movedElements = 0;  ///< elements recomputed
     std::size_t voxelsCleared = 0;  ///< voxels of moved rest cells set to the background
     std::size_t voxelsWritten = 0;  ///< voxels that received a pulled-back value
+    std::size_t deepElements = 0;   ///< moved elements wholly inside: set inside, not remapped
 };
 
 /// @brief The level set of the body of @a rest deformed by moving the lattice nodes to
@@ -89,6 +90,7 @@ class PulledBackLevelSet {
     openvdb::FloatGrid::Ptr grid_;
     std::vector<std::array<openvdb::Vec3d, 8>> corners_;  ///< per element, as last mapped
     std::vector<std::int32_t> incStart_, incElem_;        ///< node -> elements (CSR)
+    std::vector<std::uint8_t> deep_;  ///< elements wholly inside the rest band (not remapped)
 };
 
 /// @brief Inverse of the trilinear map of one deformed hexahedron: the natural coordinates
