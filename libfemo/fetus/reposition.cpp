@@ -647,6 +647,7 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
             onTransform(shape::levelSetOfShape(*tube, voxel, 3.f, interrupter), xform)->deepCopy();
         openvdb::FloatGrid::Ptr inCavity = cavity->deepCopy();
         openvdb::tools::csgIntersection(*tubeGrid, *inCavity);
+        const double cordBefore = levelSetVolume(*cord);
         cord = stampedLike(tubeGrid, *cord);
         rep["cord"] = {{"rerouted", true},
                        {"radius_mm", radius},
@@ -654,7 +655,10 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
                        {"placental_insertion", {insertion[0], insertion[1], insertion[2]}},
                        {"umbilicus_rest", {umbilicus[0], umbilicus[1], umbilicus[2]}},
                        {"umbilicus_posed", {target[0], target[1], target[2]}},
-                       {"least_clearance_to_fetus_mm", least}};
+                       {"least_clearance_to_fetus_mm", least},
+                       // The relaxed path is about the shortest: a coiled cord loses length.
+                       {"volume_before_ml", cordBefore / 1000.0},
+                       {"volume_after_ml", levelSetVolume(*cord) / 1000.0}};
         posedGrids[kCord] = cord;
     } else {
         rep["cord"] = {{"rerouted", false},
@@ -672,10 +676,7 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
     for (const auto& g : ufu) {
         const int id = tissueIdOf(*g);
         auto it = posedGrids.find(id);
-        res.grids.push_back(it != posedGrids.end() && (id == kFetalBody || id == kFluid ||
-                                                       id == kCord || (id > kFetalBody && id <= 28))
-                                ? openvdb::GridBase::Ptr(it->second)
-                                : g);
+        res.grids.push_back(it != posedGrids.end() ? openvdb::GridBase::Ptr(it->second) : g);
     }
     res.posedEnvelope = std::move(posed);
     timing["total_seconds"] = since(tStart);
