@@ -68,8 +68,13 @@ int main(int argc, char** argv) {
                 const auto t0 = std::chrono::steady_clock::now();
                 const auto r = repositionFetus(ufu, lm, req, o);
                 std::int64_t crossing = 0;
-                for (const auto& organ : r.report["organs"])
+                nlohmann::json clipped = nlohmann::json::object();
+                for (const auto& organ : r.report["organs"]) {
                     crossing += organ["voxels_crossing_envelope"].get<std::int64_t>();
+                    if (organ["ml_clipped_to_envelope"].get<double>() > 0)
+                        clipped[organ["name"].get<std::string>()] = organ["ml_clipped_to_envelope"];
+                }
+                const auto& c = r.report["cavity"];
                 const auto& e = r.report["envelope"];
                 out["presets"].push_back(
                     {{"preset", name},
@@ -82,8 +87,13 @@ int main(int argc, char** argv) {
                      {"self_intersecting_pairs", e["self_intersecting_pairs"]},
                      {"contact_area_mm2", e["contact_area_mm2"]},
                      {"closed", e["closed"]},
-                     {"fits", r.report["cavity"]["fits"]},
-                     {"least_clearance_mm", r.report["cavity"]["least_clearance_mm"]}});
+                     {"organ_ml_clipped", clipped},
+                     {"fits", c["fits"]},
+                     {"least_clearance_mm", c["least_clearance_mm"]},
+                     {"clearance_as_segmented_mm", c["clearance_as_segmented_mm"]},
+                     {"fit_centroid_shift_mm", c["fit_centroid_shift_mm"]},
+                     {"fit_rotation_deg", c["fit_rotation_deg"]},
+                     {"timing", r.report["timing"]}});
             }
         // IK: targets the effectors reach under random poses within the joint limits.
         std::mt19937 rng(2026);

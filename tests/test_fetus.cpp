@@ -234,17 +234,18 @@ TEST(BoneHeat, ACoarseSolveInterpolatedAgreesWithTheFullSolve) {
         boneHeatWeights(stick().mesh, stick().armature, stick().levelSet.get(), o, &rep);
     EXPECT_LT(rep.solveVertices, stick().mesh.points.size() / 2);
     const SkinWeights& full = stickWeights();
-    double worst = 0, mean = 0;
+    double mean = 0;
+    std::size_t sameDominant = 0;
     for (std::size_t v = 0; v < full.size(); ++v) {
         double diff = 0;
         for (int j = 0; j < kBoneCount; ++j)
             diff += std::abs(full.weight(v, j) - coarse.weight(v, j));
-        worst = std::max(worst, diff);
         mean += diff;
+        sameDominant += full.dominant(v) == coarse.dominant(v);
     }
     mean /= double(full.size());
     EXPECT_LT(mean, 0.05);  // L1 over the bones, per vertex
-    EXPECT_EQ(full.dominant(0), coarse.dominant(0));
+    EXPECT_GT(double(sameDominant) / double(full.size()), 0.97);
 }
 
 TEST(Skinning, IdentityPoseReproducesTheMeshExactly) {
@@ -414,9 +415,16 @@ TEST(Gltf, TheFileValidatesAndRoundTripsAPose) {
     const float* wf = reinterpret_cast<const float*>(model.buffers[0].data.data() + wv.byteOffset);
     for (std::size_t v = 0; v < n; ++v)
         ASSERT_NEAR(wf[4 * v] + wf[4 * v + 1] + wf[4 * v + 2] + wf[4 * v + 3], 1.0f, 1e-5f);
-    // glTF's +Y is femo's superior: the head joint lies above the pelvis joint in the file.
     const auto& ibmAcc = model.accessors[std::size_t(model.skins[0].inverseBindMatrices)];
     EXPECT_EQ(ibmAcc.count, std::size_t(kBoneCount));
+    // The frame: glTF (x, y, z) = femo (x, z, -y) / 1000, so the file's +Y is superior and its
+    // +Z anterior; the POSITION bounds say so.
+    const auto& pa = model.accessors[std::size_t(prim.attributes.at("POSITION"))];
+    const MeshReport mr = analyzeMesh(stick().mesh);
+    EXPECT_NEAR(pa.maxValues[0], mr.bounds.max()[0] / 1000.0, 1e-6);
+    EXPECT_NEAR(pa.maxValues[1], mr.bounds.max()[2] / 1000.0, 1e-6);
+    EXPECT_NEAR(pa.minValues[1], mr.bounds.min()[2] / 1000.0, 1e-6);
+    EXPECT_NEAR(pa.maxValues[2], -mr.bounds.min()[1] / 1000.0, 1e-6);
 
     const Pose back = readGltfPose(path, stick().armature);
     const auto G0 = forwardKinematics(stick().armature, pose);

@@ -93,10 +93,6 @@ std::array<JointLimit, kBoneCount> readJointLimits(const std::string& path) {
 
 namespace {
 
-Eigen::Vector3d toEigen(const openvdb::Vec3d& v) {
-    return {v[0], v[1], v[2]};
-}
-
 /// Rest frame of a bone along @a y: z = @a ventral made orthogonal to y (or @a cranial when
 /// the bone points ventrally), x = y cross z (docs in armature.h).
 Eigen::Matrix3d restFrame(const Eigen::Vector3d& y, const Eigen::Vector3d& ventral,

@@ -24,6 +24,17 @@ namespace femo::fetus {
 
 inline constexpr int kBoneCount = 21;
 
+/// OpenVDB <-> Eigen vectors (meshes and landmarks are OpenVDB, the kinematics Eigen).
+inline Eigen::Vector3d toEigen(const openvdb::Vec3s& v) {
+    return {v[0], v[1], v[2]};
+}
+inline Eigen::Vector3d toEigen(const openvdb::Vec3d& v) {
+    return {v[0], v[1], v[2]};
+}
+inline openvdb::Vec3d toVdb(const Eigen::Vector3d& v) {
+    return {v[0], v[1], v[2]};
+}
+
 /// One bone of the armature table.
 struct BoneSpec {
     const char* name;

@@ -7,10 +7,11 @@
 
 #include <algorithm>
 #include <chrono>
-#include <nanoflann.hpp>
 #include <numeric>
 
 #include "libfemo/core/error.h"
+#include "libfemo/core/point_index.h"
+#include "libfemo/core/progress.h"
 #include "libfemo/shape/level_set.h"
 #include "libfemo/sim/sparse_cholesky.h"
 
@@ -21,25 +22,6 @@ using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t0) {
     return std::chrono::duration<double>(Clock::now() - t0).count();
 }
-Eigen::Vector3d toEigen(const openvdb::Vec3s& v) {
-    return {v[0], v[1], v[2]};
-}
-void poll(openvdb::util::NullInterrupter* interrupter, const char* what) {
-    if (interrupter && interrupter->wasInterrupted()) throw Interrupted(what, "interrupted");
-}
-
-struct PointCloud {
-    const std::vector<openvdb::Vec3s>* pts;
-    std::size_t kdtree_get_point_count() const { return pts->size(); }
-    float kdtree_get_pt(std::size_t i, std::size_t d) const { return (*pts)[i][d]; }
-    template <class BBox>
-    bool kdtree_get_bbox(BBox&) const {
-        return false;
-    }
-};
-using KdTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, PointCloud>,
-                                                   PointCloud, 3, std::uint32_t>;
-
 /// The bone-heat solve on @a mesh itself (steps 1-5 of boneHeatWeights()).
 SkinWeights solveBoneHeat(const TriangleMesh& mesh, const Armature& armature,
                           const openvdb::FloatGrid* levelSet, const BoneHeatOptions& options,
@@ -53,22 +35,21 @@ SkinWeights interpolateWeights(const std::vector<openvdb::Vec3s>& sourcePoints,
     if (sourcePoints.size() != source.size() || sourcePoints.empty())
         throw InvalidInput("skin weights", "no source weights to interpolate");
     const int k = std::clamp(neighbours, 1, 32);
-    PointCloud cloud{&sourcePoints};
-    KdTree tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(16));
-    tree.buildIndex();
+    std::vector<openvdb::Vec3d> sites(sourcePoints.begin(), sourcePoints.end());
+    const PointIndex index(sites);
     SkinWeights out;
     out.bones.resize(targets.size());
     out.weights.resize(targets.size());
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, targets.size(), 2048), [&](const auto& r) {
-        std::vector<std::uint32_t> idx(static_cast<std::size_t>(k));
-        std::vector<float> d2(static_cast<std::size_t>(k));
+        std::vector<std::uint32_t> idx;
+        std::vector<double> d2;
         for (std::size_t v = r.begin(); v != r.end(); ++v) {
-            const float q[3] = {targets[v][0], targets[v][1], targets[v][2]};
-            const std::size_t found = tree.knnSearch(q, std::size_t(k), idx.data(), d2.data());
+            index.knn(openvdb::Vec3d(targets[v]), std::size_t(k), idx, d2);
+            const std::size_t found = idx.size();
             std::array<double, kBoneCount> w{};
             for (std::size_t n = 0; n < found; ++n) {
                 // Inverse distance, with a floor so a coincident point takes its source's weights.
-                const double iw = 1.0 / std::max(double(d2[n]), 1e-8);
+                const double iw = 1.0 / std::max(d2[n], 1e-8);
                 for (int s = 0; s < SkinWeights::kMaxInfluences; ++s) {
                     const int j = source.bones[idx[n]][s];
                     if (source.weights[idx[n]][s] > 0.f && (!allowed || (*allowed)[j]))
@@ -269,7 +250,7 @@ SkinWeights solveBoneHeat(const TriangleMesh& mesh, const Armature& armature,
         }
     });
     rep.visibilitySeconds = since(t0);
-    poll(interrupter, "bone heat");
+    checkInterrupt(interrupter);
 
     // 2. Components; a component where no vertex sees a bone takes the nearest bone everywhere
     // (already the fallback of each of its vertices).
@@ -312,7 +293,7 @@ SkinWeights solveBoneHeat(const TriangleMesh& mesh, const Armature& armature,
     Eigen::MatrixXd B = Eigen::MatrixXd::Zero(Eigen::Index(n), kBoneCount);
     for (std::size_t v = 0; v < n; ++v) B(Eigen::Index(v), nearestBone[v]) = ah[Eigen::Index(v)];
     rep.laplacianSeconds = since(t0);
-    poll(interrupter, "bone heat");
+    checkInterrupt(interrupter);
 
     // 4. One factorisation (block diagonal over the components: each solved on its own), all
     // 21 right-hand sides from it.
@@ -321,7 +302,7 @@ SkinWeights solveBoneHeat(const TriangleMesh& mesh, const Armature& armature,
     chol.factorize(A, "bone-heat system");
     rep.backend = chol.backend();
     rep.factorSeconds = since(t0);
-    poll(interrupter, "bone heat");
+    checkInterrupt(interrupter);
     t0 = Clock::now();
     const Eigen::MatrixXd W = chol.solve(B);
     rep.solveSeconds = since(t0);

@@ -20,6 +20,7 @@
 #include "libfemo/core/labels.h"
 #include "libfemo/core/mesh_quality.h"
 #include "libfemo/core/metadata.h"
+#include "libfemo/core/progress.h"
 #include "libfemo/shape/implicit.h"
 #include "libfemo/shape/level_set.h"
 
@@ -30,18 +31,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t0) {
     return std::chrono::duration<double>(Clock::now() - t0).count();
-}
-Eigen::Vector3d toEigen(const openvdb::Vec3s& v) {
-    return {v[0], v[1], v[2]};
-}
-Eigen::Vector3d toEigen(const openvdb::Vec3d& v) {
-    return {v[0], v[1], v[2]};
-}
-openvdb::Vec3d toVdb(const Eigen::Vector3d& v) {
-    return {v[0], v[1], v[2]};
-}
-void poll(openvdb::util::NullInterrupter* interrupter) {
-    if (interrupter && interrupter->wasInterrupted()) throw Interrupted("pose", "interrupted");
 }
 
 constexpr int kFetalBody = 20, kFluid = 12, kCord = 13, kPlacenta = 11, kSecondFetus = 40;
@@ -306,7 +295,7 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
     res.armature = buildArmature(landmarks, envelope.get(), readJointLimits(options.jointLimits));
     const Armature& arm = res.armature;
     timing["mesh_seconds"] = since(t0);
-    poll(interrupter);
+    checkInterrupt(interrupter);
     BoneHeatReport heat;
     res.weights =
         boneHeatWeights(res.restEnvelope, arm, envelope.get(), options.heat, &heat, interrupter);
@@ -345,7 +334,7 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
                           {"factor_seconds", heat.factorSeconds},
                           {"solve_seconds", heat.solveSeconds}};
     }
-    poll(interrupter);
+    checkInterrupt(interrupter);
 
     // 2. The cavity (fluid, fetus and cord as segmented) at the UFU's voxel, and on a coarser
     // grid with a wide outer band for the fit.
@@ -371,7 +360,7 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
     timing["cavity_wide_seconds"] = since(t0);
     const Eigen::Vector3d uAxis = uterusAxis(*cavityWide, landmarks);
     timing["cavity_seconds"] = since(t0);
-    poll(interrupter);
+    checkInterrupt(interrupter);
 
     // 3. The pose: bones (limits), presentation, the user's root motion, IK.
     Pose pose = request.spec.pose;
@@ -413,7 +402,7 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
                           {"residual_mm", r.residualMm},
                           {"iterations", r.iterations}});
     rep["ik"] = ikJson;
-    poll(interrupter);
+    checkInterrupt(interrupter);
 
     // 4. Skin the envelope; fit it into the cavity (the correction becomes part of the root).
     t0 = Clock::now();
@@ -427,9 +416,9 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
     double finalClearance = leastClearance(posed.points, *cavity, &where);
     Eigen::Isometry3d fit = Eigen::Isometry3d::Identity();
     if (finalClearance < wanted) {  // the correction only where the pose needs it
-        double fitted = 0;
+        // The fit's own clearance (on the coarse grid) is not asked: the check below is exact.
         fit = fitInside(posed.points, *cavityWide, wanted + 0.25 * voxel, options.fitIterations,
-                        options.maxFitTranslationMm, options.maxFitRotationDeg, &fitted);
+                        options.maxFitTranslationMm, options.maxFitRotationDeg, nullptr);
         pose.root = fit * pose.root;
         G = forwardKinematics(arm, pose);
         posed = skinMesh(res.restEnvelope, res.weights, G, options.skinning);
@@ -459,7 +448,7 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
     timing["skin_fit_seconds"] = since(t0);
     res.pose = pose;
     res.bones = G;
-    poll(interrupter);
+    checkInterrupt(interrupter);
 
     // 5. Envelope checks: volume, inverted faces, self-intersections.
     t0 = Clock::now();
@@ -494,7 +483,7 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
                        {"contact_area_mm2", si.intersectingAreaMm2},
                        {"skinning", skinningMethodName(options.skinning)}};
     timing["checks_seconds"] = since(t0);
-    poll(interrupter);
+    checkInterrupt(interrupter);
 
     // 6. Posed level sets: the envelope, the organs (rigid or skinned, reposition.h).
     t0 = Clock::now();
@@ -561,7 +550,7 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
                           {"voxels_outside_envelope", outside}});
         posedGrids[id] = posedOrgan;
         res.posedOrgans[id] = std::move(moved);
-        poll(interrupter);
+        checkInterrupt(interrupter);
     }
     rep["organs"] = organs;
     // The volume the model holds: the level set's (a self-overlapping skin counts once there,

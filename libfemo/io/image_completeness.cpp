@@ -31,34 +31,64 @@ std::string trim(std::string s) {
     return s.substr(i);
 }
 
-std::string readAll(const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) throw IoError(path, "cannot be read");
-    return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+/// Size of a file, bytes.
+std::uint64_t fileSize(const std::string& path) {
+    std::error_code ec;
+    const auto n = fs::file_size(path, ec);
+    if (ec) throw IoError(path, "cannot be read");
+    return n;
 }
 
-/// Bytes a zlib or gzip stream (@a data from @a offset) inflates to; throws when the stream is
-/// cut short or corrupt. Concatenated gzip members are followed.
-std::uint64_t inflatedSize(const std::string& path, const std::string& data, std::size_t offset) {
+/// The first @a maxBytes of a file (headers only: the voxels are never read here).
+std::string readHead(const std::string& path, std::size_t maxBytes) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw IoError(path, "cannot be read");
+    std::string head(maxBytes, '\0');
+    in.read(head.data(), std::streamsize(maxBytes));
+    head.resize(std::size_t(in.gcount()));
+    return head;
+}
+
+/// Bytes the zlib or gzip stream of @a path from @a offset inflates to, streamed in chunks;
+/// the first @a keep of them are copied to @a head when given. Concatenated gzip members are
+/// followed. Throws when the stream is cut short or corrupt.
+std::uint64_t inflatedSize(const std::string& path, std::uint64_t offset,
+                           std::string* head = nullptr, std::size_t keep = 0) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw IoError(path, "cannot be read");
+    in.seekg(std::streamoff(offset));
     z_stream zs{};
     if (inflateInit2(&zs, 15 + 32) != Z_OK)  // 15 + 32: zlib or gzip header, detected
         throw IoError(path, "cannot start decompression");
-    std::vector<unsigned char> out(1 << 18);
+    std::vector<unsigned char> src(1 << 18), out(1 << 18);
     std::uint64_t total = 0;
-    zs.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(data.data() + offset));
-    zs.avail_in = uInt(data.size() - offset);
-    for (;;) {
+    bool ended = false;
+    while (!ended) {
+        if (zs.avail_in == 0) {
+            in.read(reinterpret_cast<char*>(src.data()), std::streamsize(src.size()));
+            zs.next_in = src.data();
+            zs.avail_in = uInt(in.gcount());
+        }
+        const bool inputLeft = zs.avail_in > 0;
         zs.next_out = out.data();
         zs.avail_out = uInt(out.size());
         const int rc = inflate(&zs, Z_NO_FLUSH);
-        total += out.size() - zs.avail_out;
+        const std::size_t produced = out.size() - zs.avail_out;
+        if (head && head->size() < keep)
+            head->append(reinterpret_cast<const char*>(out.data()),
+                         std::min(produced, keep - head->size()));
+        total += produced;
         if (rc == Z_STREAM_END) {
-            if (zs.avail_in > 0 && inflateReset(&zs) == Z_OK) continue;  // another member
-            break;
+            // Another gzip member may follow.
+            if (zs.avail_in == 0 && in.peek() == std::char_traits<char>::eof())
+                ended = true;
+            else if (inflateReset(&zs) != Z_OK)
+                ended = true;
+            continue;
         }
         if (rc == Z_OK) continue;
         inflateEnd(&zs);
-        if (rc == Z_BUF_ERROR)  // no progress possible: the input ended inside the stream
+        if (rc == Z_BUF_ERROR && !inputLeft)  // the input ended inside the stream
             throw IoError(path, "truncated: the compressed data ends after " +
                                     std::to_string(total) + " bytes");
         throw IoError(path,
@@ -85,27 +115,20 @@ T readAt(const std::string& b, std::size_t at, bool swap) {
     return v;
 }
 
+/// Bytes a payload file holds from @a offset: inflated when it is .gz.
+std::uint64_t payloadBytes(const std::string& path, std::uint64_t offset, bool compressed) {
+    if (compressed) return inflatedSize(path, offset);
+    const std::uint64_t n = fileSize(path);
+    return n > offset ? n - offset : 0;
+}
+
 void checkNifti(const std::string& path, std::uint64_t imageBytes) {
     const std::string name = lower(path);
     const bool gz = endsWith(name, ".gz");
-    const std::string file = readAll(path);
-    // The header (and, for single files, the data) as stored: inflated for .gz.
-    std::uint64_t total = file.size();
-    std::string head = file.substr(0, 540);
-    if (gz) {
-        total = inflatedSize(path, file, 0);
-        z_stream zs{};
-        inflateInit2(&zs, 15 + 32);
-        std::string h(540, '\0');
-        zs.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(file.data()));
-        zs.avail_in = uInt(file.size());
-        zs.next_out = reinterpret_cast<Bytef*>(h.data());
-        zs.avail_out = uInt(h.size());
-        inflate(&zs, Z_SYNC_FLUSH);
-        h.resize(h.size() - zs.avail_out);
-        inflateEnd(&zs);
-        head = h;
-    }
+    // The header as stored (inflated for .gz) and the stored length of header plus voxels.
+    std::string head;
+    const std::uint64_t total = gz ? inflatedSize(path, 0, &head, 540) : fileSize(path);
+    if (!gz) head = readHead(path, 540);
     if (head.size() < 348) throw IoError(path, "truncated: the NIfTI header is incomplete");
     std::int32_t sizeofHdr = readAt<std::int32_t>(head, 0, false);
     bool swap = false;
@@ -128,109 +151,101 @@ void checkNifti(const std::string& path, std::uint64_t imageBytes) {
     if (!pair) return requireBytes(path, total >= voxOffset ? total - voxOffset : 0, imageBytes);
     // A header/image pair: the voxels are in the .img beside the .hdr.
     std::string img = path;
-    const std::size_t at = lower(img).rfind(".hdr");
-    img.replace(at, 4, ".img");
+    img.replace(lower(img).rfind(".hdr"), 4, ".img");
     if (!fs::exists(img)) throw IoError(img, "the image file of the NIfTI pair is missing");
-    const std::string data = readAll(img);
-    const std::uint64_t have =
-        endsWith(lower(img), ".gz") ? inflatedSize(img, data, 0) : data.size();
-    requireBytes(img, have >= voxOffset ? have - voxOffset : 0, imageBytes);
+    requireBytes(img, payloadBytes(img, voxOffset, endsWith(lower(img), ".gz")), imageBytes);
 }
 
-/// "key: value" (NRRD) or "Key = Value" (MetaImage) fields of a text header ending at
-/// @a end; keys lower-cased.
-std::vector<std::pair<std::string, std::string>> fields(const std::string& header, char sep) {
-    std::vector<std::pair<std::string, std::string>> out;
+/// One "key: value" (NRRD) or "Key = Value" (MetaImage) line of a text header: the key
+/// lower-cased, and the offset just past the line.
+struct HeaderField {
+    std::string key, value;
+    std::size_t end;
+};
+
+/// The fields of a text header up to its first empty line (NRRD) or its end.
+std::vector<HeaderField> headerFields(const std::string& head, char sep) {
+    std::vector<HeaderField> out;
     std::size_t pos = 0;
-    while (pos < header.size()) {
-        std::size_t nl = header.find('\n', pos);
-        if (nl == std::string::npos) nl = header.size();
-        const std::string line = header.substr(pos, nl - pos);
+    while (pos < head.size()) {
+        std::size_t nl = head.find('\n', pos);
+        if (nl == std::string::npos) nl = head.size();
+        const std::string line = head.substr(pos, nl - pos);
         pos = nl + 1;
-        const std::size_t c = line.find(sep == ':' ? ":" : "=");
+        if (trim(line).empty()) {
+            out.push_back({"", "", pos});  // the blank line that ends a NRRD header
+            break;
+        }
+        const std::size_t c = line.find(sep);
         if (c == std::string::npos || (sep == ':' && line.compare(c, 2, ":=") == 0)) continue;
-        out.emplace_back(lower(trim(line.substr(0, c))), trim(line.substr(c + 1)));
+        out.push_back({lower(trim(line.substr(0, c))), trim(line.substr(c + 1)), pos});
     }
     return out;
 }
 
+/// The detached data file @a name of header @a path, checked to exist.
+std::string dataFileOf(const std::string& path, const std::string& name, const char* what) {
+    const std::string p = (fs::path(path).parent_path() / name).string();
+    if (!fs::exists(p))
+        throw IoError(p, std::string("the data file of the ") + what + " header is missing");
+    return p;
+}
+
+constexpr std::size_t kHeaderBytes = 1 << 16;  // text headers are a few hundred bytes
+
 void checkNrrd(const std::string& path, std::uint64_t imageBytes) {
-    const std::string file = readAll(path);
-    std::size_t end = file.find("\n\n");
-    std::size_t dataAt = end == std::string::npos ? file.size() : end + 2;
-    if (end == std::string::npos) {
-        end = file.find("\r\n\r\n");
-        dataAt = end == std::string::npos ? file.size() : end + 4;
-    }
+    const std::vector<HeaderField> f = headerFields(readHead(path, kHeaderBytes), ':');
+    if (f.empty() || !f.back().key.empty()) return;  // no end of header: ITK rejects it
     std::string encoding = "raw", dataFile;
-    bool byteSkip = false, lineSkip = false;
-    for (const auto& [k, v] : fields(file.substr(0, std::min(end, file.size())), ':')) {
+    for (const auto& [k, v, end] : f) {
         if (k == "encoding") encoding = lower(v);
         if (k == "data file" || k == "datafile") dataFile = v;
-        if (k == "byte skip" || k == "byteskip") byteSkip = trim(v) != "0";
-        if (k == "line skip" || k == "lineskip") lineSkip = trim(v) != "0";
+        if ((k == "byte skip" || k == "byteskip" || k == "line skip" || k == "lineskip") &&
+            v != "0")
+            return;  // offsets femo does not reproduce: ITK's own checks
     }
-    if (byteSkip || lineSkip) return;  // offsets femo does not reproduce: ITK's own checks
-    std::string data = file;
+    if (encoding != "raw" && encoding != "gzip" && encoding != "gz") return;
     std::string where = path;
+    std::uint64_t offset = f.back().end;
     if (!dataFile.empty()) {
         if (dataFile.find(' ') != std::string::npos || lower(dataFile) == "list")
             return;  // multi-file lists
-        const fs::path p = fs::path(path).parent_path() / dataFile;
-        where = p.string();
-        if (!fs::exists(p)) throw IoError(where, "the data file of the NRRD header is missing");
-        data = readAll(where);
-        dataAt = 0;
+        where = dataFileOf(path, dataFile, "NRRD");
+        offset = 0;
     }
-    if (encoding == "raw")
-        requireBytes(where, data.size() - std::min(dataAt, data.size()), imageBytes);
-    else if (encoding == "gzip" || encoding == "gz")
-        requireBytes(where, inflatedSize(where, data, std::min(dataAt, data.size())), imageBytes);
+    requireBytes(where, payloadBytes(where, offset, encoding != "raw"), imageBytes);
 }
 
 void checkMeta(const std::string& path, std::uint64_t imageBytes) {
-    const std::string file = readAll(path);
-    // The header ends with the line "ElementDataFile = ...".
-    std::size_t pos = 0, dataAt = std::string::npos;
-    std::string dataFile;
     bool compressed = false;
     std::uint64_t compressedSize = 0;
-    while (pos < file.size() && pos < (1u << 20)) {
-        std::size_t nl = file.find('\n', pos);
-        if (nl == std::string::npos) nl = file.size();
-        const std::string line = file.substr(pos, nl - pos);
-        const std::size_t eq = line.find('=');
-        pos = nl + 1;
-        if (eq == std::string::npos) continue;
-        const std::string k = lower(trim(line.substr(0, eq))), v = trim(line.substr(eq + 1));
+    std::string dataFile;
+    std::uint64_t offset = 0;
+    for (const auto& [k, v, end] : headerFields(readHead(path, kHeaderBytes), '=')) {
         if (k == "compresseddata") compressed = lower(v) == "true";
         if (k == "compresseddatasize") compressedSize = std::strtoull(v.c_str(), nullptr, 10);
-        if (k == "elementdatafile") {
+        if (k == "elementdatafile") {  // the last line of the header
             dataFile = v;
-            dataAt = pos;
+            offset = end;
             break;
         }
     }
-    if (dataAt == std::string::npos) return;  // ITK rejects it itself
-    std::string where = path, data = file;
+    if (dataFile.empty()) return;  // ITK rejects it itself
+    std::string where = path;
     if (lower(dataFile) != "local") {
         if (lower(dataFile) == "list" || dataFile.find('%') != std::string::npos ||
             dataFile.find(' ') != std::string::npos)
             return;  // file lists and patterns
-        const fs::path p = fs::path(path).parent_path() / dataFile;
-        where = p.string();
-        if (!fs::exists(p))
-            throw IoError(where, "the data file of the MetaImage header is missing");
-        data = readAll(where);
-        dataAt = 0;
+        where = dataFileOf(path, dataFile, "MetaImage");
+        offset = 0;
     }
-    const std::uint64_t available = data.size() - std::min<std::size_t>(dataAt, data.size());
-    if (!compressed) return requireBytes(where, available, imageBytes);
-    if (compressedSize > 0 && available < compressedSize)
-        throw IoError(where, "truncated: " + std::to_string(available) + " of " +
-                                 std::to_string(compressedSize) + " bytes of compressed data");
-    requireBytes(where, inflatedSize(where, data, std::min<std::size_t>(dataAt, data.size())),
-                 imageBytes);
+    if (compressed && compressedSize > 0) {
+        const std::uint64_t stored = payloadBytes(where, offset, false);
+        if (stored < compressedSize)
+            throw IoError(where, "truncated: " + std::to_string(stored) + " of " +
+                                     std::to_string(compressedSize) + " bytes of compressed data");
+    }
+    requireBytes(where, payloadBytes(where, offset, compressed), imageBytes);
 }
 
 }  // namespace

@@ -1,5 +1,5 @@
 /// @file normals.h
-/// @brief k-nearest-neighbour queries (nanoflann kD-tree) and PCA normals (section IV, step 1).
+/// @brief PCA normals (section IV, step 1).
 ///
 /// The normal of a sample is the eigenvector of the smallest eigenvalue of the covariance of its
 /// k nearest neighbours (Hoppe et al., "Surface reconstruction from unorganized points",
@@ -13,34 +13,13 @@
 #include <memory>
 #include <vector>
 
+#include "libfemo/core/point_index.h"
 #include "libfemo/surface/sampling.h"
 
 namespace femo::surface {
 
-/// @brief Static kD-tree over a point array (nanoflann, L2 metric). The points must outlive it.
-///
-/// nanoflann's L2 metric takes and returns SQUARED distances; this wrapper takes radii and
-/// returns squared distances, named as such.
-class PointIndex {
-  public:
-    explicit PointIndex(const std::vector<openvdb::Vec3d>& points);
-    ~PointIndex();
-    PointIndex(const PointIndex&) = delete;
-    PointIndex& operator=(const PointIndex&) = delete;
-
-    /// @brief The @a k nearest points of @a q (fewer if the set is smaller), nearest first.
-    void knn(const openvdb::Vec3d& q, std::size_t k, std::vector<std::uint32_t>& indices,
-             std::vector<double>& squaredDistances) const;
-    /// @brief All points within @a radius of @a q (unsorted), with squared distances.
-    void radius(const openvdb::Vec3d& q, double radius, std::vector<std::uint32_t>& indices,
-                std::vector<double>& squaredDistances) const;
-    std::size_t size() const;
-    const std::vector<openvdb::Vec3d>& points() const;
-
-  private:
-    struct Impl;
-    std::unique_ptr<Impl> impl_;
-};
+/// The kD-tree of core (surface code names it as before).
+using femo::PointIndex;
 
 /// @brief Least-squares plane of a point subset: centroid, unit normal (smallest eigenvector)
 /// and the three eigenvalues of the covariance (ascending).
