@@ -107,6 +107,33 @@ openvdb::FloatGrid::Ptr stampedLike(openvdb::FloatGrid::Ptr g, const openvdb::Gr
     return g;
 }
 
+/// Weights of organ points on the axial bones (reposition.h, "Organs"): inverse distance to
+/// each bone segment to the fourth power (Shepard 1968), the largest four kept, normalised.
+SkinWeights axialBoneWeights(const std::vector<openvdb::Vec3s>& points, const Armature& arm) {
+    SkinWeights out;
+    out.bones.resize(points.size());
+    out.weights.resize(points.size());
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points.size(), 4096), [&](const auto& r) {
+        for (std::size_t v = r.begin(); v != r.end(); ++v) {
+            std::array<std::pair<double, int>, kAxialBones> w;
+            for (int j = 0; j < kAxialBones; ++j) {
+                const double d = std::max(
+                    distanceToSegment(toEigen(points[v]), arm.bones[j].joint, arm.bones[j].end),
+                    1e-3);
+                w[j] = {-1.0 / (d * d * d * d), j};  // sorted ascending: largest first
+            }
+            std::sort(w.begin(), w.end());
+            double kept = 0;
+            for (int s = 0; s < SkinWeights::kMaxInfluences; ++s) kept -= w[s].first;
+            for (int s = 0; s < SkinWeights::kMaxInfluences; ++s) {
+                out.bones[v][s] = std::uint8_t(w[s].second);
+                out.weights[v][s] = float(-w[s].first / kept);
+            }
+        }
+    });
+    return out;
+}
+
 /// Voxels of @a organ (interior) that lie outside @a envelope: count.
 std::int64_t voxelsOutside(const openvdb::FloatGrid& organ, const openvdb::FloatGrid& envelope) {
     using Range = openvdb::tree::IteratorRange<openvdb::FloatGrid::TreeType::LeafCIter>;
@@ -490,8 +517,6 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
     const bool unchanged = pose.isIdentity();
     openvdb::FloatGrid::Ptr posedEnvelope =
         unchanged ? envelope : stampedLike(levelSetFromMesh(posed, xform, 3.f), *envelope);
-    std::array<bool, kBoneCount> axial{};
-    for (int j = 0; j < kAxialBones; ++j) axial[j] = true;
     nlohmann::json organs = nlohmann::json::array();
     std::map<int, openvdb::FloatGrid::Ptr> posedGrids{{kFetalBody, posedEnvelope}};
     for (const auto& g : ufu) {
@@ -501,15 +526,17 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
         if (!organ || organ->getGridClass() != openvdb::GRID_LEVEL_SET) continue;
         const TriangleMesh mesh = meshFromLevelSet(*organ);
         if (mesh.empty()) continue;
-        const SkinWeights w =
-            interpolateWeights(res.restEnvelope.points, res.weights, mesh.points, arm, 8, &axial);
-        std::array<double, kAxialBones> total{};
-        for (std::size_t v = 0; v < w.size(); ++v)
-            for (int s = 0; s < SkinWeights::kMaxInfluences; ++s)
-                if (w.bones[v][s] < kAxialBones) total[w.bones[v][s]] += w.weights[v][s];
-        const int dominant = int(std::max_element(total.begin(), total.end()) - total.begin());
-        const double share = total[dominant] / std::max(1e-12, double(w.size()));
-        const bool rigid = share >= options.rigidOrganShare;
+        const SkinWeights w = axialBoneWeights(mesh.points, arm);
+        // The bone nearest each vertex (its largest weight): an organ that spans three or more
+        // bones (the spine) bends with them; a compact one moves with its own bone.
+        std::array<double, kAxialBones> nearest{};
+        for (std::size_t v = 0; v < w.size(); ++v) nearest[w.bones[v][0]] += 1.0;
+        const int dominant =
+            int(std::max_element(nearest.begin(), nearest.end()) - nearest.begin());
+        const double share = nearest[dominant] / std::max(1.0, double(w.size()));
+        int spanned = 0;
+        for (double c : nearest) spanned += c >= options.spanShare * double(w.size());
+        const bool rigid = spanned < 3;
         TriangleMesh moved;
         if (rigid) {
             moved.triangles = mesh.triangles;

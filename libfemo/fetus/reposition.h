@@ -5,12 +5,15 @@
 /// the posed fetus (fluid recomputed, umbilical cord re-routed; wall and placenta unchanged).
 ///
 /// Organs. The organs of the head and trunk follow the *axial* bones (pelvis, abdomen, thorax,
-/// neck, head) only: each organ vertex takes the skin weights of its nearest envelope vertices
-/// with the limb bones removed (where an arm lies against the chest the nearest skin is the
-/// arm's, whose weights must not drag the lungs along). An organ whose dominant axial bone holds
-/// at least `rigidOrganShare` (0.75) of its weight moves rigidly with that bone (the brain, eyes,
-/// CSF: shape and volume kept exactly); the others (the spine, spanning four bones) are skinned
-/// with those interpolated weights so they bend with the trunk.
+/// neck, head) only. An organ is rigid with the bone nearest most of its vertices (shape and
+/// volume kept exactly) unless three or more bones are each nearest to at least `spanShare`
+/// (10 %) of its vertices: the spine, which is then skinned with weights by its distance to
+/// each bone (inverse fourth power, Shepard 1968) so that it bends with the trunk. Why not
+/// blend the compact organs: two bones' motions differ by millimetres across a heart-sized
+/// organ, and a blend spreads that over it (measured: the heart 19 -> 29 ml under the extended
+/// preset, 19 -> 24 ml with the skin weights of its nearest envelope vertices, which a fused
+/// chin and arms also drag along). Where the skinned envelope folds away from a rigid organ,
+/// the organ is clipped to it (reported).
 ///
 /// Cavity. The amniotic cavity is the uterine wall's interior minus the placenta, i.e. the union
 /// of the fluid, the fetus (with its organs) and the cord as segmented. The posed fetus must keep
@@ -53,8 +56,8 @@ struct RepositionOptions {
     double maxFitTranslationMm = 20.0;  ///< the rigid correction's reach: centroid shift [20]
     double maxFitRotationDeg = 15.0;    ///< and rotation [15]
     int fitIterations = 40;             ///< Gauss-Newton steps of the rigid correction [40]
-    double rigidOrganShare = 0.75;      ///< organs this dominated by one bone move rigidly [0.75]
-    int cordSegments = 48;              ///< polyline segments of the re-routed cord [48]
+    double spanShare = 0.1;  ///< a bone nearest this share of an organ's vertices is spanned [0.1]
+    int cordSegments = 48;   ///< polyline segments of the re-routed cord [48]
 };
 
 /// The posed UFU.
