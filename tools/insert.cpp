@@ -44,9 +44,7 @@ void writeOutputs(const std::string& dir, const body::InsertResult& r,
     for (const auto& g : r.ufuGrids) grids.push_back(g);
     openvdb::MetaMap fileMeta;
     fileMeta.insertMeta(meta::kSource, openvdb::StringMetadata("femo insert"));
-    nlohmann::json lm = nlohmann::json::object();  // the later steps' (posture) landmarks
-    for (const auto& [name, p] : bodyLandmarks.points) lm[name] = {p[0], p[1], p[2]};
-    fileMeta.insertMeta("femo:maternal_landmarks", openvdb::StringMetadata(lm.dump()));
+    io::storeModelLandmarks(fileMeta, bodyLandmarks);  // the later steps' (fat, posture)
     io::writeVdb(dir + "/model.vdb", grids, fileMeta);
     sim::writeVtu(dir + "/lattice.vtu", r.lattice, r.nodePositions);
     if (r.maternalLabels)

@@ -72,6 +72,10 @@ void checkOptions(const InsertOptions& o) {
     require(o.levelSetVoxelMm >= 0.25 && o.levelSetVoxelMm <= 10.0, "levelSetVoxelMm",
             "must be in [0.25, 10] mm");
     require(o.contactVoxelMm > 0.0, "contactVoxelMm", "must be > 0 mm");
+    require(std::isfinite(o.rotationDeg) && std::abs(o.rotationDeg) <= 90.0, "rotationDeg",
+            "must be in [-90, 90] degrees");
+    require(o.rotationDeg == 0.0 || o.rotationAxis.length() > 0.0, "rotationAxis",
+            "must not be zero");
 }
 
 nlohmann::json vec(const Vec3d& p) {
@@ -115,6 +119,19 @@ openvdb::FloatGrid::ConstPtr scaledAbout(const openvdb::FloatGrid& g, const Vec3
     m.setTranslation(origin);
     return g.copyReplacingMetadataAndTransform(g,
                                                openvdb::math::Transform::createLinearTransform(m));
+}
+
+/// The pose of the posture's rotation at the fraction @a p of its angle, followed by @a then.
+shape::Rigid turnedBy(const InsertOptions& o, double p, const shape::Rigid& then) {
+    if (o.rotationDeg == 0.0 || p == 0.0) return then;
+    shape::Rigid r;
+    const Vec3d axis = o.rotationAxis / o.rotationAxis.length();
+    r.rotation = shape::rotationAbout(axis, p * o.rotationDeg * M_PI / 180.0);
+    r.translation = o.rotationPivot - r.rotation * o.rotationPivot;
+    shape::Rigid out;
+    out.rotation = then.rotation * r.rotation;
+    out.translation = then.rotation * r.translation + then.translation;
+    return out;
 }
 
 /// The tethered rigid UFU (InsertOptions::freeUfu): the quasi-static pose under the contact's
@@ -359,11 +376,16 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
     tPhase = Clock::now();
     checkInterrupt(interrupter);
     shape::Rigid ufuPose;  // the free UFU's motion from its registered pose (identity if held)
+    // The posture's turn, as a fraction of rotationDeg (InsertOptions::rotationDeg): the
+    // deformation is needed if the fully turned UFU does not fit.
+    const bool turning = o.rotationDeg != 0.0;
+    double turn = turning ? 1.0 : 0.0;
     const auto yAt = [&](const openvdb::FloatGrid& body, double s, double margin) {
         sim::ContactOptions co;
         co.marginMm = margin / s;
-        return sim::intersectionVolume(*scaledAbout(*contactUfu, centre, s, ufuPose), body, co,
-                                       interrupter)
+        return sim::intersectionVolume(
+                   *scaledAbout(*contactUfu, centre, s, turnedBy(o, turn, ufuPose)), body, co,
+                   interrupter)
             .volumeMm3;
     };
     const double y1 = yAt(*restBody, 1.0, o.marginMm);
@@ -486,7 +508,10 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
     double s0 = 1.0;
     std::string note;
     if (y1 <= o.yToleranceMm3) {
-        note = "the UFU fits with the margin at full size: no deformation";
+        note = turning ? "the turned UFU fits with the margin: no deformation"
+                       : "the UFU fits with the margin at full size: no deformation";
+    } else if (turning) {
+        turn = 0.0;  // full size, turned step by step
     } else if (o.startScale > 0.0) {
         s0 = o.startScale;
     } else {
@@ -551,7 +576,7 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
         // say nothing of the whole).
         SerialInterrupter bar(interrupter);
         for (int k = 1; k <= o.maxSteps; ++k) {
-            const double grown = s0 < 1.0 ? (s - s0) / (1.0 - s0) : 1.0;
+            const double grown = s0 < 1.0 ? (s - s0) / (1.0 - s0) : turning ? turn : 1.0;
             bar.setPercent(std::min(99, int(80.0 * grown + 20.0 * double(k) / o.maxSteps)));
             checkInterrupt(&bar);
             const auto ti = Clock::now();
@@ -581,7 +606,8 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
                 Eval e;
                 sim::ContactOptions co;
                 co.marginMm = simMargin / scale;
-                const auto scaled = scaledAbout(*contactUfu, centre, scale, ufuPose);
+                const auto scaled =
+                    scaledAbout(*contactUfu, centre, scale, turnedBy(o, turn, ufuPose));
                 e.c = sim::contactForces(*scaled, *body, pts, normals, areas, co, &bar);
                 const openvdb::FloatGrid::ConstAccessor acc = scaled->getConstAccessor();
                 openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor,
@@ -606,15 +632,23 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
                 e = evaluateAt(s);
                 if (e.c.volume.volumeMm3 > o.yToleranceMm3) break;
             }
+            // The posture's turn advances the same way.
+            while (turning && turn < 1.0 && e.meanPen <= o.growthDepthMm) {
+                turn = std::min(1.0, turn + 1.0 / double(o.growthSteps));
+                if (1.0 - turn < 1e-9) turn = 1.0;
+                e = evaluateAt(s);
+                if (e.c.volume.volumeMm3 > o.yToleranceMm3) break;
+            }
             const sim::ContactForces& c = e.c;
             it.scale = s;
+            it.turnDeg = turn * o.rotationDeg;
             it.maxPenetrationMm = e.maxPen;
             it.contactSeconds = secondsSince(ti);
             it.yMm3 = finalY = c.volume.volumeMm3;
             it.overlapAreaMm2 = c.overlapAreaMm2;
             const bool holds =
                 it.yMm3 <= o.yToleranceMm3 || it.maxPenetrationMm <= o.marginSafetyMm;
-            if (s == 1.0 && holds && lastMotion <= o.motionToleranceMm &&
+            if (s == 1.0 && (!turning || turn == 1.0) && holds && lastMotion <= o.motionToleranceMm &&
                 lastPoseMotion <= o.motionToleranceMm) {
                 res.converged = true;
                 it.pressureKPa = pressure;
@@ -710,9 +744,13 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
     timing["iterations"] = secondsSince(tPhase);
     tPhase = Clock::now();
     // 6. Outputs and measurements (the free UFU's grids moved to its final pose).
+    turn = turning ? 1.0 : 0.0;
+    if (turning)
+        for (auto& g : res.ufuGrids) applyRigid(*g, turnedBy(o, 1.0, shape::Rigid{}));
     if (o.freeUfu)
         for (auto& g : res.ufuGrids) applyRigid(*g, ufuPose);
-    const openvdb::FloatGrid::ConstPtr posedUfu = scaledAbout(*contactUfu, centre, 1.0, ufuPose);
+    const openvdb::FloatGrid::ConstPtr posedUfu =
+        scaledAbout(*contactUfu, centre, 1.0, turnedBy(o, turn, ufuPose));
     res.mesh = current;
     res.levelSet =
         res.deformed ? levelSetFromMesh(current, o.levelSetVoxelMm, 3.0f) : restBody->deepCopy();
@@ -770,6 +808,7 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
     for (const auto& it : res.iterations)
         rows.push_back({{"y_mm3", it.yMm3},
                         {"scale", it.scale},
+                        {"turn_deg", it.turnDeg},
                         {"max_node_displacement_mm", it.maxNodeDisplacementMm},
                         {"overlap_area_mm2", it.overlapAreaMm2},
                         {"max_penetration_mm", it.maxPenetrationMm},

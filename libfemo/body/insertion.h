@@ -143,6 +143,15 @@ struct InsertOptions {
     int newtonIterations = 2;
     /// Name the UFU's errors are given (the command passes the file path).
     std::string ufuName = "ufuGrids";
+    /// The standing posture (femo posture, fat/posture.h): with rotationDeg != 0 the UFU does
+    /// not grow (s = 1 throughout) but turns by rotationDeg about the axis through
+    /// rotationPivot along rotationAxis (right-handed), by equal steps over growthSteps
+    /// iterations gated as the growth is (the next step once the abdomen holds the current
+    /// angle), while the same lattice and contact push the abdominal wall. The returned UFU
+    /// grids are turned by the full angle.
+    double rotationDeg = 0.0;
+    openvdb::Vec3d rotationPivot{0.0};
+    openvdb::Vec3d rotationAxis{1.0, 0.0, 0.0};
 };
 
 /// A label map of the non-pregnant body's internal tissues (`--maternal`), warped with the
@@ -156,6 +165,7 @@ struct MaternalTissues {
 struct InsertIteration {
     double yMm3 = 0.0;                   ///< Y at the iteration's scale, before its step
     double scale = 1.0;                  ///< UFU scale s
+    double turnDeg = 0.0;                ///< posture: the UFU's turn so far, degrees
     double maxNodeDisplacementMm = 0.0;  ///< largest node motion during the step, mm
     double overlapAreaMm2 = 0.0;         ///< body surface inside the dilated UFU, mm^2
     double maxPenetrationMm = 0.0;       ///< largest depth of a vertex inside the dilated UFU, mm

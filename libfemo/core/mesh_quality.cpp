@@ -1,5 +1,7 @@
 #include "libfemo/core/mesh_quality.h"
 
+#include <openvdb/math/Proximity.h>
+
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
@@ -14,6 +16,7 @@
 #include <string>
 
 #include "libfemo/core/error.h"
+#include "libfemo/core/point_index.h"
 
 namespace femo {
 namespace {
@@ -573,6 +576,50 @@ BendReport maxBendAngle(const TriangleMesh& mesh, const std::vector<std::uint8_t
                              point(mesh, std::uint32_t(best.edge & 0xFFFFFFFFu)));
     report.at = {float(mid[0]), float(mid[1]), float(mid[2])};
     return report;
+}
+
+std::vector<openvdb::Vec3d> closestPointsOnMesh(const std::vector<openvdb::Vec3d>& points,
+                                                const TriangleMesh& m) {
+    std::vector<openvdb::Vec3d> verts(m.points.size());
+    for (std::size_t i = 0; i < verts.size(); ++i) verts[i] = openvdb::Vec3d(m.points[i]);
+    std::vector<std::vector<std::uint32_t>> faces(verts.size());
+    for (std::size_t f = 0; f < m.triangles.size(); ++f)
+        for (int k = 0; k < 3; ++k) faces[m.triangles[f][k]].push_back(std::uint32_t(f));
+    std::vector<openvdb::Vec3d> out(points);
+    if (verts.empty()) return out;
+    const PointIndex index(verts);
+    tbb::parallel_for(std::size_t(0), points.size(), [&](std::size_t i) {
+        std::vector<std::uint32_t> idx;
+        std::vector<double> d2;
+        index.knn(points[i], 6, idx, d2);
+        double best = std::numeric_limits<double>::infinity();
+        for (const auto v : idx) {
+            if ((verts[v] - points[i]).lengthSqr() < best) {
+                best = (verts[v] - points[i]).lengthSqr();
+                out[i] = verts[v];
+            }
+            for (const auto f : faces[v]) {
+                const auto& t = m.triangles[f];
+                openvdb::Vec3d uvw;
+                const openvdb::Vec3d c = openvdb::math::closestPointOnTriangleToPoint(
+                    verts[t[0]], verts[t[1]], verts[t[2]], points[i], uvw);
+                if ((c - points[i]).lengthSqr() < best) {
+                    best = (c - points[i]).lengthSqr();
+                    out[i] = c;
+                }
+            }
+        }
+    });
+    return out;
+}
+
+std::vector<double> distancesToMesh(const std::vector<openvdb::Vec3d>& points,
+                                    const TriangleMesh& m) {
+    std::vector<double> out(points.size(), std::numeric_limits<double>::infinity());
+    if (m.points.empty()) return out;
+    const std::vector<openvdb::Vec3d> c = closestPointsOnMesh(points, m);
+    for (std::size_t i = 0; i < points.size(); ++i) out[i] = (c[i] - points[i]).length();
+    return out;
 }
 
 }  // namespace femo

@@ -74,4 +74,15 @@ struct BendReport {
 BendReport maxBendAngle(const TriangleMesh& mesh,
                         const std::vector<std::uint8_t>* faceMask = nullptr);
 
+/// @brief The distance from each of @a points to the surface of @a mesh: the closest point over
+/// the faces around the mesh vertices nearest to it (exact unless the mesh has faces much larger
+/// than the spacing of its vertices nearby). TBB-parallel.
+std::vector<double> distancesToMesh(const std::vector<openvdb::Vec3d>& points,
+                                    const TriangleMesh& mesh);
+
+/// @brief The closest point of the surface of @a mesh to each of @a points (as
+/// distancesToMesh()); a point of an empty mesh is returned as it is.
+std::vector<openvdb::Vec3d> closestPointsOnMesh(const std::vector<openvdb::Vec3d>& points,
+                                                const TriangleMesh& mesh);
+
 }  // namespace femo

@@ -98,4 +98,32 @@ void writeLandmarks(const std::string& path, const Landmarks& landmarks,
     writeJson(path, doc);
 }
 
+void storeModelLandmarks(openvdb::MetaMap& meta, const Landmarks& landmarks) {
+    nlohmann::json lm = nlohmann::json::object();
+    for (const auto& [name, p] : landmarks.points) lm[name] = {p[0], p[1], p[2]};
+    meta.removeMeta(kMaternalLandmarksKey);
+    meta.insertMeta(kMaternalLandmarksKey, openvdb::StringMetadata(lm.dump()));
+}
+
+Landmarks modelLandmarks(const openvdb::MetaMap& meta, const std::string& name) {
+    Landmarks out;
+    const auto m = meta.getMetadata<openvdb::StringMetadata>(kMaternalLandmarksKey);
+    if (!m) return out;
+    nlohmann::json j;
+    try {
+        j = nlohmann::json::parse(m->value());
+    } catch (const nlohmann::json::exception&) {
+        throw IoError(name, std::string(kMaternalLandmarksKey) + " is not JSON");
+    }
+    if (!j.is_object()) throw IoError(name, std::string(kMaternalLandmarksKey) + " is not an object");
+    for (const auto& [key, v] : j.items()) {
+        if (!v.is_array() || v.size() != 3 || !v[0].is_number() || !v[1].is_number() ||
+            !v[2].is_number())
+            throw IoError(name, std::string(kMaternalLandmarksKey) + ": " + key +
+                                    " is not 3 numbers");
+        out.points[key] = openvdb::Vec3d(v[0].get<double>(), v[1].get<double>(), v[2].get<double>());
+    }
+    return out;
+}
+
 }  // namespace femo::io

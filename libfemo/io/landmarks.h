@@ -59,4 +59,15 @@ Landmarks readLandmarks(const std::string& path, const Frame* frameOverride = nu
 void writeLandmarks(const std::string& path, const Landmarks& landmarks,
                     const nlohmann::json& extra = nlohmann::json::object());
 
+/// The file-metadata key under which a model.vdb carries its maternal landmarks (femo insert,
+/// femo fat, femo posture), as a JSON object {name: [x, y, z]} in LPS mm.
+inline constexpr const char* kMaternalLandmarksKey = "femo:maternal_landmarks";
+
+/// @brief Store @a landmarks in a .vdb's file metadata under kMaternalLandmarksKey.
+void storeModelLandmarks(openvdb::MetaMap& fileMetadata, const Landmarks& landmarks);
+
+/// @brief The landmarks a model.vdb carries, or empty points if it has none.
+/// @throw femo::IoError (file = @a name) if the metadata is there but not valid
+Landmarks modelLandmarks(const openvdb::MetaMap& fileMetadata, const std::string& name);
+
 }  // namespace femo::io

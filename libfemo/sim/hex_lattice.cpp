@@ -12,7 +12,7 @@
 
 #include "libfemo/core/error.h"
 #include "libfemo/core/progress.h"
-#include "libfemo/io/atomic_file.h"
+#include "libfemo/sim/vtu.h"
 
 namespace femo::sim {
 
@@ -294,80 +294,32 @@ std::vector<openvdb::Vec3d> deform(const Embedding& embedding,
     return out;
 }
 
-namespace {
-/// Append a number in shortest round-trip form.
-void put(std::string& s, double v) {
-    char buf[32];
-    const auto r = std::to_chars(buf, buf + sizeof buf, v);
-    s.append(buf, r.ptr);
-}
-void put(std::string& s, std::int64_t v) {
-    char buf[24];
-    const auto r = std::to_chars(buf, buf + sizeof buf, v);
-    s.append(buf, r.ptr);
-}
-}  // namespace
-
 void writeVtu(const std::string& path, const HexLattice& lattice,
               const std::vector<openvdb::Vec3d>& positions) {
     const std::size_t nn = lattice.nodeCount(), ne = lattice.elementCount();
     if (positions.size() != nn)
         throw InvalidInput(path, "writeVtu: " + std::to_string(positions.size()) +
                                      " positions for " + std::to_string(nn) + " nodes");
-    std::string s;
-    s.reserve(128 * nn + 96 * ne + 1024);
-    s += "<?xml version=\"1.0\"?>\n"
-         "<VTKFile type=\"UnstructuredGrid\" version=\"0.1\" byte_order=\"LittleEndian\" "
-         "header_type=\"UInt64\">\n<UnstructuredGrid>\n<Piece NumberOfPoints=\"";
-    put(s, std::int64_t(nn));
-    s += "\" NumberOfCells=\"";
-    put(s, std::int64_t(ne));
-    s += "\">\n<PointData Vectors=\"displacement\" Scalars=\"fixed\">\n"
-         "<DataArray type=\"Float64\" Name=\"displacement\" NumberOfComponents=\"3\" "
-         "format=\"ascii\">\n";
+    VtuGrid g;
+    g.cellSize = 8;
+    g.cellType = 12;  // VTK_HEXAHEDRON
+    VtuArray disp{"displacement", 3, {}, {}, {}}, fixed{"fixed", 1, {}, {}, {}};
     const auto& rest = lattice.restPositions();
     for (std::size_t i = 0; i < nn; ++i) {
         for (int a = 0; a < 3; ++a) {
-            put(s, positions[i][a] - rest[i][a]);
-            s += a < 2 ? ' ' : '\n';
+            disp.float64.push_back(positions[i][a] - rest[i][a]);
+            g.points.push_back(positions[i][a]);
         }
+        fixed.uint8.push_back(lattice.fixedMask(i));
     }
-    s += "</DataArray>\n<DataArray type=\"UInt8\" Name=\"fixed\" format=\"ascii\">\n";
-    for (std::size_t i = 0; i < nn; ++i) {
-        put(s, std::int64_t(lattice.fixedMask(i)));
-        s += (i % 32 == 31 || i + 1 == nn) ? '\n' : ' ';
-    }
-    s += "</DataArray>\n</PointData>\n<CellData Scalars=\"element\">\n"
-         "<DataArray type=\"Int32\" Name=\"element\" format=\"ascii\">\n";
+    VtuArray element{"element", 1, {}, {}, {}};
     for (std::size_t e = 0; e < ne; ++e) {
-        put(s, std::int64_t(e));
-        s += (e % 16 == 15 || e + 1 == ne) ? '\n' : ' ';
+        element.int32.push_back(std::int32_t(e));
+        for (int a = 0; a < 8; ++a) g.connectivity.push_back(lattice.element(e)[a]);
     }
-    s += "</DataArray>\n</CellData>\n<Points>\n"
-         "<DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"ascii\">\n";
-    for (std::size_t i = 0; i < nn; ++i) {
-        for (int a = 0; a < 3; ++a) {
-            put(s, positions[i][a]);
-            s += a < 2 ? ' ' : '\n';
-        }
-    }
-    s += "</DataArray>\n</Points>\n<Cells>\n"
-         "<DataArray type=\"Int64\" Name=\"connectivity\" format=\"ascii\">\n";
-    for (std::size_t e = 0; e < ne; ++e) {
-        for (int a = 0; a < 8; ++a) {
-            put(s, std::int64_t(lattice.element(e)[a]));
-            s += a < 7 ? ' ' : '\n';
-        }
-    }
-    s += "</DataArray>\n<DataArray type=\"Int64\" Name=\"offsets\" format=\"ascii\">\n";
-    for (std::size_t e = 0; e < ne; ++e) {
-        put(s, std::int64_t(8 * (e + 1)));
-        s += (e % 16 == 15 || e + 1 == ne) ? '\n' : ' ';
-    }
-    s += "</DataArray>\n<DataArray type=\"UInt8\" Name=\"types\" format=\"ascii\">\n";
-    for (std::size_t e = 0; e < ne; ++e) s += (e % 32 == 31 || e + 1 == ne) ? "12\n" : "12 ";
-    s += "</DataArray>\n</Cells>\n</Piece>\n</UnstructuredGrid>\n</VTKFile>\n";
-    io::writeFileAtomic(path, s);
+    g.pointData = {std::move(disp), std::move(fixed)};
+    g.cellData = {std::move(element)};
+    writeVtuFile(path, g);
 }
 
 }  // namespace femo::sim

@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# The goals of `femo fat` and `femo posture` (README, "Fat layer and standing posture"): the
+# average preset on the default body with an inserted 30 WG UFU, then its standing posture.
+# Usage: bench/fat.sh [BUILD_DIR] [WORK_DIR]; prints one JSON line.
+set -euo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+build="${1:-$root/build}"
+work="${2:-$(mktemp -d)}"
+femo="$build/femo"
+mkdir -p "$work"
+[ -f "$work/body/body.ply" ] || "$femo" -q body --out "$work/body"
+[ -f "$work/p30/labels.nii.gz" ] || "$femo" -q phantom --ga 30 --out "$work/p30"
+[ -f "$work/m30/surfaces.vdb" ] || "$femo" -q mesh "$work/p30/labels.nii.gz" --out "$work/m30"
+[ -f "$work/ins/model.vdb" ] || OPENBLAS_NUM_THREADS=1 "$femo" -q insert --body "$work/body" \
+  --ufu "$work/m30/surfaces.vdb" --ufu-landmarks "$work/p30/landmarks.json" --out "$work/ins"
+OPENBLAS_NUM_THREADS=1 "$build/bench/bench_fat" "$work/ins/model.vdb" "${FAT_PRESET:-average}"

@@ -1,0 +1,144 @@
+/// @file fat_layer.h
+/// @brief The subcutaneous fat layer and the skin of a whole-body model (section V.B of Bibin
+/// et al., "Whole-body pregnant woman modeling by digital geometry processing with detailed
+/// uterofetal unit based on medical images", IEEE TBME 57(10), 2010), from files.
+///
+/// buildFatLayer():
+///  1. The body's envelope is the muscle layer (inner surface). Its signed distance with an
+///     exterior band wide enough for the base thickness t0 (openvdb::tools::
+///     meshToSignedDistanceField of its mesh) gives the outer surface at rest, the iso-surface
+///     phi = t0: a VDB level-set dilation by t0.
+///  2. Sculpting (strokes.h): every vertex q of that surface moves by
+///     m(q) sum_s alpha_s w(|q - p_s| / r_s) along its area-weighted normal, w Wendland's
+///     function, p_s the stroke centres on the surface, m the anchors' mask
+///     (prod_a S((|q - p_a| - r_a) / (r_a / 2)), S the smoothstep 3x^2 - 2x^3 clamped to
+///     [0, 1]). The sculpted outer level set is the union of that surface's and the muscle's
+///     (the fat is never negative).
+///  3. The layer {phi_outer < 0 < phi_muscle}, f = max(phi_outer, -phi_muscle), is filled with
+///     tetrahedra by isosurface stuffing (sim/isosurface_stuffing.h).
+///  4. Settling: quasi-static corotational linear FEM of the fat under gravity
+///     (sim/corotational_tet.h), the nodes on the muscle side (phi_muscle < h / 10) and those
+///     within an anchor's radius fixed. Gravity points along the body's axis for the posture:
+///     supine posterior (LPS +y), standing inferior (-z). The sculpted outer surface follows
+///     the tetrahedra (barycentric interpolation, extrapolated for the vertices just outside
+///     the stuffed mesh) and becomes the envelope; its level set is again united with the
+///     muscle's.
+///  5. Skin: the outermost skinMm of the envelope (tissue 3), the region between the envelope
+///     and its iso-surface -skinMm (openvdb::tools::levelSetRebuild); fat (tissue 2): the
+///     region between that and the muscle. Three disjoint regions, so the tissue priorities
+///     never decide between them.
+#pragma once
+
+#include <openvdb/openvdb.h>
+#include <openvdb/util/NullInterrupter.h>
+
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "libfemo/core/mesh.h"
+#include "libfemo/fat/strokes.h"
+#include "libfemo/io/landmarks.h"
+#include "libfemo/sim/corotational_tet.h"
+#include "libfemo/sim/isosurface_stuffing.h"
+
+namespace femo::fat {
+
+/// The posture a model is in: it sets the direction of gravity.
+enum class Posture { Supine, Standing };
+/// @throw femo::InvalidInput (file = "posture") for a name other than supine or standing
+Posture postureFromName(const std::string& name);
+const char* postureName(Posture p);
+/// Gravity in LPS, mm/s^2: supine (0, +9810, 0) (posterior), standing (0, 0, -9810).
+openvdb::Vec3d gravityOf(Posture p);
+
+/// Options of buildFatLayer().
+struct FatOptions {
+    /// Base thickness t0, mm (>= 0); unset = the stroke set's.
+    std::optional<double> baseThicknessMm;
+    /// Skin thickness, mm (> 0). 1.5 mm: the dermis plus epidermis measured by high-frequency
+    /// ultrasound at the trunk and limbs lies at about 1.4-2.0 mm (Laurent et al., "Echographic
+    /// measurement of skin thickness in adults by high frequency ultrasound to assess the
+    /// appropriate microneedle length for intradermal delivery of vaccines", Vaccine 25, 2007).
+    double skinMm = 1.5;
+    /// Voxel of the layer's level sets, mm; 0 = the body level set's.
+    double voxelMm = 0.0;
+    /// The BCC lattice (cube edge 6 mm: two to five elements across a 10-30 mm layer).
+    sim::StuffingOptions stuffing;
+    /// Adipose tissue. E = 3.25 kPa: normal breast fat by indentation (Samani, Zubovits &
+    /// Plewes, "Elastic moduli of normal and pathological human breast tissues: an
+    /// inversion-technique-based investigation of 169 samples", Phys. Med. Biol. 52, 2007:
+    /// 3.25 +- 0.91 kPa); nu = 0.45 (nearly incompressible; closer to 0.5 linear tetrahedra
+    /// lock); density 911 kg/m^3 (IT'IS tissue database, fat).
+    sim::TetFemOptions fem;
+    Posture posture = Posture::Supine;
+    bool settle = true;                ///< false: the sculpted layer as it is
+    std::string modelName = "model";  ///< for errors
+};
+
+/// What buildFatLayer() returns.
+struct FatResult {
+    openvdb::FloatGrid::Ptr muscle;    ///< the input body level set (tissue 1), unchanged
+    openvdb::FloatGrid::Ptr envelope;  ///< the settled outer surface (the skin's outside)
+    openvdb::FloatGrid::Ptr fat;       ///< "maternal_fat", tissue 2 (region)
+    openvdb::FloatGrid::Ptr skin;      ///< "maternal_skin", tissue 3 (region)
+    TriangleMesh envelopeMesh;         ///< of `envelope`
+    sim::TetMesh tets;                 ///< the stuffed layer at rest
+    std::vector<openvdb::Vec3d> settled;  ///< its settled node positions
+    std::vector<std::uint8_t> fixed;      ///< its fixed nodes
+    nlohmann::json report;                ///< see buildFatLayer()
+};
+
+/// A place where the layer is held (an anchor): nodes within radiusMm of centre are fixed.
+struct LayerAnchor {
+    openvdb::Vec3d centre;
+    double radiusMm = 0.0;
+};
+
+/// What settleLayer() returns.
+struct LayerSettling {
+    sim::TetMesh tets;                    ///< the stuffed layer at rest
+    std::vector<openvdb::Vec3d> settled;  ///< its settled node positions
+    std::vector<std::uint8_t> fixed;      ///< its fixed nodes
+    TriangleMesh outer;                   ///< the outer mesh moved with the tetrahedra
+    nlohmann::json report;                ///< {"stuffing": {...}, "settling": {...}}
+};
+
+/// @brief Steps 3 and 4 of the file comment: stuff the layer between @a muscle and @a outer
+/// (level sets on one transform), settle it under @a gravity (mm/s^2) with the muscle side and
+/// @a anchors fixed, and move @a outerMesh (the outer surface, finer than the tetrahedra) with
+/// it. options.stuffing, options.fem, options.settle and options.modelName are used.
+/// @throw as buildFatLayer()
+LayerSettling settleLayer(const openvdb::FloatGrid& muscle, const openvdb::FloatGrid& outer,
+                          const TriangleMesh& outerMesh, const std::vector<LayerAnchor>& anchors,
+                          const openvdb::Vec3d& gravity, const FatOptions& options,
+                          openvdb::util::NullInterrupter* interrupter = nullptr);
+
+/// @brief Step 5 of the file comment: the skin (@a skin, tissue 3) and fat (@a fat, tissue 2)
+/// regions between @a envelope and @a muscle. Returns the envelope eroded by @a skinMm.
+/// @throw femo::InvalidInput (file = "skinMm") if @a skinMm is not positive
+openvdb::FloatGrid::Ptr skinAndFat(const openvdb::FloatGrid& envelope,
+                                   const openvdb::FloatGrid& muscle, double skinMm,
+                                   openvdb::FloatGrid::Ptr& skin, openvdb::FloatGrid::Ptr& fat);
+
+/// @brief Sculpt, mesh, settle and skin the fat layer of a body (see the file comment).
+/// @param body the body's level set (tissue 1: the muscle layer), LPS mm, uniform voxels
+/// @param landmarks the maternal landmarks (femoral heads, L3/L4 disc), for the stroke centres
+/// and the region breakdown
+/// @return the result; report = {"strokes" {name, base_thickness_mm, strokes, anchors, aims_mm,
+/// sources}, "parameters", "stuffing" {cells, lattice_nodes, warped_nodes, cut_points,
+/// elements, vertices, min/max_dihedral_deg, min_dihedral_at, slivers_below_5_deg,
+/// outside_paper_bounds, paper_bounds_deg, inverted, volume_ml}, "settling" {...},
+/// "volumes_ml" {muscle, sculpted_envelope, envelope, layer_sculpted, layer, skin, fat,
+/// first_order_target, change_percent}, "thickness_mm" {region: distribution},
+/// "envelope_mesh" {closed, vertices, faces}, "timing_seconds", "seconds"}
+/// @throw femo::InvalidInput naming the option or (file = the stroke set's name) the stroke:
+/// a negative thickness, a skin that is not positive, a stroke centre off the body by more
+/// than its radius or a ray that never leaves it, a missing landmark, anchors that leave no
+/// free region; femo::SolverError from the settling; femo::Interrupted
+FatResult buildFatLayer(const openvdb::FloatGrid& body, const io::Landmarks& landmarks,
+                        const StrokeSet& strokes, const FatOptions& options = {},
+                        openvdb::util::NullInterrupter* interrupter = nullptr);
+
+}  // namespace femo::fat

@@ -1,0 +1,75 @@
+/// @file posture.h
+/// @brief The standing posture of a supine model (section V.B of Bibin et al., IEEE TBME 2010):
+/// images are taken supine while exposure happens standing, when the uterus tilts forward
+/// about the pelvis.
+///
+/// standingPosture():
+///  1. The pendulum rotation of the UFU about the axis through the two femoral-head centres
+///     by angleDeg (the method's obstetricians chose about 20 degrees; range 0-50). Sign: a
+///     positive angle turns right-handedly about the axis from the right to the left femoral
+///     head (LPS +x for a symmetric body), which carries the fundus (superior) anteriorly (-y)
+///     and inferiorly (-z): the standing uterus falls forward onto the abdominal wall.
+///  2. The rotation is applied in steps while the abdominal wall is pushed by the lattice and
+///     contact model of femo insert (body::insertUfu with InsertOptions::rotationDeg, the
+///     registration the identity): the outer envelope (the skin if the model has a fat layer,
+///     else the body) is the deformed surface; the muscle and the other body layers follow the
+///     same FFD (sim::pullBackLevelSet).
+///  3. With a fat layer, the fat settles again under gravity along the standing axis: the load
+///     change from the model's posture (femo:posture, supine by default) to standing,
+///     rho (g_standing - g_supine), on the deformed layer (linear superposition of the two
+///     gravity loads on the corotational layer: fat_layer.h, settleLayer), and the skin and fat
+///     regions are rebuilt (skinAndFat) at the model's skin thickness (femo:skin_mm, else 1.5).
+#pragma once
+
+#include <openvdb/openvdb.h>
+#include <openvdb/util/NullInterrupter.h>
+
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "libfemo/body/insertion.h"
+#include "libfemo/core/mesh.h"
+#include "libfemo/fat/fat_layer.h"
+#include "libfemo/io/landmarks.h"
+
+namespace femo::fat {
+
+/// Options of standingPosture().
+struct PostureOptions {
+    /// The UFU's rotation, degrees, in [0, 50] (the method's default, 20).
+    double angleDeg = 20.0;
+    /// Lattice, contact and margin (femo insert's defaults: 10 mm margin, 10 mm cells).
+    body::InsertOptions insert;
+    /// The standing settling of the fat layer (stuffing lattice, adipose material).
+    FatOptions fat;
+    /// The posture the model is in (the fat's rest load), from its femo:posture.
+    Posture from = Posture::Supine;
+    /// The model's skin thickness, mm (its femo:skin_mm).
+    double skinMm = 1.5;
+    std::string modelName = "model";  ///< for errors
+};
+
+/// What standingPosture() returns.
+struct PostureResult {
+    openvdb::GridPtrVec grids;  ///< every level set of the model, moved (body layers first)
+    TriangleMesh envelopeMesh;  ///< the standing envelope (body.ply)
+    body::InsertResult insertion;
+    nlohmann::json report;  ///< {"angle_deg", "axis", "pivot", "ufu_rotation" {angle_deg,
+                            ///< about_axis_deg, axis_deviation_deg}, "least_wall_margin_mm",
+                            ///< "fetus_to_skin_mm" {before, after, change}, "body_volume_ml"
+                            ///< {before, after}, "insertion" (femo insert's report),
+                            ///< "fat_settling", "seconds"}
+};
+
+/// @brief The standing posture of a model (see the file comment).
+/// @param grids the model's level sets (model.vdb of femo insert or femo fat)
+/// @param landmarks its maternal landmarks (the femoral heads are required)
+/// @throw femo::InvalidInput (file = "angleDeg") for an angle outside [0, 50]; (file =
+/// options.modelName) for a missing femoral-head landmark, no body level set or no UFU;
+/// femo::SolverError if the wall does not reach equilibrium; as body::insertUfu and
+/// settleLayer
+PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landmarks& landmarks,
+                              const PostureOptions& options = {},
+                              openvdb::util::NullInterrupter* interrupter = nullptr);
+
+}  // namespace femo::fat

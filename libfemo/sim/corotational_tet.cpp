@@ -1,0 +1,393 @@
+#include "libfemo/sim/corotational_tet.h"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+
+#include <Eigen/Dense>
+#include <Eigen/SparseCore>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "libfemo/core/error.h"
+#include "libfemo/core/progress.h"
+#include "libfemo/sim/sparse_cholesky.h"
+
+namespace femo::sim {
+
+using Eigen::Matrix3d;
+using Eigen::Vector3d;
+using openvdb::Vec3d;
+
+namespace {
+
+inline Vector3d toE(const Vec3d& v) { return {v[0], v[1], v[2]}; }
+
+/// Per element: the shape-function gradients and the rest volume.
+struct Element {
+    std::array<Vector3d, 4> grad;
+    double volume = 0.0;
+};
+
+/// The deformation gradient F = Ds Dm^-1 = sum_a x_a g_a^T of element @a t at @a x.
+Matrix3d deformationGradient(const std::array<std::int32_t, 4>& t, const Element& el,
+                             const std::vector<Vec3d>& x) {
+    Matrix3d F = Matrix3d::Zero();
+    for (int a = 0; a < 4; ++a) F += toE(x[std::size_t(t[a])]) * el.grad[a].transpose();
+    return F;
+}
+
+/// The rotation of the polar decomposition F = R S (det R = +1).
+Matrix3d polarRotation(const Matrix3d& F) {
+    Eigen::JacobiSVD<Matrix3d> svd(F, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    Matrix3d U = svd.matrixU();
+    const Matrix3d V = svd.matrixV();
+    if ((U * V.transpose()).determinant() < 0.0) U.col(2) = -U.col(2);
+    return U * V.transpose();
+}
+
+/// The unrotated block K_ab of an element (Zienkiewicz & Taylor 6.2).
+inline Matrix3d stiffnessBlock(const Element& el, int a, int b, double lambda, double mu) {
+    const Vector3d &ga = el.grad[a], &gb = el.grad[b];
+    return el.volume * (lambda * ga * gb.transpose() + mu * gb * ga.transpose() +
+                        mu * ga.dot(gb) * Matrix3d::Identity());
+}
+
+
+/// Sums of fixed chunks added in order: the same result for any thread count.
+template <typename F>
+double deterministicSum(std::size_t n, const F& term) {
+    constexpr std::size_t kChunk = 8192;
+    const std::size_t chunks = (n + kChunk - 1) / kChunk;
+    std::vector<double> part(chunks, 0.0);
+    tbb::parallel_for(std::size_t(0), chunks, [&](std::size_t c) {
+        double sum = 0.0;
+        const std::size_t end = std::min(n, (c + 1) * kChunk);
+        for (std::size_t i = c * kChunk; i < end; ++i) sum += term(i);
+        part[c] = sum;
+    });
+    double sum = 0.0;
+    for (const double v : part) sum += v;
+    return sum;
+}
+
+/// Preconditioned conjugate gradients (Hestenes & Stiefel 1952; Saad, "Iterative Methods for
+/// Sparse Linear Systems", 2nd ed., alg. 9.1) on the symmetric @a A (both triangles stored,
+/// column-major, so a column is a row), with the inverse 3 x 3 diagonal blocks of its nodes as
+/// the preconditioner. Throws unless |b - A x| <= tol |b| within maxIterations.
+Eigen::VectorXd blockJacobiCg(const Eigen::SparseMatrix<double>& A, const Eigen::VectorXd& b,
+                              double tol, int maxIterations, int* iterations) {
+    const Eigen::Index n = A.rows();
+    const std::size_t nodes = std::size_t(n / 3);
+    std::vector<Matrix3d> Minv(nodes);
+    std::vector<std::uint8_t> singular(nodes, 0);
+    tbb::parallel_for(std::size_t(0), nodes, [&](std::size_t i) {
+        Matrix3d D = Matrix3d::Zero();
+        for (int b2 = 0; b2 < 3; ++b2) {
+            const Eigen::Index c = Eigen::Index(3 * i) + b2;
+            for (Eigen::Index k = A.outerIndexPtr()[c]; k < A.outerIndexPtr()[c + 1]; ++k) {
+                const Eigen::Index r = A.innerIndexPtr()[k];
+                if (r >= Eigen::Index(3 * i) && r < Eigen::Index(3 * i + 3))
+                    D(r - Eigen::Index(3 * i), b2) = A.valuePtr()[k];
+            }
+        }
+        Eigen::LLT<Matrix3d> llt(D);
+        if (llt.info() != Eigen::Success) singular[i] = 1;
+        else Minv[i] = llt.solve(Matrix3d::Identity());
+    });
+    for (std::size_t i = 0; i < nodes; ++i)
+        if (singular[i])
+            throw SolverError("fat settling system", "a node's diagonal block is not positive "
+                                                     "definite (node " + std::to_string(i) + ")");
+    const auto multiply = [&](const Eigen::VectorXd& x, Eigen::VectorXd& y) {
+        tbb::parallel_for(Eigen::Index(0), n, [&](Eigen::Index c) {
+            double sum = 0.0;
+            for (Eigen::Index k = A.outerIndexPtr()[c]; k < A.outerIndexPtr()[c + 1]; ++k)
+                sum += A.valuePtr()[k] * x[A.innerIndexPtr()[k]];
+            y[c] = sum;
+        });
+    };
+    const auto precondition = [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) {
+        tbb::parallel_for(std::size_t(0), nodes, [&](std::size_t i) {
+            z.segment<3>(Eigen::Index(3 * i)) = Minv[i] * r.segment<3>(Eigen::Index(3 * i));
+        });
+    };
+    const auto dot = [&](const Eigen::VectorXd& u, const Eigen::VectorXd& v) {
+        return deterministicSum(std::size_t(n), [&](std::size_t i) { return u[Eigen::Index(i)] * v[Eigen::Index(i)]; });
+    };
+    Eigen::VectorXd x = Eigen::VectorXd::Zero(n), r = b, z(n), p(n), Ap(n);
+    const double bNorm = std::sqrt(dot(b, b));
+    *iterations = 0;
+    if (bNorm == 0.0) return x;
+    precondition(r, z);
+    p = z;
+    double rz = dot(r, z);
+    for (int it = 1; it <= maxIterations; ++it) {
+        multiply(p, Ap);
+        const double pAp = dot(p, Ap);
+        if (!(pAp > 0.0) || !std::isfinite(pAp))
+            throw SolverError("fat settling system", "the stiffness matrix is not positive "
+                                                     "definite (conjugate gradients broke down)");
+        const double alpha = rz / pAp;
+        tbb::parallel_for(Eigen::Index(0), n, [&](Eigen::Index i) {
+            x[i] += alpha * p[i];
+            r[i] -= alpha * Ap[i];
+        });
+        *iterations = it;
+        if (std::sqrt(dot(r, r)) <= tol * bNorm) return x;
+        precondition(r, z);
+        const double rzNext = dot(r, z);
+        const double beta = rzNext / rz;
+        rz = rzNext;
+        tbb::parallel_for(Eigen::Index(0), n, [&](Eigen::Index i) { p[i] = z[i] + beta * p[i]; });
+    }
+    throw SolverError("fat settling system", "conjugate gradients did not converge in " +
+                                                 std::to_string(maxIterations) + " iterations");
+}
+
+}  // namespace
+
+std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::uint8_t>& fixed,
+                                   const Vec3d& g, const TetFemOptions& o, TetFemReport* report,
+                                   openvdb::util::NullInterrupter* interrupter) {
+    const auto t0 = std::chrono::steady_clock::now();
+    if (!(o.youngKPa > 0.0)) throw InvalidInput("youngKPa", "must be positive");
+    if (!(o.poisson > -1.0 && o.poisson < 0.5)) throw InvalidInput("poisson", "must be in (-1, 0.5)");
+    if (!(o.densityKgM3 > 0.0)) throw InvalidInput("densityKgM3", "must be positive");
+    if (o.maxIterations < 1) throw InvalidInput("maxIterations", "must be >= 1");
+    const std::size_t nn = mesh.points.size(), ne = mesh.tets.size();
+    if (fixed.size() != nn)
+        throw InvalidInput("fixed", std::to_string(fixed.size()) + " flags for " +
+                                        std::to_string(nn) + " nodes");
+    if (ne == 0) throw InvalidInput("mesh", "the tetrahedral mesh is empty");
+    const double E = o.youngKPa, nu = o.poisson;
+    const double lambda = E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)), mu = E / (2.0 * (1.0 + nu));
+
+    // Elements at rest.
+    std::vector<Element> el(ne);
+    std::vector<std::uint8_t> badRest(ne, 0);
+    tbb::parallel_for(std::size_t(0), ne, [&](std::size_t e) {
+        const auto& t = mesh.tets[e];
+        Matrix3d Dm;
+        for (int k = 0; k < 3; ++k)
+            Dm.col(k) = toE(mesh.points[std::size_t(t[k + 1])] - mesh.points[std::size_t(t[0])]);
+        const double det = Dm.determinant();
+        if (!(det > 0.0)) {
+            badRest[e] = 1;
+            return;
+        }
+        const Matrix3d G = Dm.inverse();  // rows: the gradients of N_1..N_3
+        Vector3d sum = Vector3d::Zero();
+        for (int a = 1; a < 4; ++a) {
+            el[e].grad[a] = G.row(a - 1).transpose();
+            sum += el[e].grad[a];
+        }
+        el[e].grad[0] = -sum;
+        el[e].volume = det / 6.0;
+    });
+    for (std::size_t e = 0; e < ne; ++e)
+        if (badRest[e])
+            throw InvalidInput("mesh", "element " + std::to_string(e) + " is inverted at rest");
+
+    // Node -> incident (element, local index), and sorted neighbour lists (self included).
+    std::vector<std::int32_t> incStart(nn + 1, 0), incElem(4 * ne);
+    std::vector<std::uint8_t> incLocal(4 * ne);
+    for (const auto& t : mesh.tets)
+        for (const auto v : t) ++incStart[std::size_t(v) + 1];
+    for (std::size_t i = 0; i < nn; ++i) incStart[i + 1] += incStart[i];
+    {
+        std::vector<std::int32_t> fill(incStart.begin(), incStart.end() - 1);
+        for (std::size_t e = 0; e < ne; ++e)
+            for (int a = 0; a < 4; ++a) {
+                const auto v = std::size_t(mesh.tets[e][a]);
+                incElem[std::size_t(fill[v])] = std::int32_t(e);
+                incLocal[std::size_t(fill[v]++)] = std::uint8_t(a);
+            }
+    }
+    std::vector<std::vector<std::int32_t>> nbr(nn);
+    tbb::parallel_for(std::size_t(0), nn, [&](std::size_t i) {
+        auto& n = nbr[i];
+        for (auto k = incStart[i]; k < incStart[i + 1]; ++k)
+            for (const auto v : mesh.tets[std::size_t(incElem[std::size_t(k)])]) n.push_back(v);
+        std::sort(n.begin(), n.end());
+        n.erase(std::unique(n.begin(), n.end()), n.end());
+    });
+
+    // Free dofs in node order; lumped masses; the load.
+    std::vector<std::int32_t> dof(3 * nn, -1);
+    std::int32_t nFree = 0;
+    std::size_t freeNodes = 0;
+    for (std::size_t i = 0; i < nn; ++i)
+        if (!fixed[i]) {
+            ++freeNodes;
+            for (int a = 0; a < 3; ++a) dof[3 * i + std::size_t(a)] = nFree++;
+        }
+    if (nFree == 0) throw InvalidInput("fixed", "every node is fixed: nothing can settle");
+    std::vector<double> mass(nn, 0.0);
+    const double rho = o.densityKgM3 * 1e-9;  // kg/mm^3
+    for (std::size_t e = 0; e < ne; ++e)
+        for (const auto v : mesh.tets[e]) mass[std::size_t(v)] += 0.25 * rho * el[e].volume;
+    Eigen::VectorXd fext(nFree);
+    for (std::size_t i = 0; i < nn; ++i)
+        for (int a = 0; a < 3; ++a)
+            if (const auto d = dof[3 * i + std::size_t(a)]; d >= 0) fext[d] = mass[i] * g[a];
+    const double fextNorm = fext.norm();
+
+    // The pattern of the free-dof matrix, column-major: column (j, beta), rows (i, alpha) over
+    // the free components of j's neighbours i.
+    Eigen::SparseMatrix<double> A(nFree, nFree);
+    {
+        std::vector<Eigen::Index> colStart(std::size_t(nFree) + 1, 0);
+        for (std::size_t j = 0; j < nn; ++j)
+            for (int b = 0; b < 3; ++b) {
+                const auto c = dof[3 * j + std::size_t(b)];
+                if (c < 0) continue;
+                Eigen::Index count = 0;
+                for (const auto i : nbr[j])
+                    for (int a = 0; a < 3; ++a) count += dof[3 * std::size_t(i) + std::size_t(a)] >= 0;
+                colStart[std::size_t(c) + 1] = count;
+            }
+        for (std::size_t c = 0; c < std::size_t(nFree); ++c) colStart[c + 1] += colStart[c];
+        A.resizeNonZeros(colStart.back());
+        std::copy(colStart.begin(), colStart.end(), A.outerIndexPtr());
+        tbb::parallel_for(std::size_t(0), nn, [&](std::size_t j) {
+            for (int b = 0; b < 3; ++b) {
+                const auto c = dof[3 * j + std::size_t(b)];
+                if (c < 0) continue;
+                Eigen::Index k = A.outerIndexPtr()[c];
+                for (const auto i : nbr[j])
+                    for (int a = 0; a < 3; ++a)
+                        if (const auto r = dof[3 * std::size_t(i) + std::size_t(a)]; r >= 0)
+                            A.innerIndexPtr()[k++] = r;
+            }
+        });
+    }
+
+    std::vector<Vec3d> x = mesh.points;
+    std::vector<Matrix3d> R(ne, Matrix3d::Identity());
+    const auto minJacobianAt = [&](const std::vector<Vec3d>& pos) {
+        return tbb::parallel_reduce(
+            tbb::blocked_range<std::size_t>(0, ne, 4096), 1e300,
+            [&](const tbb::blocked_range<std::size_t>& r, double m) {
+                for (std::size_t e = r.begin(); e != r.end(); ++e)
+                    m = std::min(m, deformationGradient(mesh.tets[e], el[e], pos).determinant());
+                return m;
+            },
+            [](double a, double b) { return std::min(a, b); });
+    };
+    // f_ext + f_int over the free dofs at x (and the rotations R of x).
+    const auto residual = [&](const std::vector<Vec3d>& pos) {
+        tbb::parallel_for(std::size_t(0), ne, [&](std::size_t e) {
+            R[e] = polarRotation(deformationGradient(mesh.tets[e], el[e], pos));
+        });
+        Eigen::VectorXd r = fext;
+        tbb::parallel_for(std::size_t(0), nn, [&](std::size_t i) {
+            if (fixed[i]) return;
+            Vector3d f = Vector3d::Zero();
+            for (auto k = incStart[i]; k < incStart[i + 1]; ++k) {
+                const auto e = std::size_t(incElem[std::size_t(k)]);
+                const int a = incLocal[std::size_t(k)];
+                const auto& t = mesh.tets[e];
+                for (int b = 0; b < 4; ++b) {
+                    const auto v = std::size_t(t[b]);
+                    const Vector3d u = R[e].transpose() * toE(pos[v]) - toE(mesh.points[v]);
+                    f -= R[e] * (stiffnessBlock(el[e], a, b, lambda, mu) * u);
+                }
+            }
+            for (int a = 0; a < 3; ++a) r[dof[3 * i + std::size_t(a)]] += f[a];
+        });
+        return r;
+    };
+    // The tangent sum_e R K R^T into A's values, column by column (no two threads share one).
+    const auto assemble = [&]() {
+        std::fill(A.valuePtr(), A.valuePtr() + A.nonZeros(), 0.0);
+        tbb::parallel_for(std::size_t(0), nn, [&](std::size_t j) {
+            if (fixed[j]) return;
+            for (auto k = incStart[j]; k < incStart[j + 1]; ++k) {
+                const auto e = std::size_t(incElem[std::size_t(k)]);
+                const int b = incLocal[std::size_t(k)];
+                const auto& t = mesh.tets[e];
+                for (int a = 0; a < 4; ++a) {
+                    const auto i = std::size_t(t[a]);
+                    if (fixed[i]) continue;
+                    const Matrix3d K = R[e] * stiffnessBlock(el[e], a, b, lambda, mu) * R[e].transpose();
+                    for (int beta = 0; beta < 3; ++beta) {
+                        const auto c = dof[3 * j + std::size_t(beta)];
+                        const Eigen::Index begin = A.outerIndexPtr()[c], end = A.outerIndexPtr()[c + 1];
+                        const Eigen::Index row0 = dof[3 * i];
+                        const auto* pos = std::lower_bound(A.innerIndexPtr() + begin,
+                                                           A.innerIndexPtr() + end, row0);
+                        for (int alpha = 0; alpha < 3; ++alpha)
+                            A.valuePtr()[(pos - A.innerIndexPtr()) + alpha] += K(alpha, beta);
+                    }
+                }
+            }
+        });
+    };
+
+    TetFemReport rep;
+    rep.freeNodes = freeNodes;
+    SparseCholesky chol;
+    Eigen::VectorXd r = residual(x);
+    double rNorm = r.norm();
+    for (int it = 0; it < o.maxIterations; ++it) {
+        checkInterrupt(interrupter);
+        if (fextNorm == 0.0 || rNorm <= o.tolerance * fextNorm) {
+            rep.converged = true;
+            break;
+        }
+        // Newton: the tangent at the current state, solved for the residual.
+        assemble();
+        Eigen::VectorXd dx;
+        if (o.linearSolver == TetLinearSolver::Cholesky) {
+            chol.factorize(A, "fat settling system");
+            ++rep.factorisations;
+            dx = chol.solve(r);
+        } else {
+            int cg = 0;
+            dx = blockJacobiCg(A, r, o.linearTolerance, o.linearMaxIterations, &cg);
+            rep.linearIterations += cg;
+        }
+        ++rep.iterations;
+        double step = 1.0;
+        std::vector<Vec3d> trial(x);
+        for (int half = 0;; ++half) {
+            for (std::size_t i = 0; i < nn; ++i)
+                for (int a = 0; a < 3; ++a)
+                    if (const auto d = dof[3 * i + std::size_t(a)]; d >= 0)
+                        trial[i][a] = x[i][a] + step * dx[d];
+            if (minJacobianAt(trial) > o.minJacobian) break;
+            if (half == 8)
+                throw SolverError("fat settling", "every step inverts an element (the load is "
+                                                  "too large for the layer's stiffness)");
+            step *= 0.5;
+            ++rep.lineSearchHalvings;
+        }
+        x.swap(trial);
+        r = residual(x);
+        rNorm = r.norm();
+    }
+    if (!rep.converged && (fextNorm == 0.0 || rNorm <= o.tolerance * fextNorm)) rep.converged = true;
+    rep.residualRatio = fextNorm > 0.0 ? rNorm / fextNorm : 0.0;
+    double sum = 0.0, vRest = 0.0, vNow = 0.0;
+    for (std::size_t i = 0; i < nn; ++i) {
+        const double d = (x[i] - mesh.points[i]).length();
+        rep.maxDisplacementMm = std::max(rep.maxDisplacementMm, d);
+        if (!fixed[i]) sum += d;
+    }
+    rep.meanDisplacementMm = sum / double(freeNodes);
+    for (std::size_t e = 0; e < ne; ++e) {
+        const auto& t = mesh.tets[e];
+        vRest += el[e].volume;
+        vNow += tetVolume(x[std::size_t(t[0])], x[std::size_t(t[1])], x[std::size_t(t[2])],
+                          x[std::size_t(t[3])]);
+    }
+    rep.volumeChangePercent = 100.0 * (vNow - vRest) / vRest;
+    rep.minJacobian = minJacobianAt(x);
+    rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (report) *report = rep;
+    return x;
+}
+
+}  // namespace femo::sim

@@ -1,0 +1,351 @@
+// The fat layer (libfemo/fat), isosurface stuffing and the tetrahedral FEM (libfemo/sim), and
+// `femo fat`.
+#include <gtest/gtest.h>
+#include <openvdb/tools/Interpolation.h>
+#include <openvdb/tools/LevelSetSphere.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include "libfemo/core/error.h"
+#include "libfemo/core/metadata.h"
+#include "libfemo/fat/body_regions.h"
+#include "libfemo/fat/fat_layer.h"
+#include "libfemo/fat/strokes.h"
+#include "libfemo/io/json_io.h"
+#include "libfemo/io/vdb_io.h"
+#include "libfemo/sim/corotational_tet.h"
+#include "libfemo/sim/isosurface_stuffing.h"
+#include "libfemo/sim/tet_mesh.h"
+#include "test_support.h"
+
+using namespace femo;
+using openvdb::Vec3d;
+
+namespace {
+
+constexpr double kR = 60.0;  // the sphere body's radius, mm
+
+openvdb::FloatGrid::Ptr sphereBody(double voxel = 1.0) {
+    auto g = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(float(kR), openvdb::Vec3f(0.f),
+                                                                      float(voxel), 3.0f);
+    g->setName("body");
+    stampTissueMetadata(*g, 1, 10);
+    return g;
+}
+
+io::Landmarks sphereLandmarks() {
+    io::Landmarks lm;
+    lm.points["femoral_head_left"] = Vec3d(30, 0, -30);
+    lm.points["femoral_head_right"] = Vec3d(-30, 0, -30);
+    lm.points["l3_l4_disc"] = Vec3d(0, 20, 0);
+    return lm;
+}
+
+/// Radius of the zero crossing of @a g along the unit direction @a d from the origin.
+double radiusAlong(const openvdb::FloatGrid& g, const Vec3d& d) {
+    const auto acc = g.getConstAccessor();
+    const auto phi = [&](double r) {
+        return double(openvdb::tools::BoxSampler::sample(acc, g.transform().worldToIndex(r * d)));
+    };
+    double lo = 0.0, hi = 200.0;
+    for (int i = 0; i < 60; ++i) {
+        const double m = 0.5 * (lo + hi);
+        (phi(m) > 0.0 ? hi : lo) = m;
+    }
+    return 0.5 * (lo + hi);
+}
+
+fat::StrokeSet strokeSet(double base, const nlohmann::json& strokes = nlohmann::json::array(),
+                         const nlohmann::json& anchors = nlohmann::json::array()) {
+    return fat::strokesFromJson(
+        {{"name", "test"}, {"base_thickness_mm", base}, {"strokes", strokes}, {"anchors", anchors}},
+        "test");
+}
+
+fat::FatOptions unsettled() {
+    fat::FatOptions o;
+    o.settle = false;
+    o.stuffing.latticeMm = 4.0;
+    return o;
+}
+
+}  // namespace
+
+TEST(Fat, WendlandProfileIsExact) {
+    EXPECT_DOUBLE_EQ(fat::wendland(0.0), 1.0);
+    EXPECT_DOUBLE_EQ(fat::wendland(0.5), std::pow(0.5, 4) * 3.0);
+    EXPECT_DOUBLE_EQ(fat::wendland(1.0), 0.0);
+    EXPECT_DOUBLE_EQ(fat::wendland(1.7), 0.0);
+    // Monotone decreasing on [0, 1].
+    for (double t = 0.0; t < 1.0; t += 0.05) EXPECT_GT(fat::wendland(t), fat::wendland(t + 0.05));
+}
+
+TEST(Fat, StrokeDisplacesTheSurfaceByTheWendlandProfile) {
+    const double base = 8.0, alpha = 6.0, r = 40.0, Ro = kR + base;
+    const auto set = strokeSet(base, {{{"point", {0.0, 0.0, Ro}}, {"radius_mm", r}, {"alpha_mm", alpha}}});
+    const fat::FatResult res = fat::buildFatLayer(*sphereBody(), sphereLandmarks(), set, unsettled());
+    for (const double deg : {0.0, 8.0, 16.0, 25.0, 40.0, 90.0, 180.0}) {
+        const double th = deg * M_PI / 180.0;
+        const Vec3d d(std::sin(th), 0.0, std::cos(th));
+        // The vertex at polar angle th of the offset sphere moves radially by alpha w(chord / r).
+        const double chord = 2.0 * Ro * std::sin(th / 2.0);
+        const double expected = Ro + alpha * fat::wendland(chord / r);
+        EXPECT_NEAR(radiusAlong(*res.envelope, d), expected, 0.25) << deg << " deg";
+    }
+}
+
+TEST(Fat, UniformOffsetVolumeIsTheOffsetVolume) {
+    const double t = 8.0;
+    const fat::FatResult res =
+        fat::buildFatLayer(*sphereBody(), sphereLandmarks(), strokeSet(t), unsettled());
+    const auto& v = res.report["volumes_ml"];
+    const double exact = 4.0 / 3.0 * M_PI * (std::pow(kR + t, 3) - std::pow(kR, 3)) * 1e-3;
+    EXPECT_NEAR(v["layer"].get<double>(), exact, 0.01 * exact);
+    // Area times thickness to first order.
+    const double firstOrder = 4.0 * M_PI * kR * kR * t * 1e-3;
+    EXPECT_NEAR(v["first_order_target"].get<double>(), firstOrder, 0.01 * firstOrder);
+    // The skin is the outer 1.5 mm, the fat the rest; together the layer.
+    const double skin = 4.0 / 3.0 * M_PI * (std::pow(kR + t, 3) - std::pow(kR + t - 1.5, 3)) * 1e-3;
+    EXPECT_NEAR(v["skin"].get<double>(), skin, 0.03 * skin);
+    EXPECT_NEAR(v["skin"].get<double>() + v["fat"].get<double>(), v["layer"].get<double>(), 1e-6);
+    // The thickness everywhere is t.
+    EXPECT_NEAR(res.report["thickness_mm"]["all"]["min"].get<double>(), t, 0.2);
+    EXPECT_NEAR(res.report["thickness_mm"]["all"]["max"].get<double>(), t, 0.2);
+}
+
+TEST(Fat, AnchorsHoldTheSurfaceAndTheirNodes) {
+    const double base = 8.0, Ro = kR + base;
+    const auto set = strokeSet(base, {{{"point", {0.0, 0.0, Ro}}, {"radius_mm", 60.0}, {"alpha_mm", 8.0}}},
+                               {{{"point", {0.0, 0.0, Ro}}, {"radius_mm", 15.0}}});
+    fat::FatOptions o;
+    o.stuffing.latticeMm = 4.0;
+    o.fem.youngKPa = 0.5;  // soft, so that the free layer visibly sags
+    const fat::FatResult res = fat::buildFatLayer(*sphereBody(), sphereLandmarks(), set, o);
+    // No growth inside the anchor (only the settling of the surrounding layer remains).
+    EXPECT_NEAR(radiusAlong(*res.envelope, Vec3d(0, 0, 1)), Ro, 0.3);
+    // Full growth away from it (at 40 degrees the Wendland weight at chord 46.5 is 0.04).
+    const Vec3d anchor(0.0, 0.0, Ro);
+    double anchoredMax = 0.0, freeMax = 0.0;
+    for (std::size_t i = 0; i < res.tets.points.size(); ++i) {
+        const double d = (res.settled[i] - res.tets.points[i]).length();
+        if ((res.tets.points[i] - anchor).length() < 15.0) anchoredMax = std::max(anchoredMax, d);
+        else freeMax = std::max(freeMax, d);
+    }
+    EXPECT_EQ(anchoredMax, 0.0);
+    EXPECT_GT(freeMax, 0.05);
+}
+
+TEST(Fat, BadStrokesAndOptionsAreRefused) {
+    const auto body = sphereBody(2.0);
+    const auto lm = sphereLandmarks();
+    const auto o = unsettled();
+    const auto expectAbout = [&](const fat::StrokeSet& s, const fat::FatOptions& opt,
+                                 const std::string& what) {
+        try {
+            fat::buildFatLayer(*body, lm, s, opt);
+            ADD_FAILURE() << "no error for " << what;
+        } catch (const InvalidInput& e) {
+            EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+        }
+    };
+    // A centre further off the body than its radius.
+    expectAbout(strokeSet(8, {{{"point", {0.0, 0.0, 200.0}}, {"radius_mm", 40.0}, {"alpha_mm", 4.0}}}),
+                o, "off the body");
+    // A landmark the model lacks, a ray that never leaves the body.
+    expectAbout(strokeSet(8, {{{"landmark", "navel"}, {"radius_mm", 40.0}, {"alpha_mm", 4.0}}}), o,
+                "no landmark 'navel'");
+    expectAbout(strokeSet(8, {{{"landmark", "l3_l4_disc"}, {"offset_mm", {0, 0, 500}},
+                               {"toward", {0, 0, 1}}, {"radius_mm", 40.0}, {"alpha_mm", 4.0}}}),
+                o, "never leaves the body");
+    // Anchors covering everything.
+    expectAbout(strokeSet(8, nlohmann::json::array(),
+                          {{{"point", {0.0, 0.0, kR + 8.0}}, {"radius_mm", 500.0}}}),
+                o, "no free region");
+    fat::FatOptions neg = o;
+    neg.baseThicknessMm = -2.0;
+    expectAbout(strokeSet(8), neg, "negative");
+    // Stroke files: unknown keys and wrong types name the key.
+    EXPECT_THROW(fat::strokesFromJson({{"base_thickness_mm", 8}, {"colour", 1}}, "f"), InvalidInput);
+    EXPECT_THROW(fat::strokesFromJson({{"base_thickness_mm", -1}}, "f"), InvalidInput);
+    EXPECT_THROW(fat::strokesFromJson({{"strokes", {{{"point", {0, 0, 0}}, {"alpha_mm", 1}}}}}, "f"),
+                 InvalidInput);
+    EXPECT_THROW(fat::readFatPreset("nosuch"), InvalidInput);
+    for (const auto& name : fat::fatPresetNames()) EXPECT_NO_THROW(fat::readFatPreset(name)) << name;
+    EXPECT_GE(fat::fatPresetNames().size(), 9u);
+}
+
+TEST(TetMesh, RegularTetrahedronDihedralAngles) {
+    const Vec3d a(1, 1, 1), b(1, -1, -1), c(-1, 1, -1), d(-1, -1, 1);
+    for (const double x : sim::dihedralAngles(a, b, c, d))
+        EXPECT_NEAR(x, std::acos(1.0 / 3.0) * 180.0 / M_PI, 1e-9);
+    EXPECT_NEAR(std::abs(sim::tetVolume(a, b, c, d)), 8.0 / 3.0, 1e-12);
+}
+
+namespace {
+/// An analytic field: f(x) (negative inside) with its own sampler factory.
+template <typename F>
+sim::FieldSamplerFactory analytic(F f) {
+    return [f]() -> sim::FieldSampler { return [f](const Vec3d& p) { return f(p); }; };
+}
+/// The region mask covering [lo, hi] at 2 mm voxels.
+openvdb::BoolGrid::Ptr boxRegion(const Vec3d& lo, const Vec3d& hi) {
+    auto g = openvdb::BoolGrid::create(false);
+    g->setTransform(openvdb::math::Transform::createLinearTransform(2.0));
+    g->tree().fill(openvdb::CoordBBox(openvdb::Coord::floor(lo / 2.0), openvdb::Coord::floor(hi / 2.0)),
+                   true, true);
+    return g;
+}
+}  // namespace
+
+TEST(Stuffing, SphericalShellHasGoodElementsAndItsVolume) {
+    const double r1 = 40.0, r2 = 55.0;
+    const auto f = [&](const Vec3d& p) { return std::max(p.length() - r2, r1 - p.length()); };
+    sim::StuffingOptions o;
+    o.latticeMm = 4.0;
+    const sim::StuffingResult s =
+        sim::isosurfaceStuffing(analytic(f), *boxRegion(Vec3d(-60), Vec3d(60)), o);
+    const sim::TetQuality q = sim::tetQuality(s.mesh, 10.7, 164.8);
+    EXPECT_EQ(q.inverted, 0u);
+    EXPECT_EQ(s.degenerate, 0u);
+    EXPECT_GT(q.minVolumeMm3, 0.0);
+    const double exact = 4.0 / 3.0 * M_PI * (r2 * r2 * r2 - r1 * r1 * r1);
+    EXPECT_NEAR(q.volumeMm3, exact, 0.01 * exact);
+    // The quality the diagonal rule reaches (the paper's own rule is proved at 10.7 degrees).
+    EXPECT_GE(q.minDihedralDeg, 9.0);
+    EXPECT_LE(q.maxDihedralDeg, 170.0);
+    // The boundary lies on the two spheres.
+    double worst = 0.0;
+    for (const auto& t : sim::boundaryFaces(s.mesh))
+        for (int k = 0; k < 3; ++k) {
+            const double r = s.mesh.points[t[k]].length();
+            worst = std::max(worst, std::min(std::abs(r - r1), std::abs(r - r2)));
+        }
+    EXPECT_LT(worst, 1e-3);
+    // Deterministic: the same mesh again.
+    const sim::StuffingResult again =
+        sim::isosurfaceStuffing(analytic(f), *boxRegion(Vec3d(-60), Vec3d(60)), o);
+    EXPECT_EQ(again.mesh.tets, s.mesh.tets);
+    EXPECT_EQ(again.mesh.points, s.mesh.points);
+}
+
+TEST(Stuffing, LocatedPointsInterpolateExactly) {
+    const auto f = [](const Vec3d& p) { return p.length() - 30.0; };
+    sim::StuffingOptions o;
+    o.latticeMm = 5.0;
+    const sim::StuffingResult s =
+        sim::isosurfaceStuffing(analytic(f), *boxRegion(Vec3d(-35), Vec3d(35)), o);
+    std::vector<Vec3d> pts;
+    for (int i = 0; i < 50; ++i) pts.push_back(Vec3d(std::sin(i) * 20.0, std::cos(3 * i) * 15.0, i * 0.5 - 12.0));
+    const sim::TetLocation loc = sim::locatePoints(s.mesh, pts);
+    EXPECT_EQ(loc.outside, 0u);
+    // An affine motion of the nodes moves every located point by the same map.
+    std::vector<Vec3d> moved(s.mesh.points.size());
+    const auto affine = [](const Vec3d& p) { return Vec3d(2 * p[0] + p[1], p[1] - 3.0, 0.5 * p[2] + p[0]); };
+    for (std::size_t i = 0; i < moved.size(); ++i) moved[i] = affine(s.mesh.points[i]);
+    const auto out = sim::interpolate(s.mesh, loc, moved);
+    for (std::size_t i = 0; i < pts.size(); ++i) EXPECT_LT((out[i] - affine(pts[i])).length(), 1e-9);
+}
+
+TEST(TetFem, HangingBarMatchesTheAnalyticDeflection) {
+    // A 20 x 20 x 100 mm bar clamped at its top, hanging under its own weight, nu = 0: the
+    // 1-D solution is exact in 3-D, u(bottom) = rho g L^2 / (2 E).
+    const double a = 10.0, L = 100.0;
+    const auto f = [&](const Vec3d& p) {
+        return std::max({std::abs(p[0]) - a, std::abs(p[1]) - a, -p[2], p[2] - L});
+    };
+    sim::StuffingOptions so;
+    so.latticeMm = 5.0;
+    const sim::StuffingResult s =
+        sim::isosurfaceStuffing(analytic(f), *boxRegion(Vec3d(-12, -12, -2), Vec3d(12, 12, 102)), so);
+    EXPECT_NEAR(sim::tetQuality(s.mesh).volumeMm3, 4.0 * a * a * L, 0.01 * 4.0 * a * a * L);
+    std::vector<std::uint8_t> fixed(s.mesh.points.size(), 0);
+    for (std::size_t i = 0; i < fixed.size(); ++i) fixed[i] = s.mesh.points[i][2] > L - 1e-6;
+    sim::TetFemOptions o;
+    o.youngKPa = 100.0;  // u(bottom) = 0.49 mm
+    o.poisson = 0.0;
+    o.densityKgM3 = 1000.0;
+    sim::TetFemReport rep;
+    const auto x = sim::settleUnderLoad(s.mesh, fixed, Vec3d(0, 0, -9810.0), o, &rep);
+    EXPECT_TRUE(rep.converged);
+    const double expected = 1000.0e-9 * 9810.0 * L * L / (2.0 * o.youngKPa);
+    double sum = 0.0;
+    int n = 0;
+    for (std::size_t i = 0; i < x.size(); ++i)
+        if (s.mesh.points[i][2] < 1e-6) {
+            sum += s.mesh.points[i][2] - x[i][2];
+            ++n;
+        }
+    ASSERT_GT(n, 0);
+    EXPECT_NEAR(sum / n, expected, 0.02 * expected);
+    // Fixed nodes do not move; without any fixed node the system is refused.
+    for (std::size_t i = 0; i < x.size(); ++i)
+        if (fixed[i]) EXPECT_EQ(x[i], s.mesh.points[i]);
+    EXPECT_THROW(sim::settleUnderLoad(s.mesh, std::vector<std::uint8_t>(fixed.size(), 1),
+                                      Vec3d(0, 0, -9810.0), o),
+                 InvalidInput);
+}
+
+TEST(FatRegions, LandmarksSplitTheBody) {
+    io::Landmarks lm;
+    lm.points["femoral_head_left"] = Vec3d(85, 0, 850);
+    lm.points["femoral_head_right"] = Vec3d(-85, 0, 850);
+    lm.points["l3_l4_disc"] = Vec3d(0, 40, 980);
+    const fat::BodyFrame f = fat::bodyFrame(lm, 0.0, 1650.0, "b");
+    EXPECT_EQ(fat::bodyRegion(Vec3d(0, -120, 1050), f), "abdomen");
+    EXPECT_EQ(fat::bodyRegion(Vec3d(0, 150, 1050), f), "back");
+    EXPECT_EQ(fat::bodyRegion(Vec3d(170, 0, 900), f), "hips");
+    EXPECT_EQ(fat::bodyRegion(Vec3d(100, 0, 600), f), "thighs");
+    EXPECT_EQ(fat::bodyRegion(Vec3d(230, 0, 1150), f), "arms");
+    EXPECT_EQ(fat::bodyRegion(Vec3d(0, -120, 1250), f), "chest");
+    EXPECT_EQ(fat::bodyRegion(Vec3d(0, 0, 1550), f), "other");
+    const auto d = fat::distribution({4.0, 1.0, 3.0, 2.0, 5.0});
+    EXPECT_DOUBLE_EQ(d["median"].get<double>(), 3.0);
+    EXPECT_DOUBLE_EQ(d["min"].get<double>(), 1.0);
+    EXPECT_DOUBLE_EQ(d["max"].get<double>(), 5.0);
+    EXPECT_THROW(fat::bodyFrame(io::Landmarks{}, 0.0, 1.0, "b"), InvalidInput);
+}
+
+TEST(FatCli, LayersTheDefaultBodyAndRefusesBadInput) {
+    test::ScratchDir dir("fat-cli");
+    const std::string body = dir.file("body"), out = dir.file("fat");
+    ASSERT_EQ(test::runFemo("-q body --out " + body).status, 0);
+    auto r = test::runFemo("-q fat " + body + " --preset average --out " + out);
+    ASSERT_EQ(r.status, 0) << r.err;
+    for (const char* f : {"model.vdb", "envelope.ply", "fat.vtu", "report.json"})
+        EXPECT_TRUE(std::filesystem::exists(out + "/" + f)) << f;
+    openvdb::MetaMap meta;
+    const auto grids = io::readVdb(out + "/model.vdb", &meta);
+    std::set<int> ids;
+    for (const auto& g : grids) ids.insert(tissueIdOf(*g));
+    EXPECT_TRUE(ids.count(1) && ids.count(2) && ids.count(3));
+    EXPECT_TRUE(meta.getMetadata<openvdb::StringMetadata>("femo:maternal_landmarks"));
+    const auto rep = io::readJson(out + "/report.json");
+    // The average preset's abdomen sits at the pregnant figures (about 11-15 mm).
+    const double abdomen = rep["thickness_mm"]["abdomen"]["median"].get<double>();
+    EXPECT_GT(abdomen, 9.0);
+    EXPECT_LT(abdomen, 18.0);
+    EXPECT_GT(rep["thickness_mm"]["hips"]["median"].get<double>(), abdomen);
+    EXPECT_EQ(rep["stuffing"]["inverted"].get<int>(), 0);
+    EXPECT_TRUE(rep["envelope_mesh"]["closed"].get<bool>());
+    EXPECT_TRUE(rep["settling"]["converged"].get<bool>());
+    // The settled layer keeps the sculpted volume (fat is nearly incompressible).
+    EXPECT_LT(std::abs(rep["volumes_ml"]["change_percent"].get<double>()), 2.0);
+
+    // Bad input: one line, non-zero exit, nothing written.
+    for (const auto& [args, lead] : std::vector<std::pair<std::string, std::string>>{
+             {"--preset nosuch", "femo: error: nosuch: no such fat preset"},
+             {"--preset average --thickness -3", "femo: error: --thickness:"},
+             {"--preset average --skin 0", "femo: error: --skin:"},
+             {"", "femo: error: --preset:"}}) {
+        const std::string bad = dir.file("bad");
+        r = test::runFemo("-q fat " + body + " " + args + " --out " + bad);
+        EXPECT_NE(r.status, 0) << args;
+        EXPECT_EQ(r.err.rfind(lead, 0), 0u) << args << ": " << r.err;
+        EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+        EXPECT_FALSE(std::filesystem::exists(bad)) << args;
+    }
+    r = test::runFemo("-q fat " + dir.file("missing.vdb") + " --preset average --out " + dir.file("bad"));
+    EXPECT_NE(r.status, 0);
+    EXPECT_EQ(r.err.rfind("femo: error: " + dir.file("missing.vdb") + ":", 0), 0u) << r.err;
+}
