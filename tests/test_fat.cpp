@@ -3,14 +3,21 @@
 #include <gtest/gtest.h>
 #include <openvdb/tools/Interpolation.h>
 #include <openvdb/tools/LevelSetSphere.h>
+#include <tbb/global_control.h>
+
+#include <cstring>
 
 #include <cmath>
+#include <algorithm>
 #include <filesystem>
+#include <set>
 
 #include "libfemo/core/error.h"
 #include "libfemo/core/metadata.h"
 #include "libfemo/fat/body_regions.h"
 #include "libfemo/fat/fat_layer.h"
+#include "libfemo/fat/posture.h"
+#include "libfemo/shape/implicit.h"
 #include "libfemo/fat/strokes.h"
 #include "libfemo/io/json_io.h"
 #include "libfemo/io/vdb_io.h"
@@ -348,4 +355,134 @@ TEST(FatCli, LayersTheDefaultBodyAndRefusesBadInput) {
     r = test::runFemo("-q fat " + dir.file("missing.vdb") + " --preset average --out " + dir.file("bad"));
     EXPECT_NE(r.status, 0);
     EXPECT_EQ(r.err.rfind("femo: error: " + dir.file("missing.vdb") + ":", 0), 0u) << r.err;
+}
+
+namespace {
+
+/// A tall ellipsoid body (radii 150 x 120 x 400 mm, 2 mm voxels) holding an ellipsoidal UFU
+/// (tissue 10) with a spherical fetus (tissue 20) close to its anterior wall, and the maternal
+/// landmarks: the posture's test model.
+struct PostureModel {
+    openvdb::GridPtrVec grids;
+    io::Landmarks landmarks;
+};
+
+openvdb::FloatGrid::Ptr ellipsoid(const Vec3d& c, const Vec3d& r, double voxel, int id,
+                                  const std::string& name) {
+    // The exact distance is not needed: the ellipsoid's level set from its mesh.
+    auto unit = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(1.0f, openvdb::Vec3f(0.f),
+                                                                         0.02f, 3.0f);
+    TriangleMesh m = meshFromLevelSet(*unit);
+    for (auto& p : m.points)
+        p = openvdb::Vec3s(float(c[0] + r[0] * p[0]), float(c[1] + r[1] * p[1]),
+                           float(c[2] + r[2] * p[2]));
+    auto g = levelSetFromMesh(m, voxel, 3.0f);
+    g->setName(name);
+    stampTissueMetadata(*g, id, 0);
+    return g;
+}
+
+PostureModel postureModel() {
+    PostureModel m;
+    m.grids.push_back(ellipsoid(Vec3d(0, 0, 0), Vec3d(150, 120, 400), 2.0, 1, "body"));
+    m.grids.push_back(ellipsoid(Vec3d(0, -62, 0), Vec3d(45, 45, 85), 1.0, 10, "uterine_wall"));
+    m.grids.push_back(ellipsoid(Vec3d(0, -62, 10), Vec3d(25, 25, 40), 1.0, 20, "fetal_body"));
+    m.landmarks.points["femoral_head_left"] = Vec3d(60, 0, -110);
+    m.landmarks.points["femoral_head_right"] = Vec3d(-60, 0, -110);
+    m.landmarks.points["l3_l4_disc"] = Vec3d(0, 60, 0);
+    return m;
+}
+
+}  // namespace
+
+TEST(Posture, TurnsTheUfuByTheAngleAndKeepsTheMargin) {
+    const PostureModel m = postureModel();
+    fat::PostureOptions o;
+    o.angleDeg = 20.0;
+    const fat::PostureResult r = fat::standingPosture(m.grids, m.landmarks, o);
+    // The UFU's rotation is the requested one about the femoral-head axis.
+    EXPECT_NEAR(r.report["ufu_rotation"]["about_axis_deg"].get<double>(), 20.0, 1e-6);
+    EXPECT_LT(r.report["ufu_rotation"]["axis_deviation_deg"].get<double>(), 1e-4);
+    // The fundus went anteriorly and inferiorly: the UFU's top point (0, -62, 85) turned.
+    const auto& wall = *openvdb::gridPtrCast<openvdb::FloatGrid>(r.grids[1]);
+    const openvdb::math::Mat3d R = shape::rotationAbout(Vec3d(1, 0, 0), 20.0 * M_PI / 180.0);
+    const Vec3d pivot(0, 0, -110), fundus(0, -62, 85);
+    const Vec3d moved = pivot + R * (fundus - pivot);
+    EXPECT_LT(moved[1], fundus[1]);
+    EXPECT_LT(moved[2], fundus[2]);
+    {
+        const auto acc = wall.getConstAccessor();
+        const double phi = openvdb::tools::BoxSampler::sample(acc, wall.transform().worldToIndex(moved));
+        EXPECT_NEAR(phi, 0.0, 0.6);  // the turned fundus is on the turned wall
+    }
+    // The wall yielded and kept the margin; the envelope is closed.
+    EXPECT_TRUE(r.insertion.deformed);
+    EXPECT_GE(r.report["least_wall_margin_mm"].get<double>(), 9.5);
+    EXPECT_TRUE(r.report["envelope_closed"].get<bool>());
+    EXPECT_LT(r.report["fetus_to_skin_mm"]["change"].get<double>(), 0.0);  // the fetus came forward
+}
+
+TEST(Posture, RefusesBadAnglesAndModelsWithoutFemoralHeads) {
+    const PostureModel m = postureModel();
+    fat::PostureOptions o;
+    o.angleDeg = 55.0;
+    EXPECT_THROW(fat::standingPosture(m.grids, m.landmarks, o), InvalidInput);
+    o.angleDeg = -1.0;
+    EXPECT_THROW(fat::standingPosture(m.grids, m.landmarks, o), InvalidInput);
+    o.angleDeg = 20.0;
+    io::Landmarks lm = m.landmarks;
+    lm.points.erase("femoral_head_left");
+    EXPECT_THROW(fat::standingPosture(m.grids, lm, o), InvalidInput);
+    // The command: one line, nothing written.
+    test::ScratchDir dir("posture-cli");
+    openvdb::MetaMap meta;
+    io::storeModelLandmarks(meta, m.landmarks);
+    io::writeVdb(dir.file("model.vdb"), m.grids, meta);
+    io::writeVdb(dir.file("bare.vdb"), m.grids);
+    for (const auto& [args, lead] : std::vector<std::pair<std::string, std::string>>{
+             {dir.file("model.vdb") + " --angle 70", "femo: error: --angle:"},
+             {dir.file("bare.vdb"), "femo: error: " + dir.file("bare.vdb") + ":"}}) {
+        const auto run = test::runFemo("-q posture " + args + " --out " + dir.file("out"));
+        EXPECT_NE(run.status, 0) << args;
+        EXPECT_EQ(run.err.rfind(lead, 0), 0u) << run.err;
+        EXPECT_EQ(std::count(run.err.begin(), run.err.end(), '\n'), 1) << run.err;
+        EXPECT_FALSE(std::filesystem::exists(dir.file("out")));
+    }
+}
+
+namespace {
+std::uint64_t gridHash(const openvdb::FloatGrid& g) {
+    std::uint64_t h = 1469598103934665603ull;
+    const auto mix = [&](std::uint64_t v) { h = (h ^ v) * 1099511628211ull; };
+    for (auto it = g.cbeginValueOn(); it; ++it) {
+        const openvdb::Coord c = it.getCoord();
+        float v = *it;
+        std::uint32_t bits;
+        std::memcpy(&bits, &v, 4);
+        mix(std::uint64_t(std::uint32_t(c[0])) << 32 | std::uint32_t(c[1]));
+        mix(std::uint64_t(std::uint32_t(c[2])) << 32 | bits);
+    }
+    return h;
+}
+}  // namespace
+
+TEST(Fat, SameLayerWithOneAndTwoThreads) {
+    const auto set = strokeSet(6.0, {{{"point", {0.0, 0.0, kR + 6.0}}, {"radius_mm", 50.0}, {"alpha_mm", 5.0}}});
+    fat::FatOptions o;
+    o.stuffing.latticeMm = 5.0;
+    o.fem.youngKPa = 1.0;
+    const auto body = sphereBody(2.0);
+    const auto run = [&](int threads) {
+        tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
+        return fat::buildFatLayer(*body, sphereLandmarks(), set, o);
+    };
+    const fat::FatResult a = run(1), b = run(2);
+    EXPECT_EQ(a.tets.tets, b.tets.tets);
+    EXPECT_EQ(a.tets.points, b.tets.points);
+    EXPECT_EQ(a.settled, b.settled);
+    EXPECT_EQ(a.envelopeMesh.points, b.envelopeMesh.points);
+    EXPECT_EQ(gridHash(*a.fat), gridHash(*b.fat));
+    EXPECT_EQ(gridHash(*a.skin), gridHash(*b.skin));
+    EXPECT_EQ(a.report["volumes_ml"].dump(), b.report["volumes_ml"].dump());
+    EXPECT_EQ(a.report["thickness_mm"].dump(), b.report["thickness_mm"].dump());
 }

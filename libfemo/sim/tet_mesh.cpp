@@ -2,7 +2,7 @@
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
-#include <tbb/parallel_reduce.h>
+#include <tbb/parallel_reduce.h>  // parallel_deterministic_reduce
 
 #include <algorithm>
 #include <cmath>
@@ -59,7 +59,7 @@ TetQuality tetQuality(const TetMesh& mesh, double boundMinDeg, double boundMaxDe
         std::size_t inverted = 0, slivers = 0, below = 0, minAt = 0;
         double minDeg = 180.0, maxDeg = 0.0, volume = 0.0, minVolume = 1e300;
     };
-    const Acc acc = tbb::parallel_reduce(
+    const Acc acc = tbb::parallel_deterministic_reduce(
         tbb::blocked_range<std::size_t>(0, mesh.tets.size(), 4096), Acc{},
         [&](const tbb::blocked_range<std::size_t>& r, Acc a) {
             for (std::size_t e = r.begin(); e != r.end(); ++e) {
