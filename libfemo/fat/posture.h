@@ -34,14 +34,32 @@
 
 namespace femo::fat {
 
+/// femo insert's options with the posture's stop (see PostureOptions::insert).
+inline body::InsertOptions postureInsertDefaults() {
+    body::InsertOptions o;
+    o.motionToleranceMm = 0.25;
+    return o;
+}
+/// femo fat's options with the posture's lattice (see PostureOptions::fat).
+inline FatOptions postureFatDefaults() {
+    FatOptions o;
+    o.stuffing.latticeMm = 8.0;
+    return o;
+}
+
 /// Options of standingPosture().
 struct PostureOptions {
     /// The UFU's rotation, degrees, in [0, 50] (the method's default, 20).
     double angleDeg = 20.0;
-    /// Lattice, contact and margin (femo insert's defaults: 10 mm margin, 10 mm cells).
-    body::InsertOptions insert;
-    /// The standing settling of the fat layer (stuffing lattice, adipose material).
-    FatOptions fat;
+    /// Lattice, contact and margin (femo insert's defaults: 10 mm margin, 10 mm cells), except
+    /// the stop on node motion: 0.25 mm (a tenth of the envelope's 2.5 mm voxel) instead of
+    /// 0.05 mm, as the tail of a turn's equilibrium creeps at a few hundredths of a mm per step.
+    body::InsertOptions insert = postureInsertDefaults();
+    /// The standing settling of the fat layer (adipose material as femo fat). Its lattice is
+    /// 8 mm: the settling is a load change on an already settled layer, and its displacement
+    /// differs by 1 % from the 6 mm lattice's (2.64 against 2.66 mm on the 30 WG model) at 40 %
+    /// of the time.
+    FatOptions fat = postureFatDefaults();
     /// The posture the model is in (the fat's rest load), from its femo:posture.
     Posture from = Posture::Supine;
     /// The model's skin thickness, mm (its femo:skin_mm).

@@ -345,8 +345,13 @@ std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::u
             ++rep.factorisations;
             dx = chol.solve(r);
         } else {
+            // Inexact Newton: the linear solve only as accurate as this step needs to reach
+            // the stop (Eisenstat & Walker, SIAM J. Sci. Comput. 17, 1996, take the forcing term
+            // from the residual history; the target here is the stop itself).
+            const double eta =
+                std::clamp(0.5 * o.tolerance * fextNorm / rNorm, o.linearTolerance, 0.1);
             int cg = 0;
-            dx = blockJacobiCg(A, r, o.linearTolerance, o.linearMaxIterations, &cg);
+            dx = blockJacobiCg(A, r, eta, o.linearMaxIterations, &cg);
             rep.linearIterations += cg;
         }
         ++rep.iterations;

@@ -41,10 +41,12 @@ struct TetFemOptions {
     double poisson = 0.45;       ///< Poisson ratio nu, in (-1, 0.5)
     double densityKgM3 = 911.0;  ///< mass density, kg/m^3, lumped a quarter per node
     int maxIterations = 15;      ///< Newton iterations
-    double tolerance = 1e-6;     ///< stop: |residual| <= tolerance x |f_ext| (free components)
+    double tolerance = 1e-4;     ///< stop: |residual| <= tolerance x |f_ext| (free components)
     double minJacobian = 0.05;   ///< det F at or below this = an inverted element
     TetLinearSolver linearSolver = TetLinearSolver::ConjugateGradient;
-    double linearTolerance = 1e-6;   ///< CG: |b - A x| <= this x |b|
+    /// CG: |b - A x| <= eta |b|, eta = 0.5 tolerance |f_ext| / |residual| clamped to
+    /// [linearTolerance, 0.1] (inexact Newton).
+    double linearTolerance = 1e-6;
     int linearMaxIterations = 5000;  ///< CG iterations per Newton iteration
 };
 
