@@ -8,8 +8,8 @@
 #include <cstdio>
 #include <iostream>
 
-#include "libfemo/core/metadata.h"
 #include "libfemo/core/mesh_quality.h"
+#include "libfemo/core/metadata.h"
 #include "libfemo/core/tissue.h"
 #include "libfemo/fat/body_regions.h"
 #include "libfemo/fat/fat_layer.h"
@@ -31,7 +31,8 @@ int main(int argc, char** argv) {
         const io::Landmarks lm = io::modelLandmarks(meta, argv[1]);
         openvdb::FloatGrid::Ptr body;
         for (const auto& g : grids)
-            if (tissueIdOf(*g) == tissue::kMaternalBody) body = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
+            if (tissueIdOf(*g) == tissue::kMaternalBody)
+                body = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
         const fat::StrokeSet strokes = fat::readFatPreset(argc > 2 ? argv[2] : "average");
         const fat::FatResult f = fat::buildFatLayer(*body, lm, strokes);
         const auto& rep = f.report;
@@ -39,8 +40,8 @@ int main(int argc, char** argv) {
         out["preset"] = strokes.name;
         out["stuffing_seconds"] = rep["timing_seconds"]["stuffing"];
         out["settling_seconds"] = rep["timing_seconds"]["settling"];
-        out["stuffing_plus_settling_seconds"] =
-            rep["timing_seconds"]["stuffing"].get<double>() + rep["timing_seconds"]["settling"].get<double>();
+        out["stuffing_plus_settling_seconds"] = rep["timing_seconds"]["stuffing"].get<double>() +
+                                                rep["timing_seconds"]["settling"].get<double>();
         out["fat_seconds_total"] = rep["seconds"];
         out["timing_seconds"] = rep["timing_seconds"];
         out["elements"] = rep["stuffing"]["elements"];
@@ -67,7 +68,8 @@ int main(int argc, char** argv) {
         fat::PostureOptions po;
         const auto t0 = std::chrono::steady_clock::now();
         const fat::PostureResult p = fat::standingPosture(layered, lm, po);
-        out["posture_seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        out["posture_seconds"] =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         out["posture_rotation_deg"] = p.report["ufu_rotation"]["about_axis_deg"];
         out["posture_least_wall_margin_mm"] = p.report["least_wall_margin_mm"];
         out["posture_fetus_to_skin_mm"] = p.report["fetus_to_skin_mm"];

@@ -5,10 +5,9 @@
 #include <openvdb/tools/LevelSetSphere.h>
 #include <tbb/global_control.h>
 
-#include <cstring>
-
-#include <cmath>
 #include <algorithm>
+#include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <set>
 
@@ -17,10 +16,10 @@
 #include "libfemo/fat/body_regions.h"
 #include "libfemo/fat/fat_layer.h"
 #include "libfemo/fat/posture.h"
-#include "libfemo/shape/implicit.h"
 #include "libfemo/fat/strokes.h"
 #include "libfemo/io/json_io.h"
 #include "libfemo/io/vdb_io.h"
+#include "libfemo/shape/implicit.h"
 #include "libfemo/sim/corotational_tet.h"
 #include "libfemo/sim/isosurface_stuffing.h"
 #include "libfemo/sim/tet_mesh.h"
@@ -34,8 +33,8 @@ namespace {
 constexpr double kR = 60.0;  // the sphere body's radius, mm
 
 openvdb::FloatGrid::Ptr sphereBody(double voxel = 1.0) {
-    auto g = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(float(kR), openvdb::Vec3f(0.f),
-                                                                      float(voxel), 3.0f);
+    auto g = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(
+        float(kR), openvdb::Vec3f(0.f), float(voxel), 3.0f);
     g->setName("body");
     stampTissueMetadata(*g, 1, 10);
     return g;
@@ -90,8 +89,10 @@ TEST(Fat, WendlandProfileIsExact) {
 
 TEST(Fat, StrokeDisplacesTheSurfaceByTheWendlandProfile) {
     const double base = 8.0, alpha = 6.0, r = 40.0, Ro = kR + base;
-    const auto set = strokeSet(base, {{{"point", {0.0, 0.0, Ro}}, {"radius_mm", r}, {"alpha_mm", alpha}}});
-    const fat::FatResult res = fat::buildFatLayer(*sphereBody(), sphereLandmarks(), set, unsettled());
+    const auto set =
+        strokeSet(base, {{{"point", {0.0, 0.0, Ro}}, {"radius_mm", r}, {"alpha_mm", alpha}}});
+    const fat::FatResult res =
+        fat::buildFatLayer(*sphereBody(), sphereLandmarks(), set, unsettled());
     for (const double deg : {0.0, 8.0, 16.0, 25.0, 40.0, 90.0, 180.0}) {
         const double th = deg * M_PI / 180.0;
         const Vec3d d(std::sin(th), 0.0, std::cos(th));
@@ -123,8 +124,9 @@ TEST(Fat, UniformOffsetVolumeIsTheOffsetVolume) {
 
 TEST(Fat, AnchorsHoldTheSurfaceAndTheirNodes) {
     const double base = 8.0, Ro = kR + base;
-    const auto set = strokeSet(base, {{{"point", {0.0, 0.0, Ro}}, {"radius_mm", 60.0}, {"alpha_mm", 8.0}}},
-                               {{{"point", {0.0, 0.0, Ro}}, {"radius_mm", 15.0}}});
+    const auto set =
+        strokeSet(base, {{{"point", {0.0, 0.0, Ro}}, {"radius_mm", 60.0}, {"alpha_mm", 8.0}}},
+                  {{{"point", {0.0, 0.0, Ro}}, {"radius_mm", 15.0}}});
     fat::FatOptions o;
     o.stuffing.latticeMm = 4.0;
     o.fem.youngKPa = 0.5;  // soft, so that the free layer visibly sags
@@ -136,8 +138,10 @@ TEST(Fat, AnchorsHoldTheSurfaceAndTheirNodes) {
     double anchoredMax = 0.0, freeMax = 0.0;
     for (std::size_t i = 0; i < res.tets.points.size(); ++i) {
         const double d = (res.settled[i] - res.tets.points[i]).length();
-        if ((res.tets.points[i] - anchor).length() < 15.0) anchoredMax = std::max(anchoredMax, d);
-        else freeMax = std::max(freeMax, d);
+        if ((res.tets.points[i] - anchor).length() < 15.0)
+            anchoredMax = std::max(anchoredMax, d);
+        else
+            freeMax = std::max(freeMax, d);
     }
     EXPECT_EQ(anchoredMax, 0.0);
     EXPECT_GT(freeMax, 0.05);
@@ -157,13 +161,17 @@ TEST(Fat, BadStrokesAndOptionsAreRefused) {
         }
     };
     // A centre further off the body than its radius.
-    expectAbout(strokeSet(8, {{{"point", {0.0, 0.0, 200.0}}, {"radius_mm", 40.0}, {"alpha_mm", 4.0}}}),
-                o, "off the body");
+    expectAbout(
+        strokeSet(8, {{{"point", {0.0, 0.0, 200.0}}, {"radius_mm", 40.0}, {"alpha_mm", 4.0}}}), o,
+        "off the body");
     // A landmark the model lacks, a ray that never leaves the body.
     expectAbout(strokeSet(8, {{{"landmark", "navel"}, {"radius_mm", 40.0}, {"alpha_mm", 4.0}}}), o,
                 "no landmark 'navel'");
-    expectAbout(strokeSet(8, {{{"landmark", "l3_l4_disc"}, {"offset_mm", {0, 0, 500}},
-                               {"toward", {0, 0, 1}}, {"radius_mm", 40.0}, {"alpha_mm", 4.0}}}),
+    expectAbout(strokeSet(8, {{{"landmark", "l3_l4_disc"},
+                               {"offset_mm", {0, 0, 500}},
+                               {"toward", {0, 0, 1}},
+                               {"radius_mm", 40.0},
+                               {"alpha_mm", 4.0}}}),
                 o, "never leaves the body");
     // Anchors covering everything.
     expectAbout(strokeSet(8, nlohmann::json::array(),
@@ -173,12 +181,15 @@ TEST(Fat, BadStrokesAndOptionsAreRefused) {
     neg.baseThicknessMm = -2.0;
     expectAbout(strokeSet(8), neg, "negative");
     // Stroke files: unknown keys and wrong types name the key.
-    EXPECT_THROW(fat::strokesFromJson({{"base_thickness_mm", 8}, {"colour", 1}}, "f"), InvalidInput);
-    EXPECT_THROW(fat::strokesFromJson({{"base_thickness_mm", -1}}, "f"), InvalidInput);
-    EXPECT_THROW(fat::strokesFromJson({{"strokes", {{{"point", {0, 0, 0}}, {"alpha_mm", 1}}}}}, "f"),
+    EXPECT_THROW(fat::strokesFromJson({{"base_thickness_mm", 8}, {"colour", 1}}, "f"),
                  InvalidInput);
+    EXPECT_THROW(fat::strokesFromJson({{"base_thickness_mm", -1}}, "f"), InvalidInput);
+    EXPECT_THROW(
+        fat::strokesFromJson({{"strokes", {{{"point", {0, 0, 0}}, {"alpha_mm", 1}}}}}, "f"),
+        InvalidInput);
     EXPECT_THROW(fat::readFatPreset("nosuch"), InvalidInput);
-    for (const auto& name : fat::fatPresetNames()) EXPECT_NO_THROW(fat::readFatPreset(name)) << name;
+    for (const auto& name : fat::fatPresetNames())
+        EXPECT_NO_THROW(fat::readFatPreset(name)) << name;
     EXPECT_GE(fat::fatPresetNames().size(), 9u);
 }
 
@@ -199,8 +210,9 @@ sim::FieldSamplerFactory analytic(F f) {
 openvdb::BoolGrid::Ptr boxRegion(const Vec3d& lo, const Vec3d& hi) {
     auto g = openvdb::BoolGrid::create(false);
     g->setTransform(openvdb::math::Transform::createLinearTransform(2.0));
-    g->tree().fill(openvdb::CoordBBox(openvdb::Coord::floor(lo / 2.0), openvdb::Coord::floor(hi / 2.0)),
-                   true, true);
+    g->tree().fill(
+        openvdb::CoordBBox(openvdb::Coord::floor(lo / 2.0), openvdb::Coord::floor(hi / 2.0)), true,
+        true);
     return g;
 }
 }  // namespace
@@ -243,15 +255,19 @@ TEST(Stuffing, LocatedPointsInterpolateExactly) {
     const sim::StuffingResult s =
         sim::isosurfaceStuffing(analytic(f), *boxRegion(Vec3d(-35), Vec3d(35)), o);
     std::vector<Vec3d> pts;
-    for (int i = 0; i < 50; ++i) pts.push_back(Vec3d(std::sin(i) * 20.0, std::cos(3 * i) * 15.0, i * 0.5 - 12.0));
+    for (int i = 0; i < 50; ++i)
+        pts.push_back(Vec3d(std::sin(i) * 20.0, std::cos(3 * i) * 15.0, i * 0.5 - 12.0));
     const sim::TetLocation loc = sim::locatePoints(s.mesh, pts);
     EXPECT_EQ(loc.outside, 0u);
     // An affine motion of the nodes moves every located point by the same map.
     std::vector<Vec3d> moved(s.mesh.points.size());
-    const auto affine = [](const Vec3d& p) { return Vec3d(2 * p[0] + p[1], p[1] - 3.0, 0.5 * p[2] + p[0]); };
+    const auto affine = [](const Vec3d& p) {
+        return Vec3d(2 * p[0] + p[1], p[1] - 3.0, 0.5 * p[2] + p[0]);
+    };
     for (std::size_t i = 0; i < moved.size(); ++i) moved[i] = affine(s.mesh.points[i]);
     const auto out = sim::interpolate(s.mesh, loc, moved);
-    for (std::size_t i = 0; i < pts.size(); ++i) EXPECT_LT((out[i] - affine(pts[i])).length(), 1e-9);
+    for (std::size_t i = 0; i < pts.size(); ++i)
+        EXPECT_LT((out[i] - affine(pts[i])).length(), 1e-9);
 }
 
 TEST(TetFem, HangingBarMatchesTheAnalyticDeflection) {
@@ -263,8 +279,8 @@ TEST(TetFem, HangingBarMatchesTheAnalyticDeflection) {
     };
     sim::StuffingOptions so;
     so.latticeMm = 5.0;
-    const sim::StuffingResult s =
-        sim::isosurfaceStuffing(analytic(f), *boxRegion(Vec3d(-12, -12, -2), Vec3d(12, 12, 102)), so);
+    const sim::StuffingResult s = sim::isosurfaceStuffing(
+        analytic(f), *boxRegion(Vec3d(-12, -12, -2), Vec3d(12, 12, 102)), so);
     EXPECT_NEAR(sim::tetQuality(s.mesh).volumeMm3, 4.0 * a * a * L, 0.01 * 4.0 * a * a * L);
     std::vector<std::uint8_t> fixed(s.mesh.points.size(), 0);
     for (std::size_t i = 0; i < fixed.size(); ++i) fixed[i] = s.mesh.points[i][2] > L - 1e-6;
@@ -352,7 +368,8 @@ TEST(FatCli, LayersTheDefaultBodyAndRefusesBadInput) {
         EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
         EXPECT_FALSE(std::filesystem::exists(bad)) << args;
     }
-    r = test::runFemo("-q fat " + dir.file("missing.vdb") + " --preset average --out " + dir.file("bad"));
+    r = test::runFemo("-q fat " + dir.file("missing.vdb") + " --preset average --out " +
+                      dir.file("bad"));
     EXPECT_NE(r.status, 0);
     EXPECT_EQ(r.err.rfind("femo: error: " + dir.file("missing.vdb") + ":", 0), 0u) << r.err;
 }
@@ -412,7 +429,8 @@ TEST(Posture, TurnsTheUfuByTheAngleAndKeepsTheMargin) {
     EXPECT_LT(moved[2], fundus[2]);
     {
         const auto acc = wall.getConstAccessor();
-        const double phi = openvdb::tools::BoxSampler::sample(acc, wall.transform().worldToIndex(moved));
+        const double phi =
+            openvdb::tools::BoxSampler::sample(acc, wall.transform().worldToIndex(moved));
         EXPECT_NEAR(phi, 0.0, 0.6);  // the turned fundus is on the turned wall
     }
     // The wall yielded and kept the margin; the envelope is closed.
@@ -467,7 +485,8 @@ std::uint64_t gridHash(const openvdb::FloatGrid& g) {
 }  // namespace
 
 TEST(Fat, SameLayerWithOneAndTwoThreads) {
-    const auto set = strokeSet(6.0, {{{"point", {0.0, 0.0, kR + 6.0}}, {"radius_mm", 50.0}, {"alpha_mm", 5.0}}});
+    const auto set =
+        strokeSet(6.0, {{{"point", {0.0, 0.0, kR + 6.0}}, {"radius_mm", 50.0}, {"alpha_mm", 5.0}}});
     fat::FatOptions o;
     o.stuffing.latticeMm = 5.0;
     o.fem.youngKPa = 1.0;

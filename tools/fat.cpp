@@ -46,7 +46,8 @@ void run(FatArgs a) {
     if (std::filesystem::is_directory(a.model)) {
         const std::string dir = a.model;
         a.model = dir + (std::filesystem::exists(dir + "/model.vdb") ? "/model.vdb" : "/body.vdb");
-        if (std::filesystem::exists(dir + "/landmarks.json")) folderLandmarks = dir + "/landmarks.json";
+        if (std::filesystem::exists(dir + "/landmarks.json"))
+            folderLandmarks = dir + "/landmarks.json";
         a.options.modelName = a.model;
     }
     io::requireFile(a.model);
@@ -60,8 +61,9 @@ void run(FatArgs a) {
                 tissue::kMaternalBody)
             body = f;
     if (!body)
-        throw InvalidInput(a.model, "no body level set (tissue 1) in the model: give the "
-                                    "model.vdb of femo insert");
+        throw InvalidInput(a.model,
+                           "no body level set (tissue 1) in the model: give the "
+                           "model.vdb of femo insert");
     io::Landmarks lm = a.landmarks.empty() ? io::modelLandmarks(fileMeta, a.model)
                                            : io::readLandmarks(a.landmarks);
     if (lm.points.empty() && !folderLandmarks.empty()) lm = io::readLandmarks(folderLandmarks);
@@ -94,7 +96,8 @@ void run(FatArgs a) {
     fileMeta.removeMeta(meta::kSource);
     fileMeta.insertMeta(meta::kSource, openvdb::StringMetadata("femo fat"));
     fileMeta.removeMeta("femo:posture");
-    fileMeta.insertMeta("femo:posture", openvdb::StringMetadata(fat::postureName(a.options.posture)));
+    fileMeta.insertMeta("femo:posture",
+                        openvdb::StringMetadata(fat::postureName(a.options.posture)));
     fileMeta.removeMeta("femo:skin_mm");
     fileMeta.insertMeta("femo:skin_mm", openvdb::DoubleMetadata(a.options.skinMm));
     io::storeModelLandmarks(fileMeta, lm);
@@ -111,19 +114,21 @@ void run(FatArgs a) {
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     io::writeJson(a.out + "/report.json", report);
     if (!globalOptions().quiet)
-        std::printf("femo fat: %s, layer %.0f ml (abdomen median %.1f mm), %zu tetrahedra "
-                    "(min dihedral %.1f deg), %.1f s -> %s\n",
-                    strokes.name.c_str(), report["volumes_ml"]["layer"].get<double>(),
-                    report["thickness_mm"]["abdomen"].value("median", 0.0),
-                    r.tets.tets.size(), report["stuffing"]["min_dihedral_deg"].get<double>(),
-                    report["seconds_total"].get<double>(), a.out.c_str());
+        std::printf(
+            "femo fat: %s, layer %.0f ml (abdomen median %.1f mm), %zu tetrahedra "
+            "(min dihedral %.1f deg), %.1f s -> %s\n",
+            strokes.name.c_str(), report["volumes_ml"]["layer"].get<double>(),
+            report["thickness_mm"]["abdomen"].value("median", 0.0), r.tets.tets.size(),
+            report["stuffing"]["min_dihedral_deg"].get<double>(),
+            report["seconds_total"].get<double>(), a.out.c_str());
 }
 
 void setupFat(CLI::App& parent) {
     auto a = std::make_shared<FatArgs>();
     auto* cmd = parent.add_subcommand(
-        "fat", "Sculpt the subcutaneous fat layer, let it settle under gravity and add the skin "
-               "(sec. V.B)");
+        "fat",
+        "Sculpt the subcutaneous fat layer, let it settle under gravity and add the skin "
+        "(sec. V.B)");
     cmd->add_option("model", a->model,
                     "A model.vdb with a body level set (femo insert's), or a femo insert or "
                     "femo body folder")
@@ -139,7 +144,8 @@ void setupFat(CLI::App& parent) {
     cmd->add_option("--skin", o.skinMm, "Skin thickness, mm (default 1.5)");
     cmd->add_option("--lattice", o.stuffing.latticeMm,
                     "Isosurface-stuffing lattice spacing, mm (default 6)");
-    cmd->add_option("--posture", a->posture, "supine (default) or standing: the direction of gravity");
+    cmd->add_option("--posture", a->posture,
+                    "supine (default) or standing: the direction of gravity");
     cmd->add_option("--young", o.fem.youngKPa, "Young's modulus of fat, kPa (default 3.25)");
     cmd->add_option("--poisson", o.fem.poisson, "Poisson ratio of fat (default 0.45)");
     cmd->add_option("--landmarks", a->landmarks,

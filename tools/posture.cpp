@@ -2,6 +2,8 @@
 // -> DIR/model.vdb (the standing model), DIR/body.ply (its envelope), DIR/landmarks.json,
 //    DIR/lattice.vtu, DIR/report.json
 // (Bibin et al., IEEE TBME 2010, sec. V.B; the algorithm is in libfemo/fat/posture.h)
+#include "libfemo/fat/posture.h"
+
 #include <sys/resource.h>
 
 #include <chrono>
@@ -10,7 +12,6 @@
 
 #include "libfemo/core/error.h"
 #include "libfemo/core/metadata.h"
-#include "libfemo/fat/posture.h"
 #include "libfemo/io/atomic_file.h"
 #include "libfemo/io/json_io.h"
 #include "libfemo/io/landmarks.h"
@@ -36,8 +37,9 @@ void run(PostureArgs a) {
     const io::Landmarks lm = a.landmarks.empty() ? io::modelLandmarks(fileMeta, a.model)
                                                  : io::readLandmarks(a.landmarks);
     if (lm.points.empty())
-        throw InvalidInput(a.model, "the model carries no maternal landmarks (no femoral heads "
-                                    "for the posture): give --landmarks");
+        throw InvalidInput(a.model,
+                           "the model carries no maternal landmarks (no femoral heads "
+                           "for the posture): give --landmarks");
     a.options.modelName = a.model;
     if (const auto p = fileMeta.getMetadata<openvdb::StringMetadata>("femo:posture")) {
         if (p->value() == "standing")
@@ -88,8 +90,9 @@ void run(PostureArgs a) {
 void setupPosture(CLI::App& parent) {
     auto a = std::make_shared<PostureArgs>();
     auto* cmd = parent.add_subcommand(
-        "posture", "Standing posture: turn the UFU forward about the femoral heads while the "
-                   "abdominal wall yields and the fat settles standing (sec. V.B)");
+        "posture",
+        "Standing posture: turn the UFU forward about the femoral heads while the "
+        "abdominal wall yields and the fat settles standing (sec. V.B)");
     cmd->add_option("model", a->model, "model.vdb of femo insert or femo fat (or its folder)")
         ->required();
     auto& o = a->options;

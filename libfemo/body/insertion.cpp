@@ -648,8 +648,8 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
             it.overlapAreaMm2 = c.overlapAreaMm2;
             const bool holds =
                 it.yMm3 <= o.yToleranceMm3 || it.maxPenetrationMm <= o.marginSafetyMm;
-            if (s == 1.0 && (!turning || turn == 1.0) && holds && lastMotion <= o.motionToleranceMm &&
-                lastPoseMotion <= o.motionToleranceMm) {
+            if (s == 1.0 && (!turning || turn == 1.0) && holds &&
+                lastMotion <= o.motionToleranceMm && lastPoseMotion <= o.motionToleranceMm) {
                 res.converged = true;
                 it.pressureKPa = pressure;
                 it.seconds = secondsSince(ti);

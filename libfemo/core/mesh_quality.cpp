@@ -1,7 +1,6 @@
 #include "libfemo/core/mesh_quality.h"
 
 #include <openvdb/math/Proximity.h>
-
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>

@@ -26,7 +26,7 @@
 namespace femo::fat {
 
 /// The regions, in report order.
-inline const std::vector<std::string> kRegions = {"abdomen", "back", "hips", "thighs",
+inline const std::vector<std::string> kRegions = {"abdomen", "back",  "hips", "thighs",
                                                   "arms",    "chest", "other"};
 
 /// What the classification needs.

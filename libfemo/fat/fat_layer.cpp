@@ -13,8 +13,8 @@
 
 #include "libfemo/body/insertion.h"
 #include "libfemo/core/error.h"
-#include "libfemo/core/metadata.h"
 #include "libfemo/core/mesh_quality.h"
+#include "libfemo/core/metadata.h"
 #include "libfemo/core/progress.h"
 #include "libfemo/core/tissue.h"
 #include "libfemo/fat/body_regions.h"
@@ -29,7 +29,9 @@ Posture postureFromName(const std::string& name) {
     if (name == "standing") return Posture::Standing;
     throw InvalidInput("posture", "must be supine or standing, not '" + name + "'");
 }
-const char* postureName(Posture p) { return p == Posture::Supine ? "supine" : "standing"; }
+const char* postureName(Posture p) {
+    return p == Posture::Supine ? "supine" : "standing";
+}
 Vec3d gravityOf(Posture p) {
     // LPS: +y posterior, +z superior; g = 9.81 m/s^2 = 9810 mm/s^2.
     return p == Posture::Supine ? Vec3d(0.0, 9810.0, 0.0) : Vec3d(0.0, 0.0, -9810.0);
@@ -98,8 +100,8 @@ Vec3d resolveCentre(const Centre& c, double radius, const io::Landmarks& lm, con
             prev = v;
         }
         if (!hit)
-            throw InvalidInput(file, what + ": the ray from the " + c.describe() +
-                                         " never leaves the body");
+            throw InvalidInput(
+                file, what + ": the ray from the " + c.describe() + " never leaves the body");
         return *hit;
     }
     // Projected onto the surface (its mesh: exact beyond the distance field's band too).
@@ -229,7 +231,8 @@ openvdb::FloatGrid::Ptr skinAndFat(const openvdb::FloatGrid& envelope,
     skin = openvdb::tools::csgDifferenceCopy(envelope, *eroded);
     fat = openvdb::tools::csgDifferenceCopy(*eroded, muscle);
     const TissueTable& table = TissueTable::builtin();
-    for (auto& [grid, id] : {std::pair{fat, tissue::kMaternalFat}, std::pair{skin, tissue::kMaternalSkin}}) {
+    for (auto& [grid, id] :
+         {std::pair{fat, tissue::kMaternalFat}, std::pair{skin, tissue::kMaternalSkin}}) {
         grid->setName(table.nameOf(id));
         grid->setGridClass(openvdb::GRID_LEVEL_SET);
         stampCommonMetadata(*grid);
@@ -289,9 +292,8 @@ FatResult buildFatLayer(const openvdb::FloatGrid& body, const io::Landmarks& lan
         strokeCentres.push_back(resolveCentre(s.centre, s.radiusMm, landmarks, restOuter, file,
                                               "strokes[" + std::to_string(i) + "]"));
         const Vec3d& p = strokeCentres.back();
-        strokeReport.push_back({{"centre", {p[0], p[1], p[2]}},
-                                {"radius_mm", s.radiusMm},
-                                {"alpha_mm", s.alphaMm}});
+        strokeReport.push_back(
+            {{"centre", {p[0], p[1], p[2]}}, {"radius_mm", s.radiusMm}, {"alpha_mm", s.alphaMm}});
     }
     for (std::size_t i = 0; i < strokes.anchors.size(); ++i) {
         const auto& a = strokes.anchors[i];
@@ -330,7 +332,8 @@ FatResult buildFatLayer(const openvdb::FloatGrid& body, const io::Landmarks& lan
         if (!anchorCentres.empty() && *std::max_element(mask.begin(), mask.end()) == 0.0)
             throw InvalidInput(file, "anchors: they cover the whole body, no free region is left");
     }
-    const openvdb::FloatGrid::Ptr sculpted = unionWith(*levelSetFromMesh(outer, xform, 3.0f), *muscle);
+    const openvdb::FloatGrid::Ptr sculpted =
+        unionWith(*levelSetFromMesh(outer, xform, 3.0f), *muscle);
     timing["sculpt"] = secondsSince(tPhase);
     tPhase = Clock::now();
     checkInterrupt(interrupter);
@@ -339,8 +342,8 @@ FatResult buildFatLayer(const openvdb::FloatGrid& body, const io::Landmarks& lan
     std::vector<LayerAnchor> anchors;
     for (std::size_t a = 0; a < anchorCentres.size(); ++a)
         anchors.push_back({anchorCentres[a], strokes.anchors[a].radiusMm});
-    LayerSettling settled = settleLayer(*muscle, *sculpted, outer, anchors, gravityOf(o.posture),
-                                        o, interrupter);
+    LayerSettling settled =
+        settleLayer(*muscle, *sculpted, outer, anchors, gravityOf(o.posture), o, interrupter);
     timing["stuffing"] = settled.report["stuffing"]["seconds"];
     timing["settling"] = settled.report["settling"].value("seconds", 0.0);
     tPhase = Clock::now();
@@ -352,13 +355,15 @@ FatResult buildFatLayer(const openvdb::FloatGrid& body, const io::Landmarks& lan
     res.envelope = unionWith(*levelSetFromMesh(settled.outer, xform, 3.0f), *muscle);
     res.envelope->setName("envelope");
     res.envelopeMesh = meshFromLevelSet(*res.envelope);
-    const openvdb::FloatGrid::Ptr eroded = skinAndFat(*res.envelope, *muscle, o.skinMm, res.skin, res.fat);
+    const openvdb::FloatGrid::Ptr eroded =
+        skinAndFat(*res.envelope, *muscle, o.skinMm, res.skin, res.fat);
     timing["skin"] = secondsSince(tPhase);
     tPhase = Clock::now();
 
     // The report: volumes, thickness per region, quality.
     const double ml = 1e-3;
-    const double vMuscle = enclosedVolume(muscleMesh), vSculpted = enclosedVolume(meshFromLevelSet(*sculpted)),
+    const double vMuscle = enclosedVolume(muscleMesh),
+                 vSculpted = enclosedVolume(meshFromLevelSet(*sculpted)),
                  vEnvelope = enclosedVolume(res.envelopeMesh),
                  vEroded = enclosedVolume(meshFromLevelSet(*eroded));
     // First-order target: sum over the muscle surface of area x intended thickness t0 + the
@@ -385,42 +390,42 @@ FatResult buildFatLayer(const openvdb::FloatGrid& body, const io::Landmarks& lan
     thickness["note"] =
         "skin + fat, from each vertex of the muscle surface to the envelope (closest point)";
     const MeshReport envReport = analyzeMesh(res.envelopeMesh);
-    res.report = {
-        {"strokes",
-         {{"name", strokes.name},
-          {"base_thickness_mm", base},
-          {"strokes", strokeReport},
-          {"anchors", anchorReport},
-          {"aims_mm", strokes.aims},
-          {"sources", strokes.sources}}},
-        {"parameters",
-         {{"skin_mm", o.skinMm},
-          {"voxel_mm", voxel},
-          {"lattice_mm", o.stuffing.latticeMm},
-          {"alpha_long", o.stuffing.alphaLong},
-          {"alpha_short", o.stuffing.alphaShort},
-          {"posture", postureName(o.posture)}}},
-        {"stuffing", settled.report["stuffing"]},
-        {"settling", settled.report["settling"]},
-        {"volumes_ml",
-         {{"muscle", vMuscle * ml},
-          {"sculpted_envelope", vSculpted * ml},
-          {"envelope", vEnvelope * ml},
-          {"layer_sculpted", (vSculpted - vMuscle) * ml},
-          {"layer", (vEnvelope - vMuscle) * ml},
-          {"skin", (vEnvelope - vEroded) * ml},
-          {"fat", (vEroded - vMuscle) * ml},
-          {"first_order_target", firstOrder * ml},
-          {"change_percent", 100.0 * ((vEnvelope - vMuscle) - (vSculpted - vMuscle)) /
-                                 std::max(1e-9, vSculpted - vMuscle)},
-          {"note", "layer = skin + fat = envelope - muscle; change = settled layer against the "
-                   "sculpted one (the preset's target)"}}},
-        {"thickness_mm", thickness},
-        {"envelope_mesh",
-         {{"closed", envReport.closed},
-          {"components", envReport.components},
-          {"vertices", envReport.vertices},
-          {"faces", envReport.faces}}}};
+    res.report = {{"strokes",
+                   {{"name", strokes.name},
+                    {"base_thickness_mm", base},
+                    {"strokes", strokeReport},
+                    {"anchors", anchorReport},
+                    {"aims_mm", strokes.aims},
+                    {"sources", strokes.sources}}},
+                  {"parameters",
+                   {{"skin_mm", o.skinMm},
+                    {"voxel_mm", voxel},
+                    {"lattice_mm", o.stuffing.latticeMm},
+                    {"alpha_long", o.stuffing.alphaLong},
+                    {"alpha_short", o.stuffing.alphaShort},
+                    {"posture", postureName(o.posture)}}},
+                  {"stuffing", settled.report["stuffing"]},
+                  {"settling", settled.report["settling"]},
+                  {"volumes_ml",
+                   {{"muscle", vMuscle * ml},
+                    {"sculpted_envelope", vSculpted * ml},
+                    {"envelope", vEnvelope * ml},
+                    {"layer_sculpted", (vSculpted - vMuscle) * ml},
+                    {"layer", (vEnvelope - vMuscle) * ml},
+                    {"skin", (vEnvelope - vEroded) * ml},
+                    {"fat", (vEroded - vMuscle) * ml},
+                    {"first_order_target", firstOrder * ml},
+                    {"change_percent", 100.0 * ((vEnvelope - vMuscle) - (vSculpted - vMuscle)) /
+                                           std::max(1e-9, vSculpted - vMuscle)},
+                    {"note",
+                     "layer = skin + fat = envelope - muscle; change = settled layer against the "
+                     "sculpted one (the preset's target)"}}},
+                  {"thickness_mm", thickness},
+                  {"envelope_mesh",
+                   {{"closed", envReport.closed},
+                    {"components", envReport.components},
+                    {"vertices", envReport.vertices},
+                    {"faces", envReport.faces}}}};
     timing["report"] = secondsSince(tPhase);
     res.report["timing_seconds"] = timing;
     res.report["seconds"] = secondsSince(t0);

@@ -73,18 +73,18 @@ struct FatOptions {
     /// lock); density 911 kg/m^3 (IT'IS tissue database, fat).
     sim::TetFemOptions fem;
     Posture posture = Posture::Supine;
-    bool settle = true;                ///< false: the sculpted layer as it is
+    bool settle = true;               ///< false: the sculpted layer as it is
     std::string modelName = "model";  ///< for errors
 };
 
 /// What buildFatLayer() returns.
 struct FatResult {
-    openvdb::FloatGrid::Ptr muscle;    ///< the input body level set (tissue 1), unchanged
-    openvdb::FloatGrid::Ptr envelope;  ///< the settled outer surface (the skin's outside)
-    openvdb::FloatGrid::Ptr fat;       ///< "maternal_fat", tissue 2 (region)
-    openvdb::FloatGrid::Ptr skin;      ///< "maternal_skin", tissue 3 (region)
-    TriangleMesh envelopeMesh;         ///< of `envelope`
-    sim::TetMesh tets;                 ///< the stuffed layer at rest
+    openvdb::FloatGrid::Ptr muscle;       ///< the input body level set (tissue 1), unchanged
+    openvdb::FloatGrid::Ptr envelope;     ///< the settled outer surface (the skin's outside)
+    openvdb::FloatGrid::Ptr fat;          ///< "maternal_fat", tissue 2 (region)
+    openvdb::FloatGrid::Ptr skin;         ///< "maternal_skin", tissue 3 (region)
+    TriangleMesh envelopeMesh;            ///< of `envelope`
+    sim::TetMesh tets;                    ///< the stuffed layer at rest
     std::vector<openvdb::Vec3d> settled;  ///< its settled node positions
     std::vector<std::uint8_t> fixed;      ///< its fixed nodes
     nlohmann::json report;                ///< see buildFatLayer()

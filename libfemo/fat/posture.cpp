@@ -46,7 +46,8 @@ double leastDistance(const TriangleMesh& skin, const TriangleMesh& fetus) {
 }  // namespace
 
 PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landmarks& lm,
-                              const PostureOptions& o, openvdb::util::NullInterrupter* interrupter) {
+                              const PostureOptions& o,
+                              openvdb::util::NullInterrupter* interrupter) {
     const auto t0 = std::chrono::steady_clock::now();
     if (!(o.angleDeg >= 0.0 && o.angleDeg <= 50.0))
         throw InvalidInput("angleDeg", "the standing rotation must be in [0, 50] degrees");
@@ -62,10 +63,14 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
         auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
         if (!f || f->getGridClass() != openvdb::GRID_LEVEL_SET || f->empty()) continue;
         const int id = tissueIdOf(*f, f->getName() == "body" ? tissue::kMaternalBody : -1);
-        if (id == tissue::kMaternalBody) muscle = f;
-        else if (id == tissue::kMaternalFat) fatGrid = f;
-        else if (id == tissue::kMaternalSkin) skinGrid = f;
-        else ufu.push_back(f);
+        if (id == tissue::kMaternalBody)
+            muscle = f;
+        else if (id == tissue::kMaternalFat)
+            fatGrid = f;
+        else if (id == tissue::kMaternalSkin)
+            skinGrid = f;
+        else
+            ufu.push_back(f);
     }
     if (!muscle) throw InvalidInput(o.modelName, "no body level set (tissue 1) in the model");
     if (ufu.empty()) throw InvalidInput(o.modelName, "no UFU level set in the model to turn");
@@ -90,13 +95,15 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
     res.insertion = body::insertUfu(envelopeBefore, lm, ufu, &lm, io, nullptr, interrupter);
     const body::InsertResult& r = res.insertion;
     if (!r.converged)
-        throw SolverError(o.modelName, "the abdominal wall did not reach equilibrium under the "
-                                       "turned UFU in " + std::to_string(io.maxSteps) +
-                                       " iterations");
+        throw SolverError(o.modelName,
+                          "the abdominal wall did not reach equilibrium under the "
+                          "turned UFU in " +
+                              std::to_string(io.maxSteps) + " iterations");
     // The muscle follows the FFD; with a fat layer it settles again standing.
     openvdb::FloatGrid::Ptr muscleAfter =
-        r.deformed ? sim::pullBackLevelSet(*muscle, r.lattice, r.nodePositions, {}, nullptr, interrupter)
-                   : muscle->deepCopy();
+        r.deformed
+            ? sim::pullBackLevelSet(*muscle, r.lattice, r.nodePositions, {}, nullptr, interrupter)
+            : muscle->deepCopy();
     muscleAfter->setName(muscle->getName());
     muscleAfter->insertMeta(*muscle);
     nlohmann::json fatReport = nullptr;
@@ -108,8 +115,8 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
         const Vec3d dg = gravityOf(Posture::Standing) - gravityOf(o.from);
         LayerSettling s = settleLayer(*muscleAfter, *r.levelSet, r.mesh, {}, dg, fo, interrupter);
         finalEnvelope = s.outer;
-        envelopeAfter = openvdb::tools::csgUnionCopy(*levelSetFromMesh(s.outer, muscleAfter->transform(), 3.0f),
-                                                     *muscleAfter);
+        envelopeAfter = openvdb::tools::csgUnionCopy(
+            *levelSetFromMesh(s.outer, muscleAfter->transform(), 3.0f), *muscleAfter);
         fatReport = s.report;
         fatReport["load_change_mm_s2"] = {dg[0], dg[1], dg[2]};
         openvdb::FloatGrid::Ptr skin, fat;
@@ -125,12 +132,12 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
     res.envelopeMesh = finalEnvelope;
 
     // The report.
-    const Eigen::Matrix3d R = rotationBetween(ufu.front()->transform(), r.ufuGrids.front()->transform());
+    const Eigen::Matrix3d R =
+        rotationBetween(ufu.front()->transform(), r.ufuGrids.front()->transform());
     const Eigen::AngleAxisd aa(R);
     const Eigen::Vector3d axis(io.rotationAxis[0], io.rotationAxis[1], io.rotationAxis[2]);
     const double about = aa.angle() * (aa.axis().dot(axis) >= 0.0 ? 1.0 : -1.0) * 180.0 / M_PI;
-    const double deviation =
-        std::acos(std::min(1.0, std::abs(aa.axis().dot(axis)))) * 180.0 / M_PI;
+    const double deviation = std::acos(std::min(1.0, std::abs(aa.axis().dot(axis)))) * 180.0 / M_PI;
     nlohmann::json fetus = nullptr;
     for (std::size_t i = 0; i < ufu.size(); ++i)
         if (tissueIdOf(*ufu[i]) == tissue::kFetalBody) {
@@ -142,25 +149,25 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
             fetus = {{"before", b}, {"after", a}, {"change", a - b}};
             break;
         }
-    res.report = {
-        {"angle_deg", o.angleDeg},
-        {"axis", {io.rotationAxis[0], io.rotationAxis[1], io.rotationAxis[2]}},
-        {"pivot", {io.rotationPivot[0], io.rotationPivot[1], io.rotationPivot[2]}},
-        {"sign_convention", "right-handed about the axis from the right to the left femoral "
-                            "head: the fundus moves anteriorly and inferiorly"},
-        {"ufu_rotation",
-         {{"angle_deg", aa.angle() * 180.0 / M_PI},
-          {"about_axis_deg", about},
-          {"axis_deviation_deg", deviation}}},
-        {"least_wall_margin_mm", r.report["least_wall_margin_mm"]},
-        {"fetus_to_skin_mm", fetus},
-        {"body_volume_ml",
-         {{"before", enclosedVolume(envelopeBefore) * 1e-3},
-          {"after", enclosedVolume(finalEnvelope) * 1e-3}}},
-        {"envelope_closed", analyzeMesh(finalEnvelope).closed},
-        {"layered", layered},
-        {"fat_settling", fatReport},
-        {"insertion", r.report}};
+    res.report = {{"angle_deg", o.angleDeg},
+                  {"axis", {io.rotationAxis[0], io.rotationAxis[1], io.rotationAxis[2]}},
+                  {"pivot", {io.rotationPivot[0], io.rotationPivot[1], io.rotationPivot[2]}},
+                  {"sign_convention",
+                   "right-handed about the axis from the right to the left femoral "
+                   "head: the fundus moves anteriorly and inferiorly"},
+                  {"ufu_rotation",
+                   {{"angle_deg", aa.angle() * 180.0 / M_PI},
+                    {"about_axis_deg", about},
+                    {"axis_deviation_deg", deviation}}},
+                  {"least_wall_margin_mm", r.report["least_wall_margin_mm"]},
+                  {"fetus_to_skin_mm", fetus},
+                  {"body_volume_ml",
+                   {{"before", enclosedVolume(envelopeBefore) * 1e-3},
+                    {"after", enclosedVolume(finalEnvelope) * 1e-3}}},
+                  {"envelope_closed", analyzeMesh(finalEnvelope).closed},
+                  {"layered", layered},
+                  {"fat_settling", fatReport},
+                  {"insertion", r.report}};
     res.report["seconds"] =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return res;

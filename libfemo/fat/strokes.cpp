@@ -75,8 +75,9 @@ void checkKeys(const nlohmann::json& j, const std::vector<std::string>& allowed,
 }  // namespace
 
 StrokeSet strokesFromJson(const nlohmann::json& j, const std::string& file) {
-    checkKeys(j, {"name", "description", "base_thickness_mm", "aims_mm", "sources", "strokes",
-                  "anchors", "note"},
+    checkKeys(j,
+              {"name", "description", "base_thickness_mm", "aims_mm", "sources", "strokes",
+               "anchors", "note"},
               file, "");
     StrokeSet s;
     if (j.contains("name")) {

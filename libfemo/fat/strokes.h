@@ -34,12 +34,12 @@ double wendland(double t);
 
 /// Where a stroke or anchor sits.
 struct Centre {
-    std::optional<openvdb::Vec3d> point;  ///< a world point, or
-    std::string landmark;                 ///< a landmark of the model
-    openvdb::Vec3d offsetMm{0.0};         ///< added to the landmark
-    std::optional<openvdb::Vec3d> toward; ///< cast along this direction to the surface
-    bool lastHit = false;                 ///< the last crossing out of the body, not the first
-    std::string describe() const;         ///< for errors: "stroke 2 (landmark l3_l4_disc)"
+    std::optional<openvdb::Vec3d> point;   ///< a world point, or
+    std::string landmark;                  ///< a landmark of the model
+    openvdb::Vec3d offsetMm{0.0};          ///< added to the landmark
+    std::optional<openvdb::Vec3d> toward;  ///< cast along this direction to the surface
+    bool lastHit = false;                  ///< the last crossing out of the body, not the first
+    std::string describe() const;          ///< for errors: "stroke 2 (landmark l3_l4_disc)"
 };
 
 /// A stroke: every outer vertex q moves by alpha w(|q - p| / r) along its normal.

@@ -115,13 +115,15 @@ Landmarks modelLandmarks(const openvdb::MetaMap& meta, const std::string& name) 
     } catch (const nlohmann::json::exception&) {
         throw IoError(name, std::string(kMaternalLandmarksKey) + " is not JSON");
     }
-    if (!j.is_object()) throw IoError(name, std::string(kMaternalLandmarksKey) + " is not an object");
+    if (!j.is_object())
+        throw IoError(name, std::string(kMaternalLandmarksKey) + " is not an object");
     for (const auto& [key, v] : j.items()) {
         if (!v.is_array() || v.size() != 3 || !v[0].is_number() || !v[1].is_number() ||
             !v[2].is_number())
-            throw IoError(name, std::string(kMaternalLandmarksKey) + ": " + key +
-                                    " is not 3 numbers");
-        out.points[key] = openvdb::Vec3d(v[0].get<double>(), v[1].get<double>(), v[2].get<double>());
+            throw IoError(name,
+                          std::string(kMaternalLandmarksKey) + ": " + key + " is not 3 numbers");
+        out.points[key] =
+            openvdb::Vec3d(v[0].get<double>(), v[1].get<double>(), v[2].get<double>());
     }
     return out;
 }

@@ -22,7 +22,9 @@ using openvdb::Vec3d;
 
 namespace {
 
-inline Vector3d toE(const Vec3d& v) { return {v[0], v[1], v[2]}; }
+inline Vector3d toE(const Vec3d& v) {
+    return {v[0], v[1], v[2]};
+}
 
 /// Per element: the shape-function gradients and the rest volume.
 struct Element {
@@ -53,7 +55,6 @@ inline Matrix3d stiffnessBlock(const Element& el, int a, int b, double lambda, d
     return el.volume * (lambda * ga * gb.transpose() + mu * gb * ga.transpose() +
                         mu * ga.dot(gb) * Matrix3d::Identity());
 }
-
 
 /// Sums of fixed chunks added in order: the same result for any thread count.
 template <typename F>
@@ -93,13 +94,17 @@ Eigen::VectorXd blockJacobiCg(const Eigen::SparseMatrix<double>& A, const Eigen:
             }
         }
         Eigen::LLT<Matrix3d> llt(D);
-        if (llt.info() != Eigen::Success) singular[i] = 1;
-        else Minv[i] = llt.solve(Matrix3d::Identity());
+        if (llt.info() != Eigen::Success)
+            singular[i] = 1;
+        else
+            Minv[i] = llt.solve(Matrix3d::Identity());
     });
     for (std::size_t i = 0; i < nodes; ++i)
         if (singular[i])
-            throw SolverError("fat settling system", "a node's diagonal block is not positive "
-                                                     "definite (node " + std::to_string(i) + ")");
+            throw SolverError("fat settling system",
+                              "a node's diagonal block is not positive "
+                              "definite (node " +
+                                  std::to_string(i) + ")");
     const auto multiply = [&](const Eigen::VectorXd& x, Eigen::VectorXd& y) {
         tbb::parallel_for(Eigen::Index(0), n, [&](Eigen::Index c) {
             double sum = 0.0;
@@ -114,7 +119,8 @@ Eigen::VectorXd blockJacobiCg(const Eigen::SparseMatrix<double>& A, const Eigen:
         });
     };
     const auto dot = [&](const Eigen::VectorXd& u, const Eigen::VectorXd& v) {
-        return deterministicSum(std::size_t(n), [&](std::size_t i) { return u[Eigen::Index(i)] * v[Eigen::Index(i)]; });
+        return deterministicSum(
+            std::size_t(n), [&](std::size_t i) { return u[Eigen::Index(i)] * v[Eigen::Index(i)]; });
     };
     Eigen::VectorXd x = Eigen::VectorXd::Zero(n), r = b, z(n), p(n), Ap(n);
     const double bNorm = std::sqrt(dot(b, b));
@@ -127,8 +133,9 @@ Eigen::VectorXd blockJacobiCg(const Eigen::SparseMatrix<double>& A, const Eigen:
         multiply(p, Ap);
         const double pAp = dot(p, Ap);
         if (!(pAp > 0.0) || !std::isfinite(pAp))
-            throw SolverError("fat settling system", "the stiffness matrix is not positive "
-                                                     "definite (conjugate gradients broke down)");
+            throw SolverError("fat settling system",
+                              "the stiffness matrix is not positive "
+                              "definite (conjugate gradients broke down)");
         const double alpha = rz / pAp;
         tbb::parallel_for(Eigen::Index(0), n, [&](Eigen::Index i) {
             x[i] += alpha * p[i];
@@ -153,13 +160,14 @@ std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::u
                                    openvdb::util::NullInterrupter* interrupter) {
     const auto t0 = std::chrono::steady_clock::now();
     if (!(o.youngKPa > 0.0)) throw InvalidInput("youngKPa", "must be positive");
-    if (!(o.poisson > -1.0 && o.poisson < 0.5)) throw InvalidInput("poisson", "must be in (-1, 0.5)");
+    if (!(o.poisson > -1.0 && o.poisson < 0.5))
+        throw InvalidInput("poisson", "must be in (-1, 0.5)");
     if (!(o.densityKgM3 > 0.0)) throw InvalidInput("densityKgM3", "must be positive");
     if (o.maxIterations < 1) throw InvalidInput("maxIterations", "must be >= 1");
     const std::size_t nn = mesh.points.size(), ne = mesh.tets.size();
     if (fixed.size() != nn)
-        throw InvalidInput("fixed", std::to_string(fixed.size()) + " flags for " +
-                                        std::to_string(nn) + " nodes");
+        throw InvalidInput(
+            "fixed", std::to_string(fixed.size()) + " flags for " + std::to_string(nn) + " nodes");
     if (ne == 0) throw InvalidInput("mesh", "the tetrahedral mesh is empty");
     const double E = o.youngKPa, nu = o.poisson;
     const double lambda = E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)), mu = E / (2.0 * (1.0 + nu));
@@ -245,7 +253,8 @@ std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::u
                 if (c < 0) continue;
                 Eigen::Index count = 0;
                 for (const auto i : nbr[j])
-                    for (int a = 0; a < 3; ++a) count += dof[3 * std::size_t(i) + std::size_t(a)] >= 0;
+                    for (int a = 0; a < 3; ++a)
+                        count += dof[3 * std::size_t(i) + std::size_t(a)] >= 0;
                 colStart[std::size_t(c) + 1] = count;
             }
         for (std::size_t c = 0; c < std::size_t(nFree); ++c) colStart[c + 1] += colStart[c];
@@ -311,10 +320,12 @@ std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::u
                 for (int a = 0; a < 4; ++a) {
                     const auto i = std::size_t(t[a]);
                     if (fixed[i]) continue;
-                    const Matrix3d K = R[e] * stiffnessBlock(el[e], a, b, lambda, mu) * R[e].transpose();
+                    const Matrix3d K =
+                        R[e] * stiffnessBlock(el[e], a, b, lambda, mu) * R[e].transpose();
                     for (int beta = 0; beta < 3; ++beta) {
                         const auto c = dof[3 * j + std::size_t(beta)];
-                        const Eigen::Index begin = A.outerIndexPtr()[c], end = A.outerIndexPtr()[c + 1];
+                        const Eigen::Index begin = A.outerIndexPtr()[c],
+                                           end = A.outerIndexPtr()[c + 1];
                         const Eigen::Index row0 = dof[3 * i];
                         const auto* pos = std::lower_bound(A.innerIndexPtr() + begin,
                                                            A.innerIndexPtr() + end, row0);
@@ -364,8 +375,9 @@ std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::u
                         trial[i][a] = x[i][a] + step * dx[d];
             if (minJacobianAt(trial) > o.minJacobian) break;
             if (half == 8)
-                throw SolverError("fat settling", "every step inverts an element (the load is "
-                                                  "too large for the layer's stiffness)");
+                throw SolverError("fat settling",
+                                  "every step inverts an element (the load is "
+                                  "too large for the layer's stiffness)");
             step *= 0.5;
             ++rep.lineSearchHalvings;
         }
@@ -373,7 +385,8 @@ std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::u
         r = residual(x);
         rNorm = r.norm();
     }
-    if (!rep.converged && (fextNorm == 0.0 || rNorm <= o.tolerance * fextNorm)) rep.converged = true;
+    if (!rep.converged && (fextNorm == 0.0 || rNorm <= o.tolerance * fextNorm))
+        rep.converged = true;
     rep.residualRatio = fextNorm > 0.0 ? rNorm / fextNorm : 0.0;
     double sum = 0.0, vRest = 0.0, vNow = 0.0;
     for (std::size_t i = 0; i < nn; ++i) {

@@ -57,11 +57,11 @@ struct TetFemReport {
     int linearIterations = 0;  ///< CG iterations, summed
     int lineSearchHalvings = 0;
     bool converged = false;
-    double residualRatio = 0.0;         ///< final |residual| / |f_ext|
-    double maxDisplacementMm = 0.0;     ///< largest |x - X| over nodes
-    double meanDisplacementMm = 0.0;    ///< over free nodes
-    double minJacobian = 1.0;           ///< smallest det F at the solution
-    double volumeChangePercent = 0.0;   ///< total volume, solution against rest
+    double residualRatio = 0.0;        ///< final |residual| / |f_ext|
+    double maxDisplacementMm = 0.0;    ///< largest |x - X| over nodes
+    double meanDisplacementMm = 0.0;   ///< over free nodes
+    double minJacobian = 1.0;          ///< smallest det F at the solution
+    double volumeChangePercent = 0.0;  ///< total volume, solution against rest
     std::size_t freeNodes = 0;
     double seconds = 0.0;
 };

@@ -43,8 +43,8 @@ struct Edge {
 };
 
 /// The up to 14 lattice neighbours of node @a n (6 long, 8 short).
-int neighbours(const Lattice& L, IdConstAccessor& cornerAcc,
-               IdConstAccessor& centreAcc, std::int32_t n, Edge out[14]) {
+int neighbours(const Lattice& L, IdConstAccessor& cornerAcc, IdConstAccessor& centreAcc,
+               std::int32_t n, Edge out[14]) {
     const Coord c = L.coord[std::size_t(n)];
     int m = 0;
     static const Coord kAxis[6] = {Coord(1, 0, 0),  Coord(-1, 0, 0), Coord(0, 1, 0),
@@ -169,7 +169,8 @@ StuffingResult isosurfaceStuffing(const FieldSamplerFactory& makeSampler,
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nn, 4096),
                       [&](const tbb::blocked_range<std::size_t>& r) {
                           const FieldSampler s = makeSampler();
-                          for (std::size_t i = r.begin(); i != r.end(); ++i) f[i] = s(L.position[i]);
+                          for (std::size_t i = r.begin(); i != r.end(); ++i)
+                              f[i] = s(L.position[i]);
                       });
     checkInterrupt(interrupter);
     // 4. Warping: each node against the cut points of its own edges, from the original values
@@ -178,45 +179,48 @@ StuffingResult isosurfaceStuffing(const FieldSamplerFactory& makeSampler,
     std::vector<Vec3d> warpedPos = L.position;
     std::vector<double> g = f;  // values after warping
     std::vector<std::uint8_t> warped(nn, 0);
-    tbb::parallel_for(
-        tbb::blocked_range<std::size_t>(0, nn, 2048), [&](const tbb::blocked_range<std::size_t>& r) {
-            const FieldSampler s = makeSampler();
-            IdConstAccessor ca(L.corner), ce(L.centre);
-            Edge e[14];
-            for (std::size_t v = r.begin(); v != r.end(); ++v) {
-                if (f[v] == 0.0) continue;
-                const int m = neighbours(L, ca, ce, std::int32_t(v), e);
-                double best = 1e300;
-                Vec3d target;
-                for (int k = 0; k < m; ++k) {
-                    const auto w = std::size_t(e[k].other);
-                    if (!((f[v] < 0.0 && f[w] > 0.0) || (f[v] > 0.0 && f[w] < 0.0))) continue;
-                    const std::size_t a = std::min(v, w), b = std::max(v, w);
-                    double t;
-                    const Vec3d c = cutPoint(s, L.position[a], f[a], L.position[b], f[b],
-                                             o.rootIterations, &t);
-                    const double fromV = a == v ? t : 1.0 - t;  // fraction of |e| from v
-                    const double alpha = e[k].isLong ? o.alphaLong : o.alphaShort;
-                    const double d = (c - L.position[v]).length();
-                    if (fromV < alpha && d < best) {
-                        best = d;
-                        target = c;
-                    }
-                }
-                if (best < 1e300) {
-                    warpedPos[v] = target;
-                    g[v] = 0.0;
-                    warped[v] = 1;
-                }
-            }
-        });
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nn, 2048),
+                      [&](const tbb::blocked_range<std::size_t>& r) {
+                          const FieldSampler s = makeSampler();
+                          IdConstAccessor ca(L.corner), ce(L.centre);
+                          Edge e[14];
+                          for (std::size_t v = r.begin(); v != r.end(); ++v) {
+                              if (f[v] == 0.0) continue;
+                              const int m = neighbours(L, ca, ce, std::int32_t(v), e);
+                              double best = 1e300;
+                              Vec3d target;
+                              for (int k = 0; k < m; ++k) {
+                                  const auto w = std::size_t(e[k].other);
+                                  if (!((f[v] < 0.0 && f[w] > 0.0) || (f[v] > 0.0 && f[w] < 0.0)))
+                                      continue;
+                                  const std::size_t a = std::min(v, w), b = std::max(v, w);
+                                  double t;
+                                  const Vec3d c = cutPoint(s, L.position[a], f[a], L.position[b],
+                                                           f[b], o.rootIterations, &t);
+                                  const double fromV =
+                                      a == v ? t : 1.0 - t;  // fraction of |e| from v
+                                  const double alpha = e[k].isLong ? o.alphaLong : o.alphaShort;
+                                  const double d = (c - L.position[v]).length();
+                                  if (fromV < alpha && d < best) {
+                                      best = d;
+                                      target = c;
+                                  }
+                              }
+                              if (best < 1e300) {
+                                  warpedPos[v] = target;
+                                  g[v] = 0.0;
+                                  warped[v] = 1;
+                              }
+                          }
+                      });
     for (const auto w : warped) res.warpedNodes += w;
     checkInterrupt(interrupter);
     // 5. The surviving cut points (edges whose warped values still have opposite signs), made
     // vertices in node order.
     std::vector<std::vector<std::pair<std::uint64_t, Vec3d>>> cutsOf(nn);
     tbb::parallel_for(
-        tbb::blocked_range<std::size_t>(0, nn, 2048), [&](const tbb::blocked_range<std::size_t>& r) {
+        tbb::blocked_range<std::size_t>(0, nn, 2048),
+        [&](const tbb::blocked_range<std::size_t>& r) {
             const FieldSampler s = makeSampler();
             IdConstAccessor ca(L.corner), ce(L.centre);
             Edge e[14];
@@ -228,8 +232,8 @@ StuffingResult isosurfaceStuffing(const FieldSamplerFactory& makeSampler,
                     if (w < v || !((g[v] < 0.0 && g[w] > 0.0) || (g[v] > 0.0 && g[w] < 0.0)))
                         continue;
                     double t;
-                    const Vec3d c = cutPoint(s, L.position[v], f[v], L.position[w], f[w],
-                                             o.rootIterations, &t);
+                    const Vec3d c =
+                        cutPoint(s, L.position[v], f[v], L.position[w], f[w], o.rootIterations, &t);
                     cutsOf[v].emplace_back(edgeKey(std::int32_t(v), std::int32_t(w)), c);
                 }
             }
@@ -254,7 +258,8 @@ StuffingResult isosurfaceStuffing(const FieldSamplerFactory& makeSampler,
     // Inside nodes are ordered deeper first (smaller original f, then index): the quadrilateral
     // faces are split through the earlier of their two inside nodes.
     const auto before = [&](std::int32_t a, std::int32_t b) {
-        return f[std::size_t(a)] < f[std::size_t(b)] || (f[std::size_t(a)] == f[std::size_t(b)] && a < b);
+        return f[std::size_t(a)] < f[std::size_t(b)] ||
+               (f[std::size_t(a)] == f[std::size_t(b)] && a < b);
     };
     const auto cut = [&](std::int32_t a, std::int32_t b) {
         const auto it = cutId.find(edgeKey(a, b));
@@ -278,8 +283,10 @@ StuffingResult isosurfaceStuffing(const FieldSamplerFactory& makeSampler,
                 ++degenerate[ch];
                 return;
             }
-            if (v > 0.0) tets.push_back({a, b, c, d});
-            else tets.push_back({a, c, b, d});
+            if (v > 0.0)
+                tets.push_back({a, b, c, d});
+            else
+                tets.push_back({a, c, b, d});
         };
         const std::size_t end = std::min(L.cellList.size(), (ch + 1) * kChunk);
         for (std::size_t ci = ch * kChunk; ci < end; ++ci) {
@@ -299,19 +306,24 @@ StuffingResult isosurfaceStuffing(const FieldSamplerFactory& makeSampler,
                     q[k][w] += (k >= 2) ? 1 : 0;
                 }
                 for (int k = 0; k < 4; ++k) {
-                    const std::int32_t t[4] = {c0, c1, ca.getValue(q[k]), ca.getValue(q[(k + 1) % 4])};
+                    const std::int32_t t[4] = {c0, c1, ca.getValue(q[k]),
+                                               ca.getValue(q[(k + 1) % 4])};
                     std::int32_t neg[4], pos[4], zer[4];
                     int nN = 0, nP = 0, nZ = 0;
                     for (const std::int32_t x : t) {
                         const double gx = g[std::size_t(x)];
-                        if (gx < 0.0) neg[nN++] = x;
-                        else if (gx > 0.0) pos[nP++] = x;
-                        else zer[nZ++] = x;
+                        if (gx < 0.0)
+                            neg[nN++] = x;
+                        else if (gx > 0.0)
+                            pos[nP++] = x;
+                        else
+                            zer[nZ++] = x;
                     }
                     if (nN == 0) continue;
                     if (nP == 0) {
                         if (nZ == 4) {
-                            const Vec3d m = 0.25 * (vertex[t[0]] + vertex[t[1]] + vertex[t[2]] + vertex[t[3]]);
+                            const Vec3d m =
+                                0.25 * (vertex[t[0]] + vertex[t[1]] + vertex[t[2]] + vertex[t[3]]);
                             if (!(s(m) < 0.0)) continue;
                         }
                         emit(t[0], t[1], t[2], t[3]);
@@ -319,9 +331,12 @@ StuffingResult isosurfaceStuffing(const FieldSamplerFactory& makeSampler,
                     }
                     if (nN == 1) {
                         const std::int32_t n = neg[0];
-                        if (nP == 3) emit(n, cut(n, pos[0]), cut(n, pos[1]), cut(n, pos[2]));
-                        else if (nP == 2) emit(n, zer[0], cut(n, pos[0]), cut(n, pos[1]));
-                        else emit(n, zer[0], zer[1], cut(n, pos[0]));
+                        if (nP == 3)
+                            emit(n, cut(n, pos[0]), cut(n, pos[1]), cut(n, pos[2]));
+                        else if (nP == 2)
+                            emit(n, zer[0], cut(n, pos[0]), cut(n, pos[1]));
+                        else
+                            emit(n, zer[0], zer[1], cut(n, pos[0]));
                     } else if (nN == 2 && nP == 1) {
                         // Pyramid: apex the zero node over the quad (n1, n2, c2, c1).
                         std::int32_t a = neg[0], b = neg[1];

@@ -37,21 +37,21 @@ namespace femo::sim {
 
 /// Options of isosurfaceStuffing().
 struct StuffingOptions {
-    double latticeMm = 6.0;      ///< cube edge h of the BCC lattice, mm (> 0)
-    double alphaLong = 0.24999;  ///< warp threshold of long edges (the paper's safe value)
-    double alphaShort = 0.41189; ///< warp threshold of short edges (the paper's safe value)
-    int rootIterations = 4;      ///< regula-falsi refinements of each cut point
+    double latticeMm = 6.0;       ///< cube edge h of the BCC lattice, mm (> 0)
+    double alphaLong = 0.24999;   ///< warp threshold of long edges (the paper's safe value)
+    double alphaShort = 0.41189;  ///< warp threshold of short edges (the paper's safe value)
+    int rootIterations = 4;       ///< regula-falsi refinements of each cut point
 };
 
 /// What isosurfaceStuffing() returns.
 struct StuffingResult {
-    TetMesh mesh;                     ///< the tetrahedra of the domain, positively oriented
-    std::vector<float> value;         ///< f at each output vertex (0 on the boundary)
-    std::size_t cells = 0;            ///< BCC cubes considered
+    TetMesh mesh;              ///< the tetrahedra of the domain, positively oriented
+    std::vector<float> value;  ///< f at each output vertex (0 on the boundary)
+    std::size_t cells = 0;     ///< BCC cubes considered
     std::size_t latticeNodes = 0;
     std::size_t warpedNodes = 0;
-    std::size_t cutPoints = 0;        ///< cut points that became vertices
-    std::size_t degenerate = 0;       ///< output tetrahedra of zero volume (dropped)
+    std::size_t cutPoints = 0;   ///< cut points that became vertices
+    std::size_t degenerate = 0;  ///< output tetrahedra of zero volume (dropped)
 };
 
 /// A thread's evaluator of f (negative inside): makeSampler() is called once per thread task,

@@ -130,8 +130,7 @@ std::vector<openvdb::Vec3I> boundaryFaces(const TetMesh& mesh) {
     for (std::size_t i = 0; i < faces.size();) {
         std::size_t j = i + 1;
         while (j < faces.size() && faces[j].key == faces[i].key) ++j;
-        if (j - i == 1)
-            out.emplace_back(faces[i].wound[0], faces[i].wound[1], faces[i].wound[2]);
+        if (j - i == 1) out.emplace_back(faces[i].wound[0], faces[i].wound[1], faces[i].wound[2]);
         i = j;
     }
     return out;
@@ -162,8 +161,8 @@ TetLocation locatePoints(const TetMesh& mesh, const std::vector<Vec3d>& points) 
     std::vector<Vec3d> centroids(mesh.tets.size());
     tbb::parallel_for(std::size_t(0), mesh.tets.size(), [&](std::size_t e) {
         const auto& t = mesh.tets[e];
-        centroids[e] = (mesh.points[t[0]] + mesh.points[t[1]] + mesh.points[t[2]] +
-                        mesh.points[t[3]]) * 0.25;
+        centroids[e] =
+            (mesh.points[t[0]] + mesh.points[t[1]] + mesh.points[t[2]] + mesh.points[t[3]]) * 0.25;
     });
     const PointIndex index(centroids);
     constexpr std::size_t kCandidates = 16;
@@ -195,8 +194,8 @@ std::vector<Vec3d> interpolate(const TetMesh& mesh, const TetLocation& location,
                                const std::vector<Vec3d>& positions) {
     if (positions.size() != mesh.points.size())
         throw InvalidInput("positions", "interpolate: " + std::to_string(positions.size()) +
-                                            " positions for " +
-                                            std::to_string(mesh.points.size()) + " points");
+                                            " positions for " + std::to_string(mesh.points.size()) +
+                                            " points");
     std::vector<Vec3d> out(location.element.size(), Vec3d(0.0));
     tbb::parallel_for(std::size_t(0), out.size(), [&](std::size_t i) {
         const std::int32_t e = location.element[i];

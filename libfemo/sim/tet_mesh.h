@@ -34,16 +34,16 @@ std::array<double, 6> dihedralAngles(const openvdb::Vec3d& a, const openvdb::Vec
 /// Quality of a tetrahedral mesh.
 struct TetQuality {
     std::size_t elements = 0;
-    std::size_t inverted = 0;        ///< signed volume <= 0
-    double minDihedralDeg = 180.0;   ///< smallest dihedral angle over all elements
-    double maxDihedralDeg = 0.0;     ///< largest
-    std::size_t minAt = 0;           ///< element of the smallest
-    std::size_t slivers = 0;         ///< elements with a dihedral angle below sliverDeg
-    double sliverDeg = 5.0;          ///< the threshold used
-    std::size_t belowBound = 0;      ///< elements outside [boundMinDeg, boundMaxDeg]
+    std::size_t inverted = 0;       ///< signed volume <= 0
+    double minDihedralDeg = 180.0;  ///< smallest dihedral angle over all elements
+    double maxDihedralDeg = 0.0;    ///< largest
+    std::size_t minAt = 0;          ///< element of the smallest
+    std::size_t slivers = 0;        ///< elements with a dihedral angle below sliverDeg
+    double sliverDeg = 5.0;         ///< the threshold used
+    std::size_t belowBound = 0;     ///< elements outside [boundMinDeg, boundMaxDeg]
     double boundMinDeg = 0.0, boundMaxDeg = 180.0;  ///< the bound checked
-    double volumeMm3 = 0.0;          ///< total volume
-    double minVolumeMm3 = 0.0;       ///< smallest element volume
+    double volumeMm3 = 0.0;                         ///< total volume
+    double minVolumeMm3 = 0.0;                      ///< smallest element volume
 };
 
 /// @brief Dihedral angles and volumes of every element (TBB-parallel), counted against
@@ -57,8 +57,8 @@ std::vector<openvdb::Vec3I> boundaryFaces(const TetMesh& mesh);
 
 /// Barycentric location of points in a tetrahedral mesh.
 struct TetLocation {
-    std::vector<std::int32_t> element;             ///< containing (or nearest) element, -1 none
-    std::vector<std::array<double, 4>> weights;    ///< barycentric coordinates in it (sum 1)
+    std::vector<std::int32_t> element;           ///< containing (or nearest) element, -1 none
+    std::vector<std::array<double, 4>> weights;  ///< barycentric coordinates in it (sum 1)
     std::size_t outside = 0;  ///< points in no element (extrapolated from the nearest one)
 };
 

@@ -50,8 +50,10 @@ void putArray(std::string& s, const VtuArray& a) {
 std::string attributes(const std::vector<VtuArray>& arrays) {
     std::string vectors, scalars;
     for (const auto& a : arrays) {
-        if (a.components == 3 && vectors.empty()) vectors = a.name;
-        else if (a.components != 3 && scalars.empty()) scalars = a.name;
+        if (a.components == 3 && vectors.empty())
+            vectors = a.name;
+        else if (a.components != 3 && scalars.empty())
+            scalars = a.name;
     }
     std::string s;
     if (!vectors.empty()) s += " Vectors=\"" + vectors + "\"";
@@ -84,7 +86,8 @@ void writeVtuFile(const std::string& path, const VtuGrid& g) {
     putValues(s, g.connectivity, g.cellSize, g.cellSize);
     s += "</DataArray>\n<DataArray type=\"Int64\" Name=\"offsets\" format=\"ascii\">\n";
     std::vector<std::int64_t> offsets(nc);
-    for (std::size_t e = 0; e < nc; ++e) offsets[e] = std::int64_t(g.cellSize) * std::int64_t(e + 1);
+    for (std::size_t e = 0; e < nc; ++e)
+        offsets[e] = std::int64_t(g.cellSize) * std::int64_t(e + 1);
     putValues(s, offsets, 1, 16);
     s += "</DataArray>\n<DataArray type=\"UInt8\" Name=\"types\" format=\"ascii\">\n";
     putValues(s, std::vector<std::uint8_t>(nc, std::uint8_t(g.cellType)), 1, 32);

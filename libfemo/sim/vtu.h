@@ -13,17 +13,17 @@ namespace femo::sim {
 struct VtuArray {
     std::string name;
     int components = 1;
-    std::vector<double> float64;     ///< Float64 values (components per entry), or
+    std::vector<double> float64;      ///< Float64 values (components per entry), or
     std::vector<std::uint8_t> uint8;  ///< UInt8 values, or
     std::vector<std::int32_t> int32;  ///< Int32 values (exactly one of the three is filled)
 };
 
 /// An unstructured grid of cells of one type.
 struct VtuGrid {
-    std::vector<double> points;            ///< x y z per point
+    std::vector<double> points;              ///< x y z per point
     std::vector<std::int64_t> connectivity;  ///< cellSize indices per cell
-    int cellSize = 0;                      ///< nodes per cell
-    int cellType = 0;                      ///< VTK cell type (10 tetra, 12 hexahedron)
+    int cellSize = 0;                        ///< nodes per cell
+    int cellType = 0;                        ///< VTK cell type (10 tetra, 12 hexahedron)
     std::vector<VtuArray> pointData, cellData;
 };
 
