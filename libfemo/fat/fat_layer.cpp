@@ -270,8 +270,6 @@ FatResult buildFatLayer(const openvdb::FloatGrid& body, const io::Landmarks& lan
     muscle->setName(body.getName());
     res.muscle = muscle;
     const auto& xform = muscle->transform();
-    double growth = 0.0;
-    for (const auto& s : strokes.strokes) growth += std::max(0.0, s.alphaMm);
     std::vector<openvdb::Vec3s> mp = muscleMesh.points;
     std::vector<openvdb::Vec3I> mt = muscleMesh.triangles;
     const float exBand = float((base + 4.0 * voxel) / voxel), inBand = 3.0f;
