@@ -28,6 +28,9 @@ const femo::TissueTable& activeTissueTable();
 /// A progress bar on a terminal, plain lines in a log, silent with --quiet.
 femo::Progress makeProgress();
 
+/// The process's peak resident memory so far, MB (the reports' peak_memory_mb).
+double peakMemoryMb();
+
 /// A subcommand: @a order sorts the help listing (the order of docs/design.md, The femo command).
 struct CommandEntry {
     std::string name;

@@ -3,8 +3,6 @@
 // -> DIR/model.vdb (every grid of MODEL.vdb, the body now the muscle, plus maternal_fat and
 //    maternal_skin), DIR/envelope.ply, DIR/fat.vtu, DIR/report.json
 // (Bibin et al., IEEE TBME 2010, sec. V.B; the algorithm is in libfemo/fat/fat_layer.h)
-#include <sys/resource.h>
-
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -93,23 +91,16 @@ void run(FatArgs a) {
     }
     out.push_back(r.fat);
     out.push_back(r.skin);
-    fileMeta.removeMeta(meta::kSource);
-    fileMeta.insertMeta(meta::kSource, openvdb::StringMetadata("femo fat"));
-    fileMeta.removeMeta("femo:posture");
-    fileMeta.insertMeta("femo:posture",
-                        openvdb::StringMetadata(fat::postureName(a.options.posture)));
-    fileMeta.removeMeta("femo:skin_mm");
-    fileMeta.insertMeta("femo:skin_mm", openvdb::DoubleMetadata(a.options.skinMm));
+    replaceMeta(fileMeta, meta::kSource, openvdb::StringMetadata("femo fat"));
+    replaceMeta(fileMeta, "femo:posture",
+                openvdb::StringMetadata(fat::postureName(a.options.posture)));
+    replaceMeta(fileMeta, "femo:skin_mm", openvdb::DoubleMetadata(a.options.skinMm));
     io::storeModelLandmarks(fileMeta, lm);
     io::makeDirectories(a.out);
     io::writeVdb(a.out + "/model.vdb", out, fileMeta);
     io::writeMesh(a.out + "/envelope.ply", r.envelopeMesh);
     sim::writeTetVtu(a.out + "/fat.vtu", r.tets, r.settled, r.fixed);
-    {
-        rusage ru{};
-        getrusage(RUSAGE_SELF, &ru);
-        report["peak_memory_mb"] = double(ru.ru_maxrss) / 1024.0;  // Linux: kB
-    }
+    report["peak_memory_mb"] = peakMemoryMb();
     report["seconds_total"] =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     io::writeJson(a.out + "/report.json", report);

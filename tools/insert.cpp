@@ -3,8 +3,6 @@
 // -> DIR/landmarks.json, DIR/body.ply, DIR/model.vdb, DIR/lattice.vtu, DIR/report.json
 //    (+ DIR/maternal.nii.gz with --maternal); not converged: the same under DIR/unconverged/
 // (Bibin et al., IEEE TBME 2010, sec. V.A; the algorithm is in libfemo/body/insertion.h)
-#include <sys/resource.h>
-
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -121,11 +119,7 @@ void run(InsertArgs a) {
                         {"ufu", a.ufu},
                         {"ufu_landmarks", a.ufuLandmarks},
                         {"maternal", a.maternal}};
-    {
-        rusage ru{};
-        getrusage(RUSAGE_SELF, &ru);
-        report["peak_memory_mb"] = double(ru.ru_maxrss) / 1024.0;  // Linux: kB
-    }
+    report["peak_memory_mb"] = peakMemoryMb();
     report["seconds_total"] =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!r.converged) {

@@ -2,6 +2,7 @@
 // line `femo: error: <file>: <reason>` with exit status 1 (2 for bad usage). No stack traces.
 #include <malloc.h>
 #include <openvdb/openvdb.h>
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -30,6 +31,12 @@ const femo::TissueTable& activeTissueTable() {
                                             : femo::TissueTable::load(globalOptions().tissueTable);
     return table;
 }
+double peakMemoryMb() {
+    rusage ru{};
+    getrusage(RUSAGE_SELF, &ru);
+    return double(ru.ru_maxrss) / 1024.0;  // Linux: kB
+}
+
 femo::Progress makeProgress() {
     return femo::Progress(globalOptions().quiet ? femo::Progress::Mode::Quiet
                                                 : femo::Progress::Mode::Auto);

@@ -3,8 +3,6 @@
 // -> DIR/model.vdb (the whole UFU, posed), DIR/<tissue>.ply (the posed fetus and organs),
 //    DIR/fetus.gltf (rigged, posed), DIR/pose.json (the pose applied), DIR/report.json
 // (Bibin et al., IEEE TBME 2010, sec. VI; the algorithm is in libfemo/fetus/reposition.h)
-#include <sys/resource.h>
-
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -105,11 +103,7 @@ void run(PoseArgs a) {
     report["meshes"] = meshes;
     fetus::writeRiggedGltf(a.out + "/fetus.gltf", r.restEnvelope, r.weights, r.armature, r.pose);
     io::writeJson(a.out + "/pose.json", r.report["pose"]);
-    {
-        rusage ru{};
-        getrusage(RUSAGE_SELF, &ru);
-        report["peak_memory_mb"] = double(ru.ru_maxrss) / 1024.0;  // Linux: kB
-    }
+    report["peak_memory_mb"] = peakMemoryMb();
     report["seconds_total"] =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     io::writeJson(a.out + "/report.json", report);

@@ -4,8 +4,6 @@
 // (Bibin et al., IEEE TBME 2010, sec. V.B; the algorithm is in libfemo/fat/posture.h)
 #include "libfemo/fat/posture.h"
 
-#include <sys/resource.h>
-
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -60,23 +58,16 @@ void run(PostureArgs a) {
     report["femo_version"] = version();
     report["inputs"] = {{"model", a.model}, {"landmarks", a.landmarks}};
     io::makeDirectories(a.out);
-    fileMeta.removeMeta(meta::kSource);
-    fileMeta.insertMeta(meta::kSource, openvdb::StringMetadata("femo posture"));
-    fileMeta.removeMeta("femo:posture");
-    fileMeta.insertMeta("femo:posture", openvdb::StringMetadata("standing"));
-    fileMeta.removeMeta("femo:standing_angle_deg");
-    fileMeta.insertMeta("femo:standing_angle_deg", openvdb::DoubleMetadata(a.options.angleDeg));
+    replaceMeta(fileMeta, meta::kSource, openvdb::StringMetadata("femo posture"));
+    replaceMeta(fileMeta, "femo:posture", openvdb::StringMetadata("standing"));
+    replaceMeta(fileMeta, "femo:standing_angle_deg", openvdb::DoubleMetadata(a.options.angleDeg));
     io::storeModelLandmarks(fileMeta, lm);
     io::writeVdb(a.out + "/model.vdb", r.grids, fileMeta);
     io::writeMesh(a.out + "/body.ply", r.envelopeMesh);
     io::writeLandmarks(a.out + "/landmarks.json", lm,
                        {{"source", "femo posture (the maternal landmarks, unchanged)"}});
     sim::writeVtu(a.out + "/lattice.vtu", r.insertion.lattice, r.insertion.nodePositions);
-    {
-        rusage ru{};
-        getrusage(RUSAGE_SELF, &ru);
-        report["peak_memory_mb"] = double(ru.ru_maxrss) / 1024.0;  // Linux: kB
-    }
+    report["peak_memory_mb"] = peakMemoryMb();
     report["seconds_total"] =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     io::writeJson(a.out + "/report.json", report);

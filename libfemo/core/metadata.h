@@ -19,6 +19,14 @@ inline constexpr const char* kVoxelMm = "femo:voxel_mm";      ///< double, the g
 }  // namespace meta
 
 /// femo's version string.
+/// @brief Set @a key of @a meta to @a value, replacing what it held (MetaMap::insertMeta keeps
+/// an existing key's type and refuses another).
+inline void replaceMeta(openvdb::MetaMap& meta, const std::string& key,
+                        const openvdb::Metadata& value) {
+    meta.removeMeta(key);
+    meta.insertMeta(key, value);
+}
+
 inline std::string version() {
     return FEMO_VERSION;
 }

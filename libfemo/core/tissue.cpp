@@ -1,5 +1,6 @@
 #include "tissue.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -11,6 +12,28 @@
 
 namespace femo {
 namespace fs = std::filesystem;
+
+std::vector<std::string> TissueTable::dataNames(const std::string& folder,
+                                                const std::string& probe) {
+    const std::filesystem::path dir =
+        std::filesystem::path(dataFile(folder + "/" + probe)).parent_path();
+    std::vector<std::string> names;
+    for (const auto& e : std::filesystem::directory_iterator(dir))
+        if (e.path().extension() == ".json") names.push_back(e.path().stem().string());
+    std::sort(names.begin(), names.end());
+    return names;
+}
+
+std::string TissueTable::dataPreset(const std::string& folder, const std::string& probe,
+                                    const std::string& name, const std::string& what) {
+    const auto names = dataNames(folder, probe);
+    if (std::find(names.begin(), names.end(), name) == names.end()) {
+        std::string list;
+        for (const auto& n : names) list += (list.empty() ? "" : ", ") + n;
+        throw InvalidInput(name, "no such " + what + " (presets: " + list + ")");
+    }
+    return dataFile(folder + "/" + name + ".json");
+}
 
 std::string TissueTable::dataFile(const std::string& name) {
     std::vector<std::string> roots;

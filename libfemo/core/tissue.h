@@ -69,6 +69,14 @@ class TissueTable {
     static const TissueTable& builtin();
     /// @brief Path of a data file shipped with femo (e.g. "gabriel1996-colecole.tsv").
     static std::string dataFile(const std::string& name);
+    /// @brief The names (stems) of the .json files of a shipped data folder (e.g. the presets
+    /// in "fat_presets"), sorted. @a probe, a file known to be there, locates the folder.
+    static std::vector<std::string> dataNames(const std::string& folder, const std::string& probe);
+    /// @brief The shipped file @a folder/@a name.json.
+    /// @throw femo::InvalidInput (file = @a name) "no such <what> (presets: ...)" for a name
+    /// dataNames() does not list
+    static std::string dataPreset(const std::string& folder, const std::string& probe,
+                                  const std::string& name, const std::string& what);
 
     const std::vector<Tissue>& tissues() const { return tissues_; }
     /// Null if the id is not in the table.

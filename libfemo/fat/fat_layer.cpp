@@ -54,15 +54,14 @@ std::vector<Vec3d> toVec3d(const std::vector<openvdb::Vec3s>& p) {
     return out;
 }
 
-/// The surface {phi = iso} of a wide-band distance field, for resolving stroke centres.
+/// The surface {phi = iso} of a wide-band distance field, for resolving stroke centres (one
+/// thread: the accessor is shared by every query of the ray marches).
 struct Surface {
     const openvdb::FloatGrid& phi;
     double iso;
     const TriangleMesh& mesh;  ///< the same surface, meshed
-    double value(const Vec3d& p) const {
-        const auto acc = phi.getConstAccessor();
-        return sampleAt(acc, phi.transform(), p) - iso;
-    }
+    openvdb::FloatGrid::ConstAccessor acc = phi.getConstAccessor();
+    double value(const Vec3d& p) const { return sampleAt(acc, phi.transform(), p) - iso; }
 };
 
 /// The world point of a stroke or anchor centre on @a s.

@@ -139,23 +139,12 @@ StrokeSet readStrokes(const std::string& path) {
 }
 
 std::vector<std::string> fatPresetNames() {
-    const std::filesystem::path dir =
-        std::filesystem::path(TissueTable::dataFile("fat_presets/average.json")).parent_path();
-    std::vector<std::string> names;
-    for (const auto& e : std::filesystem::directory_iterator(dir))
-        if (e.path().extension() == ".json") names.push_back(e.path().stem().string());
-    std::sort(names.begin(), names.end());
-    return names;
+    return TissueTable::dataNames("fat_presets", "average.json");
 }
 
 StrokeSet readFatPreset(const std::string& name) {
-    const auto names = fatPresetNames();
-    if (std::find(names.begin(), names.end(), name) == names.end()) {
-        std::string list;
-        for (const auto& n : names) list += (list.empty() ? "" : ", ") + n;
-        throw InvalidInput(name, "no such fat preset (presets: " + list + ")");
-    }
-    StrokeSet s = readStrokes(TissueTable::dataFile("fat_presets/" + name + ".json"));
+    StrokeSet s =
+        readStrokes(TissueTable::dataPreset("fat_presets", "average.json", name, "fat preset"));
     s.name = name;
     return s;
 }

@@ -127,23 +127,12 @@ nlohmann::json poseToJson(const Pose& pose) {
 }
 
 std::vector<std::string> presetNames() {
-    const std::filesystem::path dir =
-        std::filesystem::path(TissueTable::dataFile("fetal_poses/original.json")).parent_path();
-    std::vector<std::string> names;
-    for (const auto& e : std::filesystem::directory_iterator(dir))
-        if (e.path().extension() == ".json") names.push_back(e.path().stem().string());
-    std::sort(names.begin(), names.end());
-    return names;
+    return TissueTable::dataNames("fetal_poses", "original.json");
 }
 
 PoseSpec readPreset(const std::string& name) {
-    const auto names = presetNames();
-    if (std::find(names.begin(), names.end(), name) == names.end()) {
-        std::string list;
-        for (const auto& n : names) list += (list.empty() ? "" : ", ") + n;
-        throw InvalidInput(name, "no such pose preset (presets: " + list + ")");
-    }
-    PoseSpec spec = readPoseFile(TissueTable::dataFile("fetal_poses/" + name + ".json"));
+    PoseSpec spec =
+        readPoseFile(TissueTable::dataPreset("fetal_poses", "original.json", name, "pose preset"));
     spec.name = name;
     return spec;
 }

@@ -101,8 +101,7 @@ void writeLandmarks(const std::string& path, const Landmarks& landmarks,
 void storeModelLandmarks(openvdb::MetaMap& meta, const Landmarks& landmarks) {
     nlohmann::json lm = nlohmann::json::object();
     for (const auto& [name, p] : landmarks.points) lm[name] = {p[0], p[1], p[2]};
-    meta.removeMeta(kMaternalLandmarksKey);
-    meta.insertMeta(kMaternalLandmarksKey, openvdb::StringMetadata(lm.dump()));
+    replaceMeta(meta, kMaternalLandmarksKey, openvdb::StringMetadata(lm.dump()));
 }
 
 Landmarks modelLandmarks(const openvdb::MetaMap& meta, const std::string& name) {
