@@ -477,7 +477,7 @@ TEST(ExportCli, CommandAndIndependentPythonReaders) {
               1, dir.file("l.nii.gz") + ": exists (use --force to overwrite)");
     // Bad usage: exit status 2.
     failsWith("--format gprmax --out " + dir.file("x.h5"), 2,
-              "--frequency is required for --format gprmax");
+              "--frequency: is required for the format gprmax");
     failsWith("--format stl --out " + dir.file("x.stl"), 2,
               "--format: unknown export format 'stl' (nifti, mha, nrrd, raw, gprmax, openems, "
               "meep, vti)");
@@ -486,11 +486,11 @@ TEST(ExportCli, CommandAndIndependentPythonReaders) {
     failsWith("--format raw --out " + dir.file("x.json"), 2,
               dir.file("x.json") + ": a raw export cannot be named .json");
     failsWith("--format meep --frequency 9e8 --debye 1e8:3e9 --out " + dir.file("x.h5"), 2,
-              "Debye dispersion is only written for --format gprmax");
+              "--debye: Debye dispersion is only written for the gprmax format");
     failsWith("--format raw --dtype int8 --out " + dir.file("x.raw"), 2,
-              "--dtype must be auto, uint8 or uint16");
+              "--dtype: must be auto, uint8 or uint16");
     failsWith("--format gprmax --frequency 9e8 --debye 3e9 --out " + dir.file("x.h5"), 2,
-              "--debye must be MIN:MAX in Hz, e.g. 100e6:6e9");
+              "--debye: must be MIN:MAX in Hz, e.g. 100e6:6e9");
     EXPECT_FALSE(std::filesystem::exists(dir.file("x.h5")));
     EXPECT_FALSE(std::filesystem::exists(dir.file("r.raw")));
 

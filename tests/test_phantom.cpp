@@ -175,7 +175,10 @@ TEST(Phantom, BadOptionsAreRejected) {
     expectInvalidInput(build(o), "realism.boundaryNoise", "probability (0-1)");
     o = PhantomOptions();
     o.realism.holes = -1;
-    expectInvalidInput(build(o), "realism.islands/holes/missingSlab", "counts must be 0-10000");
+    expectInvalidInput(build(o), "realism.holes", "the count must be 0-10000");
+    o = PhantomOptions();
+    o.realism.missingSlab = 1001;
+    expectInvalidInput(build(o), "realism.missingSlab", "the slab must be 0-1000 slices");
     expectInvalidInput([] { parseModality("ct"); }, "modality", "unknown modality 'ct'");
     expectInvalidInput([] { parsePresentation("sideways"); }, "presentation",
                        "unknown presentation 'sideways'");
@@ -267,7 +270,7 @@ TEST(PhantomCli, SameSeedSameBytesAndBadInputWritesNothing) {
         {" phantom --ga 30 --noise 2 --out ",
          "femo: error: --noise: boundary noise is a probability (0-1)\n"},
         {" phantom --ga 30 --holes 20000 --out ",
-         "femo: error: --islands/--holes/--missing-slab: counts must be 0-10000 (slab 0-1000)\n"},
+         "femo: error: --holes: the count must be 0-10000\n"},
     };
     for (const Bad& bad : bads) {
         const std::string out = dir.file("bad");

@@ -12,6 +12,7 @@
 
 #include "libfemo/core/progress.h"
 #include "libfemo/core/tissue.h"
+#include "libfemo/pipeline/step.h"
 
 namespace femo::tools {
 
@@ -28,8 +29,9 @@ const femo::TissueTable& activeTissueTable();
 /// A progress bar on a terminal, plain lines in a log, silent with --quiet.
 femo::Progress makeProgress();
 
-/// The process's peak resident memory so far, MB (the reports' peak_memory_mb).
-double peakMemoryMb();
+/// @brief What a step runs with from the command line: the tissue table in force, @a progress,
+/// --quiet, and notes printed to stderr.
+femo::pipeline::StepContext stepContext(femo::Progress& progress);
 
 /// A subcommand: @a order sorts the help listing (the order of docs/design.md, The femo command).
 struct CommandEntry {

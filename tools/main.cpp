@@ -2,7 +2,6 @@
 // line `femo: error: <file>: <reason>` with exit status 1 (2 for bad usage). No stack traces.
 #include <malloc.h>
 #include <openvdb/openvdb.h>
-#include <sys/resource.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -31,15 +30,18 @@ const femo::TissueTable& activeTissueTable() {
                                             : femo::TissueTable::load(globalOptions().tissueTable);
     return table;
 }
-double peakMemoryMb() {
-    rusage ru{};
-    getrusage(RUSAGE_SELF, &ru);
-    return double(ru.ru_maxrss) / 1024.0;  // Linux: kB
-}
 
 femo::Progress makeProgress() {
     return femo::Progress(globalOptions().quiet ? femo::Progress::Mode::Quiet
                                                 : femo::Progress::Mode::Auto);
+}
+femo::pipeline::StepContext stepContext(femo::Progress& progress) {
+    femo::pipeline::StepContext ctx;
+    ctx.tissues = &activeTissueTable();
+    ctx.progress = &progress;
+    ctx.quiet = globalOptions().quiet;
+    ctx.note = [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); };
+    return ctx;
 }
 namespace {
 std::map<const CLI::App*, std::map<std::string, std::string>>& flagNames() {
@@ -152,6 +154,14 @@ int main(int argc, char** argv) {
         if (failing != &app) usage = "femo " + usage;
         std::fprintf(stderr, "usage: %s (see femo %s--help)\n", usage.c_str(),
                      failing != &app ? (failing->get_name() + " ").c_str() : "");
+        return 2;
+    } catch (const femo::ParameterError& e) {
+        // A step's parameter given wrongly in form: bad usage, under its flag.
+        const CLI::App* ran = &app;
+        for (auto* sub : app.get_subcommands()) ran = sub;
+        const std::string flag = flagName(ran, e.file());
+        std::fprintf(stderr, "femo: error: %s\n",
+                     flag.empty() ? e.reason().c_str() : (flag + ": " + e.reason()).c_str());
         return 2;
     } catch (const femo::UsageError& e) {
         std::fprintf(stderr, "femo: error: %s\n", e.what());

@@ -29,6 +29,12 @@ class Error : public std::runtime_error {
 class InvalidInput : public Error {
     using Error::Error;
 };
+/// @brief A parameter given wrongly in form rather than in value: missing, a companion
+/// missing or clashing, an unknown choice, a malformed list. Its file() is the parameter's name
+/// (a step's key or an options field); the command reports it as bad usage (exit status 2).
+class ParameterError : public InvalidInput {
+    using InvalidInput::InvalidInput;
+};
 /// A file that cannot be read or written, or whose content is malformed.
 class IoError : public Error {
     using Error::Error;

@@ -7,6 +7,7 @@
 
 #include "atomic_file.h"
 #include "libfemo/core/error.h"
+#include "libfemo/core/hash.h"
 #include "libfemo/core/metadata.h"
 
 namespace femo::io {
@@ -29,15 +30,10 @@ void makeUuidDeterministic(const std::string& path, const std::string& target) {
     if (bytes.size() < kUuidOffset + kUuidLength || bytes[kUuidOffset + 8] != '-') {
         throw IoError(target, "unexpected VDB header layout");
     }
-    // Two independent 64-bit FNV-1a hashes (different offset bases) make 128 bits.
-    std::uint64_t h[2] = {1469598103934665603ull, 0x6c62272e07bb0142ull};
-    for (std::size_t i = 0; i < bytes.size(); ++i) {
-        if (i >= kUuidOffset && i < kUuidOffset + kUuidLength) continue;
-        for (auto& v : h) {
-            v ^= static_cast<unsigned char>(bytes[i]);
-            v *= 1099511628211ull;
-        }
-    }
+    Fnv128 hash;
+    hash.update(bytes.data(), kUuidOffset);
+    hash.update(bytes.data() + kUuidOffset + kUuidLength, bytes.size() - kUuidOffset - kUuidLength);
+    const std::uint64_t h[2] = {hash.high(), hash.low()};
     char uuid[kUuidLength + 1];
     std::snprintf(uuid, sizeof(uuid), "%08x-%04x-%04x-%04x-%012llx", unsigned(h[0] >> 32),
                   unsigned((h[0] >> 16) & 0xffff), unsigned(h[0] & 0xffff), unsigned(h[1] >> 48),

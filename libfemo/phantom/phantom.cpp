@@ -132,11 +132,12 @@ void validate(const PhantomOptions& o) {
     if (!(r.boundaryNoise >= 0.0 && r.boundaryNoise <= 1.0)) {
         throw InvalidInput("realism.boundaryNoise", "boundary noise is a probability (0-1)");
     }
-    if (r.islands < 0 || r.islands > 10000 || r.holes < 0 || r.holes > 10000 || r.missingSlab < 0 ||
-        r.missingSlab > 1000) {
-        throw InvalidInput("realism.islands/holes/missingSlab",
-                           "counts must be 0-10000 (slab 0-1000)");
-    }
+    if (r.islands < 0 || r.islands > 10000)
+        throw InvalidInput("realism.islands", "the count must be 0-10000");
+    if (r.holes < 0 || r.holes > 10000)
+        throw InvalidInput("realism.holes", "the count must be 0-10000");
+    if (r.missingSlab < 0 || r.missingSlab > 1000)
+        throw InvalidInput("realism.missingSlab", "the slab must be 0-1000 slices");
 }
 
 /// The report's "parameters": the options as given.

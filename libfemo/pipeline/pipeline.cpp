@@ -1,0 +1,530 @@
+#include "pipeline.h"
+
+#include <algorithm>
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <set>
+
+#include "html_report.h"
+#include "libfemo/core/error.h"
+#include "libfemo/core/hash.h"
+#include "libfemo/core/metadata.h"
+#include "libfemo/core/process.h"
+#include "libfemo/io/atomic_file.h"
+#include "libfemo/io/export.h"
+#include "libfemo/io/json_io.h"
+#include "libfemo/io/vdb_io.h"
+#include "model_report.h"
+#include "steps.h"
+
+namespace femo::pipeline {
+namespace fs = std::filesystem;
+
+namespace {
+
+/// What the steps so far have made, by role: a step's wired inputs are read from here.
+struct State {
+    std::string labels;         ///< the UFU label map (phantom or the user's)
+    std::string landmarks;      ///< its landmarks (maternal and fetal)
+    std::string body;           ///< the body folder (femo body)
+    std::string surfaces;       ///< the UFU's level sets (mesh, then pose)
+    std::string model;          ///< the whole-body model.vdb (insert, fat, posture)
+    std::string envelope;       ///< the outer surface of the body (insert, fat, posture)
+    std::string raster;         ///< labels.vdb (rasterize)
+    std::string phantomReport;  ///< phantom.json
+    std::vector<std::string> exports;
+    nlohmann::json lastInsertion;  ///< the report of the last insert or posture
+};
+
+/// The file name an export of @a format gets inside its step folder.
+std::string exportFileName(const std::string& format) {
+    static const std::map<std::string, std::string> names{
+        {"nifti", "labels.nii.gz"}, {"mha", "labels.mha"},   {"nrrd", "labels.nrrd"},
+        {"raw", "labels.raw"},      {"gprmax", "gprmax.h5"}, {"openems", "openems.h5"},
+        {"meep", "meep.h5"},        {"vti", "labels.vti"}};
+    const auto f = names.find(format);
+    return f == names.end() ? "labels." + format : f->second;
+}
+
+std::string stringParam(const Step& step, const std::string& key) {
+    for (const auto& p : step.params())
+        if (p.key == key)
+            if (auto* s = std::get_if<std::string*>(&p.target)) return **s;
+    return {};
+}
+
+void setString(Step& step, const std::string& key, const std::string& value) {
+    for (const auto& p : step.params())
+        if (p.key == key)
+            if (auto* s = std::get_if<std::string*>(&p.target)) **s = value;
+}
+
+void setFlag(Step& step, const std::string& key, bool value) {
+    for (const auto& p : step.params())
+        if (p.key == key)
+            if (auto* b = std::get_if<bool*>(&p.target)) **b = value;
+}
+
+/// @brief Set the inputs of @a step from @a state (the file's options are applied after, and
+/// may override them). @return what the step still lacks, or empty
+std::string wire(Step& step, const State& s) {
+    const std::string n = step.name();
+    if (n == "phantom") {
+        setFlag(step, "no-truth", true);  // benchmark material, not a model input
+    } else if (n == "mesh") {
+        if (s.labels.empty()) return "a label map (inputs)";
+        setString(step, "input", s.labels);
+    } else if (n == "pose") {
+        if (s.surfaces.empty()) return "a mesh step before it";
+        setString(step, "input", s.surfaces);
+        setString(step, "landmarks", s.landmarks);
+    } else if (n == "insert") {
+        if (s.surfaces.empty()) return "a mesh step before it";
+        if (s.body.empty()) return "a body";
+        setString(step, "body", s.body);
+        setString(step, "ufu", s.surfaces);
+        setString(step, "ufu-landmarks", s.landmarks);
+    } else if (n == "fat" || n == "posture") {
+        if (s.model.empty()) return "an insert step before it";
+        setString(step, "model", s.model);
+    } else if (n == "rasterize") {
+        const std::string model = s.model.empty() ? s.surfaces : s.model;
+        if (model.empty()) return "a mesh or insert step before it";
+        setString(step, "model", model);
+        setFlag(step, "force", true);
+    } else if (n == "export") {
+        if (s.raster.empty()) return "a rasterize step before it";
+        setString(step, "labels", s.raster);
+        setFlag(step, "force", true);
+    }
+    return {};
+}
+
+/// Set the output of @a step (a folder, or a file inside it) to @a dir; return it.
+std::string setOutput(Step& step, const std::string& dir) {
+    std::string out = dir;
+    if (step.name() == "rasterize") out = dir + "/labels.vdb";
+    if (step.name() == "export") out = dir + "/" + exportFileName(stringParam(step, "format"));
+    setString(step, step.outputParam().key, out);
+    return out;
+}
+
+/// After @a step ran (or was found done) into @a dir: what it made.
+void advance(State& s, const Step& step, const std::string& dir, const nlohmann::json& report) {
+    const std::string n = step.name();
+    if (n == "phantom") {
+        s.labels = dir + "/labels.nii.gz";
+        s.landmarks = dir + "/landmarks.json";
+        s.phantomReport = dir + "/phantom.json";
+    } else if (n == "body") {
+        s.body = dir;
+    } else if (n == "mesh") {
+        s.surfaces = dir + "/surfaces.vdb";
+    } else if (n == "pose") {
+        s.surfaces = dir + "/model.vdb";
+    } else if (n == "insert") {
+        s.model = dir + "/model.vdb";
+        s.envelope = dir + "/body.ply";
+        s.lastInsertion = report;
+    } else if (n == "fat") {
+        s.model = dir + "/model.vdb";
+        s.envelope = dir + "/envelope.ply";
+    } else if (n == "posture") {
+        s.model = dir + "/model.vdb";
+        s.envelope = dir + "/body.ply";
+        s.lastInsertion = report;
+    } else if (n == "rasterize") {
+        s.raster = dir + "/labels.vdb";
+    } else if (n == "export") {
+        for (const auto& f : report.value("files", nlohmann::json::array()))
+            s.exports.push_back(f.get<std::string>());
+    }
+}
+
+/// The content hash of a file, or of every file under a folder (names and bytes).
+std::string contentHash(const std::string& path) {
+    Fnv128 h;
+    std::vector<fs::path> files;
+    if (fs::is_directory(path)) {
+        for (const auto& e : fs::recursive_directory_iterator(path))
+            if (e.is_regular_file()) files.push_back(e.path());
+        std::sort(files.begin(), files.end());
+    } else {
+        files.push_back(path);
+    }
+    std::vector<char> buffer(1 << 20);
+    for (const auto& f : files) {
+        h.update(fs::relative(f, path).generic_string());
+        std::ifstream in(f, std::ios::binary);
+        if (!in) throw IoError(f.string(), "cannot read it");
+        while (in.read(buffer.data(), std::streamsize(buffer.size())) || in.gcount() > 0)
+            h.update(buffer.data(), std::size_t(in.gcount()));
+    }
+    return h.hex();
+}
+
+std::string where(const Pipeline& p, std::size_t index, const std::string& name) {
+    return p.path + ": steps[" + std::to_string(index) + "] (" + name + ")";
+}
+
+const std::set<std::string> kTopKeys{"femo_pipeline", "name", "description",
+                                     "inputs",        "body", "steps"};
+
+/// Make a relative path of an input absolute against @a base, and require that it exists.
+void resolveInputs(const Step& step, nlohmann::json& options, const fs::path& base,
+                   const std::string& at) {
+    for (const auto& p : step.params()) {
+        if (!p.isInput || !options.contains(p.key) || !options[p.key].is_string()) continue;
+        std::string v = options[p.key].get<std::string>();
+        if (v.empty()) continue;
+        fs::path path(v);
+        if (path.is_relative()) path = base / path;
+        path = path.lexically_normal();
+        std::error_code ec;
+        if (!fs::exists(path, ec))
+            throw InvalidInput(at, p.key + ": input file " + path.string() + " does not exist");
+        options[p.key] = path.string();
+    }
+}
+
+}  // namespace
+
+Pipeline readPipeline(const std::string& path) {
+    io::requireFile(path);
+    const nlohmann::json j = io::readJson(path);
+    if (!j.is_object()) throw InvalidInput(path, "a pipeline is a JSON object");
+    for (const auto& [k, v] : j.items())
+        if (!kTopKeys.count(k))
+            throw InvalidInput(path, "unknown key '" + k +
+                                         "' (keys: femo_pipeline, name, description, inputs, "
+                                         "body, steps)");
+    Pipeline p;
+    p.path = path;
+    const fs::path base = fs::absolute(path).parent_path();
+    auto text = [&](const char* key) {
+        if (!j.contains(key)) return std::string();
+        if (!j[key].is_string()) throw InvalidInput(path, std::string(key) + ": expected a string");
+        return j[key].get<std::string>();
+    };
+    p.name = text("name");
+    p.description = text("description");
+    if (j.contains("femo_pipeline") && j["femo_pipeline"] != 1)
+        throw InvalidInput(path, "femo_pipeline: this femo reads version 1");
+
+    // The inputs: phantom parameters, or a segmentation with its landmarks.
+    if (!j.contains("inputs") || !j["inputs"].is_object())
+        throw InvalidInput(path,
+                           "inputs: give {\"phantom\": {...}} or {\"labels\": FILE, "
+                           "\"landmarks\": FILE}");
+    const nlohmann::json& in = j["inputs"];
+    for (const auto& [k, v] : in.items())
+        if (k != "phantom" && k != "labels" && k != "landmarks")
+            throw InvalidInput(path, "inputs: unknown key '" + k +
+                                         "' (keys: phantom, labels, "
+                                         "landmarks)");
+    if (in.contains("phantom") == in.contains("labels"))
+        throw InvalidInput(path, "inputs: give a phantom or a label map (labels), one of them");
+    if (in.contains("phantom")) {
+        if (in.contains("landmarks"))
+            throw InvalidInput(path, "inputs: landmarks come with a label map, not a phantom");
+        p.steps.push_back({"phantom", in["phantom"]});
+    } else {
+        nlohmann::json files = in;
+        for (const char* k : {"labels", "landmarks"}) {
+            if (!files.contains(k) || !files[k].is_string())
+                throw InvalidInput(path, std::string("inputs: ") + k + ": expected a file name");
+            fs::path f(files[k].get<std::string>());
+            if (f.is_relative()) f = base / f;
+            f = f.lexically_normal();
+            std::error_code ec;
+            if (!fs::exists(f, ec))
+                throw InvalidInput(path, std::string("inputs: ") + k + ": input file " +
+                                             f.string() + " does not exist");
+            (std::string(k) == "labels" ? p.labels : p.landmarks) = f.string();
+        }
+    }
+    p.steps.push_back({"body", j.value("body", nlohmann::json::object())});
+    if (!j.contains("steps") || !j["steps"].is_array())
+        throw InvalidInput(path, "steps: expected an array of steps");
+    for (const auto& s : j["steps"]) {
+        if (!s.is_object() || !s.contains("step") || !s["step"].is_string())
+            throw InvalidInput(path, "steps: each step is an object with \"step\": NAME");
+        const std::string name = s["step"].get<std::string>();
+        if (name == "phantom" || name == "body")
+            throw InvalidInput(path, "steps: " + name + " is given under " +
+                                         (name == "phantom" ? "inputs" : "body") +
+                                         ", not as a step");
+        p.steps.push_back({name, s});
+    }
+
+    // Every step known, its keys its parameters' with the right types, its inputs present, and
+    // what it needs made by a step before it.
+    State state;
+    state.labels = p.labels;
+    state.landmarks = p.landmarks;
+    for (std::size_t i = 0; i < p.steps.size(); ++i) {
+        StepSpec& spec = p.steps[i];
+        const std::string at = where(p, i, spec.name);
+        std::unique_ptr<Step> step;
+        try {
+            step = makeStep(spec.name);
+        } catch (const InvalidInput& e) {
+            throw InvalidInput(at, e.reason());
+        }
+        const std::string out = step->outputParam().key;
+        if (spec.options.contains(out))
+            throw InvalidInput(at, out + ": set by femo run (DIR/steps/NN-" + spec.name + ")");
+        spec.options.erase("step");
+        resolveInputs(*step, spec.options, base, at);
+        applyJson(step->params(), spec.options, at);
+        const std::string lacks = wire(*step, state);
+        if (!lacks.empty()) throw InvalidInput(at, "needs " + lacks);
+        advance(state, *step, "<" + spec.name + ">", {{"files", nlohmann::json::array()}});
+    }
+    return p;
+}
+
+namespace {
+
+/// The record a finished step leaves in its folder (written last: no record, not done).
+constexpr const char* kRecord = "step.json";
+
+nlohmann::json fileList(const std::string& dir) {
+    nlohmann::json files = nlohmann::json::array();
+    std::vector<fs::path> all;
+    for (const auto& e : fs::recursive_directory_iterator(dir))
+        if (e.is_regular_file() && e.path().filename() != kRecord) all.push_back(e.path());
+    std::sort(all.begin(), all.end());
+    for (const auto& f : all)
+        files.push_back({{"path", fs::relative(f, dir).generic_string()},
+                         {"bytes", std::uintmax_t(fs::file_size(f))}});
+    return files;
+}
+
+/// The record of @a dir if it is whole and its key is @a key.
+std::optional<nlohmann::json> validRecord(const std::string& dir, const std::string& key) {
+    std::error_code ec;
+    if (!fs::exists(dir + "/" + kRecord, ec)) return std::nullopt;
+    nlohmann::json r;
+    try {
+        r = io::readJson(dir + "/" + kRecord);
+    } catch (const Error&) {
+        return std::nullopt;
+    }
+    if (r.value("key", "") != key) return std::nullopt;
+    for (const auto& f : r.value("files", nlohmann::json::array())) {
+        const std::string p = dir + "/" + f.value("path", "");
+        if (!fs::exists(p, ec) || fs::file_size(p, ec) != f.value("bytes", std::uintmax_t(0)))
+            return std::nullopt;
+    }
+    return r;
+}
+
+/// The key of a step: femo's version, the step, its options and its inputs' content (an
+/// earlier step's output by that step's key, any other file by its bytes).
+std::string stepKey(const Step& step, const std::string& stepsDir,
+                    const std::map<std::string, std::string>& producedKeys,
+                    const TissueTable& tissues) {
+    nlohmann::json values = valuesJson(step.params());
+    values.erase(step.outputParam().key);
+    for (const auto& p : step.params()) {
+        if (!p.isInput) continue;
+        const std::string v = values[p.key].is_string() ? values[p.key].get<std::string>() : "";
+        if (v.empty()) continue;
+        std::string fingerprint;
+        if (v.rfind(stepsDir, 0) == 0) {
+            const std::string rel = v.substr(stepsDir.size());
+            const std::string folder = rel.substr(0, rel.find('/', 1));
+            const auto k = producedKeys.find(folder);
+            fingerprint = "step " + rel + " " + (k == producedKeys.end() ? "?" : k->second);
+        } else {
+            fingerprint = "file " + contentHash(v);
+        }
+        values[p.key] = fingerprint;
+    }
+    Fnv128 h;
+    h.update(nlohmann::json{{"femo", version()},
+                            {"step", step.name()},
+                            {"options", values},
+                            {"tissues", tissues.source()}}
+                 .dump());
+    return h.hex();
+}
+
+/// Rethrow a step's error with the step named (InvalidInput's parameter as the file's key).
+[[noreturn]] void rethrowFromStep(const Step& step, const std::string& label) {
+    try {
+        throw;
+    } catch (const Interrupted& e) {
+        throw Interrupted(label, e.what());
+    } catch (const InvalidInput& e) {
+        const Param* p = findParam(step.params(), e.file());
+        if (p) throw InvalidInput(label, p->key + ": " + e.reason());
+        throw InvalidInput(label, e.what());
+    } catch (const SolverError& e) {
+        throw SolverError(label, e.what());
+    } catch (const IoError& e) {
+        throw IoError(label, e.what());
+    } catch (const Error& e) {
+        throw Error(label, e.what());
+    }
+}
+
+}  // namespace
+
+RunResult runPipeline(const Pipeline& pipeline, const RunOptions& options,
+                      const StepContext& context) {
+    const auto t0 = std::chrono::steady_clock::now();
+    if (options.out.empty()) throw ParameterError("out", "an output folder is required");
+    const std::string out = fs::absolute(options.out).lexically_normal().string();
+    const std::string stepsDir = out + "/steps/";
+    io::makeDirectories(stepsDir);
+    // --only: the step's index; the steps before it must be done.
+    std::size_t only = pipeline.steps.size();
+    if (!options.only.empty()) {
+        for (std::size_t i = 0; i < pipeline.steps.size(); ++i) {
+            const std::string label = formatted("%02zu-%s", i + 1, pipeline.steps[i].name.c_str());
+            if (options.only == label || options.only == pipeline.steps[i].name) {
+                if (only != pipeline.steps.size())
+                    throw ParameterError(
+                        "only", "'" + options.only + "' names several steps: give NN-name");
+                only = i;
+            }
+        }
+        if (only == pipeline.steps.size())
+            throw ParameterError("only", "the pipeline has no step '" + options.only + "'");
+    }
+
+    RunResult result;
+    State state;
+    state.labels = pipeline.labels;
+    state.landmarks = pipeline.landmarks;
+    std::map<std::string, std::string> producedKeys;
+    const std::size_t last = options.only.empty() ? pipeline.steps.size() : only + 1;
+    for (std::size_t i = 0; i < last; ++i) {
+        const StepSpec& spec = pipeline.steps[i];
+        const std::string folder = formatted("%02zu-%s", i + 1, spec.name.c_str());
+        const std::string dir = stepsDir + folder;
+        std::unique_ptr<Step> step = makeStep(spec.name);
+        wire(*step, state);
+        applyJson(step->params(), spec.options, where(pipeline, i, spec.name));
+        setOutput(*step, dir);
+        const std::string key = stepKey(*step, stepsDir, producedKeys, *context.tissues);
+
+        StepRecord rec;
+        rec.name = spec.name;
+        rec.dir = dir;
+        const bool forced = options.force && (options.only.empty() || i == only);
+        std::optional<nlohmann::json> done = forced ? std::nullopt : validRecord(dir, key);
+        if (!done && !options.only.empty() && i < only)
+            throw InvalidInput(out, "steps/" + folder +
+                                        " is not done or is out of date: run "
+                                        "the pipeline without --only first");
+        if (done) {
+            rec.cached = true;
+            rec.seconds = done->value("seconds", 0.0);
+            rec.peakMemoryMb = done->value("peak_memory_mb", 0.0);
+            rec.report = done->value("report", nlohmann::json::object());
+            if (!context.quiet) context.tell("femo: run: steps/" + folder + " is up to date");
+        } else {
+            std::error_code ec;
+            fs::remove_all(dir, ec);
+            io::makeDirectories(dir);
+            resetPeakMemory();
+            const auto ts = std::chrono::steady_clock::now();
+            const std::string task =
+                formatted("run %zu/%zu: %s", i + 1, pipeline.steps.size(), spec.name.c_str());
+            StepOutcome outcome;
+            if (auto* bar = context.bar()) bar->start(task.c_str());
+            try {
+                outcome = step->run(context);
+            } catch (...) {
+                if (auto* bar = context.bar()) bar->end();
+                rethrowFromStep(*step, pipeline.path + ": steps/" + folder);
+            }
+            if (auto* bar = context.bar()) bar->end();
+            rec.seconds = secondsSince(ts);
+            rec.peakMemoryMb = peakMemoryMb();
+            rec.report = outcome.report;
+            if (!context.quiet && !outcome.summary.empty()) context.tell(outcome.summary);
+            io::writeJson(dir + "/" + kRecord, {{"step", spec.name},
+                                                {"key", key},
+                                                {"femo_version", version()},
+                                                {"options", valuesJson(step->params())},
+                                                {"seconds", rec.seconds},
+                                                {"peak_memory_mb", rec.peakMemoryMb},
+                                                {"files", fileList(dir)},
+                                                {"report", rec.report}});
+        }
+        producedKeys[folder] = key;
+        advance(state, *step, dir, rec.report);
+        result.steps.push_back(std::move(rec));
+    }
+    if (!options.only.empty() && last < pipeline.steps.size()) {
+        result.report = {{"only", options.only}};
+        return result;
+    }
+
+    // The finished model in the output folder, unless it is already there for these steps.
+    Fnv128 h;
+    for (const auto& [folder, key] : producedKeys) h.update(folder + " " + key + "\n");
+    const std::string assemblyKey = h.hex();
+    ModelInputs mi;
+    mi.model = state.model.empty() ? state.surfaces : state.model;
+    mi.raster = state.raster;
+    mi.envelope = state.envelope;
+    mi.phantomReport = state.phantomReport;
+    mi.insertion = state.lastInsertion;
+    mi.exports = state.exports;
+    nlohmann::json steps = nlohmann::json::array();
+    for (const auto& r : result.steps)
+        steps.push_back({{"step", r.name},
+                         {"dir", fs::relative(r.dir, out).generic_string()},
+                         {"cached", r.cached},
+                         {"seconds", r.seconds},
+                         {"peak_memory_mb", r.peakMemoryMb}});
+    const std::string reportPath = out + "/report.json";
+    std::optional<nlohmann::json> previous;
+    std::error_code ec;
+    if (!options.force && fs::exists(reportPath, ec)) {
+        try {
+            previous = io::readJson(reportPath);
+        } catch (const Error&) {
+        }
+    }
+    bool whole = previous && previous->value("assembly_key", "") == assemblyKey;
+    for (const auto& f :
+         previous ? previous->value("files", nlohmann::json::array()) : nlohmann::json::array())
+        whole = whole && fs::exists(out + "/" + f.get<std::string>(), ec);
+    nlohmann::json report;
+    if (whole) {
+        report = *previous;
+        if (!context.quiet) context.tell("femo: run: the model in " + out + " is up to date");
+    } else {
+        if (auto* bar = context.bar()) bar->start("run: assemble the model and its report");
+        report = assembleModel(mi, out, *context.tissues, context.bar());
+        if (auto* bar = context.bar()) bar->end();
+    }
+    report["pipeline"] = {{"file", fs::absolute(pipeline.path).lexically_normal().string()},
+                          {"name", pipeline.name},
+                          {"description", pipeline.description}};
+    report["femo_version"] = version();
+    report["assembly_key"] = assemblyKey;
+    report["steps"] = steps;
+    double total = 0.0, peak = 0.0;
+    for (const auto& r : result.steps) {
+        total += r.seconds;
+        peak = std::max(peak, r.peakMemoryMb);
+    }
+    report["seconds_steps"] = total;
+    report["peak_memory_mb"] = peak;
+    report["seconds_this_run"] = secondsSince(t0);
+    io::writeJson(reportPath, report);
+    writeHtmlReport(out + "/report.html", report);
+    result.report = report;
+    return result;
+}
+
+}  // namespace femo::pipeline
