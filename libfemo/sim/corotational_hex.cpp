@@ -19,7 +19,6 @@
 
 #include "libfemo/core/error.h"
 #include "libfemo/core/progress.h"
-#include "libfemo/sim/sparse_cholesky.h"
 
 namespace femo::sim {
 
@@ -492,7 +491,6 @@ Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
                     auto& cc = f.cholmod.cholmod();
                     cc.nmethods = 1;
                     cc.method[0].ordering = CHOLMOD_METIS;
-                    limitBlasThreads();
                     f.cholmod.analyzePattern(A);
                     if (f.cholmod.info() != Eigen::Success) {  // a CHOLMOD built without METIS
                         cc.nmethods = 0;

@@ -1,12 +1,8 @@
 #include "libfemo/sim/sparse_cholesky.h"
 
-#include <dlfcn.h>
-
 #include <Eigen/CholmodSupport>
 #include <Eigen/SparseCholesky>
 #include <cmath>
-#include <cstdlib>
-#include <mutex>
 
 #include "libfemo/core/error.h"
 
@@ -16,17 +12,6 @@ namespace {
 /// Below this size Eigen's simplicial LDL^T is as fast as CHOLMOD and needs no BLAS threads.
 constexpr Eigen::Index kCholmodFromRows = 20000;
 }  // namespace
-
-void limitBlasThreads() {
-    static std::once_flag once;
-    std::call_once(once, [] {
-        if (std::getenv("OPENBLAS_NUM_THREADS")) return;  // the user's choice
-        // Looked up at run time: femo links a BLAS, not OpenBLAS by name.
-        using SetThreads = void (*)(int);
-        if (auto f = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads")))
-            f(1);
-    });
-}
 
 struct SparseCholesky::Impl {
     Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower> ldlt;
@@ -54,7 +39,6 @@ void SparseCholesky::factorize(const Eigen::SparseMatrix<double>& A, const std::
             throw SolverError(what, "the system matrix holds non-finite values");
     f.useCholmod = A.rows() >= kCholmodFromRows;
     if (f.useCholmod) {
-        limitBlasThreads();
         // METIS nested dissection orders surface and volume meshes with less fill than AMD;
         // a CHOLMOD built without METIS fails the analysis, and then its default is used.
         auto& cc = f.cholmod.cholmod();

@@ -11,12 +11,6 @@
 
 namespace femo::sim {
 
-/// @brief Run CHOLMOD's BLAS (OpenBLAS) on one thread unless OPENBLAS_NUM_THREADS says
-/// otherwise. Why: OpenBLAS's threads busy-wait after each call and take the cores from femo's
-/// TBB loops; a second BLAS thread gained nothing measurable on the insertion lattices, while
-/// the spinning slowed whole runs two-fold. Safe to call often; does nothing without OpenBLAS.
-void limitBlasThreads();
-
 /// @brief Factorise once, solve many times. Every factorisation and solve is checked.
 class SparseCholesky {
   public:
