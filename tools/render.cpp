@@ -24,10 +24,18 @@ void run(const CLI::App* cmd, RenderArgs a) {
     if (io::extensionOf(a.out) != ".png") throw UsageError(a.out, "must end in .png");
     try {
         a.options.cut = io::parseRenderCut(a.cut);
-        if (a.view != "coronal" && a.view != "sagittal" && a.view != "axial")
-            io::parseRenderView(a.view);
     } catch (const InvalidInput& e) {
         throw UsageError(flagName(cmd, e.file()), e.reason());
+    }
+    if (a.view != "coronal" && a.view != "sagittal" && a.view != "axial") {
+        try {
+            io::parseRenderView(a.view);
+        } catch (const InvalidInput&) {
+            throw UsageError("--view",
+                             "must be front, back, left, right, side, coronal, "
+                             "sagittal or axial, not '" +
+                                 a.view + "'");
+        }
     }
     io::requireFile(a.model);
     const openvdb::GridPtrVec grids = io::readVdb(a.model);

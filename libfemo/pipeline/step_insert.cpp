@@ -96,6 +96,10 @@ class InsertStep final : public Step {
               "Scale increments from the start scale to 1 (default 6)")
             .field("growthSteps");
         param("max-steps", &o.maxSteps, "Iteration cap (default 40)").field("maxSteps");
+        param("motion-tolerance", &o.motionToleranceMm,
+              "Converged when the largest node motion of an iteration is at most this, mm "
+              "(default 0.05)")
+            .field("motionToleranceMm");
         param("free-ufu", &o.freeUfu,
               "Let the UFU move as a rigid body, tethered to its registered pose");
         param("tether", &o.tetherNPerMm,
