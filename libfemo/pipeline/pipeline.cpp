@@ -138,8 +138,10 @@ void advance(State& s, const Step& step, const std::string& dir, const nlohmann:
     } else if (n == "rasterize") {
         s.raster = dir + "/labels.vdb";
     } else if (n == "export") {
+        // The files by name in this step's folder (a record's paths are those of the run that
+        // wrote it, and the output folder may have moved since).
         for (const auto& f : report.value("files", nlohmann::json::array()))
-            s.exports.push_back(f.get<std::string>());
+            s.exports.push_back(dir + "/" + fs::path(f.get<std::string>()).filename().string());
     }
 }
 
@@ -344,11 +346,16 @@ std::string stepKey(const Step& step, const std::string& stepsDir,
         }
         values[p.key] = fingerprint;
     }
+    // A user's table by its bytes (edited in place, it is another table); the built-in by name.
+    std::error_code ec;
+    const std::string tablePrint = fs::is_regular_file(tissues.source(), ec)
+                                       ? "file " + contentHash(tissues.source())
+                                       : tissues.source();
     Fnv128 h;
     h.update(nlohmann::json{{"femo", version()},
                             {"step", step.name()},
                             {"options", values},
-                            {"tissues", tissues.source()}}
+                            {"tissues", tablePrint}}
                  .dump());
     return h.hex();
 }
