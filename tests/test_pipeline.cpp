@@ -303,4 +303,5 @@ TEST(PipelineRun, CoarseModelEndToEndRerunAndResume) {
     r = runFemo("-q run " + p + " --out " + dir.file("fresh") + " --only rasterize");
     EXPECT_EQ(r.status, 1);
     EXPECT_THAT(r.err, ::testing::HasSubstr("steps/01-phantom is not done or is out of date"));
+    EXPECT_FALSE(fs::exists(dir.file("fresh")));  // a refused run writes nothing
 }

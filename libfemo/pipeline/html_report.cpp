@@ -70,6 +70,12 @@ std::string text(const nlohmann::json& v) {
     return v.is_string() ? escape(v.get<std::string>()) : escape(v.dump());
 }
 
+/// A point as (x, y, z) to 0.1 mm.
+std::string point(const nlohmann::json& v) {
+    if (!v.is_array() || v.size() != 3) return text(v);
+    return "(" + num(v[0]) + ", " + num(v[1]) + ", " + num(v[2]) + ")";
+}
+
 }  // namespace
 
 void writeHtmlReport(const std::string& path, const nlohmann::json& r) {
@@ -105,7 +111,7 @@ void writeHtmlReport(const std::string& path, const nlohmann::json& r) {
     for (const auto& [name, d] : distances.items()) {
         if (!d.is_object()) continue;
         h << "<tr><td>" << escape(name) << "</td><td>" << num(d["mm"]) << "</td><td>"
-          << text(d["skin_point"]) << "</td><td>" << text(d["tissue_point"]) << "</td></tr>\n";
+          << point(d["skin_point"]) << "</td><td>" << point(d["tissue_point"]) << "</td></tr>\n";
     }
     h << "</table>\n<p>Least wall margin (depth of the uterofetal unit under the skin): "
       << num(r.value("least_wall_margin_mm", nlohmann::json())) << " mm.</p>\n";

@@ -352,10 +352,8 @@ std::string stepKey(const Step& step, const std::string& stepsDir,
                                        ? "file " + contentHash(tissues.source())
                                        : tissues.source();
     Fnv128 h;
-    h.update(nlohmann::json{{"femo", version()},
-                            {"step", step.name()},
-                            {"options", values},
-                            {"tissues", tablePrint}}
+    h.update(nlohmann::json{
+        {"femo", version()}, {"step", step.name()}, {"options", values}, {"tissues", tablePrint}}
                  .dump());
     return h.hex();
 }
@@ -386,8 +384,7 @@ RunResult runPipeline(const Pipeline& pipeline, const RunOptions& options,
     const auto t0 = std::chrono::steady_clock::now();
     if (options.out.empty()) throw ParameterError("out", "an output folder is required");
     const std::string out = fs::absolute(options.out).lexically_normal().string();
-    const std::string stepsDir = out + "/steps/";
-    io::makeDirectories(stepsDir);
+    const std::string stepsDir = out + "/steps/";  // made by the first step that runs
     // --only: the step's index; the steps before it must be done.
     std::size_t only = pipeline.steps.size();
     if (!options.only.empty()) {
