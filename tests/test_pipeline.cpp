@@ -296,6 +296,13 @@ TEST(PipelineRun, CoarseModelEndToEndRerunAndResume) {
     EXPECT_TRUE(resumed.at("steps/02-body"));
     EXPECT_TRUE(resumed.at("steps/03-mesh"));
     EXPECT_FALSE(resumed.at("steps/05-rasterize"));
+    // The same pipeline gives the same bytes, run whole or killed and resumed.
+    auto bytes = [](const std::string& path) {
+        std::ifstream in(path, std::ios::binary);
+        return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    };
+    for (const char* f : {"model.vdb", "labels.nii.gz", "openems.h5", "steps/04-insert/body.ply"})
+        EXPECT_TRUE(bytes(out + "/" + f) == bytes(out2 + "/" + f)) << f;
 
     // --only re-runs one step, whose predecessors must be done.
     r = runFemo("-q run " + p + " --out " + out2 + " --only rasterize --force");

@@ -16,11 +16,20 @@ void checkStatus(herr_t status, const std::string& path, const char* what) {
     if (status < 0) throw IoError(path, std::string("HDF5: cannot ") + what);
 }
 
+/// @brief A creation property list of class @a cls (group or dataset) without the object's
+/// modification times, which HDF5 stores by default: the same model then gives the same bytes.
+Id untimedCreationList(hid_t cls, const std::string& path) {
+    Id plist(checkId(H5Pcreate(cls), path, "create property list"), H5Pclose);
+    checkStatus(H5Pset_obj_track_times(plist, 0), path, "switch off object times");
+    return plist;
+}
+
 Id createFile(const std::string& tempPath, const std::string& path) {
     H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
-    return Id(checkId(H5Fcreate(tempPath.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), path,
-                      "create file"),
-              H5Fclose);
+    const Id fcpl = untimedCreationList(H5P_FILE_CREATE, path);  // the root group's times
+    return Id(
+        checkId(H5Fcreate(tempPath.c_str(), H5F_ACC_TRUNC, fcpl, H5P_DEFAULT), path, "create file"),
+        H5Fclose);
 }
 
 Id openRoot(hid_t file, const std::string& path) {
@@ -28,7 +37,8 @@ Id openRoot(hid_t file, const std::string& path) {
 }
 
 Id createGroup(hid_t file, const std::string& name, const std::string& path) {
-    return Id(checkId(H5Gcreate2(file, name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), path,
+    const Id plist = untimedCreationList(H5P_GROUP_CREATE, path);
+    return Id(checkId(H5Gcreate2(file, name.c_str(), H5P_DEFAULT, plist, H5P_DEFAULT), path,
                       ("create " + name).c_str()),
               H5Gclose);
 }
@@ -42,7 +52,7 @@ Id createDataset(hid_t file, const std::string& name, hid_t type, const std::vec
     Id space(
         checkId(H5Screate_simple(int(dims.size()), dims.data(), nullptr), path, "create dataspace"),
         H5Sclose);
-    Id plist(checkId(H5Pcreate(H5P_DATASET_CREATE), path, "create property list"), H5Pclose);
+    Id plist = untimedCreationList(H5P_DATASET_CREATE, path);
     if (compress && H5Zfilter_avail(H5Z_FILTER_DEFLATE) > 0) {
         std::vector<hsize_t> chunk = dims;
         chunk[0] = 1;  // one slice per chunk (slabs stream along the first axis)
@@ -74,10 +84,11 @@ void writeVector(hid_t file, const std::string& name, hid_t fileType, hid_t memT
                  const std::vector<float>& values, const std::string& path) {
     const hsize_t n = values.size();
     Id space(checkId(H5Screate_simple(1, &n, nullptr), path, "create dataspace"), H5Sclose);
-    Id dataset(checkId(H5Dcreate2(file, name.c_str(), fileType, space, H5P_DEFAULT, H5P_DEFAULT,
-                                  H5P_DEFAULT),
-                       path, ("create dataset " + name).c_str()),
-               H5Dclose);
+    const Id plist = untimedCreationList(H5P_DATASET_CREATE, path);
+    Id dataset(
+        checkId(H5Dcreate2(file, name.c_str(), fileType, space, H5P_DEFAULT, plist, H5P_DEFAULT),
+                path, ("create dataset " + name).c_str()),
+        H5Dclose);
     checkStatus(H5Dwrite(dataset, memType, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.data()), path,
                 ("write dataset " + name).c_str());
 }
