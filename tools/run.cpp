@@ -22,10 +22,10 @@ void run(const RunArgs& a) {
     if (!ctx.quiet) {
         int ran = 0;
         for (const auto& s : r.steps) ran += s.cached ? 0 : 1;
-        std::printf("femo run: %s, %zu steps (%d run, %zu up to date), %.1f s -> %s\n",
+        std::printf("femo run: %s, %zu steps (%d run, %zu up to date), %.1f s -> %s%s\n",
                     p.name.empty() ? a.pipeline.c_str() : p.name.c_str(), r.steps.size(), ran,
                     r.steps.size() - std::size_t(ran), r.report.value("seconds_this_run", 0.0),
-                    a.out.c_str());
+                    a.out.c_str(), a.only.empty() ? " (see report.html there)" : "");
     }
 }
 
