@@ -155,24 +155,18 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "usage: %s (see femo %s--help)\n", usage.c_str(),
                      failing != &app ? (failing->get_name() + " ").c_str() : "");
         return 2;
-    } catch (const femo::ParameterError& e) {
-        // A step's parameter given wrongly in form: bad usage, under its flag.
-        const CLI::App* ran = &app;
-        for (auto* sub : app.get_subcommands()) ran = sub;
-        const std::string flag = flagName(ran, e.file());
-        std::fprintf(stderr, "femo: error: %s\n",
-                     flag.empty() ? e.reason().c_str() : (flag + ": " + e.reason()).c_str());
-        return 2;
-    } catch (const femo::UsageError& e) {
-        std::fprintf(stderr, "femo: error: %s\n", e.what());
-        return 2;
     } catch (const femo::InvalidInput& e) {
+        // Named under the flag of the parameter it names (or its file). A parameter given
+        // wrongly in form (ParameterError) is bad usage, exit status 2.
         const CLI::App* ran = &app;
         for (auto* sub : app.get_subcommands()) ran = sub;
         const std::string file = flagName(ran, e.file());
         std::fprintf(stderr, "femo: error: %s\n",
                      file.empty() ? e.reason().c_str() : (file + ": " + e.reason()).c_str());
-        return 1;
+        return dynamic_cast<const femo::ParameterError*>(&e) ? 2 : 1;
+    } catch (const femo::UsageError& e) {
+        std::fprintf(stderr, "femo: error: %s\n", e.what());
+        return 2;
     } catch (const femo::Error& e) {
         std::fprintf(stderr, "femo: error: %s\n", e.what());
         return 1;
