@@ -48,23 +48,17 @@ std::string exportFileName(const std::string& format) {
     return f == names.end() ? "labels." + format : f->second;
 }
 
-std::string stringParam(const Step& step, const std::string& key) {
-    for (const auto& p : step.params())
-        if (p.key == key)
-            if (auto* s = std::get_if<std::string*>(&p.target)) return **s;
-    return {};
+/// Where the value of @a step's parameter @a key of type T lives, or null (another type, none).
+template <typename T>
+T* target(const Step& step, const std::string& key) {
+    const Param* p = findParam(step.params(), key);
+    auto* t = p ? std::get_if<T*>(&p->target) : nullptr;
+    return t ? *t : nullptr;
 }
 
-void setString(Step& step, const std::string& key, const std::string& value) {
-    for (const auto& p : step.params())
-        if (p.key == key)
-            if (auto* s = std::get_if<std::string*>(&p.target)) **s = value;
-}
-
-void setFlag(Step& step, const std::string& key, bool value) {
-    for (const auto& p : step.params())
-        if (p.key == key)
-            if (auto* b = std::get_if<bool*>(&p.target)) **b = value;
+template <typename T>
+void set(Step& step, const std::string& key, const T& value) {
+    if (T* t = target<T>(step, key)) *t = value;
 }
 
 /// @brief Set the inputs of @a step from @a state (the file's options are applied after, and
@@ -72,32 +66,32 @@ void setFlag(Step& step, const std::string& key, bool value) {
 std::string wire(Step& step, const State& s) {
     const std::string n = step.name();
     if (n == "phantom") {
-        setFlag(step, "no-truth", true);  // benchmark material, not a model input
+        set(step, "no-truth", true);  // benchmark material, not a model input
     } else if (n == "mesh") {
         if (s.labels.empty()) return "a label map (inputs)";
-        setString(step, "input", s.labels);
+        set<std::string>(step, "input", s.labels);
     } else if (n == "pose") {
         if (s.surfaces.empty()) return "a mesh step before it";
-        setString(step, "input", s.surfaces);
-        setString(step, "landmarks", s.landmarks);
+        set<std::string>(step, "input", s.surfaces);
+        set<std::string>(step, "landmarks", s.landmarks);
     } else if (n == "insert") {
         if (s.surfaces.empty()) return "a mesh step before it";
         if (s.body.empty()) return "a body";
-        setString(step, "body", s.body);
-        setString(step, "ufu", s.surfaces);
-        setString(step, "ufu-landmarks", s.landmarks);
+        set<std::string>(step, "body", s.body);
+        set<std::string>(step, "ufu", s.surfaces);
+        set<std::string>(step, "ufu-landmarks", s.landmarks);
     } else if (n == "fat" || n == "posture") {
         if (s.model.empty()) return "an insert step before it";
-        setString(step, "model", s.model);
+        set<std::string>(step, "model", s.model);
     } else if (n == "rasterize") {
         const std::string model = s.model.empty() ? s.surfaces : s.model;
         if (model.empty()) return "a mesh or insert step before it";
-        setString(step, "model", model);
-        setFlag(step, "force", true);
+        set<std::string>(step, "model", model);
+        set(step, "force", true);
     } else if (n == "export") {
         if (s.raster.empty()) return "a rasterize step before it";
-        setString(step, "labels", s.raster);
-        setFlag(step, "force", true);
+        set<std::string>(step, "labels", s.raster);
+        set(step, "force", true);
     }
     return {};
 }
@@ -106,8 +100,9 @@ std::string wire(Step& step, const State& s) {
 std::string setOutput(Step& step, const std::string& dir) {
     std::string out = dir;
     if (step.name() == "rasterize") out = dir + "/labels.vdb";
-    if (step.name() == "export") out = dir + "/" + exportFileName(stringParam(step, "format"));
-    setString(step, step.outputParam().key, out);
+    if (step.name() == "export")
+        out = dir + "/" + exportFileName(*target<std::string>(step, "format"));
+    set<std::string>(step, step.outputParam().key, out);
     return out;
 }
 
