@@ -15,6 +15,30 @@ set(FEMO_EXCLUDE "" CACHE STRING "Regexes of source paths to leave out (for buil
 option(FEMO_BUILD_PEERS "Build the peer comparisons (CGAL) under bench/" OFF)
 option(FEMO_PCH "Precompile the heavy third-party headers (cmake/femo_pch.h) once per target family" ON)
 set(FEMO_PCH_HEADER ${CMAKE_CURRENT_SOURCE_DIR}/cmake/femo_pch.h)
+set(FEMO_SANITIZE "" CACHE STRING
+  "Sanitizers for every unit and link, e.g. address,undefined or thread (empty: none)")
+option(FEMO_BUILD_FUZZERS "Build the libFuzzer targets under fuzz/ (clang only)" OFF)
+if(FEMO_SANITIZE)
+  # -O1 and line tables only: readable stack traces, and a build that takes a fraction of -O3's
+  # time with the instrumentation (the options come after the build type's -O3, so they win).
+  add_compile_options(-O1 -fsanitize=${FEMO_SANITIZE} -fno-omit-frame-pointer
+                      $<IF:$<CXX_COMPILER_ID:Clang>,-gline-tables-only,-g1>)
+  add_link_options(-fsanitize=${FEMO_SANITIZE})
+  if(FEMO_SANITIZE MATCHES "undefined")
+    # A finding fails the run instead of scrolling past; vptr needs RTTI of every library linked
+    # (TBB's and OpenVDB's are built without the check), so it is left to the other checks.
+    add_compile_options(-fno-sanitize-recover=all -fno-sanitize=vptr)
+    if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+      add_compile_options(-fsanitize-ignorelist=${CMAKE_CURRENT_SOURCE_DIR}/cmake/sanitizer-ignorelist.txt)
+    endif()
+  endif()
+endif()
+if(FEMO_BUILD_FUZZERS)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "FEMO_BUILD_FUZZERS needs clang (libFuzzer): -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link)  # coverage for every unit, main() from the targets
+endif()
 if(FEMO_PCH)
   add_compile_options(-Winvalid-pch)  # say so if a unit falls back to parsing the headers
 endif()
@@ -66,4 +90,7 @@ if(FEMO_BUILD_TESTS)
 endif()
 if(FEMO_BUILD_BENCH)
   add_subdirectory(bench)
+endif()
+if(FEMO_BUILD_FUZZERS OR FEMO_BUILD_TESTS)
+  add_subdirectory(fuzz)  # the libFuzzer programs, or their replay of the corpus in the tests
 endif()

@@ -1,16 +1,20 @@
 // The `femo` command: parses the subcommand, runs it, and turns every femo::Error into one
 // line `femo: error: <file>: <reason>` with exit status 1 (2 for bad usage). No stack traces.
+#include <dlfcn.h>
 #include <malloc.h>
 #include <openvdb/openvdb.h>
+#include <tbb/global_control.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <exception>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <new>
 #include <string>
 
@@ -88,11 +92,24 @@ void useHugePages(char** argv) {
     else
         unsetenv("GLIBC_TUNABLES");
 }
+
+/// @brief At most @a n worker threads: TBB's (every parallel loop of femo) and OpenBLAS's (the
+/// supernodal Cholesky), the latter looked up at run time as it is loaded only through CHOLMOD.
+void limitThreads(int n) {
+    static std::unique_ptr<tbb::global_control> control;
+    control = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
+                                                    static_cast<std::size_t>(n));
+    using SetThreads = void (*)(int);
+    if (auto set = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads")))
+        set(n);
+}
 }  // namespace
 
 int main(int argc, char** argv) {
     using namespace femo::tools;
     useHugePages(argv);
+    // A file-size limit (ulimit -f) must fail the write, which femo reports, not kill femo.
+    std::signal(SIGXFSZ, SIG_IGN);
     // Sparse grids and neighbour lists are built and freed by the million: keep freed memory in
     // the process instead of returning it to the kernel and faulting it in again (measured: the
     // 13 UFU surfaces of a 30 WG phantom, 18.2 s -> 16.3 s, system time 3.3 s -> 1.9 s).
@@ -107,6 +124,10 @@ int main(int argc, char** argv) {
     app.add_flag("-q,--quiet", globalOptions().quiet, "No progress output");
     app.add_option("--tissues", globalOptions().tissueTable,
                    "Tissue table (JSON) to use instead of the built-in one");
+    app.add_option_function<int>(
+           "--threads", [](const int& n) { limitThreads(n); },
+           "Worker threads (default: every core); the outputs are the same for any count")
+        ->check(CLI::Range(1, 1024));
     app.require_subcommand(1);
     auto& registry = commandRegistry();
     std::sort(registry.begin(), registry.end(),

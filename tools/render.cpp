@@ -38,6 +38,7 @@ void run(const CLI::App* cmd, RenderArgs a) {
         }
     }
     io::requireFile(a.model);
+    io::requireWritableOutput(a.out, false);
     const openvdb::GridPtrVec grids = io::readVdb(a.model);
     femo::Progress progress = makeProgress();
     if (!globalOptions().quiet) progress.start(("render: " + a.view).c_str());

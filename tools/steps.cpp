@@ -4,7 +4,9 @@
 #include <cstdio>
 #include <memory>
 #include <type_traits>
+#include <variant>
 
+#include "libfemo/io/atomic_file.h"
 #include "libfemo/pipeline/step.h"
 #include "tools/command.h"
 
@@ -43,6 +45,12 @@ void addStepCommand(CLI::App& parent, const std::string& name) {
     }
     nameFlags(cmd, flags);
     cmd->callback([step] {
+        // Before any work: a long run must not fail at its end for want of a writable folder.
+        for (const auto& p : step->params()) {
+            if (!p.isOutput) continue;
+            if (const auto* path = std::get_if<std::string*>(&p.target); path && !(*path)->empty())
+                io::requireWritableOutput(**path, p.outputIsFolder);
+        }
         femo::Progress progress = makeProgress();
         const pipeline::StepContext ctx = stepContext(progress);
         const pipeline::StepOutcome out = step->run(ctx);

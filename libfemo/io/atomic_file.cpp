@@ -1,9 +1,12 @@
 #include "atomic_file.h"
 
+#include <fcntl.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -37,14 +40,21 @@ void AtomicFile::commit() {
     committed_ = true;
 }
 
+std::string writeFailure() {
+    // The streams keep errno of the failed write(2): ENOSPC, EFBIG (ulimit -f), EIO, ...
+    return errno != 0 ? std::string("write failed: ") + std::strerror(errno)
+                      : std::string("write failed (disk full?)");
+}
+
 void writeFileAtomic(const std::string& path, const std::string& bytes) {
     AtomicFile file(path);
     {
         std::ofstream out(file.path(), std::ios::binary);
         if (!out) throw IoError(path, "cannot open for writing");
+        errno = 0;  // writeFailure() names the write's own errno
         out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-        out.flush();
-        if (!out) throw IoError(path, "write failed (disk full?)");
+        out.close();
+        if (!out) throw IoError(path, writeFailure());
     }
     file.commit();
 }
@@ -63,6 +73,37 @@ std::string readFile(const std::string& path) {
     std::stringstream s;
     s << in.rdbuf();
     return s.str();
+}
+
+void requireWritableOutput(const std::string& path, bool isFolder) {
+    if (path.empty()) throw IoError(path, "no output named");
+    std::error_code ec;
+    const fs::path target = fs::absolute(path, ec).lexically_normal();
+    if (fs::exists(target, ec)) {
+        if (isFolder && !fs::is_directory(target, ec))
+            throw IoError(path, "is a file, not a folder");
+        if (!isFolder && fs::is_directory(target, ec))
+            throw IoError(path, "is a folder, not a file");
+    }
+    fs::path folder = isFolder ? target : target.parent_path();
+    if (!isFolder && !fs::exists(folder, ec)) {
+        // Writers do not make a file's folder (a typo would grow a tree): say so now.
+        fs::path above = folder;
+        while (!fs::exists(above, ec) && above.has_parent_path() && above != above.parent_path())
+            above = above.parent_path();
+        if (fs::is_directory(above, ec))
+            throw IoError(path, "folder " + folder.string() + " does not exist");
+    }
+    while (!fs::exists(folder, ec) && folder.has_parent_path() && folder != folder.parent_path())
+        folder = folder.parent_path();
+    if (!fs::is_directory(folder, ec))
+        throw IoError(path, folder.string() + " is a file, not a folder");
+    const std::string probe = (folder / (".femo-probe-" + std::to_string(getpid()))).string();
+    const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0600);
+    if (fd < 0)
+        throw IoError(path, "cannot write in " + folder.string() + ": " + std::strerror(errno));
+    ::close(fd);
+    ::unlink(probe.c_str());
 }
 
 void makeDirectories(const std::string& dir) {

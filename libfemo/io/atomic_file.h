@@ -32,6 +32,9 @@ class AtomicFile {
     bool committed_ = false;
 };
 
+/// @brief Why the last write failed, from errno: "write failed: No space left on device".
+std::string writeFailure();
+
 /// @brief Write @a bytes to @a path atomically.
 /// @throw femo::IoError
 void writeFileAtomic(const std::string& path, const std::string& bytes);
@@ -42,6 +45,14 @@ std::string readFile(const std::string& path);
 
 /// @brief Throw femo::IoError(path, "no such file") unless @a path is a readable regular file.
 void requireFile(const std::string& path);
+
+/// @brief Throw unless @a path can be written, checked before any work is done so that a long
+/// run does not fail at its end. An output folder (@a isFolder) must be a folder or creatable:
+/// its nearest existing ancestor must be a folder that accepts a new file (a probe file is
+/// created there and removed). A file output's folder must exist and accept a new file.
+/// Nothing is left behind.
+/// @throw femo::IoError (file = @a path) naming what is in the way
+void requireWritableOutput(const std::string& path, bool isFolder);
 
 /// @brief Create @a dir (and parents) if needed.
 /// @throw femo::IoError

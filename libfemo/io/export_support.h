@@ -9,6 +9,7 @@
 #include <openvdb/util/NullInterrupter.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cstdint>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -77,9 +78,10 @@ template <typename Fn>
 void writeBinary(const AtomicFile& out, Fn&& write) {
     std::ofstream f(out.path(), std::ios::binary | std::ios::trunc);
     if (!f) throw IoError(out.target(), "cannot write");
+    errno = 0;  // writeFailure() names the write's own errno
     write(f);
-    f.flush();
-    if (!f) throw IoError(out.target(), "write failed");
+    f.close();
+    if (!f) throw IoError(out.target(), writeFailure());
 }
 
 /// Lookup from label id to a format's value (ids are small non-negative ints in practice).

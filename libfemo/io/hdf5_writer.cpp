@@ -25,6 +25,10 @@ Id untimedCreationList(hid_t cls, const std::string& path) {
 }
 
 Id createFile(const std::string& tempPath, const std::string& path) {
+    // No library shutdown at exit: after a failed write (a full disk) the file's id may stay
+    // open, and HDF5's atexit handler then crashes closing it. femo closes what it opens.
+    static const bool noAtExit = (H5dont_atexit(), true);
+    (void)noAtExit;
     H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
     const Id fcpl = untimedCreationList(H5P_FILE_CREATE, path);  // the root group's times
     return Id(

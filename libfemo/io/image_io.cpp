@@ -2,6 +2,31 @@
 #include "image_io.h"
 
 #include <fcntl.h>
+#include <tbb/parallel_for.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cstring>
+#include <memory>
+#include <string>
+#include <vector>
+
+// Debian's ITK 5.2 headers were configured with GCC alone: itk_compiler_detection.h stops at
+// any other compiler. Clang (the fuzz and sanitizer builds) reads them as the GCC whose
+// features it has; the standard headers are included above, with clang's own macros intact.
+#if defined(__clang__)
+#define FEMO_ITK_AS_GNU
+#pragma clang diagnostic push
+#pragma clang diagnostic ignored "-Wbuiltin-macro-redefined"
+#pragma push_macro("__clang__")
+#pragma push_macro("__GNUC__")
+#pragma push_macro("__GNUC_MINOR__")
+#undef __clang__
+#undef __GNUC__
+#undef __GNUC_MINOR__
+#define __GNUC__ 12  // clang says 4.2; ITK 5 needs GCC >= 4.8, and clang has GCC 12's features
+#define __GNUC_MINOR__ 2
+#endif
 #include <itkImage.h>
 #include <itkImageFileReader.h>
 #include <itkImageFileWriter.h>
@@ -11,8 +36,13 @@
 #include <itkOutputWindow.h>
 #include <itkVectorImage.h>
 #include <nifti1_io.h>
-#include <tbb/parallel_for.h>
-#include <unistd.h>
+#ifdef FEMO_ITK_AS_GNU
+#pragma pop_macro("__GNUC_MINOR__")
+#pragma pop_macro("__GNUC__")
+#pragma pop_macro("__clang__")
+#pragma clang diagnostic pop
+#undef FEMO_ITK_AS_GNU
+#endif
 
 #include <cmath>
 #include <cstdio>
@@ -22,6 +52,7 @@
 #include "atomic_file.h"
 #include "image_completeness.h"
 #include "libfemo/core/error.h"
+#include "libfemo/core/limits.h"
 #include "libfemo/core/metadata.h"
 #include "vdb_io.h"
 
@@ -249,9 +280,19 @@ void writeDense(const std::string& path, const GridT& grid, const ImageGeometry&
         writer->SetInput(image);
         writer->SetUseCompression(true);
         try {
+            const QuietStderr quiet;  // nifticlib prints a short write ("** ERROR: NWAD") ...
             writer->Update();
         } catch (const itk::ExceptionObject& e) {
             throw IoError(path, itkReason(e, path));
+        }
+        // ... and ITK does not report it: read back that every promised byte is there.
+        try {
+            requireCompleteImage(
+                target, std::uint64_t(image->GetPixelContainer()->Size()) * sizeof(PixelT));
+        } catch (const IoError&) {
+            throw IoError(path,
+                          "write failed: the file is short (disk full, or a file-size "
+                          "limit?)");
         }
     };
     const std::string ext = extensionOf(path);
@@ -295,6 +336,11 @@ bool isImagePath(const std::string& path) {
 
 ImageInfo probeImage(const std::string& path) {
     auto io = openImageIO(path);
+    // The header's claim, before ITK or the completeness check allocates or reads for it.
+    std::uint64_t values = std::max<std::uint64_t>(io->GetNumberOfComponents(), 1);
+    for (unsigned d = 0; d < io->GetNumberOfDimensions(); ++d)
+        values = saturatingProduct(values, io->GetDimensions(d));
+    checkVoxelCount(path, values, "the header");
     // ITK pads a file cut short with zeros (or warns and goes on): refuse it first.
     requireCompleteImage(path, std::uint64_t(io->GetImageSizeInBytes()));
     if (io->GetNumberOfDimensions() != 3 &&

@@ -10,6 +10,7 @@
 
 #include "atomic_file.h"
 #include "libfemo/core/error.h"
+#include "libfemo/core/limits.h"
 #include "libfemo/core/metadata.h"
 
 namespace femo::io {
@@ -225,8 +226,10 @@ TriangleMesh readPly(const std::string& path, const std::string& data) {
             ls >> format;
         } else if (word == "element") {
             PlyElement e;
-            ls >> e.name >> e.count;
-            if (!ls) throw IoError(path, "PLY: malformed element line '" + line + "'");
+            long long count = -1;
+            ls >> e.name >> count;
+            if (!ls || count < 0) throw IoError(path, "PLY: malformed element line '" + line + "'");
+            e.count = static_cast<std::size_t>(count);
             elements.push_back(e);
         } else if (word == "property") {
             if (elements.empty()) throw IoError(path, "PLY: property before any element");
@@ -250,6 +253,23 @@ TriangleMesh readPly(const std::string& path, const std::string& data) {
     if (!ascii && format != "binary_little_endian" && format != "binary_big_endian") {
         throw IoError(path, "PLY: unknown format '" + format + "'");
     }
+    // The header's claims, against the limits and against the bytes that follow it, before
+    // anything is reserved for them (an ASCII value takes at least two bytes, a separator
+    // included; the last may lack its separator).
+    std::uint64_t leastBytes = 0;
+    for (const auto& e : elements) {
+        checkMeshElementCount(path, e.count, "PLY element '" + e.name + "'");
+        std::uint64_t perItem = 0;
+        for (const auto& p : e.properties)
+            perItem += ascii ? 2 : plySize(p.list ? p.countType : p.type);
+        const std::uint64_t bytes = saturatingProduct(e.count, perItem);
+        leastBytes = bytes > UINT64_MAX - leastBytes ? UINT64_MAX : leastBytes + bytes;
+    }
+    const std::uint64_t bodyBytes = data.size() - pos;
+    if (leastBytes > bodyBytes + 1)
+        throw IoError(path, "PLY: file is truncated (the header promises at least " +
+                                std::to_string(leastBytes) + " bytes of data, " +
+                                std::to_string(bodyBytes) + " follow it)");
     PlyReader reader(path, data, pos, ascii, format == "binary_big_endian");
     TriangleMesh mesh;
     std::size_t faceNo = 0;
@@ -402,6 +422,8 @@ TriangleMesh readStl(const std::string& path, const std::string& data) {
     if (data.size() >= 84) std::memcpy(&count, data.data() + 80, 4);
     const bool binary = data.size() >= 84 && data.size() == 84 + 50ull * count;
     if (binary) {
+        checkMeshElementCount(path, count, "the STL header");
+        mesh.triangles.reserve(count);
         for (std::uint32_t f = 0; f < count; ++f) {
             const char* rec = data.data() + 84 + 50ull * f;
             std::uint32_t tri[3];

@@ -1,5 +1,6 @@
 #include "vdb_io.h"
 
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <iterator>
@@ -8,6 +9,7 @@
 #include "atomic_file.h"
 #include "libfemo/core/error.h"
 #include "libfemo/core/hash.h"
+#include "libfemo/core/limits.h"
 #include "libfemo/core/metadata.h"
 
 namespace femo::io {
@@ -86,6 +88,21 @@ void requireVdbMagic(const std::string& path) {
         }
     }
 }
+/// A grid whose voxels or bounds no later step could use: a transform without a finite,
+/// positive voxel size, or active voxels spanning more than the voxel limit (the dense exports
+/// allocate that box).
+void requireSaneGrid(const std::string& path, const openvdb::GridBase& grid) {
+    const openvdb::Vec3d size = grid.voxelSize();
+    for (int a = 0; a < 3; ++a) {
+        if (!std::isfinite(size[a]) || size[a] <= 0.0)
+            throw IoError(path, "grid '" + grid.getName() + "' has no finite, positive voxel size");
+    }
+    const openvdb::CoordBBox box = grid.evalActiveVoxelBoundingBox();
+    if (box.empty()) return;
+    const auto span = [&](int a) { return std::int64_t(box.max()[a]) - box.min()[a] + 1; };
+    checkVoxelCount(path, voxelProduct(span(0), span(1), span(2)),
+                    "grid '" + grid.getName() + "' (its active bounding box)");
+}
 }  // namespace
 
 openvdb::GridBase::Ptr readVdbGrid(const std::string& path, const std::string& name) {
@@ -107,8 +124,11 @@ openvdb::GridBase::Ptr readVdbGrid(const std::string& path, const std::string& n
         }
         auto grid = file.readGrid(chosen);
         file.close();
+        requireSaneGrid(path, *grid);
         return grid;
-    } catch (const openvdb::Exception& e) {
+    } catch (const femo::Error&) {
+        throw;
+    } catch (const std::exception& e) {  // OpenVDB's own, and a length it trusted (bad_alloc)
         throw IoError(path, std::string("unreadable VDB (truncated?): ") + e.what());
     }
 }
@@ -124,10 +144,13 @@ openvdb::GridPtrVec readVdb(const std::string& path, openvdb::MetaMap* fileMetad
             if (auto m = file.getMetadata()) *fileMetadata = *m;
         }
         file.close();
-        return grids ? *grids : openvdb::GridPtrVec();
-    } catch (const openvdb::Exception& e) {
-        throw IoError(path, std::string("unreadable VDB (truncated?): ") + e.what());
-    } catch (const std::exception& e) {
+        if (!grids) return {};
+        for (const auto& grid : *grids)
+            if (grid) requireSaneGrid(path, *grid);
+        return *grids;
+    } catch (const femo::Error&) {
+        throw;
+    } catch (const std::exception& e) {  // OpenVDB's own, and a length it trusted (bad_alloc)
         throw IoError(path, std::string("unreadable VDB (truncated?): ") + e.what());
     }
 }

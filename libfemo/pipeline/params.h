@@ -26,8 +26,9 @@ struct Param {
     std::vector<std::string> fields;  ///< options-struct fields the library's errors name
     bool required = false;            ///< must be given (on the command line, or by the runner)
     bool positional = false;          ///< a positional argument of the command
-    bool isInput = false;   ///< names a file or folder the step reads (hashed by a pipeline)
-    bool isOutput = false;  ///< names what the step writes (set by the pipeline runner)
+    bool isInput = false;         ///< names a file or folder the step reads (hashed by a pipeline)
+    bool isOutput = false;        ///< names what the step writes (set by the pipeline runner)
+    bool outputIsFolder = false;  ///< the output is a folder (else a file)
 
     Param& field(std::string name) {
         fields.push_back(std::move(name));
@@ -45,7 +46,13 @@ struct Param {
         isInput = true;
         return *this;
     }
-    Param& output() {
+    /// An output folder the step writes its files into.
+    Param& outputFolder() {
+        isOutput = outputIsFolder = true;
+        return *this;
+    }
+    /// An output file.
+    Param& outputFile() {
         isOutput = true;
         return *this;
     }

@@ -379,6 +379,7 @@ RunResult runPipeline(const Pipeline& pipeline, const RunOptions& options,
     const auto t0 = std::chrono::steady_clock::now();
     if (options.out.empty()) throw ParameterError("out", "an output folder is required");
     const std::string out = fs::absolute(options.out).lexically_normal().string();
+    io::requireWritableOutput(options.out, true);
     const std::string stepsDir = out + "/steps/";  // made by the first step that runs
     // --only: the step's index; the steps before it must be done.
     std::size_t only = pipeline.steps.size();

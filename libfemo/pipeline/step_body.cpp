@@ -33,7 +33,7 @@ class BodyStep final : public Step {
               "anterior=..");
         param("landmarks", &landmarks_, "Landmarks JSON of --from (femoral heads, L3/L4 disc)")
             .input();
-        param("out", &out_, "Output folder").need().output();
+        param("out", &out_, "Output folder").need().outputFolder();
     }
     std::string name() const override { return "body"; }
     std::string description() const override {

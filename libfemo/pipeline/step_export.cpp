@@ -39,7 +39,7 @@ class ExportStep final : public Step {
         param("no-compress", &noCompress_, "HDF5: no deflate");
         param("report", &report_, "Also write the export report (JSON) here");
         param("force", &force_, "Overwrite existing outputs");
-        param("out", &out_, "Output file").need().output();
+        param("out", &out_, "Output file").need().outputFile();
     }
     std::string name() const override { return "export"; }
     std::string description() const override {

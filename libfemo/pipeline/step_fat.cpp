@@ -46,7 +46,7 @@ class FatStep final : public Step {
         param("landmarks", &landmarks_, "Maternal landmarks (default: those the model carries)")
             .input();
         param("no-settle", &noSettle_, "Keep the sculpted layer (no gravity)");
-        param("out", &out_, "Output folder").need().output();
+        param("out", &out_, "Output folder").need().outputFolder();
     }
     std::string name() const override { return "fat"; }
     std::string description() const override {

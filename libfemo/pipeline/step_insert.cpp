@@ -106,7 +106,7 @@ class InsertStep final : public Step {
               "Stiffness of each landmark tether of --free-ufu, N/mm (default 50)")
             .field("tetherNPerMm");
         param("solver", &solver_, "FEM linear solver: cholmod (default), ldlt or cg");
-        param("out", &out_, "Output folder").need().output();
+        param("out", &out_, "Output folder").need().outputFolder();
     }
     std::string name() const override { return "insert"; }
     std::string description() const override {

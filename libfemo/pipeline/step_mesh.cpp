@@ -102,7 +102,7 @@ class MeshStep final : public Step {
               "Never fall back to Poisson when the PSS volume disagrees with the mask's");
         param("no-clamp", &noClamp_,
               "Do not clamp nested labels by their parent's level set (CSG intersection)");
-        param("out", &out_, "Output folder").need().output();
+        param("out", &out_, "Output folder").need().outputFolder();
     }
     std::string name() const override { return "mesh"; }
     std::string description() const override {

@@ -47,7 +47,7 @@ class PhantomStep final : public Step {
         param("holes", &holes_, "Number of small holes").field("realism.holes");
         param("missing-slab", &missingSlab_, "Slices emptied through the uterus")
             .field("realism.missingSlab");
-        param("out", &out_, "Output folder").need().output();
+        param("out", &out_, "Output folder").need().outputFolder();
     }
     std::string name() const override { return "phantom"; }
     std::string description() const override {

@@ -44,7 +44,7 @@ class PoseStep final : public Step {
         param("strict", &options_.strict, "A pose outside the joint limits is an error");
         param("allow-outside", &options_.allowOutside,
               "Keep a pose that cannot be fitted in the cavity");
-        param("out", &out_, "Output folder").need().output();
+        param("out", &out_, "Output folder").need().outputFolder();
     }
     std::string name() const override { return "pose"; }
     std::string description() const override {

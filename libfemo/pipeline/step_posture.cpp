@@ -37,7 +37,7 @@ class PostureStep final : public Step {
               "Least depth of the UFU under the skin, mm (default 10)")
             .field("marginMm");
         param("cell", &o.insert.cellMm, "FFD lattice cell, mm (default 10)").field("cellMm");
-        param("out", &out_, "Output folder").need().output();
+        param("out", &out_, "Output folder").need().outputFolder();
     }
     std::string name() const override { return "posture"; }
     std::string description() const override {

@@ -54,7 +54,7 @@ class RasterizeStep final : public Step {
             .field("meshVoxelMm");
         param("report", &report_, "Report JSON (default: <out without .vdb>.json)");
         param("force", &force_, "Overwrite existing outputs");
-        param("out", &out_, "Output labels.vdb").need().output();
+        param("out", &out_, "Output labels.vdb").need().outputFile();
     }
     std::string name() const override { return "rasterize"; }
     std::string description() const override {

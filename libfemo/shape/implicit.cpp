@@ -274,10 +274,27 @@ class HalfSpace final : public Shape {
 class Superquadric final : public Shape {
   public:
     Superquadric(const Vec3d& c, const Mat3d& r, const Vec3d& e, double e1, double e2)
-        : c_(c), r_(r), e_(e), e1_(e1), e2_(e2) {}
+        : c_(c), r_(r), e_(e), e1_(e1), e2_(e2), emin_(std::min({e[0], e[1], e[2]})) {
+        // M = max |grad g| over all of space. g + 1 is homogeneous of degree one about the
+        // centre, so grad g is homogeneous of degree zero: its largest norm over the space is
+        // its largest over one sphere of directions (sampled on a Fibonacci sphere, 2 % margin).
+        const double golden = M_PI * (3.0 - std::sqrt(5.0));
+        const int n = 8192;
+        for (int k = 0; k < n; ++k) {
+            const double z = 1.0 - (k + 0.5) * 2.0 / n, rho = std::sqrt(1.0 - z * z);
+            const Vec3d dir(rho * std::cos(golden * k), rho * std::sin(golden * k), z);
+            const Vec3d q(dir[0] * e_[0], dir[1] * e_[1], dir[2] * e_[2]);
+            gradMax_ = std::max(gradMax_, grad(q, 1e-4 * emin_).length());
+        }
+        gradMax_ *= 1.02;
+    }
     // g = F^(e1/2) - 1 is homogeneous of degree one about the centre (g + 1 scales like the
-    // radius), so g * (typical radius) approximates the distance; g / |grad g| is its
-    // first-order (Newton) distance, refined by one projection step.
+    // radius). Near the surface, g / |grad g| is its first-order (Newton) distance, refined by
+    // one projection step: within 1e-3 of the exact distance in the band the level sets use.
+    // Away from it that estimate changes many times faster than a distance (inside, where
+    // |grad g| depends on the direction, and far outside, where the projection lands anywhere),
+    // so the value there is g / M, M = max |grad g|: 1-Lipschitz, exact in sign, a lower bound
+    // of the distance's magnitude. The two are blended over [0.1, 0.2] * the least semi-axis.
     double g(const Vec3d& q) const {
         const double ax = std::abs(q[0] / e_[0]), ay = std::abs(q[1] / e_[1]),
                      az = std::abs(q[2] / e_[2]);
@@ -298,24 +315,24 @@ class Superquadric final : public Shape {
     double distance(const Vec3d& p) const override {
         const Vec3d d = p - c_;
         Vec3d q(d.dot(column(r_, 0)), d.dot(column(r_, 1)), d.dot(column(r_, 2)));
-        const double emin = std::min({e_[0], e_[1], e_[2]});
-        const double h = 1e-4 * emin;
+        const double h = 1e-4 * emin_;
         const double g0 = g(q);
-        Vec3d gr = grad(q, h);
-        double gl = gr.length();
-        if (!(gl > 1e-12)) return g0 * emin;
+        const double conservative = g0 / gradMax_;
+        const Vec3d gr = grad(q, h);
+        const double gl = gr.length();
+        if (!(gl > 1e-12)) return conservative;
         double dist = g0 / gl;
-        // one Newton refinement: project along the normal, add the residual distance there
+        const double away = std::abs(dist) / emin_;
+        if (away >= 0.2) return conservative;
         const Vec3d n = gr / gl;
         const Vec3d q1 = q - n * dist;
-        const double g1 = g(q1);
         const Vec3d gr1 = grad(q1, h);
         const double gl1 = gr1.length();
-        if (gl1 > 1e-12) dist += g1 / gl1;
-        // far from the surface the estimate may overshoot; g * min semi-axis is a lower
-        // bound of |distance| magnitude for points outside, keep the estimate finite
-        if (!std::isfinite(dist)) return g0 * emin;
-        return dist;
+        if (gl1 > 1e-12) dist += g(q1) / gl1;
+        if (!std::isfinite(dist)) return conservative;
+        if (away <= 0.1) return dist;
+        const double w = (0.2 - away) / 0.1;
+        return w * dist + (1.0 - w) * conservative;
     }
     BBoxd bounds() const override {
         Vec3d h;
@@ -325,13 +342,17 @@ class Superquadric final : public Shape {
         }
         return BBoxd(c_ - h, c_ + h);
     }
-    double lipschitz() const override { return 1.5; }
+    // Measured (tests/test_lipschitz, 48^3 samples reaching one shape size beyond the bounds):
+    // at most 1.03 for rounded to boxy exponents (<= 1), up to 2.74 for pinched ones (1.9),
+    // whose first-order estimate is poor near their cusps.
+    double lipschitz() const override { return std::max(e1_, e2_) <= 1.0 ? 1.5 : 4.0; }
 
   private:
     Vec3d c_;
     Mat3d r_;
     Vec3d e_;
-    double e1_, e2_;
+    double e1_, e2_, emin_;
+    double gradMax_ = 0.0;
 };
 
 class Union final : public Shape {
@@ -369,14 +390,16 @@ class Union final : public Shape {
             v = c_[best]->distance(p);
             for (std::size_t i = 0; i < n; ++i) {
                 if (i == best) continue;
-                if (lower[i] / c_[i]->lipschitz() >= v + k_) continue;
+                // Only outside a child's box is the box distance a lower bound of its value.
+                if (lower[i] > 0.0 && lower[i] / c_[i]->lipschitz() >= v + k_) continue;
                 v = smoothMin(v, c_[i]->distance(p), k_);
             }
             return v;
         }
         bool first = true;
         for (std::size_t i = 0; i < n; ++i) {
-            if (!first && distanceToBox(boxes_[i], p) / c_[i]->lipschitz() >= v + k_) continue;
+            const double lowerBound = first ? 0.0 : distanceToBox(boxes_[i], p);
+            if (lowerBound > 0.0 && lowerBound / c_[i]->lipschitz() >= v + k_) continue;
             const double d = c_[i]->distance(p);
             v = first ? d : smoothMin(v, d, k_);
             first = false;
@@ -432,8 +455,10 @@ class Subtraction final : public Shape {
     double distance(const Vec3d& p) const override {
         double v = a_->distance(p);
         for (std::size_t i = 0; i < holes_.size(); ++i) {
-            // hole value >= box distance / L: if that already exceeds -v the hole cannot win
-            if (distanceToBox(boxes_[i], p) / holes_[i]->lipschitz() >= -v) continue;
+            // Outside the hole's box its value is >= the box distance / L: if that already
+            // exceeds -v the hole cannot win. Inside the box (the hole itself) it always may.
+            const double box = distanceToBox(boxes_[i], p);
+            if (box > 0.0 && box / holes_[i]->lipschitz() >= -v) continue;
             v = std::max(v, -holes_[i]->distance(p));
         }
         return v;

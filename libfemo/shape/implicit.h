@@ -4,11 +4,13 @@
 ///
 /// Every shape answers distance(p): negative inside, world millimetres. The primitives are
 /// exact Euclidean signed distances (sphere, capsule, round cone, oriented box, half-space,
-/// ellipsoid by Eberly's robust root finder), except the superquadric whose value is the
-/// first-order distance g/|grad g| refined by one Newton step (error O(d^2 * curvature), exact
-/// on the surface). CSG keeps the zero set exact: union = min, intersection = max, subtraction =
-/// max(a, -b); the smooth union is Quilez's polynomial smooth minimum, whose zero set is the
-/// blended surface and whose value is 1-Lipschitz (a convex combination of the gradients).
+/// ellipsoid by Eberly's robust root finder), except the superquadric whose value near its
+/// surface is the first-order distance g/|grad g| refined by one Newton step (error
+/// O(d^2 * curvature), exact on the surface) and, beyond a fifth of its least semi-axis, the
+/// conservative g / max|grad g| (exact in sign, 1-Lipschitz). CSG keeps the zero set exact: union =
+/// min, intersection = max, subtraction = max(a, -b); the smooth union is Quilez's polynomial
+/// smooth minimum, whose zero set is the blended surface and whose value is 1-Lipschitz (a convex
+/// combination of the gradients).
 ///
 /// Every shape also has conservative world bounds of its inside region, which the samplers use
 /// to skip work, and a Lipschitz constant (1 for exact distances) used to cull whole blocks:
