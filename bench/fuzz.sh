@@ -3,7 +3,8 @@
 # FUZZ_BUILD: a build configured by scripts/test (clang, FEMO_BUILD_FUZZERS, ASan and UBSan;
 # default build-asan/). Each fuzz_<name> runs for SECONDS from the seed corpus fuzz/corpus/<name>,
 # its new inputs kept in WORK/<name>/corpus and its findings in WORK/<name>/findings. Prints one
-# JSON object: per target the executions, executions per second, the corpus size reached and
+# JSON object (fuzz/smoke.sh runs each: the per-target options, the leak suppressions): per
+# target the executions, executions per second, the corpus size reached and
 # the findings (the files libFuzzer wrote: crash-, leak-, timeout-, oom-).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
@@ -19,9 +20,8 @@ for t in "${targets[@]}"; do
   name=${t#fuzz_}
   mkdir -p "$work/$name/corpus" "$work/$name/findings"
   set +e
-  "$build/fuzz/$t" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2560 \
-    -print_final_stats=1 -artifact_prefix="$work/$name/findings/" \
-    "$work/$name/corpus" "$root/fuzz/corpus/$name" > "$work/$name/log" 2>&1
+  "$root/fuzz/smoke.sh" "$build/fuzz/$t" "$seconds" "$work/$name" "$root/fuzz/corpus/$name" \
+    > "$work/$name/log" 2>&1
   echo $? > "$work/$name/status"
   set -e
 done

@@ -21,6 +21,10 @@ if(NOT FEMO_BUILD_FUZZERS)
   add_library(fuzz_replay_main OBJECT ${CMAKE_CURRENT_SOURCE_DIR}/replay_main.cpp)  # compiled once
 endif()
 
+# fuzz/trusts_sizes.txt: targets run with allocator_may_return_null=1 (the file says why).
+file(STRINGS ${CMAKE_CURRENT_SOURCE_DIR}/trusts_sizes.txt FEMO_FUZZ_TRUSTS_SIZES REGEX "^[a-z]+$")
+set(FEMO_FUZZ_LSAN "LSAN_OPTIONS=suppressions=${PROJECT_SOURCE_DIR}/cmake/lsan-suppressions.txt")
+
 file(GLOB FEMO_FUZZ_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_*.cpp)
 foreach(source ${FEMO_FUZZ_SOURCES})
   get_filename_component(file ${source} NAME_WE)
@@ -47,7 +51,14 @@ foreach(source ${FEMO_FUZZ_SOURCES})
     add_executable(${target} $<TARGET_OBJECTS:fuzz_${name}_unit>)
     target_link_options(${target} PRIVATE -fsanitize=fuzzer)
     # -runs=0: run every input once and stop.
-    add_test(NAME FuzzReplay.${name} COMMAND ${target} -runs=0 ${inputs})
+    set(replayArgs -runs=0)
+    set(asan "ASAN_OPTIONS=detect_leaks=1:abort_on_error=1")
+    if(name IN_LIST FEMO_FUZZ_TRUSTS_SIZES)
+      list(APPEND replayArgs -malloc_limit_mb=0)
+      set(asan "${asan}:allocator_may_return_null=1")
+    endif()
+    add_test(NAME FuzzReplay.${name} COMMAND ${target} ${replayArgs} ${inputs})
+    set_tests_properties(FuzzReplay.${name} PROPERTIES ENVIRONMENT "${asan};${FEMO_FUZZ_LSAN}")
     set(work ${CMAKE_CURRENT_BINARY_DIR}/work/${name})
     add_test(NAME FuzzSmoke.${name}
       COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/smoke.sh $<TARGET_FILE:${target}>

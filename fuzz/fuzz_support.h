@@ -43,9 +43,11 @@ inline void writeBytes(const std::string& path, const std::uint8_t* data, std::s
     }
 }
 
-/// @brief Limits small enough that a reader which honours them never asks for more than
-/// libFuzzer's default 2 GB malloc limit: an allocation over it means a reader trusted a header.
+/// @brief The fuzzing set-up: limits small enough that a reader which honours them never asks for
+/// more than libFuzzer's default 2 GB malloc limit: an allocation over it means a reader trusted a
+/// header.
 inline void useFuzzLimits() {
+    setenv("FEMO_THIRD_PARTY_STDERR", "1", 1);  // a crash report inside ITK stays visible
     ResourceLimits limits;
     limits.maxVoxels = std::uint64_t{1} << 26;        // 64 Mi voxels: 256 MB of int32 labels
     limits.maxMeshElements = std::uint64_t{1} << 22;  // 4 Mi vertices or faces

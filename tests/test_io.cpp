@@ -426,7 +426,8 @@ TEST(Mesh, BadMeshesGiveOneLineErrors) {
     const std::pair<std::string, std::string> cases[] = {
         {"range.obj", "face 0 refers to vertex 3 but there are only 3 vertices"},
         {"nan.obj", "vertex 1 has a NaN or infinite coordinate"},
-        {"trunc.ply", "PLY: file is truncated"},
+        {"trunc.ply",
+         "PLY: file is truncated (the header promises at least 37 bytes of data, 2 follow it)"},
         {"short.stl", "STL: facet without 3 vertices"},
         {"missing.ply", "no such file"}};
     for (const auto& [name, reason] : cases) {

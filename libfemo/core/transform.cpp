@@ -40,8 +40,13 @@ openvdb::math::Transform::Ptr makeTransform(const ImageGeometry& g) {
     }
     // An AffineMap keeps the matrix exactly as given (createLinearTransform would simplify to
     // scale maps, which is fine too, but the affine form round-trips oblique matrices bit for bit).
-    auto map = std::make_shared<openvdb::math::AffineMap>(m);
-    return std::make_shared<openvdb::math::Transform>(map);
+    try {
+        auto map = std::make_shared<openvdb::math::AffineMap>(m);
+        return std::make_shared<openvdb::math::Transform>(map);
+    } catch (const openvdb::ArithmeticError&) {
+        // OpenVDB's own, stricter test (a nearly singular spacing-times-direction matrix).
+        throw InvalidInput("", "voxel axes are nearly singular (spacing times direction)");
+    }
 }
 
 ImageGeometry geometryFromTransform(const openvdb::math::Transform& transform,

@@ -133,7 +133,8 @@ StrokeSet strokesFromJson(const nlohmann::json& j, const std::string& file) {
 }
 
 StrokeSet readStrokes(const std::string& path) {
-    StrokeSet s = strokesFromJson(io::readJson(path), path);
+    StrokeSet s =
+        io::readJsonWith(path, [&](const nlohmann::json& j) { return strokesFromJson(j, path); });
     if (s.name.empty()) s.name = std::filesystem::path(path).stem().string();
     return s;
 }

@@ -106,7 +106,7 @@ PoseSpec poseFromJson(const nlohmann::json& doc, const std::string& name) {
 }
 
 PoseSpec readPoseFile(const std::string& path) {
-    return poseFromJson(io::readJson(path), path);
+    return io::readJsonWith(path, [&](const nlohmann::json& j) { return poseFromJson(j, path); });
 }
 
 nlohmann::json poseToJson(const Pose& pose) {
@@ -195,8 +195,8 @@ std::vector<int> ikChain(const std::string& effector) {
     throw InvalidInput(effector, "not an IK end effector (hand_l, hand_r, foot_l, foot_r, head)");
 }
 
-std::vector<IkTarget> readIkTargets(const std::string& path) {
-    const nlohmann::json doc = io::readJson(path);
+namespace {
+std::vector<IkTarget> ikTargetsFromJson(const nlohmann::json& doc, const std::string& path) {
     if (!doc.is_object() || !doc.contains("targets") || !doc["targets"].is_object())
         throw IoError(path, "IK targets need a \"targets\" object {effector: [x, y, z]}");
     for (const auto& [key, unused] : doc.items())
@@ -212,6 +212,12 @@ std::vector<IkTarget> readIkTargets(const std::string& path) {
     }
     if (out.empty()) throw IoError(path, "no targets");
     return out;
+}
+}  // namespace
+
+std::vector<IkTarget> readIkTargets(const std::string& path) {
+    return io::readJsonWith(
+        path, [&](const nlohmann::json& doc) { return ikTargetsFromJson(doc, path); });
 }
 
 std::vector<IkResult> solveIk(const Armature& armature, Pose& pose,

@@ -219,7 +219,9 @@ Eigen::Isometry3d fitInside(const std::vector<openvdb::Vec3s>& points,
             Eigen::Matrix<double, 6, 6> A = Eigen::Matrix<double, 6, 6>::Zero();
             Eigen::Matrix<double, 6, 1> b = Eigen::Matrix<double, 6, 1>::Zero();
         };
-        const Acc a = tbb::parallel_reduce(
+        // Deterministic: floating sums in a fixed order whatever the thread count (the fit's
+        // last digits otherwise moved the cord's path by centimetres between runs).
+        const Acc a = tbb::parallel_deterministic_reduce(
             tbb::blocked_range<std::size_t>(0, p.size(), 2048), Acc{},
             [&](const auto& r, Acc acc) {
                 Probe probe(cavity);

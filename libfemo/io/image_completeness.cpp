@@ -3,6 +3,7 @@
 #include <zlib.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -138,7 +139,9 @@ void checkNifti(const std::string& path, std::uint64_t imageBytes) {
     }
     std::uint64_t voxOffset = 0;
     if (sizeofHdr == 348) {
-        voxOffset = std::uint64_t(std::max(0.0f, readAt<float>(head, 108, swap)));
+        // A float from the file: NaN, negative or beyond 2^64 must not reach the conversion.
+        const float offset = readAt<float>(head, 108, swap);
+        voxOffset = !(offset > 0.0f) ? 0 : offset >= 1.8e19f ? UINT64_MAX : std::uint64_t(offset);
     } else if (sizeofHdr == 540) {
         if (head.size() < 540) throw IoError(path, "truncated: the NIfTI-2 header is incomplete");
         voxOffset = std::uint64_t(std::max<std::int64_t>(0, readAt<std::int64_t>(head, 168, swap)));
@@ -151,7 +154,11 @@ void checkNifti(const std::string& path, std::uint64_t imageBytes) {
     if (!pair) return requireBytes(path, total >= voxOffset ? total - voxOffset : 0, imageBytes);
     // A header/image pair: the voxels are in the .img beside the .hdr.
     std::string img = path;
-    img.replace(lower(img).rfind(".hdr"), 4, ".img");
+    const auto hdr = lower(img).rfind(".hdr");
+    if (hdr == std::string::npos)
+        throw IoError(path, "the NIfTI header is of a .hdr/.img pair (magic '" + magic +
+                                "'), but the file is not a .hdr");
+    img.replace(hdr, 4, ".img");
     if (!fs::exists(img)) throw IoError(img, "the image file of the NIfTI pair is missing");
     requireBytes(img, payloadBytes(img, voxOffset, endsWith(lower(img), ".gz")), imageBytes);
 }
@@ -249,6 +256,53 @@ void checkMeta(const std::string& path, std::uint64_t imageBytes) {
 }
 
 }  // namespace
+
+void requireFiniteNiftiGeometry(const std::string& path) {
+    const std::string name = std::filesystem::path(path).filename().string();
+    const bool gz = endsWith(name, ".nii.gz") || endsWith(name, ".hdr.gz");
+    if (!gz && !endsWith(name, ".nii") && !endsWith(name, ".hdr")) return;
+    std::string head;
+    if (gz) {
+        gzFile f = gzopen(path.c_str(), "rb");
+        if (!f) return;  // ITK says why
+        head.resize(540);
+        const int n = gzread(f, head.data(), 540);
+        gzclose(f);
+        head.resize(n > 0 ? std::size_t(n) : 0);
+    } else {
+        head = readHead(path, 540);
+    }
+    if (head.size() < 348) return;  // the completeness check says "truncated"
+    std::int32_t sizeofHdr = readAt<std::int32_t>(head, 0, false);
+    bool swap = false;
+    if (sizeofHdr != 348 && sizeofHdr != 540) {
+        swap = true;
+        sizeofHdr = readAt<std::int32_t>(head, 0, true);
+    }
+    // Field offsets of nifti1.h and nifti2.h (pixdim[1..3], quatern_b..qoffset_z, srow_x..z).
+    struct Field {
+        const char* name;
+        std::size_t at1, at2;
+        int count;
+    };
+    static const Field fields[] = {{"pixdim", 80, 112, 3},   {"quatern", 256, 352, 3},
+                                   {"qoffset", 268, 376, 3}, {"srow_x", 280, 400, 4},
+                                   {"srow_y", 296, 432, 4},  {"srow_z", 312, 464, 4}};
+    for (const Field& f : fields) {
+        for (int k = 0; k < f.count; ++k) {
+            double v = 0.0;
+            if (sizeofHdr == 348) {
+                v = readAt<float>(head, f.at1 + 4 * k, swap);
+            } else if (sizeofHdr == 540 && head.size() >= 540) {
+                v = readAt<double>(head, f.at2 + 8 * k, swap);
+            } else {
+                return;
+            }
+            if (!std::isfinite(v))
+                throw IoError(path, std::string("the NIfTI header's ") + f.name + " is not finite");
+        }
+    }
+}
 
 void requireCompleteImage(const std::string& path, std::uint64_t imageBytes) {
     const std::string name = lower(path);

@@ -17,4 +17,10 @@ namespace femo::io {
 /// @throw femo::IoError "truncated: ... of ... bytes of image data" or "corrupt compressed data"
 void requireCompleteImage(const std::string& path, std::uint64_t imageBytes);
 
+/// @brief For a NIfTI file (.nii, .nii.gz, .hdr): refuse a header whose voxel sizes,
+/// quaternion, offsets or affine rows are not finite, before ITK reads it (ITK's orientation
+/// code then aborts the process in vnl's SVD). Other files pass.
+/// @throw femo::IoError "the NIfTI header's <field> is not finite"
+void requireFiniteNiftiGeometry(const std::string& path);
+
 }  // namespace femo::io

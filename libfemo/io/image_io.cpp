@@ -46,6 +46,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <limits>
 
@@ -97,9 +98,13 @@ void silenceThirdPartyMessages() {
 /// Standard error pointed at /dev/null while ITK reads a header or voxels: nifticlib prints
 /// some errors ("** ERROR: nifti_convert_nhdr2nim: bad datatype") whatever its debug level.
 /// femo's own line follows from the exception, after the stream is restored.
+/// FEMO_THIRD_PARTY_STDERR=1 keeps the stream (the fuzz targets set it: a sanitizer's report of
+/// a crash inside ITK must not go to /dev/null).
 class QuietStderr {
   public:
     QuietStderr() {
+        static const bool keep = std::getenv("FEMO_THIRD_PARTY_STDERR") != nullptr;
+        if (keep) return;
         std::fflush(stderr);
         saved_ = dup(2);
         const int null = open("/dev/null", O_WRONLY);
@@ -126,7 +131,12 @@ itk::ImageIOBase::Pointer openImageIO(const std::string& path) {
     const QuietStderr quiet;
     auto imageIO = itk::ImageIOFactory::CreateImageIO(
         path.c_str(), itk::ImageIOFactory::IOFileModeEnum::ReadMode);
-    if (!imageIO) throw IoError(path, "not an image femo can read (NIfTI, NRRD, MetaImage)");
+    // ITK chooses its reader by content; only these three are femo's (its PNG reader aborts
+    // the process on a corrupt PNG, whatever the file is called).
+    const std::string reader = imageIO ? imageIO->GetNameOfClass() : "";
+    if (reader != "NiftiImageIO" && reader != "NrrdImageIO" && reader != "MetaImageIO")
+        throw IoError(path, "not an image femo can read (NIfTI, NRRD, MetaImage)");
+    requireFiniteNiftiGeometry(path);
     imageIO->SetFileName(path);
     try {
         imageIO->ReadImageInformation();
@@ -192,6 +202,10 @@ void applyGeometry(ImageT& image, const ImageGeometry& g) {
     image.SetDirection(direction);
 }
 
+/// ITK's readers allocate what a header says (MetaIO: CompressedDataSize) before reading it.
+constexpr const char* kUnallocatable =
+    "the header claims more data than can be allocated (a corrupt header?)";
+
 template <typename PixelT>
 typename itk::Image<PixelT, kDim>::Pointer readScalar(const std::string& path) {
     using ImageT = itk::Image<PixelT, kDim>;
@@ -202,6 +216,8 @@ typename itk::Image<PixelT, kDim>::Pointer readScalar(const std::string& path) {
         reader->Update();
     } catch (const itk::ExceptionObject& e) {
         throw IoError(path, itkReason(e, path));
+    } catch (const std::bad_alloc&) {
+        throw IoError(path, kUnallocatable);
     }
     return reader->GetOutput();
 }
@@ -334,24 +350,24 @@ bool isImagePath(const std::string& path) {
            ext == ".nhdr" || ext == ".mha" || ext == ".mhd";
 }
 
-ImageInfo probeImage(const std::string& path) {
-    auto io = openImageIO(path);
+namespace {
+ImageInfo probeOpenedImage(const std::string& path, itk::ImageIOBase& io) {
     // The header's claim, before ITK or the completeness check allocates or reads for it.
-    std::uint64_t values = std::max<std::uint64_t>(io->GetNumberOfComponents(), 1);
-    for (unsigned d = 0; d < io->GetNumberOfDimensions(); ++d)
-        values = saturatingProduct(values, io->GetDimensions(d));
+    std::uint64_t values = std::max<std::uint64_t>(io.GetNumberOfComponents(), 1);
+    for (unsigned d = 0; d < io.GetNumberOfDimensions(); ++d)
+        values = saturatingProduct(values, io.GetDimensions(d));
     checkVoxelCount(path, values, "the header");
     // ITK pads a file cut short with zeros (or warns and goes on): refuse it first.
-    requireCompleteImage(path, std::uint64_t(io->GetImageSizeInBytes()));
-    if (io->GetNumberOfDimensions() != 3 &&
-        !(io->GetNumberOfDimensions() == 4 && io->GetDimensions(3) == 1)) {
-        throw IoError(path, "not a 3-D image (" + std::to_string(io->GetNumberOfDimensions()) +
+    requireCompleteImage(path, std::uint64_t(io.GetImageSizeInBytes()));
+    if (io.GetNumberOfDimensions() != 3 &&
+        !(io.GetNumberOfDimensions() == 4 && io.GetDimensions(3) == 1)) {
+        throw IoError(path, "not a 3-D image (" + std::to_string(io.GetNumberOfDimensions()) +
                                 " dimensions)");
     }
     ImageInfo info;
-    info.componentType = itk::ImageIOBase::GetComponentTypeAsString(io->GetComponentType());
-    info.components = static_cast<int>(io->GetNumberOfComponents());
-    info.integer = isIntegerComponent(io->GetComponentType());
+    info.componentType = itk::ImageIOBase::GetComponentTypeAsString(io.GetComponentType());
+    info.components = static_cast<int>(io.GetNumberOfComponents());
+    info.integer = isIntegerComponent(io.GetComponentType());
     // Geometry from the reader of a 1-voxel-cheap path: read the header through a float
     // image reader's information pass (same origin/spacing/direction conventions as reading).
     using ImageT = itk::Image<float, kDim>;
@@ -364,7 +380,24 @@ ImageInfo probeImage(const std::string& path) {
         throw IoError(path, itkReason(e, path));
     }
     info.geometry = geometryOfImage(*reader->GetOutput());
+    try {
+        makeTransform(info.geometry);  // refused here, with the file named, not when gridded
+    } catch (const InvalidInput& e) {
+        throw IoError(path, e.reason());
+    }
     return info;
+}
+
+}  // namespace
+
+ImageInfo probeImage(const std::string& path) {
+    auto io = openImageIO(path);
+    try {
+        return probeOpenedImage(path, *io);
+    } catch (const itk::ExceptionObject& e) {
+        // A header ITK parsed but cannot size (an unknown component type, ...).
+        throw IoError(path, itkReason(e, path));
+    }
 }
 
 openvdb::Int32Grid::Ptr readLabelImage(const std::string& path, bool allowEmpty) {
@@ -390,6 +423,8 @@ openvdb::Int32Grid::Ptr readLabelImage(const std::string& path, bool allowEmpty)
             reader->Update();
         } catch (const itk::ExceptionObject& e) {
             throw IoError(path, itkReason(e, path));
+        } catch (const std::bad_alloc&) {
+            throw IoError(path, kUnallocatable);
         }
         auto image = reader->GetOutput();
         const ImageGeometry g = geometryOfImage(*image);

@@ -50,6 +50,9 @@ Landmarks readSlicerMarkups(const std::string& path, const nlohmann::json& doc) 
     return lm;
 }
 
+Landmarks readLandmarksJson(const std::string& path, const nlohmann::json& doc,
+                            const Frame* frameOverride);
+
 }  // namespace
 
 const openvdb::Vec3d& Landmarks::at(const std::string& name) const {
@@ -59,7 +62,14 @@ const openvdb::Vec3d& Landmarks::at(const std::string& name) const {
 }
 
 Landmarks readLandmarks(const std::string& path, const Frame* frameOverride) {
-    const nlohmann::json doc = readJson(path);
+    return readJsonWith(path, [&](const nlohmann::json& doc) {
+        return readLandmarksJson(path, doc, frameOverride);
+    });
+}
+
+namespace {
+Landmarks readLandmarksJson(const std::string& path, const nlohmann::json& doc,
+                            const Frame* frameOverride) {
     if (!doc.is_object()) throw IoError(path, "landmarks: expected a JSON object");
     Landmarks lm;
     if (doc.contains("markups")) {
@@ -84,6 +94,7 @@ Landmarks readLandmarks(const std::string& path, const Frame* frameOverride) {
     if (lm.points.empty()) throw IoError(path, "no landmarks in the file");
     return lm;
 }
+}  // namespace
 
 void writeLandmarks(const std::string& path, const Landmarks& landmarks,
                     const nlohmann::json& extra) {

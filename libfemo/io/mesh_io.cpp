@@ -292,10 +292,17 @@ TriangleMesh readPly(const std::string& path, const std::string& data) {
                 const auto& prop = e.properties[k];
                 if (prop.list) {
                     const double count = reader.read(prop.countType);
-                    if (count < 0 || count > 1e6) throw IoError(path, "PLY: bad list length");
+                    if (!(count >= 0 && count <= 1e6))  // NaN too
+                        throw IoError(path, "PLY: bad list length");
                     poly.clear();
-                    for (int c = 0; c < int(count); ++c)
-                        poly.push_back(static_cast<long long>(reader.read(prop.type)));
+                    for (int c = 0; c < int(count); ++c) {
+                        // A double from the file: only then an index (addPolygon checks range).
+                        const double index = reader.read(prop.type);
+                        if (!(std::abs(index) < 9.0e18))
+                            throw IoError(path, "PLY: face " + std::to_string(faceNo) +
+                                                    " has a non-integer or huge index");
+                        poly.push_back(static_cast<long long>(index));
+                    }
                     if (e.name == "face" && int(k) == iface) addPolygon(mesh, poly, path, faceNo++);
                 } else {
                     const double v = reader.read(prop.type);

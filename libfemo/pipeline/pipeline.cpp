@@ -188,9 +188,8 @@ void resolveInputs(const Step& step, nlohmann::json& options, const fs::path& ba
 
 }  // namespace
 
-Pipeline readPipeline(const std::string& path) {
-    io::requireFile(path);
-    const nlohmann::json j = io::readJson(path);
+namespace {
+Pipeline pipelineFromJson(const nlohmann::json& j, const std::string& path) {
     if (!j.is_object()) throw InvalidInput(path, "a pipeline is a JSON object");
     for (const auto& [k, v] : j.items())
         if (!kTopKeys.count(k))
@@ -281,6 +280,13 @@ Pipeline readPipeline(const std::string& path) {
         advance(state, *step, "<" + spec.name + ">", {{"files", nlohmann::json::array()}});
     }
     return p;
+}
+}  // namespace
+
+Pipeline readPipeline(const std::string& path) {
+    io::requireFile(path);
+    return io::readJsonWith(path,
+                            [&](const nlohmann::json& j) { return pipelineFromJson(j, path); });
 }
 
 namespace {
