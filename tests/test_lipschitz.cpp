@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <string>
 #include <vector>
 
@@ -91,6 +92,8 @@ TEST(ShapeLipschitz, NoShapeChangesFasterThanItsDeclaredBound) {
     for (const auto& [name, shape] : cases()) {
         const double measured = measuredLipschitz(*shape, farRegion(*shape), 48);
         RecordProperty(name, std::to_string(measured));
+        std::printf("lipschitz %-28s measured %.4f declared %.1f\n", name.c_str(), measured,
+                    shape->lipschitz());                        // the README's figures
         EXPECT_LE(measured, shape->lipschitz() * (1.0 + 1e-4))  // finite-difference rounding
             << name << ": measured " << measured << ", declared " << shape->lipschitz();
         // Exact distances are 1-Lipschitz and attain it (a distance grows at unit rate).

@@ -343,8 +343,8 @@ class Superquadric final : public Shape {
         return BBoxd(c_ - h, c_ + h);
     }
     // Measured (tests/test_lipschitz, 48^3 samples reaching one shape size beyond the bounds):
-    // at most 1.03 for rounded to boxy exponents (<= 1), up to 2.74 for pinched ones (1.9),
-    // whose first-order estimate is poor near their cusps.
+    // at most 1.40 for rounded to boxy exponents (<= 1; 1.03 on the phantom's trunk), up to
+    // 2.74 for pinched ones (1.9), whose first-order estimate is poor near their cusps.
     double lipschitz() const override { return std::max(e1_, e2_) <= 1.0 ? 1.5 : 4.0; }
 
   private:
