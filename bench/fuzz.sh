@@ -5,8 +5,10 @@
 # its new inputs kept in WORK/<name>/corpus and its findings in WORK/<name>/findings. Prints one
 # JSON object (fuzz/smoke.sh runs each: the per-target options, the leak suppressions): per
 # target the executions, executions per second, the corpus size reached and
-# the findings (the files libFuzzer wrote: crash-, leak-, timeout-, oom-).
+# the findings (the files libFuzzer wrote: crash-, leak-, timeout-, oom-). The seed of the
+# mutations is libFuzzer's choice unless FEMO_FUZZ_SEED is set (CI's short runs use seed 1).
 set -euo pipefail
+export FEMO_FUZZ_SEED="${FEMO_FUZZ_SEED:-0}"
 root="$(cd "$(dirname "$0")/.." && pwd)"
 seconds="${1:?usage: bench/fuzz.sh SECONDS [FUZZ_BUILD] [WORK]}"
 build="${2:-$root/build-asan}"

@@ -297,11 +297,18 @@ TEST(LabelImage, BadInputsGiveOneLineErrors) {
     empty->setTransform(femo::makeTransform(g));
     femo::io::writeLabelImage(dir.file("empty.nrrd"), *empty, g);
     writeText(dir.file("garbage.mha"), "this is not an image\n");
+    // MetaIO reads NDims values per dimension field: a negative NDims made it loop for ever.
+    const std::string metaTail =
+        "\nDimSize = 6 5 4\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n";
+    writeText(dir.file("negdims.mha"), "ObjectType = Image\nNDims = -3" + metaTail);
+    writeText(dir.file("elevendims.mhd"), "ObjectType = Image\nNDims = 11" + metaTail);
     const std::pair<std::string, std::string> cases[] = {
         {"missing.nii", "no such file"},
         {"trunc.nii.gz", "not an image femo can read (NIfTI, NRRD, MetaImage)"},
         {"empty.nrrd", "label map has no labels (every voxel is 0)"},
-        {"garbage.mha", "not an image femo can read (NIfTI, NRRD, MetaImage)"}};
+        {"garbage.mha", "not an image femo can read (NIfTI, NRRD, MetaImage)"},
+        {"negdims.mha", "the MetaImage header's NDims '-3' is not 1 to 10"},
+        {"elevendims.mhd", "the MetaImage header's NDims '11' is not 1 to 10"}};
     for (const auto& [name, reason] : cases) {
         const std::string path = dir.file(name);
         const auto r = runFemo("slice " + path + " --axis axial --out " + dir.file("v.png"));

@@ -647,6 +647,77 @@ TEST(Sim, ChordMethodAndLinearResponseAgreeWithFullNewton) {
     EXPECT_EQ(solver.positions(), L.restPositions());  // the state is unchanged
 }
 
+// The element state kept between linearResponse() and step() (and from one step to the next)
+// is the state a fresh evaluation gives: the same sequence with the cache dropped before every
+// call (setPositions to the same positions) gives bit-identical positions.
+TEST(Sim, KeptEvaluationGivesTheSameStepsAsAFreshOne) {
+    HexLattice L = block(6, 3, 3, 10.0);
+    L.fixWhere([](const Vec3d& p) { return p[0] < 1e-9; });
+    std::vector<Vec3d> f(L.nodeCount(), Vec3d(0.0));
+    for (std::size_t n = 0; n < L.nodeCount(); ++n)
+        if (L.restPositions()[n][0] > 59.0) f[n] = Vec3d(0.0, 0.0, -2.0);
+    CorotationalOptions o;
+    o.linearSolver = LinearSolverKind::Cholmod;
+    o.maxIterations = 2;
+    o.chordContraction = 0.9;
+    CorotationalSolver kept(L, o), fresh(L, o);
+    int factorisations = 0;
+    for (int k = 1; k <= 4; ++k) {
+        std::vector<Vec3d> fk(f.size());
+        for (std::size_t n = 0; n < f.size(); ++n) fk[n] = double(k) * f[n];
+        const auto uk = kept.linearResponse(fk);
+        fresh.setPositions(fresh.positions());
+        const auto uf = fresh.linearResponse(fk);
+        EXPECT_EQ(uk, uf) << "response " << k;
+        const StepReport rk = kept.step(fk);
+        fresh.setPositions(fresh.positions());
+        const StepReport rf = fresh.step(fk);
+        EXPECT_EQ(kept.positions(), fresh.positions()) << "step " << k;
+        EXPECT_EQ(rk.iterations, rf.iterations);
+        EXPECT_EQ(rk.residualNorm, rf.residualNorm);
+        factorisations += rk.factorisations;
+    }
+    double moved = 0.0;
+    for (std::size_t n = 0; n < L.nodeCount(); ++n)
+        moved = std::max(moved, (kept.positions()[n] - L.restPositions()[n]).length());
+    EXPECT_GT(moved, 1.0);
+    EXPECT_LT(factorisations, 8);  // the chord method reused a factorisation
+}
+
+// TrilinearMap::invert is the inverse of the trilinear shape-function map (Hughes 3.5) on a
+// distorted hexahedron, and refuses points outside it.
+TEST(Sim, TrilinearMapInvertsTheShapeFunctionMap) {
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<double> jitter(-2.0, 2.0), unit(0.0, 1.0);
+    for (int trial = 0; trial < 20; ++trial) {
+        std::array<Vec3d, 8> x;
+        for (int a = 0; a < 8; ++a)
+            x[a] =
+                Vec3d(10.0 * kHexCorner[a][0] + jitter(rng), 10.0 * kHexCorner[a][1] + jitter(rng),
+                      10.0 * kHexCorner[a][2] + jitter(rng));
+        const TrilinearMap map(x);
+        const auto forward = [&](const Vec3d& xi) {
+            Vec3d p(0.0);
+            for (int a = 0; a < 8; ++a) {
+                double n = 1.0;
+                for (int k = 0; k < 3; ++k) n *= kHexCorner[a][k] ? xi[k] : 1.0 - xi[k];
+                p += n * x[a];
+            }
+            return p;
+        };
+        for (int k = 0; k < 10; ++k) {
+            const Vec3d truth(unit(rng), unit(rng), unit(rng));
+            Vec3d xi(0.5);
+            ASSERT_TRUE(map.invert(forward(truth), xi)) << trial;
+            EXPECT_LT((xi - truth).length(), 1e-9);
+        }
+        Vec3d xi(0.5);
+        EXPECT_FALSE(map.invert(forward(Vec3d(1.3, 0.5, 0.5)), xi));
+        xi = Vec3d(0.5);
+        EXPECT_FALSE(map.invert(forward(Vec3d(0.5, -0.2, 0.5)), xi));
+    }
+}
+
 // The pulled-back level set of a sphere under an affine lattice map (which the trilinear FFD
 // reproduces exactly) has its zero set on the mapped sphere, the ellipsoid, and the
 // incremental PulledBackLevelSet agrees with the one-shot pull-back.

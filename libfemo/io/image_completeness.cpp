@@ -3,7 +3,9 @@
 #include <zlib.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -123,6 +125,50 @@ std::uint64_t payloadBytes(const std::string& path, std::uint64_t offset, bool c
     return n > offset ? n - offset : 0;
 }
 
+/// How a NIfTI header is laid out: its version (1: 348 bytes, also Analyze 7.5; 2: 540
+/// bytes; 0: fewer than 348 bytes) and whether its numbers are byte-swapped.
+struct NiftiLayout {
+    int version = 0;
+    bool swap = false;
+};
+
+/// The layouts nifticlib may read a header with. Its magic and its sizeof_hdr can disagree in a
+/// file ITK still reads (a mangled sizeof_hdr, an "n+3" magic), so both readings are kept then:
+/// NIfTI-1 (the 348-byte layout, Analyze's too) unless only NIfTI-2's evidence is there, NIfTI-2
+/// when its magic or its sizeof_hdr says so; the first is the likelier. The byte order is
+/// nifticlib's need_nhdr_swap: from dim[0], which must lie in 1..7, else from sizeof_hdr.
+std::vector<NiftiLayout> niftiLayouts(const std::string& head) {
+    if (head.size() < 348) return {};
+    const auto magicAt = [&](std::size_t at) {
+        if (head.size() < at + 4) return '\0';
+        const bool nifti = head[at] == 'n' && (head[at + 1] == '+' || head[at + 1] == 'i') &&
+                           head[at + 2] >= '1' && head[at + 2] <= '9';
+        return nifti ? head[at + 2] : '\0';
+    };
+    const std::int32_t size = readAt<std::int32_t>(head, 0, false);
+    const std::int32_t swapped = readAt<std::int32_t>(head, 0, true);
+    const bool v2 = head.size() >= 540 && (magicAt(4) == '2' || size == 540 || swapped == 540);
+    const bool v1 =
+        (magicAt(344) != '\0' && magicAt(344) != '2') || size == 348 || swapped == 348 || !v2;
+    const auto layout = [&](int version) {
+        NiftiLayout l{version, false};
+        const auto dim0 = [&](bool swap) {
+            return version == 1 ? std::int64_t(readAt<std::int16_t>(head, 40, swap))
+                                : readAt<std::int64_t>(head, 16, swap);
+        };
+        const auto plausible = [](std::int64_t d) { return d >= 1 && d <= 7; };
+        if (plausible(dim0(false)) || plausible(dim0(true)))
+            l.swap = !plausible(dim0(false));
+        else
+            l.swap = size != 348 && size != 540;
+        return l;
+    };
+    std::vector<NiftiLayout> out;
+    if (v1) out.push_back(layout(1));
+    if (v2) out.push_back(layout(2));
+    return out;
+}
+
 void checkNifti(const std::string& path, std::uint64_t imageBytes) {
     const std::string name = lower(path);
     const bool gz = endsWith(name, ".gz");
@@ -131,24 +177,20 @@ void checkNifti(const std::string& path, std::uint64_t imageBytes) {
     const std::uint64_t total = gz ? inflatedSize(path, 0, &head, 540) : fileSize(path);
     if (!gz) head = readHead(path, 540);
     if (head.size() < 348) throw IoError(path, "truncated: the NIfTI header is incomplete");
-    std::int32_t sizeofHdr = readAt<std::int32_t>(head, 0, false);
-    bool swap = false;
-    if (sizeofHdr != 348 && sizeofHdr != 540) {
-        swap = true;
-        sizeofHdr = readAt<std::int32_t>(head, 0, true);
-    }
+    const NiftiLayout layout = niftiLayouts(head).front();
+    const bool swap = layout.swap;
     std::uint64_t voxOffset = 0;
-    if (sizeofHdr == 348) {
+    if (layout.version == 1) {
         // A float from the file: NaN, negative or beyond 2^64 must not reach the conversion.
         const float offset = readAt<float>(head, 108, swap);
         voxOffset = !(offset > 0.0f) ? 0 : offset >= 1.8e19f ? UINT64_MAX : std::uint64_t(offset);
-    } else if (sizeofHdr == 540) {
+    } else if (layout.version == 2) {
         if (head.size() < 540) throw IoError(path, "truncated: the NIfTI-2 header is incomplete");
         voxOffset = std::uint64_t(std::max<std::int64_t>(0, readAt<std::int64_t>(head, 168, swap)));
     } else {
         return;  // not a NIfTI header ITK accepted: leave it to ITK
     }
-    const std::string magic = head.substr(sizeofHdr == 348 ? 344 : 4, 3);
+    const std::string magic = head.substr(layout.version == 1 ? 344 : 4, 3);
     const bool pair =
         magic == "ni1" || magic == "ni2" || endsWith(name, ".hdr") || endsWith(name, ".hdr.gz");
     if (!pair) return requireBytes(path, total >= voxOffset ? total - voxOffset : 0, imageBytes);
@@ -170,7 +212,8 @@ struct HeaderField {
     std::size_t end;
 };
 
-/// The fields of a text header up to its first empty line (NRRD) or its end.
+/// The fields of a text header up to its first empty line (NRRD, sep ':') or its end (MetaImage,
+/// sep '=', where MetaIO skips empty lines).
 std::vector<HeaderField> headerFields(const std::string& head, char sep) {
     std::vector<HeaderField> out;
     std::size_t pos = 0;
@@ -180,6 +223,7 @@ std::vector<HeaderField> headerFields(const std::string& head, char sep) {
         const std::string line = head.substr(pos, nl - pos);
         pos = nl + 1;
         if (trim(line).empty()) {
+            if (sep == '=') continue;
             out.push_back({"", "", pos});  // the blank line that ends a NRRD header
             break;
         }
@@ -195,6 +239,9 @@ std::string dataFileOf(const std::string& path, const std::string& name, const c
     const std::string p = (fs::path(path).parent_path() / name).string();
     if (!fs::exists(p))
         throw IoError(p, std::string("the data file of the ") + what + " header is missing");
+    // ITK sizes the data from a seek to the end, which fails on a folder (2^64 - 1 bytes).
+    if (!fs::is_regular_file(p))
+        throw IoError(p, std::string("the data file of the ") + what + " header is not a file");
     return p;
 }
 
@@ -255,7 +302,52 @@ void checkMeta(const std::string& path, std::uint64_t imageBytes) {
     requireBytes(where, payloadBytes(where, offset, compressed), imageBytes);
 }
 
-}  // namespace
+/// MetaIO sizes DimSize, ElementSpacing, Offset and TransformMatrix by NDims as it reads them
+/// (a negative NDims makes it loop for ever, one above its arrays' 10 overruns them), copies
+/// string values into 255-byte buffers with strcpy, and sizes compressed data from a failed
+/// seek when a NUL cuts a value short. So its header must be lines of "Key = Value" text, each
+/// under 255 bytes, up to the ElementDataFile line that ends it.
+void requireMetaHeader(const std::string& path) {
+    std::string head = readHead(path, kHeaderBytes);
+    const std::size_t last = lower(head).find("elementdatafile");
+    if (last == std::string::npos)
+        throw IoError(path, "the MetaImage header has no ElementDataFile line");
+    head.resize(std::min(head.size(), head.find('\n', last)));
+    std::size_t pos = 0;
+    for (int line = 1; pos < head.size(); ++line) {
+        std::size_t nl = head.find('\n', pos);
+        if (nl == std::string::npos) nl = head.size();
+        const std::string text = head.substr(pos, nl - pos);
+        pos = nl + 1;
+        if (trim(text).empty()) continue;
+        const bool binary = std::any_of(text.begin(), text.end(), [](unsigned char c) {
+            return c < 0x20 && c != '\t' && c != '\r';
+        });
+        if (binary || text.size() > 254 || text.find('=') == std::string::npos)
+            throw IoError(path, "the MetaImage header's line " + std::to_string(line) +
+                                    " is not a 'Key = Value' line of text under 255 bytes");
+    }
+    for (const auto& [k, v, end] : headerFields(head, '=')) {
+        // An empty name makes MetaIO size the data from a failed seek, as a NUL did.
+        if (k == "elementdatafile" && v.empty())
+            throw IoError(path, "the MetaImage header's ElementDataFile is empty");
+        // A list ("LIST") or a numbered pattern ("slice%03d.raw 1 40 1") of slice files: MetaIO
+        // divides by the pattern's step unchecked. femo reads LOCAL data or one data file.
+        if (k == "elementdatafile" &&
+            (lower(v) == "list" || v.find_first_of("% \t") != std::string::npos))
+            throw IoError(path,
+                          "the MetaImage data is a list or pattern of files (ElementDataFile); "
+                          "femo reads LOCAL data or a single data file");
+        if (k != "ndims") continue;
+        char* stop = nullptr;
+        errno = 0;
+        const long n = std::strtol(v.c_str(), &stop, 10);
+        if (v.empty() || *stop != '\0' || errno != 0 || n < 1 || n > 10)
+            throw IoError(path, "the MetaImage header's NDims '" + v + "' is not 1 to 10");
+    }
+}
+
+constexpr double kLargestGeometry = 1e15;  ///< its square still fits a float
 
 void requireFiniteNiftiGeometry(const std::string& path) {
     const std::string name = std::filesystem::path(path).filename().string();
@@ -273,12 +365,6 @@ void requireFiniteNiftiGeometry(const std::string& path) {
         head = readHead(path, 540);
     }
     if (head.size() < 348) return;  // the completeness check says "truncated"
-    std::int32_t sizeofHdr = readAt<std::int32_t>(head, 0, false);
-    bool swap = false;
-    if (sizeofHdr != 348 && sizeofHdr != 540) {
-        swap = true;
-        sizeofHdr = readAt<std::int32_t>(head, 0, true);
-    }
     // Field offsets of nifti1.h and nifti2.h (pixdim[1..3], quatern_b..qoffset_z, srow_x..z).
     struct Field {
         const char* name;
@@ -288,20 +374,37 @@ void requireFiniteNiftiGeometry(const std::string& path) {
     static const Field fields[] = {{"pixdim", 80, 112, 3},   {"quatern", 256, 352, 3},
                                    {"qoffset", 268, 376, 3}, {"srow_x", 280, 400, 4},
                                    {"srow_y", 296, 432, 4},  {"srow_z", 312, 464, 4}};
-    for (const Field& f : fields) {
-        for (int k = 0; k < f.count; ++k) {
-            double v = 0.0;
-            if (sizeofHdr == 348) {
-                v = readAt<float>(head, f.at1 + 4 * k, swap);
-            } else if (sizeofHdr == 540 && head.size() >= 540) {
-                v = readAt<double>(head, f.at2 + 8 * k, swap);
-            } else {
-                return;
+    for (const NiftiLayout& layout : niftiLayouts(head)) {
+        for (const Field& f : fields) {
+            for (int k = 0; k < f.count; ++k) {
+                double v = 0.0;
+                if (layout.version == 1) {
+                    v = readAt<float>(head, f.at1 + 4 * k, layout.swap);
+                } else if (layout.version == 2 && head.size() >= 540) {
+                    v = readAt<double>(head, f.at2 + 8 * k, layout.swap);
+                } else {
+                    return;
+                }
+                if (!std::isfinite(v))
+                    throw IoError(path,
+                                  std::string("the NIfTI header's ") + f.name + " is not finite");
+                // ITK normalises the axes in float: squares of larger values overflow to infinity.
+                if (std::abs(v) > kLargestGeometry)
+                    throw IoError(path, std::string("the NIfTI header's ") + f.name +
+                                            " is out of range (above 1e15)");
             }
-            if (!std::isfinite(v))
-                throw IoError(path, std::string("the NIfTI header's ") + f.name + " is not finite");
         }
     }
+}
+
+}  // namespace
+
+void requireParsableHeader(const std::string& path) {
+    const std::string name = lower(path);
+    if (endsWith(name, ".mha") || endsWith(name, ".mhd"))
+        requireMetaHeader(path);
+    else
+        requireFiniteNiftiGeometry(path);
 }
 
 void requireCompleteImage(const std::string& path, std::uint64_t imageBytes) {

@@ -17,10 +17,15 @@ namespace femo::io {
 /// @throw femo::IoError "truncated: ... of ... bytes of image data" or "corrupt compressed data"
 void requireCompleteImage(const std::string& path, std::uint64_t imageBytes);
 
-/// @brief For a NIfTI file (.nii, .nii.gz, .hdr): refuse a header whose voxel sizes,
-/// quaternion, offsets or affine rows are not finite, before ITK reads it (ITK's orientation
-/// code then aborts the process in vnl's SVD). Other files pass.
-/// @throw femo::IoError "the NIfTI header's <field> is not finite"
-void requireFiniteNiftiGeometry(const std::string& path);
+/// @brief Refuse, before ITK reads it, a header that would make ITK abort or hang: a NIfTI file
+/// (.nii, .nii.gz, .hdr) whose voxel sizes, quaternion, offsets or affine rows are not finite
+/// or above 1e15 (ITK's orientation code aborts the process in vnl's SVD), a MetaImage
+/// (.mha, .mhd) whose NDims is not an integer from 1 to 10 (MetaIO loops for ever on a negative
+/// one) or whose text header holds a control byte (MetaIO then misreads the data's size).
+/// Other files pass.
+/// @throw femo::IoError "the NIfTI header's <field> is not finite" / "is out of range",
+/// "the MetaImage header's NDims '<value>' is not 1 to 10", "the MetaImage header holds a
+/// binary byte"
+void requireParsableHeader(const std::string& path);
 
 }  // namespace femo::io

@@ -136,7 +136,7 @@ itk::ImageIOBase::Pointer openImageIO(const std::string& path) {
     const std::string reader = imageIO ? imageIO->GetNameOfClass() : "";
     if (reader != "NiftiImageIO" && reader != "NrrdImageIO" && reader != "MetaImageIO")
         throw IoError(path, "not an image femo can read (NIfTI, NRRD, MetaImage)");
-    requireFiniteNiftiGeometry(path);
+    requireParsableHeader(path);
     imageIO->SetFileName(path);
     try {
         imageIO->ReadImageInformation();

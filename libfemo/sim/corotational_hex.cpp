@@ -249,6 +249,7 @@ void requireNodeVectors(const char* what, const std::vector<openvdb::Vec3d>& val
 void CorotationalSolver::setPositions(const std::vector<openvdb::Vec3d>& positions) {
     requireNodeVectors("setPositions", positions, x_.size());
     x_ = positions;
+    evaluated_.reset();
 }
 
 void CorotationalSolver::setVelocities(const std::vector<openvdb::Vec3d>& velocities) {
@@ -265,6 +266,7 @@ void CorotationalSolver::setStiffnessScales(std::vector<double> scales) {
             throw InvalidInput("", "stiffness scales must be positive and finite");
     scale_ = std::move(scales);
     if (factor_) factor_->valid = false;  // the values changed, not the pattern
+    evaluated_.reset();
 }
 
 void CorotationalSolver::fixNode(std::size_t n, std::uint8_t mask) {
@@ -416,6 +418,23 @@ void CorotationalSolver::evaluate(const std::vector<openvdb::Vec3d>& x,
     }
 }
 
+bool CorotationalSolver::takeEvaluation(Workspace& w) {
+    if (!evaluated_ || evaluatedAt_ != x_) return false;
+    w = std::move(*evaluated_);
+    evaluated_.reset();
+    return true;
+}
+
+void CorotationalSolver::keepEvaluation(Workspace&& w) {
+    evaluated_ = std::make_unique<Workspace>(std::move(w));
+    evaluatedAt_ = x_;
+}
+
+bool CorotationalSolver::holdsFactor() const {
+    return options_.linearSolver != LinearSolverKind::ConjugateGradient && factor_ &&
+           factor_->valid;
+}
+
 void CorotationalSolver::assemble(const Pattern& p, const Workspace& w, double cM, double cK,
                                   const std::vector<double>& known, Eigen::SparseMatrix<double>& A,
                                   Eigen::VectorXd& coupling) const {
@@ -476,6 +495,9 @@ Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
     Eigen::VectorXd x;
     const double bn = b.norm();
     if (bn == 0.0) return Eigen::VectorXd::Zero(b.size());
+    // A is the factorised matrix only when it is factorised here (under the chord method the
+    // caller does not assemble the tangent it will not factorise).
+    bool factorised = options_.linearSolver == LinearSolverKind::ConjugateGradient;
     if (options_.linearSolver != LinearSolverKind::ConjugateGradient) {
         if (!factor_) factor_ = std::make_unique<Factor>();
         Factor& f = *factor_;
@@ -525,6 +547,7 @@ Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
             }
             f.valid = true;
             ++report.factorisations;
+            factorised = true;
         }
         x = ldlt ? Eigen::VectorXd(f.ldlt.solve(b)) : Eigen::VectorXd(f.cholmod.solve(b));
         if ((ldlt ? f.ldlt.info() : f.cholmod.info()) != Eigen::Success)
@@ -543,7 +566,8 @@ Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
                                       std::to_string(cg.error()) + ")");
     }
     if (!x.allFinite()) throw SolverError("", "linear solve produced non-finite values");
-    report.linearResidual = std::max(report.linearResidual, (A * x - b).norm() / bn);
+    if (factorised)
+        report.linearResidual = std::max(report.linearResidual, (A * x - b).norm() / bn);
     return x;
 }
 
@@ -578,10 +602,14 @@ std::vector<openvdb::Vec3d> CorotationalSolver::linearResponse(
     }
     Pattern& p = *pattern_;
     Workspace w;
-    evaluate(x_, nullptr, w);  // throws on an inverted element
-    Eigen::VectorXd coupling;
-    const std::vector<double> known(3 * x_.size(), 0.0);
-    assemble(p, w, 0.0, 1.0, known, p.A, coupling);
+    if (!takeEvaluation(w)) evaluate(x_, nullptr, w);  // throws on an inverted element
+    const bool refactor = options_.chordContraction == 0.0;
+    if (refactor || !holdsFactor()) {
+        Eigen::VectorXd coupling;
+        const std::vector<double> known(3 * x_.size(), 0.0);
+        assemble(p, w, 0.0, 1.0, known, p.A, coupling);
+    }
+    keepEvaluation(std::move(w));
     Eigen::VectorXd b(p.nFree);
     for (std::size_t n = 0; n < x_.size(); ++n)
         for (int k = 0; k < 3; ++k) {
@@ -589,7 +617,7 @@ std::vector<openvdb::Vec3d> CorotationalSolver::linearResponse(
             if (c >= 0) b[c] = forces[n][k];
         }
     StepReport report;
-    const Eigen::VectorXd u = solve(p.A, b, options_.chordContraction == 0.0, report);
+    const Eigen::VectorXd u = solve(p.A, b, refactor, report);
     std::vector<openvdb::Vec3d> out(x_.size(), openvdb::Vec3d(0.0));
     for (std::size_t n = 0; n < x_.size(); ++n)
         for (int k = 0; k < 3; ++k) {
@@ -680,9 +708,13 @@ StepReport CorotationalSolver::stepImpl(const std::vector<openvdb::Vec3d>& fext,
 
     if (options_.method == Integration::QuasiStatic) {
         double fRef = freeNorm(fext), rnPrev = 0.0;
+        // w holds the state at x_ when `fresh`: from linearResponse() or the last step at the
+        // same positions, or from the line search's accepted trial.
+        bool fresh = takeEvaluation(w);
         for (;;) {
             checkInterrupt(interrupter);
-            evaluate(x_, nullptr, w);
+            if (!fresh) evaluate(x_, nullptr, w);
+            fresh = false;
             const double rn = residual(nullptr, 0.0);
             bool moving = false;
             for (std::size_t n = 0; n < nn; ++n)
@@ -699,14 +731,19 @@ StepReport CorotationalSolver::stepImpl(const std::vector<openvdb::Vec3d>& fext,
                 report.converged = false;
                 break;
             }
-            assemble(p, w, 0.0, 1.0, known, p.A, coupling);
-            const Eigen::VectorXd b = r - coupling;
-            fRef = std::max(fRef, b.norm());
-            // Chord method: refactorise only when the last iteration contracted too little.
+            // Chord method: refactorise only when the last iteration contracted too little. The
+            // tangent is assembled only for a factorisation (or CG), or for the coupling of
+            // prescribed motion.
             const bool refactor =
                 options_.chordContraction == 0.0 ||
                 (report.iterations > 0 && rn > options_.chordContraction * rnPrev);
             rnPrev = rn;
+            if (refactor || moving || !holdsFactor())
+                assemble(p, w, 0.0, 1.0, known, p.A, coupling);
+            else
+                coupling.setZero(p.nFree);
+            const Eigen::VectorXd b = r - coupling;
+            fRef = std::max(fRef, b.norm());
             const Eigen::VectorXd dx = solve(p.A, b, refactor, report);
             // Backtracking line search on |r| (Nocedal & Wright, "Numerical Optimization",
             // sec. 3.1): the step is halved while it inverts an element or increases the
@@ -728,7 +765,10 @@ StepReport CorotationalSolver::stepImpl(const std::vector<openvdb::Vec3d>& fext,
                 } catch (const TopologyError&) {
                     if (halvings == kMaxHalvings) throw;
                 }
-                if (accept || halvings == kMaxHalvings) break;
+                if (accept || halvings == kMaxHalvings) {
+                    fresh = true;  // evaluated at the accepted x_
+                    break;
+                }
                 alpha *= 0.5;
                 ++report.lineSearchHalvings;
             }
@@ -736,6 +776,7 @@ StepReport CorotationalSolver::stepImpl(const std::vector<openvdb::Vec3d>& fext,
         }
         if (!std::isfinite(report.residualNorm)) throw SolverError("", "non-finite residual");
         std::fill(v_.begin(), v_.end(), openvdb::Vec3d(0.0));
+        keepEvaluation(std::move(w));  // both exits of the loop evaluated w at x_
     } else {
         // Linearised backward Euler (Baraff & Witkin 1998, eq. 6) with Rayleigh damping
         // C = alpha M + beta K: (M + dt C + dt^2 K) dv = dt (f_ext + f_int - C v - dt K v).

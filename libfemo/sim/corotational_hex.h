@@ -95,7 +95,8 @@ struct StepReport {
     double residualNorm = 0.0;     ///< |f_ext + f_int| over free dofs at the new state, mN
                                    ///< (QuasiStatic: the Newton residual; BackwardEuler: the
                                    ///< out-of-balance force the inertia carries)
-    double linearResidual = 0.0;   ///< largest |A x - b| / |b| of the step's linear solves
+    double linearResidual = 0.0;   ///< largest |A x - b| / |b| of the step's solves with a
+                                   ///< fresh factorisation (CG: every solve)
     int linearIterations = 0;      ///< CG iterations, summed (0 for LDLT)
     int factorisations = 0;        ///< numeric factorisations done (direct solvers)
     int lineSearchHalvings = 0;    ///< Newton steps halved by the line search, summed
@@ -190,6 +191,12 @@ class CorotationalSolver {
     std::unique_ptr<Pattern> makePattern(const std::vector<std::uint8_t>& fixed) const;
     void evaluate(const std::vector<openvdb::Vec3d>& x, const std::vector<openvdb::Vec3d>* v,
                   Workspace& w) const;
+    /// Moves the kept evaluation into @a w if it was made at the current positions.
+    bool takeEvaluation(Workspace& w);
+    /// Keeps @a w, evaluated at the current positions, for the next step or response.
+    void keepEvaluation(Workspace&& w);
+    /// A direct solver's factorisation is held (reusable under the chord method).
+    bool holdsFactor() const;
     void assemble(const Pattern& p, const Workspace& w, double cM, double cK,
                   const std::vector<double>& known, Eigen::SparseMatrix<double>& A,
                   Eigen::VectorXd& coupling) const;
@@ -209,6 +216,10 @@ class CorotationalSolver {
     std::vector<std::uint8_t> incLocal_, incSlot_;  ///< incSlot_[8 i + b]: neighbour slot of b
     std::unique_ptr<Pattern> pattern_;  ///< free-dof pattern, rebuilt on constraint change
     std::unique_ptr<Factor> factor_;    ///< the factorisation (LDLT or CHOLMOD) of the pattern
+    // The element state at evaluatedAt_ (linearResponse() and a step's last Newton iterate are
+    // at the positions the next step starts from): evaluating costs an SVD per element.
+    std::unique_ptr<Workspace> evaluated_;
+    std::vector<openvdb::Vec3d> evaluatedAt_;
 };
 
 /// @brief One-call quasi-static solve: the equilibrium positions of @a lattice (its fixed masks

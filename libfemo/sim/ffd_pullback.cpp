@@ -13,37 +13,48 @@
 
 namespace femo::sim {
 
-bool inverseTrilinear(const std::array<openvdb::Vec3d, 8>& x, const openvdb::Vec3d& p,
-                      openvdb::Vec3d& xi, int iterations) {
+TrilinearMap::TrilinearMap(const std::array<openvdb::Vec3d, 8>& x) {
+    // Corners by kHexCorner: 0 (0,0,0) 1 (1,0,0) 2 (1,1,0) 3 (0,1,0) 4 (0,0,1) 5 (1,0,1)
+    // 6 (1,1,1) 7 (0,1,1); the coefficients are the finite differences of the corners.
+    c_[0] = x[0];
+    c_[1] = x[1] - x[0];
+    c_[2] = x[3] - x[0];
+    c_[3] = x[4] - x[0];
+    c_[4] = x[2] - x[1] - x[3] + x[0];
+    c_[5] = x[7] - x[3] - x[4] + x[0];
+    c_[6] = x[5] - x[1] - x[4] + x[0];
+    c_[7] = x[6] - x[2] - x[5] - x[7] + x[1] + x[3] + x[4] - x[0];
+}
+
+bool TrilinearMap::invert(const openvdb::Vec3d& p, openvdb::Vec3d& xi, int iterations) const {
     for (int it = 0; it < iterations; ++it) {
-        // x(xi) = sum_a N_a(xi) x_a, N_a = prod_k (c_ak ? xi_k : 1 - xi_k) (Hughes 3.5 on [0,1]).
-        openvdb::Vec3d r(-p);
-        Eigen::Matrix3d J = Eigen::Matrix3d::Zero();
-        for (int a = 0; a < 8; ++a) {
-            double f[3], d[3];
-            for (int k = 0; k < 3; ++k) {
-                f[k] = kHexCorner[a][k] ? xi[k] : 1.0 - xi[k];
-                d[k] = kHexCorner[a][k] ? 1.0 : -1.0;
-            }
-            const double n = f[0] * f[1] * f[2];
-            const double dn[3] = {d[0] * f[1] * f[2], f[0] * d[1] * f[2], f[0] * f[1] * d[2]};
-            r += n * x[std::size_t(a)];
-            for (int i = 0; i < 3; ++i)
-                for (int j = 0; j < 3; ++j) J(i, j) += x[std::size_t(a)][i] * dn[j];
-        }
-        const double det = J.determinant();
+        const double u = xi[0], v = xi[1], w = xi[2];
+        const openvdb::Vec3d r = c_[0] + c_[1] * u + c_[2] * v + c_[3] * w + c_[4] * (u * v) +
+                                 c_[5] * (v * w) + c_[6] * (u * w) + c_[7] * (u * v * w) - p;
+        // Columns of the Jacobian: the partial derivatives in u, v, w.
+        const openvdb::Vec3d du = c_[1] + c_[4] * v + c_[6] * w + c_[7] * (v * w);
+        const openvdb::Vec3d dv = c_[2] + c_[4] * u + c_[5] * w + c_[7] * (u * w);
+        const openvdb::Vec3d dw = c_[3] + c_[5] * v + c_[6] * u + c_[7] * (u * v);
+        // J^-1 r by Cramer's rule: det = du . (dv x dw).
+        const openvdb::Vec3d vw = dv.cross(dw), wu = dw.cross(du), uv = du.cross(dv);
+        const double det = du.dot(vw);
         if (!(std::abs(det) > 1e-12)) return false;
-        const Eigen::Vector3d step = J.inverse() * Eigen::Vector3d(r[0], r[1], r[2]);
-        xi -= openvdb::Vec3d(step[0], step[1], step[2]);
+        const openvdb::Vec3d step(vw.dot(r) / det, wu.dot(r) / det, uv.dot(r) / det);
+        xi -= step;
         if (!xi.isFinite() || std::abs(xi[0] - 0.5) > 4 || std::abs(xi[1] - 0.5) > 4 ||
             std::abs(xi[2] - 0.5) > 4)
             return false;  // diverging: far outside this element
-        if (step.cwiseAbs().maxCoeff() < 1e-10) break;
+        if (std::max({std::abs(step[0]), std::abs(step[1]), std::abs(step[2])}) < 1e-10) break;
     }
     constexpr double tol = 1e-6;
     for (int k = 0; k < 3; ++k)
         if (xi[k] < -tol || xi[k] > 1.0 + tol) return false;
     return true;
+}
+
+bool inverseTrilinear(const std::array<openvdb::Vec3d, 8>& corners, const openvdb::Vec3d& p,
+                      openvdb::Vec3d& xi, int iterations) {
+    return TrilinearMap(corners).invert(p, xi, iterations);
 }
 
 namespace {
@@ -73,12 +84,13 @@ void forEachVoxelIn(const openvdb::math::Transform& xf,
     openvdb::BBoxd box;
     for (const auto& c : corners) box.expand(c);
     const openvdb::CoordBBox ib = indexBox(xf, box);
+    const TrilinearMap map(corners);
     openvdb::Vec3d xi(0.5);
     for (auto it = ib.begin(); it; ++it) {
         const openvdb::Vec3d p = xf.indexToWorld(*it);
         if (!box.isInside(p)) continue;
         openvdb::Vec3d guess = xi;
-        if (!inverseTrilinear(corners, p, guess, iterations)) {
+        if (!map.invert(p, guess, iterations)) {
             xi = openvdb::Vec3d(0.5);
             continue;
         }

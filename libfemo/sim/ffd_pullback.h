@@ -93,10 +93,23 @@ class PulledBackLevelSet {
     std::vector<std::uint8_t> deep_;  ///< elements wholly inside the rest band (not remapped)
 };
 
-/// @brief Inverse of the trilinear map of one deformed hexahedron: the natural coordinates
-/// xi in [0,1]^3 (node a at the corner kHexCorner[a]) whose image is @a p, by Newton's method
-/// from @a xi's value on entry.
-/// @return true when it converged to a point inside the element (within 1e-6 in xi)
+/// @brief The trilinear map of one deformed hexahedron (node a at the natural corner
+/// kHexCorner[a]) in its monomial form x(u, v, w) = c0 + c1 u + c2 v + c3 w + c4 uv + c5 vw +
+/// c6 uw + c7 uvw, set up once for the many voxels of its image.
+class TrilinearMap {
+  public:
+    explicit TrilinearMap(const std::array<openvdb::Vec3d, 8>& corners);
+    /// @brief The natural coordinates xi in [0,1]^3 whose image is @a p, by Newton's method
+    /// from @a xi's value on entry.
+    /// @return true when it converged to a point inside the element (within 1e-6 in xi)
+    bool invert(const openvdb::Vec3d& p, openvdb::Vec3d& xi, int iterations = 12) const;
+
+  private:
+    std::array<openvdb::Vec3d, 8> c_;
+};
+
+/// @brief Inverse of the trilinear map of one deformed hexahedron: TrilinearMap(corners)
+/// .invert(p, xi, iterations).
 bool inverseTrilinear(const std::array<openvdb::Vec3d, 8>& corners, const openvdb::Vec3d& p,
                       openvdb::Vec3d& xi, int iterations = 12);
 
