@@ -73,6 +73,16 @@ TEST(PipelineParams, JsonSetsTheStepsOwnParametersByTheirFlagNames) {
     EXPECT_TRUE(pl::valuesJson(fat->params())["thickness"].is_null());
     pl::applyJson(fat->params(), json{{"thickness", 9}}, "p.json");
     EXPECT_DOUBLE_EQ(pl::valuesJson(fat->params())["thickness"].get<double>(), 9.0);
+    // The posture turns the UFU inside the trunk region femo insert used: the region's keys
+    // exist on both steps with the same defaults (a widened region, as the twins', is given to
+    // both).
+    const json insertValues = pl::valuesJson(pl::makeStep("insert")->params());
+    const json postureValues = pl::valuesJson(pl::makeStep("posture")->params());
+    for (const char* key :
+         {"trunk-below", "shoulder-fraction", "trunk-half-width", "margin", "cell"}) {
+        ASSERT_TRUE(postureValues.contains(key)) << key;
+        EXPECT_EQ(postureValues[key], insertValues[key]) << key;
+    }
 }
 
 TEST(PipelineParams, UnknownKeysAndWrongTypesNameTheKey) {

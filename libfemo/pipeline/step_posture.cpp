@@ -1,4 +1,5 @@
-// femo posture MODEL.vdb|DIR [--angle DEG] [--landmarks JSON] [--margin MM] [--cell MM] --out DIR
+// femo posture MODEL.vdb|DIR [--angle DEG] [--landmarks JSON] [--margin MM] [--cell MM]
+//     [--trunk-below MM] [--shoulder-fraction F] [--trunk-half-width MM] --out DIR
 // -> DIR/model.vdb (the standing model), DIR/body.ply (its envelope), DIR/landmarks.json,
 //    DIR/lattice.vtu, DIR/report.json
 // (Bibin et al., IEEE TBME 2010, sec. V.B; the algorithm is in libfemo/fat/posture.h)
@@ -37,6 +38,19 @@ class PostureStep final : public Step {
               "Least depth of the UFU under the skin, mm (default 10)")
             .field("marginMm");
         param("cell", &o.insert.cellMm, "FFD lattice cell, mm (default 10)").field("cellMm");
+        // The trunk region as femo insert's: a model inserted with a widened region (the twins)
+        // needs the same region to turn.
+        param("trunk-below", &o.insert.trunkBelowMm,
+              "Trunk region starts this far below the femoral heads, mm (default 60; as given "
+              "to femo insert)")
+            .field("trunkBelowMm");
+        param("shoulder-fraction", &o.insert.shoulderFraction,
+              "Trunk region top, as a fraction of the stature (default 0.80)")
+            .field("shoulderFraction");
+        param("trunk-half-width", &o.insert.trunkHalfWidthMm,
+              "Trunk region half width, mm (default 0: 1.8 x half the femoral-head distance; as "
+              "given to femo insert)")
+            .field("trunkHalfWidthMm");
         param("out", &out_, "Output folder").need().outputFolder();
     }
     std::string name() const override { return "posture"; }
