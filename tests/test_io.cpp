@@ -321,6 +321,27 @@ TEST(LabelImage, BadInputsGiveOneLineErrors) {
                 throwsAbout(dir.file("empty.nrrd"), "label map has no labels (every voxel is 0)"));
 }
 
+// MetaImage: a data file's name may hold spaces (MetaIO takes it whole), but a list or a
+// numbered pattern of slice files is refused (MetaIO divides by the pattern's step unchecked).
+TEST(LabelImage, MetaImageDataFileWithSpacesReadsAndPatternsAreRefused) {
+    ScratchDir dir("mhd");
+    const femo::ImageGeometry g = obliqueGeometry();
+    auto labels = boxLabels(g);
+    const std::string path = dir.file("my scan.mhd");
+    femo::io::writeLabelImage(path, *labels, g);
+    const std::string header = femo::io::readFile(path);
+    ASSERT_NE(header.find("ElementDataFile = my scan."), std::string::npos) << header;
+    expectSameLabels(*labels, *femo::io::readLabelImage(path), g);
+    const std::size_t at = header.find("ElementDataFile");
+    for (const std::string data : {"slice%03d.raw 1 4 0", "LIST", "LIST 2D"}) {
+        writeText(path, header.substr(0, at) + "ElementDataFile = " + data + "\n");
+        EXPECT_THAT(
+            [&] { femo::io::readLabelImage(path); },
+            throwsAbout<femo::IoError>(path, "the MetaImage data is a list or pattern of files"))
+            << data;
+    }
+}
+
 TEST(Mesh, RoundTripsEveryFormat) {
     ScratchDir dir("mesh");
     auto sphere = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(

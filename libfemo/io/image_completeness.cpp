@@ -184,11 +184,9 @@ void checkNifti(const std::string& path, std::uint64_t imageBytes) {
         // A float from the file: NaN, negative or beyond 2^64 must not reach the conversion.
         const float offset = readAt<float>(head, 108, swap);
         voxOffset = !(offset > 0.0f) ? 0 : offset >= 1.8e19f ? UINT64_MAX : std::uint64_t(offset);
-    } else if (layout.version == 2) {
+    } else {
         if (head.size() < 540) throw IoError(path, "truncated: the NIfTI-2 header is incomplete");
         voxOffset = std::uint64_t(std::max<std::int64_t>(0, readAt<std::int64_t>(head, 168, swap)));
-    } else {
-        return;  // not a NIfTI header ITK accepted: leave it to ITK
     }
     const std::string magic = head.substr(layout.version == 1 ? 344 : 4, 3);
     const bool pair =
@@ -331,10 +329,11 @@ void requireMetaHeader(const std::string& path) {
         // An empty name makes MetaIO size the data from a failed seek, as a NUL did.
         if (k == "elementdatafile" && v.empty())
             throw IoError(path, "the MetaImage header's ElementDataFile is empty");
-        // A list ("LIST") or a numbered pattern ("slice%03d.raw 1 40 1") of slice files: MetaIO
-        // divides by the pattern's step unchecked. femo reads LOCAL data or one data file.
-        if (k == "elementdatafile" &&
-            (lower(v) == "list" || v.find_first_of("% \t") != std::string::npos))
+        // A list ("LIST [2D]") or a numbered pattern ("slice%03d.raw 1 40 1") of slice files:
+        // MetaIO divides by the pattern's step unchecked. femo reads LOCAL data or one data file
+        // (whose name may hold spaces).
+        if (k == "elementdatafile" && (lower(v) == "list" || lower(v).rfind("list ", 0) == 0 ||
+                                       v.find('%') != std::string::npos))
             throw IoError(path,
                           "the MetaImage data is a list or pattern of files (ElementDataFile); "
                           "femo reads LOCAL data or a single data file");
