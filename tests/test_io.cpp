@@ -333,6 +333,13 @@ TEST(LabelImage, MetaImageDataFileWithSpacesReadsAndPatternsAreRefused) {
     ASSERT_NE(header.find("ElementDataFile = my scan."), std::string::npos) << header;
     expectSameLabels(*labels, *femo::io::readLabelImage(path), g);
     const std::size_t at = header.find("ElementDataFile");
+    // The named file is checked for completeness as any other: cut short, it is refused.
+    const std::size_t name = at + std::string("ElementDataFile = ").size();
+    const std::string dataFile = dir.file(header.substr(name, header.find('\n', name) - name));
+    const std::string data = femo::io::readFile(dataFile);
+    writeText(dataFile, data.substr(0, data.size() / 2));
+    EXPECT_THAT([&] { femo::io::readLabelImage(path); },
+                throwsAbout<femo::IoError>(dataFile, "truncated"));
     for (const std::string data : {"slice%03d.raw 1 4 0", "LIST", "LIST 2D"}) {
         writeText(path, header.substr(0, at) + "ElementDataFile = " + data + "\n");
         EXPECT_THAT(

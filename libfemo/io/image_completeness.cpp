@@ -285,9 +285,9 @@ void checkMeta(const std::string& path, std::uint64_t imageBytes) {
     if (dataFile.empty()) return;  // ITK rejects it itself
     std::string where = path;
     if (lower(dataFile) != "local") {
-        if (lower(dataFile) == "list" || dataFile.find('%') != std::string::npos ||
-            dataFile.find(' ') != std::string::npos)
-            return;  // file lists and patterns
+        if (lower(dataFile) == "list" || lower(dataFile).rfind("list ", 0) == 0 ||
+            dataFile.find('%') != std::string::npos)
+            return;  // file lists and patterns (requireParsableHeader refuses them)
         where = dataFileOf(path, dataFile, "MetaImage");
         offset = 0;
     }
@@ -307,12 +307,10 @@ void checkMeta(const std::string& path, std::uint64_t imageBytes) {
 /// under 255 bytes, up to the ElementDataFile line that ends it.
 void requireMetaHeader(const std::string& path) {
     std::string head = readHead(path, kHeaderBytes);
-    const std::size_t last = lower(head).find("elementdatafile");
-    if (last == std::string::npos)
-        throw IoError(path, "the MetaImage header has no ElementDataFile line");
-    head.resize(std::min(head.size(), head.find('\n', last)));
-    std::size_t pos = 0;
-    for (int line = 1; pos < head.size(); ++line) {
+    // The header ends with the line whose key is ElementDataFile (MetaIO's last field, its key
+    // matched exactly); every line up to it must be text MetaIO can hold.
+    std::size_t pos = 0, headerEnd = std::string::npos;
+    for (int line = 1; pos < head.size() && headerEnd == std::string::npos; ++line) {
         std::size_t nl = head.find('\n', pos);
         if (nl == std::string::npos) nl = head.size();
         const std::string text = head.substr(pos, nl - pos);
@@ -321,10 +319,15 @@ void requireMetaHeader(const std::string& path) {
         const bool binary = std::any_of(text.begin(), text.end(), [](unsigned char c) {
             return c < 0x20 && c != '\t' && c != '\r';
         });
-        if (binary || text.size() > 254 || text.find('=') == std::string::npos)
+        const std::size_t eq = text.find('=');
+        if (binary || text.size() > 254 || eq == std::string::npos)
             throw IoError(path, "the MetaImage header's line " + std::to_string(line) +
                                     " is not a 'Key = Value' line of text under 255 bytes");
+        if (trim(text.substr(0, eq)) == "ElementDataFile") headerEnd = nl;
     }
+    if (headerEnd == std::string::npos)
+        throw IoError(path, "the MetaImage header has no ElementDataFile line");
+    head.resize(headerEnd);
     for (const auto& [k, v, end] : headerFields(head, '=')) {
         // An empty name makes MetaIO size the data from a failed seek, as a NUL did.
         if (k == "elementdatafile" && v.empty())
