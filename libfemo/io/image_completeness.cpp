@@ -268,6 +268,13 @@ void checkNrrd(const std::string& path, std::uint64_t imageBytes) {
     requireBytes(where, payloadBytes(where, offset, encoding != "raw"), imageBytes);
 }
 
+/// A MetaImage ElementDataFile that is a list ("LIST [2D]", the names follow) or a numbered
+/// pattern ("slice%03d.raw 1 40 1") of slice files, not one file (whose name may hold spaces).
+bool isFileListOrPattern(const std::string& dataFile) {
+    const std::string l = lower(dataFile);
+    return l == "list" || l.rfind("list ", 0) == 0 || dataFile.find('%') != std::string::npos;
+}
+
 void checkMeta(const std::string& path, std::uint64_t imageBytes) {
     bool compressed = false;
     std::uint64_t compressedSize = 0;
@@ -285,9 +292,7 @@ void checkMeta(const std::string& path, std::uint64_t imageBytes) {
     if (dataFile.empty()) return;  // ITK rejects it itself
     std::string where = path;
     if (lower(dataFile) != "local") {
-        if (lower(dataFile) == "list" || lower(dataFile).rfind("list ", 0) == 0 ||
-            dataFile.find('%') != std::string::npos)
-            return;  // file lists and patterns (requireParsableHeader refuses them)
+        if (isFileListOrPattern(dataFile)) return;  // requireParsableHeader refuses them
         where = dataFileOf(path, dataFile, "MetaImage");
         offset = 0;
     }
@@ -302,15 +307,15 @@ void checkMeta(const std::string& path, std::uint64_t imageBytes) {
 
 /// MetaIO sizes DimSize, ElementSpacing, Offset and TransformMatrix by NDims as it reads them
 /// (a negative NDims makes it loop for ever, one above its arrays' 10 overruns them), copies
-/// string values into 255-byte buffers with strcpy, and sizes compressed data from a failed
-/// seek when a NUL cuts a value short. So its header must be lines of "Key = Value" text, each
-/// under 255 bytes, up to the ElementDataFile line that ends it.
+/// string values into 255-byte buffers with strcpy, sizes compressed data from a failed seek
+/// when a NUL cuts a value short or the data file's name is empty, and divides by a file
+/// pattern's step unchecked. So its header must be lines of "Key = Value" text, each under 255
+/// bytes, up to the line whose key is ElementDataFile (MetaIO's last field, matched exactly),
+/// which names LOCAL data or one data file.
 void requireMetaHeader(const std::string& path) {
-    std::string head = readHead(path, kHeaderBytes);
-    // The header ends with the line whose key is ElementDataFile (MetaIO's last field, its key
-    // matched exactly); every line up to it must be text MetaIO can hold.
-    std::size_t pos = 0, headerEnd = std::string::npos;
-    for (int line = 1; pos < head.size() && headerEnd == std::string::npos; ++line) {
+    const std::string head = readHead(path, kHeaderBytes);
+    std::size_t pos = 0;
+    for (int line = 1; pos < head.size(); ++line) {
         std::size_t nl = head.find('\n', pos);
         if (nl == std::string::npos) nl = head.size();
         const std::string text = head.substr(pos, nl - pos);
@@ -323,30 +328,23 @@ void requireMetaHeader(const std::string& path) {
         if (binary || text.size() > 254 || eq == std::string::npos)
             throw IoError(path, "the MetaImage header's line " + std::to_string(line) +
                                     " is not a 'Key = Value' line of text under 255 bytes");
-        if (trim(text.substr(0, eq)) == "ElementDataFile") headerEnd = nl;
-    }
-    if (headerEnd == std::string::npos)
-        throw IoError(path, "the MetaImage header has no ElementDataFile line");
-    head.resize(headerEnd);
-    for (const auto& [k, v, end] : headerFields(head, '=')) {
-        // An empty name makes MetaIO size the data from a failed seek, as a NUL did.
-        if (k == "elementdatafile" && v.empty())
-            throw IoError(path, "the MetaImage header's ElementDataFile is empty");
-        // A list ("LIST [2D]") or a numbered pattern ("slice%03d.raw 1 40 1") of slice files:
-        // MetaIO divides by the pattern's step unchecked. femo reads LOCAL data or one data file
-        // (whose name may hold spaces).
-        if (k == "elementdatafile" && (lower(v) == "list" || lower(v).rfind("list ", 0) == 0 ||
-                                       v.find('%') != std::string::npos))
+        const std::string key = trim(text.substr(0, eq)), value = trim(text.substr(eq + 1));
+        if (lower(key) == "ndims") {
+            char* stop = nullptr;
+            errno = 0;
+            const long n = std::strtol(value.c_str(), &stop, 10);
+            if (value.empty() || *stop != '\0' || errno != 0 || n < 1 || n > 10)
+                throw IoError(path, "the MetaImage header's NDims '" + value + "' is not 1 to 10");
+        }
+        if (key != "ElementDataFile") continue;
+        if (value.empty()) throw IoError(path, "the MetaImage header's ElementDataFile is empty");
+        if (isFileListOrPattern(value))
             throw IoError(path,
                           "the MetaImage data is a list or pattern of files (ElementDataFile); "
                           "femo reads LOCAL data or a single data file");
-        if (k != "ndims") continue;
-        char* stop = nullptr;
-        errno = 0;
-        const long n = std::strtol(v.c_str(), &stop, 10);
-        if (v.empty() || *stop != '\0' || errno != 0 || n < 1 || n > 10)
-            throw IoError(path, "the MetaImage header's NDims '" + v + "' is not 1 to 10");
+        return;
     }
+    throw IoError(path, "the MetaImage header has no ElementDataFile line");
 }
 
 constexpr double kLargestGeometry = 1e15;  ///< its square still fits a float
@@ -379,14 +377,10 @@ void requireFiniteNiftiGeometry(const std::string& path) {
     for (const NiftiLayout& layout : niftiLayouts(head)) {
         for (const Field& f : fields) {
             for (int k = 0; k < f.count; ++k) {
-                double v = 0.0;
-                if (layout.version == 1) {
-                    v = readAt<float>(head, f.at1 + 4 * k, layout.swap);
-                } else if (layout.version == 2 && head.size() >= 540) {
-                    v = readAt<double>(head, f.at2 + 8 * k, layout.swap);
-                } else {
-                    return;
-                }
+                // niftiLayouts gives NIfTI-2 only for a header of its 540 bytes.
+                const double v = layout.version == 1
+                                     ? readAt<float>(head, f.at1 + 4 * k, layout.swap)
+                                     : readAt<double>(head, f.at2 + 8 * k, layout.swap);
                 if (!std::isfinite(v))
                     throw IoError(path,
                                   std::string("the NIfTI header's ") + f.name + " is not finite");

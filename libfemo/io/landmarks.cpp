@@ -51,24 +51,6 @@ Landmarks readSlicerMarkups(const std::string& path, const nlohmann::json& doc) 
 }
 
 Landmarks readLandmarksJson(const std::string& path, const nlohmann::json& doc,
-                            const Frame* frameOverride);
-
-}  // namespace
-
-const openvdb::Vec3d& Landmarks::at(const std::string& name) const {
-    auto it = points.find(name);
-    if (it == points.end()) throw InvalidInput("", "landmark '" + name + "' is missing");
-    return it->second;
-}
-
-Landmarks readLandmarks(const std::string& path, const Frame* frameOverride) {
-    return readJsonWith(path, [&](const nlohmann::json& doc) {
-        return readLandmarksJson(path, doc, frameOverride);
-    });
-}
-
-namespace {
-Landmarks readLandmarksJson(const std::string& path, const nlohmann::json& doc,
                             const Frame* frameOverride) {
     if (!doc.is_object()) throw IoError(path, "landmarks: expected a JSON object");
     Landmarks lm;
@@ -94,7 +76,20 @@ Landmarks readLandmarksJson(const std::string& path, const nlohmann::json& doc,
     if (lm.points.empty()) throw IoError(path, "no landmarks in the file");
     return lm;
 }
+
 }  // namespace
+
+const openvdb::Vec3d& Landmarks::at(const std::string& name) const {
+    auto it = points.find(name);
+    if (it == points.end()) throw InvalidInput("", "landmark '" + name + "' is missing");
+    return it->second;
+}
+
+Landmarks readLandmarks(const std::string& path, const Frame* frameOverride) {
+    return readJsonWith(path, [&](const nlohmann::json& doc) {
+        return readLandmarksJson(path, doc, frameOverride);
+    });
+}
 
 void writeLandmarks(const std::string& path, const Landmarks& landmarks,
                     const nlohmann::json& extra) {

@@ -52,11 +52,6 @@ bool TrilinearMap::invert(const openvdb::Vec3d& p, openvdb::Vec3d& xi, int itera
     return true;
 }
 
-bool inverseTrilinear(const std::array<openvdb::Vec3d, 8>& corners, const openvdb::Vec3d& p,
-                      openvdb::Vec3d& xi, int iterations) {
-    return TrilinearMap(corners).invert(p, xi, iterations);
-}
-
 namespace {
 
 template <typename GridT>

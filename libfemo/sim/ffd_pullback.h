@@ -108,9 +108,4 @@ class TrilinearMap {
     std::array<openvdb::Vec3d, 8> c_;
 };
 
-/// @brief Inverse of the trilinear map of one deformed hexahedron: TrilinearMap(corners)
-/// .invert(p, xi, iterations).
-bool inverseTrilinear(const std::array<openvdb::Vec3d, 8>& corners, const openvdb::Vec3d& p,
-                      openvdb::Vec3d& xi, int iterations = 12);
-
 }  // namespace femo::sim
