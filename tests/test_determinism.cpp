@@ -6,13 +6,11 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
-#include <sstream>
 #include <string>
 
 #include "libfemo/io/atomic_file.h"
@@ -43,22 +41,8 @@ json withoutMeasurements(const json& value) {
     return out;
 }
 
-/// The tolerance of floating values that are the FEM's own (the insertion's and the posture's
-/// lattice displacements and iteration figures): they differ in their last digits between one
-/// and two threads (see README, Reliability); every model file is compared byte for byte.
-constexpr double kFemRelative = 1e-9;
-
-bool near(double a, double b) {
-    return std::abs(a - b) <= kFemRelative * std::max({1.0, std::abs(a), std::abs(b)});
-}
-
-/// @a a and @a b equal, floating values within kFemRelative; the first difference's path, or "".
+/// @a a and @a b equal; the first difference's path, or "".
 std::string firstDifference(const json& a, const json& b, const std::string& at = "") {
-    if (a.is_number_float() || b.is_number_float()) {
-        if (!a.is_number() || !b.is_number() || !near(a.get<double>(), b.get<double>()))
-            return at + ": " + a.dump() + " vs " + b.dump();
-        return "";
-    }
     if (a.type() != b.type() || a.size() != b.size()) return at + ": " + a.dump(-1).substr(0, 80);
     if (a.is_object()) {
         for (const auto& [k, v] : a.items()) {
@@ -76,22 +60,6 @@ std::string firstDifference(const json& a, const json& b, const std::string& at 
         return "";
     }
     return a == b ? "" : at + ": " + a.dump() + " vs " + b.dump();
-}
-
-/// Two ASCII .vtu files equal token for token, numbers within kFemRelative.
-bool sameVtu(const std::string& a, const std::string& b) {
-    std::istringstream sa(a), sb(b);
-    std::string ta, tb;
-    while (true) {
-        const bool ga = bool(sa >> ta), gb = bool(sb >> tb);
-        if (ga != gb) return false;
-        if (!ga) return true;
-        if (ta == tb) continue;
-        char* ea = nullptr;
-        char* eb = nullptr;
-        const double va = std::strtod(ta.c_str(), &ea), vb = std::strtod(tb.c_str(), &eb);
-        if (*ea != '\0' || *eb != '\0' || !near(va, vb)) return false;
-    }
 }
 
 /// Every regular file under @a root, by its path relative to @a root.
@@ -121,8 +89,6 @@ void expectSameTrees(const fs::path& a, const fs::path& b, const std::vector<std
                                       withoutMeasurements(json::parse(bb))),
                       "")
                 << name;
-        } else if (pa.extension() == ".vtu") {
-            EXPECT_TRUE(sameVtu(ba, bb)) << name << " differs beyond the FEM's last digits";
         } else {
             EXPECT_TRUE(ba == bb) << name << " differs between one and two threads";
         }

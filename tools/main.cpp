@@ -1,6 +1,5 @@
 // The `femo` command: parses the subcommand, runs it, and turns every femo::Error into one
 // line `femo: error: <file>: <reason>` with exit status 1 (2 for bad usage). No stack traces.
-#include <dlfcn.h>
 #include <malloc.h>
 #include <openvdb/openvdb.h>
 #include <tbb/global_control.h>
@@ -93,15 +92,13 @@ void useHugePages(char** argv) {
         unsetenv("GLIBC_TUNABLES");
 }
 
-/// @brief At most @a n worker threads: TBB's (every parallel loop of femo) and OpenBLAS's (the
-/// supernodal Cholesky), the latter looked up at run time as it is loaded only through CHOLMOD.
+/// @brief At most @a n worker threads for every parallel loop of femo (TBB). The BLAS under the
+/// FEM's Cholesky runs on one thread whatever @a n is (sim::useSerialBlas: results independent
+/// of the thread count).
 void limitThreads(int n) {
     static std::unique_ptr<tbb::global_control> control;
     control = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
                                                     static_cast<std::size_t>(n));
-    using SetThreads = void (*)(int);
-    if (auto set = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads")))
-        set(n);
 }
 }  // namespace
 

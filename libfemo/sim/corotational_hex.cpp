@@ -19,6 +19,7 @@
 
 #include "libfemo/core/error.h"
 #include "libfemo/core/progress.h"
+#include "libfemo/sim/sparse_cholesky.h"  // useSerialBlas
 
 namespace femo::sim {
 
@@ -508,6 +509,7 @@ Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
                 if (ldlt) {
                     f.ldlt.analyzePattern(A);
                 } else {
+                    useSerialBlas();
                     // METIS nested dissection: on the body lattices it factorises ~10 % faster
                     // than CHOLMOD's default choice (AMD first); measured in bench_insert.
                     auto& cc = f.cholmod.cholmod();

@@ -1,8 +1,11 @@
 #include "libfemo/sim/sparse_cholesky.h"
 
+#include <dlfcn.h>
+
 #include <Eigen/CholmodSupport>
 #include <Eigen/SparseCholesky>
 #include <cmath>
+#include <mutex>
 
 #include "libfemo/core/error.h"
 
@@ -12,6 +15,16 @@ namespace {
 /// Below this size Eigen's simplicial LDL^T is as fast as CHOLMOD and needs no BLAS threads.
 constexpr Eigen::Index kCholmodFromRows = 20000;
 }  // namespace
+
+void useSerialBlas() {
+    static std::once_flag once;
+    std::call_once(once, [] {
+        using SetThreads = void (*)(int);
+        if (auto set =
+                reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads")))
+            set(1);
+    });
+}
 
 struct SparseCholesky::Impl {
     Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower> ldlt;
@@ -39,6 +52,7 @@ void SparseCholesky::factorize(const Eigen::SparseMatrix<double>& A, const std::
             throw SolverError(what, "the system matrix holds non-finite values");
     f.useCholmod = A.rows() >= kCholmodFromRows;
     if (f.useCholmod) {
+        useSerialBlas();
         // METIS nested dissection orders surface and volume meshes with less fill than AMD;
         // a CHOLMOD built without METIS fails the analysis, and then its default is used.
         auto& cc = f.cholmod.cholmod();
