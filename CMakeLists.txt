@@ -24,6 +24,9 @@ if(FEMO_SANITIZE)
   add_compile_options(-O1 -fsanitize=${FEMO_SANITIZE} -fno-omit-frame-pointer
                       $<IF:$<CXX_COMPILER_ID:Clang>,-gline-tables-only,-g1>)
   add_link_options(-fsanitize=${FEMO_SANITIZE})
+  if(FEMO_SANITIZE MATCHES "thread")
+    add_compile_options(-include ${CMAKE_CURRENT_SOURCE_DIR}/cmake/tsan-prelude.h)
+  endif()
   if(FEMO_SANITIZE MATCHES "undefined")
     # A finding fails the run instead of scrolling past; vptr needs RTTI of every library linked
     # (TBB's and OpenVDB's are built without the check), so it is left to the other checks.
@@ -38,6 +41,16 @@ if(FEMO_BUILD_FUZZERS)
     message(FATAL_ERROR "FEMO_BUILD_FUZZERS needs clang (libFuzzer): -DCMAKE_CXX_COMPILER=clang++")
   endif()
   add_compile_options(-fsanitize=fuzzer-no-link)  # coverage for every unit, main() from the targets
+endif()
+# lld links the ~45 executables of a full build (tests, fuzz replays, the command) in a fraction
+# of ld.bfd's time (README, "Build time"); ld.bfd when the toolchain has no lld.
+option(FEMO_LLD "Link with lld when the compiler accepts -fuse-ld=lld" ON)
+if(FEMO_LLD)
+  include(CheckLinkerFlag)
+  check_linker_flag(CXX -fuse-ld=lld FEMO_HAVE_LLD)
+  if(FEMO_HAVE_LLD)
+    add_link_options(-fuse-ld=lld)
+  endif()
 endif()
 if(FEMO_PCH)
   add_compile_options(-Winvalid-pch)  # say so if a unit falls back to parsing the headers

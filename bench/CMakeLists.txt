@@ -1,10 +1,13 @@
-# One program per bench/bench_*.cpp (Google Benchmark or a small driver printing JSON).
+# One program per bench/bench_*.cpp (Google Benchmark or a small driver printing JSON). They are
+# not part of the default build (a newcomer's build is the library, the command and the tests):
+# `cmake --build build --target bench` builds them all, and each bench/*.sh builds its own.
 find_package(benchmark QUIET)
 file(GLOB FEMO_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
 femo_filter_sources(FEMO_BENCH_SOURCES)
 foreach(source ${FEMO_BENCH_SOURCES})
   get_filename_component(name ${source} NAME_WE)
-  add_executable(${name} ${source})
+  add_executable(${name} EXCLUDE_FROM_ALL ${source})
+  list(APPEND FEMO_BENCH_TARGETS ${name})
   target_link_libraries(${name} PRIVATE femo)
   if(TARGET benchmark::benchmark)
     target_link_libraries(${name} PRIVATE benchmark::benchmark)
@@ -20,6 +23,8 @@ foreach(source ${FEMO_BENCH_SOURCES})
     endif()
   endif()
 endforeach()
+
+add_custom_target(bench DEPENDS ${FEMO_BENCH_TARGETS})
 
 if(FEMO_BUILD_PEERS)
   add_subdirectory(peers)

@@ -7,6 +7,7 @@ root="$(cd "$(dirname "$0")/.." && pwd)"
 build="${1:-$root/build}"
 work="${2:-$(mktemp -d)}"
 femo="$build/femo"
+cmake --build "$build" --target bench_fat > /dev/null  # benches are not in the default build
 mkdir -p "$work"
 [ -f "$work/body/body.ply" ] || "$femo" -q body --out "$work/body"
 [ -f "$work/p30/labels.nii.gz" ] || "$femo" -q phantom --ga 30 --out "$work/p30"

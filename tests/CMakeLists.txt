@@ -1,5 +1,9 @@
 # One GoogleTest executable per tests/test_*.cpp, each test discovered by CTest.
 find_package(GTest REQUIRED)
+# The tests' own units at -O1 (after the build type's -O3, so it wins): their work runs in the
+# library, which keeps -O3, and -O1 compiles these template-heavy units in about half the time
+# (README, "Build time").
+add_compile_options(-O1)
 include(GoogleTest)
 
 # Shared helpers (scratch folders, running the femo executable), compiled once.

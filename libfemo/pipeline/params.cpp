@@ -92,7 +92,11 @@ void applyJson(const std::vector<Param>& params, const nlohmann::json& values,
                const std::string& where, const std::vector<std::string>& reserved) {
     if (!values.is_object())
         throw InvalidInput(where, "expected an object of options, got " + typeName(values));
-    for (const auto& [key, v] : values.items()) {
+    for (const auto& item : values.items()) {
+        // Named copies, not a structured binding: clang 14 (the sanitizer builds) cannot capture
+        // a binding in the lambda below.
+        const std::string& key = item.key();
+        const nlohmann::json& v = item.value();
         if (std::find(reserved.begin(), reserved.end(), key) != reserved.end()) continue;
         const auto p = std::find_if(params.begin(), params.end(),
                                     [&](const Param& x) { return x.key == key; });
