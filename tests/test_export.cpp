@@ -128,8 +128,9 @@ TEST(Export, ImagesRoundTripThroughItk) {
                 for (int k = 0; k < NZ; ++k)
                     ASSERT_EQ(acc.getValue(Coord(i, j, k)), labelAt(i, j, k)) << name;
         // An existing output is refused unless forced.
-        EXPECT_THAT([&] { io::exportLabels(*labels(), dir.file(name), o); },
-                    throwsAbout(dir.file(name), "exists (set force to overwrite)"));
+        const std::string path = dir.file(name);  // clang 14 cannot capture a binding
+        EXPECT_THAT([&] { io::exportLabels(*labels(), path, o); },
+                    throwsAbout(path, "exists (set force to overwrite)"));
         o.force = true;
         EXPECT_NO_THROW(io::exportLabels(*labels(), dir.file(name), o));
     }
