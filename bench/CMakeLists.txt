@@ -24,7 +24,10 @@ foreach(source ${FEMO_BENCH_SOURCES})
   endif()
 endforeach()
 
-add_custom_target(bench DEPENDS ${FEMO_BENCH_TARGETS})
+add_custom_target(bench)
+if(FEMO_BENCH_TARGETS)
+  add_dependencies(bench ${FEMO_BENCH_TARGETS})
+endif()
 
 if(FEMO_BUILD_PEERS)
   add_subdirectory(peers)
