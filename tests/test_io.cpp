@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -557,6 +558,31 @@ TEST(Vdb, SeveralGridsWithMetadataListedByVdbPrint) {
     EXPECT_EQ(
         r.err.rfind("femo: error: " + dir.file("t.vdb") + ": unreadable VDB (truncated?): ", 0), 0u)
         << r.err;
+    // Lengths OpenVDB would allocate before reading are checked against the file first: a
+    // metadata string claiming 2 GB, a fixed-size value stating the wrong size, an old format.
+    const auto patched = [&](std::size_t at, std::uint32_t value, const std::string& name) {
+        std::string b = bytes;
+        std::memcpy(b.data() + at, &value, 4);
+        writeText(dir.file(name), b);
+        return dir.file(name);
+    };
+    const std::size_t creator = bytes.find("creator");  // the file's metadata: its first entry
+    ASSERT_NE(creator, std::string::npos);
+    const std::size_t creatorLength = creator + 7 + 4 + 6;  // name, type length, "string"
+    const std::string huge = patched(creatorLength, 0x7fffffffu, "huge.vdb");
+    EXPECT_THAT([&] { femo::io::readVdb(huge); },
+                throwsAbout<femo::IoError>(huge,
+                                           "unreadable VDB: the file's metadata 'creator' claims "
+                                           "2147483647, more than the file's remaining"));
+    const std::size_t bboxType = bytes.find("vec3i");
+    ASSERT_NE(bboxType, std::string::npos);
+    const std::string wrongSize = patched(bboxType + 5, 16, "size.vdb");
+    EXPECT_THAT(
+        [&] { femo::io::readVdb(wrongSize); },
+        throwsAbout<femo::IoError>(wrongSize, "of type vec3i states 16 bytes, its type holds 12"));
+    const std::string old = patched(8, 213, "old.vdb");
+    EXPECT_THAT([&] { femo::io::readVdb(old); },
+                throwsAbout<femo::IoError>(old, "VDB file format version 213 (femo reads 222-224"));
 }
 
 TEST(LevelSet, LabelLevelSetMatchesVoxelBoxes) {
@@ -571,8 +597,9 @@ TEST(LevelSet, LabelLevelSetMatchesVoxelBoxes) {
     EXPECT_NEAR(femo::levelSetVolume(*ls), truth, 0.02 * truth);
     // Centre of the box is 5 mm from the nearest (x or y) face: inside, distance ~ -5 mm (band
     // is 3 voxels wide, so the centre just reads -background).
+    const openvdb::FloatGrid::ConstAccessor acc = ls->getConstAccessor();  // outlives s
     openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> s(
-        ls->getConstAccessor(), ls->transform());
+        acc, ls->transform());
     const openvdb::Vec3d faceCentre =
         g.indexToWorld(openvdb::Vec3d(9.5, 12.5, 4.5));  // on the i = 9.5 face
     EXPECT_NEAR(s.wsSample(faceCentre), 0.0, 0.2);

@@ -119,8 +119,10 @@ Armature buildArmature(const io::Landmarks& landmarks, const openvdb::FloatGrid*
         p[name] = toEigen(landmarks.at(name));
     }
     if (envelope) {
+        // The sampler keeps a pointer to the accessor: it must outlive the sampler.
+        const openvdb::FloatGrid::ConstAccessor acc = envelope->getConstAccessor();
         openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler>
-            sampler(envelope->getConstAccessor(), envelope->transform());
+            sampler(acc, envelope->transform());
         for (const auto& [name, q] : p) {
             const double phi = sampler.wsSample(openvdb::Vec3d(q[0], q[1], q[2]));
             if (phi > options.insideTolMm)

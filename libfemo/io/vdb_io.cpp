@@ -1,10 +1,17 @@
 #include "vdb_io.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
+#include <cstring>
+#include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <iterator>
 #include <mutex>
+#include <sstream>
+#include <vector>
 
 #include "atomic_file.h"
 #include "libfemo/core/error.h"
@@ -76,17 +83,181 @@ void writeVdb(const std::string& path, const openvdb::GridPtrVec& grids,
 }
 
 namespace {
-void requireVdbMagic(const std::string& path) {
-    requireFile(path);
-    {
-        // OpenVDB files start with the magic number 0x56444220 ("VDB ").
-        std::ifstream in(path, std::ios::binary);
-        char magic[4] = {0, 0, 0, 0};
-        in.read(magic, 4);
-        if (!in || !(magic[0] == ' ' && magic[1] == 'B' && magic[2] == 'D' && magic[3] == 'V')) {
-            throw IoError(path, "not a VDB file");
+/// The lengths OpenVDB trusts before it reads, checked against the file: OpenVDB 10 sizes every
+/// string, metadata value and count from the stream and allocates (and zero-fills) that much, up
+/// to 4 GB, before a short read fails (io/Archive.cc readHeader, MetaMap::readMeta,
+/// GridDescriptor::read). The walk follows that layout for the file versions OpenVDB 10 writes
+/// (222-224: header, file metadata, then per grid its descriptor, the grid's compression flags
+/// and metadata, its data up to the descriptor's end offset); other versions are refused.
+class VdbLayout {
+  public:
+    explicit VdbLayout(const std::string& path)
+        : path_(path), in_(path, std::ios::binary), size_(std::filesystem::file_size(path)) {}
+
+    void check() {
+        char magic[8] = {};
+        in_.read(magic, 8);
+        if (!in_ || !(magic[0] == ' ' && magic[1] == 'B' && magic[2] == 'D' && magic[3] == 'V'))
+            throw IoError(path_, "not a VDB file");
+        const std::uint32_t version = u32("file version");
+        // 222 (OpenVDB 3.0, node mask compression) to 224, what OpenVDB 10 writes: older files
+        // lay their headers out differently, newer ones are read by OpenVDB 10 with a warning
+        // and whatever layout it assumes.
+        if (version < 222 || version > 224)
+            throw IoError(path_, "VDB file format version " + std::to_string(version) +
+                                     " (femo reads 222-224: OpenVDB 3.0 to 10)");
+        u32("library major version");
+        u32("library minor version");
+        char hasOffsets = 0;
+        in_.read(&hasOffsets, 1);
+        skip(36, "file UUID");
+        metaMap("the file's metadata");
+        if (!hasOffsets) return;
+        const std::uint32_t grids = u32("grid count");
+        if (grids > left() / 36) tooLong("grid count", grids);
+        std::vector<std::uint64_t> positions;
+        for (std::uint32_t g = 0; g < grids; ++g) {
+            string("grid name");
+            string("grid type");
+            string("grid instance parent");
+            const std::uint64_t gridPos = u64("grid offset");
+            u64("block offset");
+            const std::uint64_t endPos = u64("grid end offset");
+            if (gridPos > size_ || endPos > size_ || gridPos > endPos)
+                throw IoError(path_, "unreadable VDB (truncated?): grid " + std::to_string(g) +
+                                         " ends beyond the end of the file");
+            positions.push_back(gridPos);
+            in_.seekg(std::streamoff(endPos));  // the next descriptor follows this grid's data
+        }
+        for (std::size_t g = 0; g < positions.size(); ++g) {
+            in_.seekg(std::streamoff(positions[g]));
+            u32("grid compression");
+            metaMap("grid " + std::to_string(g) + "'s metadata");
         }
     }
+
+  private:
+    std::uint64_t left() {
+        const auto at = in_.tellg();
+        return at < 0 || std::uint64_t(at) > size_ ? 0 : size_ - std::uint64_t(at);
+    }
+    [[noreturn]] void tooLong(const std::string& what, std::uint64_t n) {
+        throw IoError(path_, "unreadable VDB: " + what + " claims " + std::to_string(n) +
+                                 ", more than the file's remaining " + std::to_string(left()) +
+                                 " bytes hold");
+    }
+    void read(void* to, std::size_t n, const std::string& what) {
+        in_.read(static_cast<char*>(to), std::streamsize(n));
+        if (!in_) throw IoError(path_, "unreadable VDB (truncated?): the file ends in the " + what);
+    }
+    std::uint32_t u32(const std::string& what) {
+        std::uint32_t v = 0;
+        read(&v, 4, what);
+        return v;
+    }
+    std::uint64_t u64(const std::string& what) {
+        std::uint64_t v = 0;
+        read(&v, 8, what);
+        return v;
+    }
+    void skip(std::uint64_t n, const std::string& what) {
+        if (n > left()) tooLong(what, n);
+        in_.seekg(std::streamoff(n), std::ios::cur);
+    }
+    std::string string(const std::string& what) {
+        const std::uint32_t n = u32(what + " length");
+        if (n > left()) tooLong(what, n);
+        std::string text(std::min<std::uint32_t>(n, 64), '\0');  // enough to name a type
+        read(text.data(), text.size(), what);
+        in_.seekg(std::streamoff(n - text.size()), std::ios::cur);
+        return text;
+    }
+    /// The bytes of OpenVDB's fixed-size metadata types (Metadata.h; TypedMetadata::readValue
+    /// reads sizeof(T) whatever length the entry states), 0 for the others.
+    static std::uint32_t fixedSize(const std::string& type) {
+        static const std::pair<const char*, std::uint32_t> sizes[] = {
+            {"bool", 1},   {"int32", 4},  {"int64", 8},  {"float", 4},
+            {"double", 8}, {"vec2i", 8},  {"vec2s", 8},  {"vec2d", 16},
+            {"vec3i", 12}, {"vec3s", 12}, {"vec3d", 24}, {"vec4i", 16},
+            {"vec4s", 16}, {"vec4d", 32}, {"mat4s", 64}, {"mat4d", 128}};
+        for (const auto& [name, bytes] : sizes)
+            if (type == name) return bytes;
+        return 0;
+    }
+    /// io::DelayedLoadMetadata::readValue: a mask and a size array of `count` entries each, raw
+    /// or blosc-compressed (the blosc header's uncompressed size is what OpenVDB reserves).
+    void delayedLoad(std::uint32_t numBytes, const std::string& what) {
+        if (numBytes == 0) return;
+        const auto start = in_.tellg();
+        const std::uint32_t count = u32(what + " count");
+        if (count > size_) tooLong(what + " count", count);  // a leaf takes more than a byte
+        const auto array = [&](std::uint32_t bytes, std::uint64_t rawBytes) {
+            if (bytes == 0) return skip(rawBytes, what);
+            if (bytes > left()) tooLong(what + " compressed block", bytes);
+            // OpenVDB reads the 16-byte blosc header of the block whatever its length.
+            if (bytes < 16)
+                throw IoError(path_, "unreadable VDB: " + what + " holds a compressed block of " +
+                                         std::to_string(bytes) + " bytes, shorter than its header");
+            char header[16] = {};
+            read(header, 16, what + " blosc header");
+            std::uint32_t uncompressed = 0;
+            std::memcpy(&uncompressed, header + 4, 4);
+            if (uncompressed > 8 * std::uint64_t(size_) + 64)
+                tooLong(what + " blosc block (uncompressed)", uncompressed);
+            in_.seekg(std::streamoff(bytes - 16), std::ios::cur);
+        };
+        array(u32(what + " mask length"), count);
+        if (const std::uint32_t bytes = u32(what + " sizes length"); bytes != 0xffffffffu)
+            array(bytes, 8 * std::uint64_t(count));
+        // OpenVDB skips what the entry states beyond what it read (forward compatibility).
+        const std::uint64_t used = std::uint64_t(in_.tellg() - start);
+        if (used < numBytes) skip(numBytes - used, what + " padding");
+    }
+    void metaMap(const std::string& what) {
+        const std::uint32_t count = u32(what + " count");
+        if (count > left() / 12) tooLong(what + " count", count);  // 3 lengths an entry at least
+        for (std::uint32_t i = 0; i < count; ++i) {
+            const std::string name = string(what + " name");
+            const std::string type = string(what + " type");
+            const std::uint32_t numBytes = u32(what + " value length");
+            const std::string entry = what + " '" + name + "'";
+            if (type == "__delayedload") {
+                delayedLoad(numBytes, entry);
+            } else if (const std::uint32_t fixed = fixedSize(type); fixed != 0) {
+                if (numBytes != fixed)
+                    throw IoError(path_, "unreadable VDB: " + entry + " of type " + type +
+                                             " states " + std::to_string(numBytes) +
+                                             " bytes, its type holds " + std::to_string(fixed));
+                skip(fixed, entry);
+            } else {
+                skip(numBytes, entry);  // string or unknown type: the stated length is read
+            }
+        }
+    }
+
+    std::string path_;
+    std::ifstream in_;
+    std::uint64_t size_;
+};
+
+/// OpenVDB without log4cplus prints its warnings on std::cerr ("WARNING: multi-buffer trees are
+/// no longer supported" for a corrupt tree); femo's answer is its one line, so std::cerr is
+/// silenced while OpenVDB reads.
+class QuietCerr {
+  public:
+    QuietCerr() : saved_(std::cerr.rdbuf(sink_.rdbuf())) {}
+    ~QuietCerr() { std::cerr.rdbuf(saved_); }
+    QuietCerr(const QuietCerr&) = delete;
+    QuietCerr& operator=(const QuietCerr&) = delete;
+
+  private:
+    std::ostringstream sink_;
+    std::streambuf* saved_;
+};
+
+void requireVdbLayout(const std::string& path) {
+    requireFile(path);
+    VdbLayout(path).check();
 }
 /// A grid whose voxels or bounds no later step could use: a transform without a finite,
 /// positive voxel size, or active voxels spanning more than the voxel limit (the dense exports
@@ -107,7 +278,8 @@ void requireSaneGrid(const std::string& path, const openvdb::GridBase& grid) {
 
 openvdb::GridBase::Ptr readVdbGrid(const std::string& path, const std::string& name) {
     initialize();
-    requireVdbMagic(path);
+    requireVdbLayout(path);
+    const QuietCerr quiet;
     try {
         openvdb::io::File file(path);
         file.open(/*delayLoad=*/false);
@@ -135,7 +307,8 @@ openvdb::GridBase::Ptr readVdbGrid(const std::string& path, const std::string& n
 
 openvdb::GridPtrVec readVdb(const std::string& path, openvdb::MetaMap* fileMetadata) {
     initialize();
-    requireVdbMagic(path);
+    requireVdbLayout(path);
+    const QuietCerr quiet;
     try {
         openvdb::io::File file(path);
         file.open(/*delayLoad=*/false);
