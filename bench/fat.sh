@@ -12,6 +12,6 @@ mkdir -p "$work"
 [ -f "$work/body/body.ply" ] || "$femo" -q body --out "$work/body"
 [ -f "$work/p30/labels.nii.gz" ] || "$femo" -q phantom --ga 30 --out "$work/p30"
 [ -f "$work/m30/surfaces.vdb" ] || "$femo" -q mesh "$work/p30/labels.nii.gz" --out "$work/m30"
-[ -f "$work/ins/model.vdb" ] || OPENBLAS_NUM_THREADS=1 "$femo" -q insert --body "$work/body" \
+[ -f "$work/ins/model.vdb" ] || "$femo" -q insert --body "$work/body" \
   --ufu "$work/m30/surfaces.vdb" --ufu-landmarks "$work/p30/landmarks.json" --out "$work/ins"
-OPENBLAS_NUM_THREADS=1 "$build/bench/bench_fat" "$work/ins/model.vdb" "${FAT_PRESET:-average}"
+"$build/bench/bench_fat" "$work/ins/model.vdb" "${FAT_PRESET:-average}"

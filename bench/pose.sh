@@ -10,4 +10,4 @@ cmake --build "$build" --target bench_pose > /dev/null  # benches are not in the
 mkdir -p "$work"
 [ -f "$work/p30/labels.nii.gz" ] || "$femo" -q phantom --ga 30 --out "$work/p30"
 [ -f "$work/m30/surfaces.vdb" ] || "$femo" -q mesh "$work/p30/labels.nii.gz" --out "$work/m30"
-OPENBLAS_NUM_THREADS=1 "$build/bench/bench_pose" "$work/m30/surfaces.vdb" "$work/p30/landmarks.json"
+"$build/bench/bench_pose" "$work/m30/surfaces.vdb" "$work/p30/landmarks.json"
