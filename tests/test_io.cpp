@@ -5,6 +5,7 @@
 #include <openvdb/tools/Interpolation.h>
 #include <openvdb/tools/LevelSetSphere.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -583,6 +584,114 @@ TEST(Vdb, SeveralGridsWithMetadataListedByVdbPrint) {
     const std::string old = patched(8, 213, "old.vdb");
     EXPECT_THAT([&] { femo::io::readVdb(old); },
                 throwsAbout<femo::IoError>(old, "VDB file format version 213 (femo reads 222-224"));
+}
+
+/// Grids of every value type femo's .vdb walk knows, with voxels, leaf-level and upper-level
+/// tiles, written by OpenVDB itself under each compression (femo's writer uses one).
+static openvdb::GridPtrVec everyTreeType() {
+    const openvdb::CoordBBox box(openvdb::Coord(-5, 0, 3), openvdb::Coord(40, 9, 200));
+    const openvdb::CoordBBox tile(openvdb::Coord(256), openvdb::Coord(511));  // a 16^3 node
+    openvdb::GridPtrVec grids;
+    const auto filled = [&](auto grid, auto value, auto other, const std::string& name) {
+        grid->tree().fill(box, value, true);
+        grid->tree().fill(tile, other, true);
+        grid->tree().setValueOff(openvdb::Coord(1, 2, 3), other);  // a leaf with an inactive voxel
+        grid->setName(name);
+        grids.push_back(grid);
+    };
+    filled(openvdb::FloatGrid::create(-3.0f), 1.5f, -2.25f, "float");
+    filled(openvdb::DoubleGrid::create(), 2.5, 7.0, "double");
+    filled(openvdb::Int32Grid::create(), 7, -9, "int32");
+    filled(openvdb::Int64Grid::create(), std::int64_t(1) << 40, std::int64_t(-3), "int64");
+    filled(openvdb::Vec3SGrid::create(), openvdb::Vec3s(1, 2, 3), openvdb::Vec3s(-1), "vec3s");
+    filled(openvdb::Vec3DGrid::create(), openvdb::Vec3d(4, 5, 6), openvdb::Vec3d(0.5), "vec3d");
+    filled(openvdb::Vec3IGrid::create(), openvdb::Vec3i(1, -2, 3), openvdb::Vec3i(9), "vec3i");
+    filled(openvdb::BoolGrid::create(), true, false, "bool");
+    filled(openvdb::MaskGrid::create(), true, true, "mask");
+    auto half = openvdb::FloatGrid::create(1.0f);
+    half->tree().fill(box, 0.5f, true);
+    half->setSaveFloatAsHalf(true);
+    half->setName("half");
+    grids.push_back(half);
+    auto frustum = openvdb::FloatGrid::create();
+    frustum->setTransform(openvdb::math::Transform::createFrustumTransform(
+        openvdb::BBoxd(openvdb::Vec3d(0), openvdb::Vec3d(10)), 0.5, 2.0, 1.0));
+    frustum->tree().setValue(openvdb::Coord(1, 1, 1), 3.0f);
+    frustum->setName("frustum");
+    grids.push_back(frustum);
+    return grids;
+}
+
+TEST(Vdb, EveryValueTypeAndCompressionPassesTheLayoutWalk) {
+    // The walk before OpenVDB reads follows the tree node by node: a valid file of any layout
+    // must pass it and read back as written.
+    ScratchDir dir("vdbtypes");
+    const openvdb::GridPtrVec grids = everyTreeType();
+    const std::pair<std::uint32_t, const char*> compressions[] = {
+        {openvdb::io::COMPRESS_NONE, "none"},
+        {openvdb::io::COMPRESS_ACTIVE_MASK, "mask"},
+        {openvdb::io::COMPRESS_ZIP | openvdb::io::COMPRESS_ACTIVE_MASK, "zip"},
+        {openvdb::io::COMPRESS_BLOSC | openvdb::io::COMPRESS_ACTIVE_MASK, "blosc"},
+        {openvdb::io::COMPRESS_BLOSC, "blosc-all"}};
+    for (const auto& [flags, name] : compressions) {
+        const std::string path = dir.file(std::string(name) + ".vdb");
+        openvdb::io::File file(path);
+        file.setCompression(flags);
+        file.write(grids);
+        file.close();
+        const openvdb::GridPtrVec back = femo::io::readVdb(path);
+        ASSERT_EQ(back.size(), grids.size()) << name;
+        for (const auto& grid : grids) {  // OpenVDB returns them in its own order
+            const auto it = std::find_if(back.begin(), back.end(), [&](const auto& b) {
+                return b->getName() == grid->getName();
+            });
+            ASSERT_NE(it, back.end()) << name << " " << grid->getName();
+            EXPECT_EQ((*it)->activeVoxelCount(), grid->activeVoxelCount())
+                << name << " " << grid->getName();
+        }
+        const auto f = femo::io::findGrid<openvdb::FloatGrid>(back, "float");
+        ASSERT_TRUE(f);
+        EXPECT_EQ(f->tree().getValue(openvdb::Coord(40, 9, 200)), 1.5f) << name;
+        EXPECT_EQ(f->tree().getValue(openvdb::Coord(300)), -2.25f) << name;
+        EXPECT_EQ(femo::io::findGrid<openvdb::FloatGrid>(back, "half")
+                      ->tree()
+                      .getValue(openvdb::Coord(0, 0, 3)),
+                  0.5f)
+            << name;
+    }
+}
+
+TEST(Vdb, CorruptChunkLengthIsRefusedBeforeOpenVdbReadsIt) {
+    // OpenVDB 10's bloscFromStream and unzipFromStream read an uncompressed chunk's stated
+    // length into the node's buffer before they compare it with the buffer's size: a heap
+    // overflow (found by fuzz_vdb). The walk checks every chunk's length first.
+    ScratchDir dir("vdbchunk");
+    auto grid = openvdb::FloatGrid::create(-3.0f);
+    grid->tree().fill(openvdb::CoordBBox(openvdb::Coord(0), openvdb::Coord(20)), 1.0f, true);
+    grid->setName("g");
+    for (const std::uint32_t flags : {openvdb::io::COMPRESS_BLOSC, openvdb::io::COMPRESS_ZIP}) {
+        const std::string path = dir.file("g.vdb");
+        openvdb::io::File file(path);
+        file.setCompression(flags);
+        file.write({grid});
+        file.close();
+        std::string bytes = femo::io::readFile(path);
+        // The first chunk: the root child's node-5 values, after the transform (the default
+        // UniformScaleMap, 120 bytes), the tree's buffer count, background, tile and child
+        // counts, the child's origin, its two 4096-byte masks and the metadata byte.
+        const std::size_t map = bytes.find("UniformScaleMap");
+        ASSERT_NE(map, std::string::npos);
+        const std::size_t at = map + 15 + 120 + 16 + 12 + 2 * 4096 + 1;
+        ASSERT_LT(at + 8, bytes.size());
+        ASSERT_NE(at, std::string::npos) << flags;
+        const std::int64_t tooMany = -std::int64_t(4 * 32768 + 4096);
+        std::memcpy(bytes.data() + at, &tooMany, 8);
+        const std::string bad = dir.file("bad.vdb");
+        writeText(bad, bytes);
+        EXPECT_THAT([&] { femo::io::readVdb(bad); },
+                    throwsAbout<femo::IoError>(bad, "an uncompressed chunk of 135168 bytes"))
+            << flags;
+    }
 }
 
 TEST(LevelSet, LabelLevelSetMatchesVoxelBoxes) {

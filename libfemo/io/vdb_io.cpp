@@ -1,6 +1,8 @@
 #include "vdb_io.h"
 
 #include <algorithm>
+#include <array>
+#include <climits>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -9,6 +11,7 @@
 #include <fstream>
 #include <iostream>
 #include <iterator>
+#include <map>
 #include <mutex>
 #include <sstream>
 #include <vector>
@@ -88,7 +91,9 @@ namespace {
 /// to 4 GB, before a short read fails (io/Archive.cc readHeader, MetaMap::readMeta,
 /// GridDescriptor::read). The walk follows that layout for the file versions OpenVDB 10 writes
 /// (222-224: header, file metadata, then per grid its descriptor, the grid's compression flags
-/// and metadata, its data up to the descriptor's end offset); other versions are refused.
+/// and metadata, its transform and its tree); other versions are refused. The tree is walked
+/// too, node by node, because OpenVDB reads a compressed chunk's stated length into the node's
+/// buffer before it checks it (see data()).
 class VdbLayout {
   public:
     explicit VdbLayout(const std::string& path)
@@ -115,24 +120,39 @@ class VdbLayout {
         if (!hasOffsets) return;
         const std::uint32_t grids = u32("grid count");
         if (grids > left() / 36) tooLong("grid count", grids);
-        std::vector<std::uint64_t> positions;
+        struct Descriptor {
+            std::string type;
+            bool instance = false;
+            std::uint64_t gridPos = 0, endPos = 0;
+        };
+        std::vector<Descriptor> descriptors;
         for (std::uint32_t g = 0; g < grids; ++g) {
+            Descriptor d;
             string("grid name");
-            string("grid type");
-            string("grid instance parent");
-            const std::uint64_t gridPos = u64("grid offset");
+            d.type = string("grid type");
+            d.instance = !string("grid instance parent").empty();
+            d.gridPos = u64("grid offset");
             u64("block offset");
-            const std::uint64_t endPos = u64("grid end offset");
-            if (gridPos > size_ || endPos > size_ || gridPos > endPos)
+            d.endPos = u64("grid end offset");
+            if (d.gridPos > size_ || d.endPos > size_ || d.gridPos > d.endPos)
                 throw IoError(path_, "unreadable VDB (truncated?): grid " + std::to_string(g) +
                                          " ends beyond the end of the file");
-            positions.push_back(gridPos);
-            in_.seekg(std::streamoff(endPos));  // the next descriptor follows this grid's data
+            in_.seekg(std::streamoff(d.endPos));  // the next descriptor follows this grid's data
+            descriptors.push_back(std::move(d));
         }
-        for (std::size_t g = 0; g < positions.size(); ++g) {
-            in_.seekg(std::streamoff(positions[g]));
-            u32("grid compression");
-            metaMap("grid " + std::to_string(g) + "'s metadata");
+        for (std::size_t g = 0; g < descriptors.size(); ++g) {
+            const Descriptor& d = descriptors[g];
+            const std::string what = "grid " + std::to_string(g);
+            in_.seekg(std::streamoff(d.gridPos));
+            compression_ = u32("grid compression");
+            half_ = false;
+            metaMap(what + "'s metadata");
+            transform(what + "'s transform", 0);
+            if (d.instance) continue;  // an instance shares its parent's tree
+            tree(what, treeType(d.type, what));
+            if (std::uint64_t(in_.tellg()) > d.endPos)
+                throw IoError(path_,
+                              "unreadable VDB: " + what + "'s tree runs past its end offset");
         }
     }
 
@@ -213,6 +233,167 @@ class VdbLayout {
         const std::uint64_t used = std::uint64_t(in_.tellg() - start);
         if (used < numBytes) skip(numBytes - used, what + " padding");
     }
+    /// The value sizes of a tree type: in full, as half floats (is_saved_as_half_float: reals
+    /// only, io/Compression.h RealToHalf) and the leaf layout (LeafNode, LeafNodeBool.h,
+    /// LeafNodeMask.h). Only the 5-4-3 trees of OpenVDB's registered value types.
+    struct TreeType {
+        std::uint32_t valueBytes = 0, halfBytes = 0;
+        enum class Leaf { Values, Bool, Mask } leaf = Leaf::Values;
+    };
+    TreeType treeType(std::string type, const std::string& what) {
+        static const std::string halfSuffix = "_HalfFloat";  // io/GridDescriptor.cc
+        if (type.size() > halfSuffix.size() &&
+            type.compare(type.size() - halfSuffix.size(), halfSuffix.size(), halfSuffix) == 0)
+            type.resize(type.size() - halfSuffix.size());
+        using L = TreeType::Leaf;
+        static const std::pair<const char*, TreeType> types[] = {
+            {"Tree_float_5_4_3", {4, 2, L::Values}},   {"Tree_double_5_4_3", {8, 2, L::Values}},
+            {"Tree_int32_5_4_3", {4, 4, L::Values}},   {"Tree_int64_5_4_3", {8, 8, L::Values}},
+            {"Tree_vec3i_5_4_3", {12, 12, L::Values}}, {"Tree_vec3s_5_4_3", {12, 6, L::Values}},
+            {"Tree_vec3d_5_4_3", {24, 6, L::Values}},  {"Tree_bool_5_4_3", {1, 1, L::Bool}},
+            {"Tree_mask_5_4_3", {1, 1, L::Mask}}};
+        for (const auto& [name, t] : types)
+            if (type == name) return t;
+        throw IoError(path_, what + " is of type '" + type +
+                                 "': femo reads grids of float, double, int32, int64, vec3 and "
+                                 "bool values and masks");
+    }
+    /// math/Maps.h, each map's read(): its fixed fields (Vec3d, Mat4d), and the frustum's
+    /// bounding box, taper, depth and second map.
+    void transform(const std::string& what, int depth) {
+        const std::string type = string(what + " type");
+        static const std::pair<const char*, std::uint32_t> sizes[] = {
+            {"AffineMap", 128},
+            {"UnitaryMap", 128},
+            {"ScaleMap", 120},
+            {"UniformScaleMap", 120},
+            {"TranslationMap", 24},
+            {"ScaleTranslateMap", 144},
+            {"UniformScaleTranslateMap", 144}};
+        for (const auto& [name, bytes] : sizes)
+            if (type == name) return skip(bytes, what);
+        if (type == "NonlinearFrustumMap" && depth == 0) {
+            skip(48 + 16, what);  // BBoxd, taper, depth
+            return transform(what, depth + 1);
+        }
+        throw IoError(path_, "unreadable VDB: " + what + " is an unknown map '" + type + "'");
+    }
+    /// A node mask of @a bits bits (util/NodeMask.h load()): its words, and the count of set
+    /// bits unless only skipped.
+    std::vector<std::uint64_t> mask(std::uint32_t bits, const std::string& what) {
+        std::vector<std::uint64_t> words(bits / 64);
+        read(words.data(), words.size() * 8, what);
+        return words;
+    }
+    static std::uint32_t countOn(const std::vector<std::uint64_t>& words) {
+        std::uint32_t n = 0;
+        for (const auto w : words) n += std::uint32_t(__builtin_popcountll(w));
+        return n;
+    }
+    /// io::readCompressedValues for a node of @a count values, @a active of them active
+    /// (io/Compression.h): the metadata byte, the inactive values and selection mask it
+    /// announces, then the values, all or the active ones only (mask compression).
+    void compressedValues(std::uint32_t count, std::uint32_t active, const TreeType& t,
+                          const std::string& what) {
+        std::int8_t metadata = 6;  // NO_MASK_AND_ALL_VALS
+        read(&metadata, 1, what + " compression metadata");
+        if (metadata == 2 || metadata == 4 || metadata == 5) skip(t.valueBytes, what);
+        if (metadata == 5) skip(t.valueBytes, what);
+        if (metadata == 3 || metadata == 4 || metadata == 5) skip(count / 8, what);
+        const std::uint32_t n = (compression_ & 2u) && metadata != 6 ? active : count;
+        const bool half = half_ && t.halfBytes != t.valueBytes;
+        if (half && n == 0) return;  // HalfReader reads nothing for no values
+        data(std::uint64_t(n) * (half ? t.halfBytes : t.valueBytes), what);
+    }
+    /// io::readData: raw, or a zlib or blosc chunk whose stated length OpenVDB reads into the
+    /// node's buffer before it compares it with the buffer's size (bloscFromStream and
+    /// unzipFromStream, io/Compression.cc): a corrupt length there overflows the heap, so it is
+    /// checked here first, and a blosc chunk's header must state the buffer's size and no more
+    /// compressed bytes than the chunk holds (blosc reads as many as its header says).
+    void data(std::uint64_t bytes, const std::string& what) {
+        if (!(compression_ & 5u)) return skip(bytes, what);  // neither zip (1) nor blosc (4)
+        std::int64_t stated = 0;
+        read(&stated, 8, what + " chunk length");
+        const auto wrong = [&](const std::string& why) {
+            throw IoError(path_, "unreadable VDB: " + what + ": " + why);
+        };
+        if (stated <= 0) {
+            if (stated < -std::int64_t(size_) || std::uint64_t(-stated) != bytes)
+                wrong("an uncompressed chunk of " +
+                      std::to_string(stated == INT64_MIN ? 0 : -stated) + " bytes where " +
+                      std::to_string(bytes) + " belong");
+            return skip(bytes, what);
+        }
+        if (std::uint64_t(stated) > left())
+            tooLong(what + " compressed chunk", std::uint64_t(stated));
+        if (!(compression_ & 4u))
+            return skip(std::uint64_t(stated), what);  // zlib checks its input
+        if (stated < 16) wrong("a blosc chunk shorter than its 16-byte header");
+        unsigned char header[16] = {};
+        read(header, 16, what + " blosc header");
+        std::uint32_t uncompressed = 0, compressed = 0;
+        std::memcpy(&uncompressed, header + 4, 4);
+        std::memcpy(&compressed, header + 12, 4);
+        if (uncompressed != bytes || compressed > std::uint64_t(stated) || compressed < 16)
+            wrong("a blosc chunk whose header does not match its " + std::to_string(bytes) +
+                  "-byte node");
+        skip(std::uint64_t(stated) - 16, what);
+    }
+    /// The tree (tree/Tree.h, RootNode.h, InternalNode.h, LeafNode*.h readTopology and
+    /// readBuffers): the buffer count, the root's background, tiles and children, each internal
+    /// node's masks, values and children, each leaf's mask; then each leaf's buffer, in the
+    /// order OpenVDB reads them (the root's children by origin, a later one replacing an
+    /// earlier one at the same origin, as its table does).
+    void tree(const std::string& what, const TreeType& t) {
+        skip(4, what + " buffer count");
+        skip(t.valueBytes, what + " background");
+        const std::uint32_t tiles = u32(what + " tile count");
+        const std::uint32_t children = u32(what + " child count");
+        if (tiles > left() / (13 + t.valueBytes)) tooLong(what + " tile count", tiles);
+        if (children > left() / (12 + 2 * 4096 + 1)) tooLong(what + " child count", children);
+        for (std::uint32_t i = 0; i < tiles; ++i) {
+            skip(12 + t.valueBytes, what + " tile");
+            char active = 0;
+            read(&active, 1, what + " tile");
+            if (active != 0 && active != 1)  // read into a bool (RootNode::readTopology)
+                throw IoError(path_, "unreadable VDB: " + what + " has a tile whose active " +
+                                         "flag is neither 0 nor 1");
+        }
+        // Per root child, per 16^3 node, the active counts of its leaves.
+        std::map<std::array<std::int32_t, 3>, std::vector<std::vector<std::uint32_t>>> roots;
+        for (std::uint32_t i = 0; i < children; ++i) {
+            std::array<std::int32_t, 3> origin{};
+            read(origin.data(), 12, what + " child origin");
+            std::vector<std::vector<std::uint32_t>> upper;
+            const auto childMask5 = mask(32768, what + " node mask");
+            compressedValues(32768, countOn(mask(32768, what + " node mask")), t, what + " node");
+            for (std::uint32_t b = 0; b < 32768; ++b) {
+                if (!(childMask5[b / 64] >> (b % 64) & 1u)) continue;
+                std::vector<std::uint32_t> leaves;
+                const auto childMask4 = mask(4096, what + " node mask");
+                compressedValues(4096, countOn(mask(4096, what + " node mask")), t, what + " node");
+                for (std::uint32_t c = 0; c < 4096; ++c)
+                    if (childMask4[c / 64] >> (c % 64) & 1u)
+                        leaves.push_back(countOn(mask(512, what + " leaf mask")));
+                upper.push_back(std::move(leaves));
+            }
+            roots[origin] = std::move(upper);
+        }
+        for (const auto& [origin, upper] : roots)
+            for (const auto& leaves : upper)
+                for (const std::uint32_t active : leaves) switch (t.leaf) {
+                        case TreeType::Leaf::Values:
+                            skip(64, what + " leaf mask");
+                            compressedValues(512, active, t, what + " leaf");
+                            break;
+                        case TreeType::Leaf::Bool:
+                            skip(64 + 12 + 64, what + " leaf");
+                            break;
+                        case TreeType::Leaf::Mask:
+                            skip(64 + 12, what + " leaf");
+                            break;
+                    }
+    }
     void metaMap(const std::string& what) {
         const std::uint32_t count = u32(what + " count");
         if (count > left() / 12) tooLong(what + " count", count);  // 3 lengths an entry at least
@@ -221,7 +402,15 @@ class VdbLayout {
             const std::string type = string(what + " type");
             const std::uint32_t numBytes = u32(what + " value length");
             const std::string entry = what + " '" + name + "'";
-            if (type == "__delayedload") {
+            if (name == "is_saved_as_half_float") {  // GridBase::saveFloatAsHalf()
+                if (type != "bool" || numBytes != 1)
+                    throw IoError(path_, "unreadable VDB: " + entry + " is not a bool");
+                char flag = 0;
+                read(&flag, 1, entry);
+                if (flag != 0 && flag != 1)  // read into a bool
+                    throw IoError(path_, "unreadable VDB: " + entry + " is neither 0 nor 1");
+                half_ = flag == 1;
+            } else if (type == "__delayedload") {
                 delayedLoad(numBytes, entry);
             } else if (const std::uint32_t fixed = fixedSize(type); fixed != 0) {
                 if (numBytes != fixed)
@@ -238,6 +427,8 @@ class VdbLayout {
     std::string path_;
     std::ifstream in_;
     std::uint64_t size_;
+    std::uint32_t compression_ = 0;  ///< the current grid's (io/Compression.h COMPRESS_*)
+    bool half_ = false;              ///< the current grid's values are saved as half floats
 };
 
 /// OpenVDB without log4cplus prints its warnings on std::cerr ("WARNING: multi-buffer trees are
