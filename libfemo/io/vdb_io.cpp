@@ -97,11 +97,15 @@ namespace {
 class VdbLayout {
   public:
     explicit VdbLayout(const std::string& path)
-        : path_(path), in_(path, std::ios::binary), size_(std::filesystem::file_size(path)) {}
+        : path_(path), buffer_(1u << 16), size_(std::filesystem::file_size(path)) {
+        in_.rdbuf()->pubsetbuf(buffer_.data(), std::streamsize(buffer_.size()));
+        in_.open(path, std::ios::binary);
+    }
 
     void check() {
         char magic[8] = {};
         in_.read(magic, 8);
+        pos_ = std::uint64_t(in_.gcount());
         if (!in_ || !(magic[0] == ' ' && magic[1] == 'B' && magic[2] == 'D' && magic[3] == 'V'))
             throw IoError(path_, "not a VDB file");
         const std::uint32_t version = u32("file version");
@@ -114,7 +118,7 @@ class VdbLayout {
         u32("library major version");
         u32("library minor version");
         char hasOffsets = 0;
-        in_.read(&hasOffsets, 1);
+        read(&hasOffsets, 1, "header");
         skip(36, "file UUID");
         metaMap("the file's metadata");
         if (!hasOffsets) return;
@@ -137,20 +141,20 @@ class VdbLayout {
             if (d.gridPos > size_ || d.endPos > size_ || d.gridPos > d.endPos)
                 throw IoError(path_, "unreadable VDB (truncated?): grid " + std::to_string(g) +
                                          " ends beyond the end of the file");
-            in_.seekg(std::streamoff(d.endPos));  // the next descriptor follows this grid's data
+            seekTo(d.endPos);  // the next descriptor follows this grid's data
             descriptors.push_back(std::move(d));
         }
         for (std::size_t g = 0; g < descriptors.size(); ++g) {
             const Descriptor& d = descriptors[g];
             const std::string what = "grid " + std::to_string(g);
-            in_.seekg(std::streamoff(d.gridPos));
+            seekTo(d.gridPos);
             compression_ = u32("grid compression");
             half_ = false;
             metaMap(what + "'s metadata");
             transform(what + "'s transform", 0);
             if (d.instance) continue;  // an instance shares its parent's tree
             tree(what, treeType(d.type, what));
-            if (std::uint64_t(in_.tellg()) > d.endPos)
+            if (pos_ > d.endPos)
                 throw IoError(path_,
                               "unreadable VDB: " + what + "'s tree runs past its end offset");
         }
@@ -158,8 +162,7 @@ class VdbLayout {
 
   private:
     std::uint64_t left() {
-        const auto at = in_.tellg();
-        return at < 0 || std::uint64_t(at) > size_ ? 0 : size_ - std::uint64_t(at);
+        return pos_ > size_ ? 0 : size_ - pos_;
     }
     [[noreturn]] void tooLong(const std::string& what, std::uint64_t n) {
         throw IoError(path_, "unreadable VDB: " + what + " claims " + std::to_string(n) +
@@ -168,6 +171,7 @@ class VdbLayout {
     }
     void read(void* to, std::size_t n, const std::string& what) {
         in_.read(static_cast<char*>(to), std::streamsize(n));
+        pos_ += std::uint64_t(in_.gcount());
         if (!in_) throw IoError(path_, "unreadable VDB (truncated?): the file ends in the " + what);
     }
     std::uint32_t u32(const std::string& what) {
@@ -182,14 +186,27 @@ class VdbLayout {
     }
     void skip(std::uint64_t n, const std::string& what) {
         if (n > left()) tooLong(what, n);
-        in_.seekg(std::streamoff(n), std::ios::cur);
+        // Short skips read through the stream's buffer: a seek costs a system call (and the
+        // tree walk skips every node's values).
+        if (n <= (1u << 16)) {
+            in_.ignore(std::streamsize(n));
+            if (std::uint64_t(in_.gcount()) != n)
+                throw IoError(path_, "unreadable VDB (truncated?): the file ends in the " + what);
+            pos_ += n;
+        } else {
+            seekTo(pos_ + n);
+        }
+    }
+    void seekTo(std::uint64_t at) {
+        in_.seekg(std::streamoff(at));
+        pos_ = at;
     }
     std::string string(const std::string& what) {
         const std::uint32_t n = u32(what + " length");
         if (n > left()) tooLong(what, n);
         std::string text(std::min<std::uint32_t>(n, 64), '\0');  // enough to name a type
         read(text.data(), text.size(), what);
-        in_.seekg(std::streamoff(n - text.size()), std::ios::cur);
+        skip(n - text.size(), what);
         return text;
     }
     /// The bytes of OpenVDB's fixed-size metadata types (Metadata.h; TypedMetadata::readValue
@@ -208,7 +225,7 @@ class VdbLayout {
     /// or blosc-compressed (the blosc header's uncompressed size is what OpenVDB reserves).
     void delayedLoad(std::uint32_t numBytes, const std::string& what) {
         if (numBytes == 0) return;
-        const auto start = in_.tellg();
+        const std::uint64_t start = pos_;
         const std::uint32_t count = u32(what + " count");
         if (count > size_) tooLong(what + " count", count);  // a leaf takes more than a byte
         const auto array = [&](std::uint32_t bytes, std::uint64_t rawBytes) {
@@ -224,13 +241,13 @@ class VdbLayout {
             std::memcpy(&uncompressed, header + 4, 4);
             if (uncompressed > 8 * std::uint64_t(size_) + 64)
                 tooLong(what + " blosc block (uncompressed)", uncompressed);
-            in_.seekg(std::streamoff(bytes - 16), std::ios::cur);
+            skip(bytes - 16, what);
         };
         array(u32(what + " mask length"), count);
         if (const std::uint32_t bytes = u32(what + " sizes length"); bytes != 0xffffffffu)
             array(bytes, 8 * std::uint64_t(count));
         // OpenVDB skips what the entry states beyond what it read (forward compatibility).
-        const std::uint64_t used = std::uint64_t(in_.tellg() - start);
+        const std::uint64_t used = pos_ - start;
         if (used < numBytes) skip(numBytes - used, what + " padding");
     }
     /// The value sizes of a tree type: in full, as half floats (is_saved_as_half_float: reals
@@ -425,8 +442,10 @@ class VdbLayout {
     }
 
     std::string path_;
+    std::vector<char> buffer_;  ///< the stream's (the walk reads the file in small pieces)
     std::ifstream in_;
     std::uint64_t size_;
+    std::uint64_t pos_ = 0;          ///< the stream's position (tellg costs a system call)
     std::uint32_t compression_ = 0;  ///< the current grid's (io/Compression.h COMPRESS_*)
     bool half_ = false;              ///< the current grid's values are saved as half floats
 };
