@@ -161,9 +161,7 @@ class VdbLayout {
     }
 
   private:
-    std::uint64_t left() {
-        return pos_ > size_ ? 0 : size_ - pos_;
-    }
+    std::uint64_t left() { return pos_ > size_ ? 0 : size_ - pos_; }
     [[noreturn]] void tooLong(const std::string& what, std::uint64_t n) {
         throw IoError(path_, "unreadable VDB: " + what + " claims " + std::to_string(n) +
                                  ", more than the file's remaining " + std::to_string(left()) +
@@ -470,13 +468,20 @@ void requireVdbLayout(const std::string& path) {
     VdbLayout(path).check();
 }
 /// A grid whose voxels or bounds no later step could use: a transform without a finite,
-/// positive voxel size, or active voxels spanning more than the voxel limit (the dense exports
-/// allocate that box).
+/// positive voxel size or with a nearly singular matrix, or active voxels spanning more than the
+/// voxel limit (the dense exports allocate that box).
 void requireSaneGrid(const std::string& path, const openvdb::GridBase& grid) {
     const openvdb::Vec3d size = grid.voxelSize();
     for (int a = 0; a < 3; ++a) {
         if (!std::isfinite(size[a]) || size[a] <= 0.0)
             throw IoError(path, "grid '" + grid.getName() + "' has no finite, positive voxel size");
+    }
+    // Every later step asks for the affine form of the map, which OpenVDB refuses for a
+    // determinant within 3e-9 of zero (math/Maps.h, AffineMap::updateAcceleration).
+    try {
+        (void)grid.transform().baseMap()->getAffineMap();
+    } catch (const openvdb::ArithmeticError&) {
+        throw IoError(path, "grid '" + grid.getName() + "' has a nearly singular transform");
     }
     const openvdb::CoordBBox box = grid.evalActiveVoxelBoundingBox();
     if (box.empty()) return;
