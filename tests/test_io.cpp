@@ -2,6 +2,7 @@
 // level sets of labels, inspect/slice and the one-line errors.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <openvdb/io/Stream.h>
 #include <openvdb/tools/Interpolation.h>
 #include <openvdb/tools/LevelSetSphere.h>
 
@@ -634,11 +635,21 @@ TEST(Vdb, EveryValueTypeAndCompressionPassesTheLayoutWalk) {
         {openvdb::io::COMPRESS_BLOSC | openvdb::io::COMPRESS_ACTIVE_MASK, "blosc"},
         {openvdb::io::COMPRESS_BLOSC, "blosc-all"}};
     for (const auto& [flags, name] : compressions) {
+        // A file with grid offsets (io::File) and a streamed one (io::Stream: each grid after
+        // its descriptor, no offsets), which OpenVDB reads in sequence.
         const std::string path = dir.file(std::string(name) + ".vdb");
+        const std::string streamed = dir.file(std::string(name) + "-streamed.vdb");
         openvdb::io::File file(path);
         file.setCompression(flags);
         file.write(grids);
         file.close();
+        {
+            std::ofstream out(streamed, std::ios::binary);
+            openvdb::io::Stream stream(out);
+            stream.setCompression(flags);
+            stream.write(grids);
+        }
+        EXPECT_EQ(femo::io::readVdb(streamed).size(), grids.size()) << name;
         const openvdb::GridPtrVec back = femo::io::readVdb(path);
         ASSERT_EQ(back.size(), grids.size()) << name;
         for (const auto& grid : grids) {  // OpenVDB returns them in its own order

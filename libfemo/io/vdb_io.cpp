@@ -121,46 +121,62 @@ class VdbLayout {
         read(&hasOffsets, 1, "header");
         skip(36, "file UUID");
         metaMap("the file's metadata");
-        if (!hasOffsets) return;
         const std::uint32_t grids = u32("grid count");
         if (grids > left() / 36) tooLong("grid count", grids);
-        struct Descriptor {
-            std::string type;
-            bool instance = false;
-            std::uint64_t gridPos = 0, endPos = 0;
-        };
+        if (!hasOffsets) {
+            // A streamed file (io::Stream): each descriptor is followed by its grid's data,
+            // which OpenVDB reads in sequence (File::open), its offsets unused.
+            for (std::uint32_t g = 0; g < grids; ++g) {
+                const Descriptor d = descriptor(g, false);
+                gridData(d, g);
+            }
+            return;
+        }
         std::vector<Descriptor> descriptors;
         for (std::uint32_t g = 0; g < grids; ++g) {
-            Descriptor d;
-            string("grid name");
-            d.type = string("grid type");
-            d.instance = !string("grid instance parent").empty();
-            d.gridPos = u64("grid offset");
-            u64("block offset");
-            d.endPos = u64("grid end offset");
-            if (d.gridPos > size_ || d.endPos > size_ || d.gridPos > d.endPos)
-                throw IoError(path_, "unreadable VDB (truncated?): grid " + std::to_string(g) +
-                                         " ends beyond the end of the file");
-            seekTo(d.endPos);  // the next descriptor follows this grid's data
-            descriptors.push_back(std::move(d));
+            descriptors.push_back(descriptor(g, true));
+            seekTo(descriptors.back().endPos);  // the next descriptor follows this grid's data
         }
-        for (std::size_t g = 0; g < descriptors.size(); ++g) {
-            const Descriptor& d = descriptors[g];
-            const std::string what = "grid " + std::to_string(g);
-            seekTo(d.gridPos);
-            compression_ = u32("grid compression");
-            half_ = false;
-            metaMap(what + "'s metadata");
-            transform(what + "'s transform", 0);
-            if (d.instance) continue;  // an instance shares its parent's tree
-            tree(what, treeType(d.type, what));
-            if (pos_ > d.endPos)
-                throw IoError(path_,
-                              "unreadable VDB: " + what + "'s tree runs past its end offset");
+        for (std::uint32_t g = 0; g < grids; ++g) {
+            seekTo(descriptors[g].gridPos);
+            gridData(descriptors[g], g);
+            if (pos_ > descriptors[g].endPos)
+                throw IoError(path_, "unreadable VDB: grid " + std::to_string(g) +
+                                         "'s tree runs past its end offset");
         }
     }
 
   private:
+    struct Descriptor {
+        std::string type;
+        bool instance = false;
+        std::uint64_t gridPos = 0, endPos = 0;
+    };
+    /// io::GridDescriptor::read: names, type, instance parent and the three offsets (checked
+    /// against the file's size when OpenVDB seeks by them).
+    Descriptor descriptor(std::uint32_t g, bool seeks) {
+        Descriptor d;
+        string("grid name");
+        d.type = string("grid type");
+        d.instance = !string("grid instance parent").empty();
+        d.gridPos = u64("grid offset");
+        u64("block offset");
+        d.endPos = u64("grid end offset");
+        if (seeks && (d.gridPos > size_ || d.endPos > size_ || d.gridPos > d.endPos))
+            throw IoError(path_, "unreadable VDB (truncated?): grid " + std::to_string(g) +
+                                     " ends beyond the end of the file");
+        return d;
+    }
+    /// io::Archive::readGrid from the grid's start: compression flags, metadata, transform,
+    /// tree (none for an instance, which shares its parent's).
+    void gridData(const Descriptor& d, std::uint32_t g) {
+        const std::string what = "grid " + std::to_string(g);
+        compression_ = u32("grid compression");
+        half_ = false;
+        metaMap(what + "'s metadata");
+        transform(what + "'s transform", 0);
+        if (!d.instance) tree(what, treeType(d.type, what));
+    }
     std::uint64_t left() { return pos_ > size_ ? 0 : size_ - pos_; }
     [[noreturn]] void tooLong(const std::string& what, std::uint64_t n) {
         throw IoError(path_, "unreadable VDB: " + what + " claims " + std::to_string(n) +
