@@ -559,6 +559,17 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
         double lastPoseMotion = 0.0;
         std::vector<Vec3d> normals, allNormals;
         std::vector<double> areas, allAreas;
+        // The normals and areas of the moving vertices need only the faces around them (in the
+        // mesh's order, so the sums are the same), and the positions of the moved vertices.
+        TriangleMesh aroundInside;
+        {
+            std::vector<char> isInside(current.points.size(), 0);
+            for (const auto i : inside) isInside[i] = 1;
+            for (const auto& t : current.triangles)
+                if (isInside[t[0]] || isInside[t[1]] || isInside[t[2]])
+                    aroundInside.triangles.push_back(t);
+        }
+        std::vector<Vec3d> currentPoints = toVec3d(current.points);
         double lastMotion = std::numeric_limits<double>::infinity();
         const auto toNodes = [&](const std::vector<Vec3d>& perVertex) {
             std::vector<Vec3d> f(lattice.nodeCount(), Vec3d(0.0));
@@ -585,7 +596,7 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
             std::vector<Vec3d> pts(inside.size());
             for (std::size_t j = 0; j < inside.size(); ++j)
                 pts[j] = Vec3d(current.points[inside[j]]);
-            vertexNormalsAndAreas(current, toVec3d(current.points), allNormals, allAreas);
+            vertexNormalsAndAreas(aroundInside, currentPoints, allNormals, allAreas);
             normals.resize(inside.size());
             areas.resize(inside.size());
             for (std::size_t j = 0; j < inside.size(); ++j) {
@@ -726,6 +737,7 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
             const std::vector<Vec3d> moved = sim::deform(embedding, nodes);
             for (std::size_t j = 0; j < inside.size(); ++j)
                 current.points[inside[j]] = openvdb::Vec3s(moved[j]);
+            for (const auto i : inside) currentPoints[i] = Vec3d(current.points[i]);
             const auto tp = Clock::now();
             pulled.update(nodes, &bar);
             body = pulled.grid();
