@@ -309,8 +309,7 @@ class VdbLayout {
         }
         throw IoError(path_, "unreadable VDB: " + what + " is an unknown map '" + type + "'");
     }
-    /// A node mask of @a bits bits (util/NodeMask.h load()): its words, and the count of set
-    /// bits unless only skipped.
+    /// A node mask of @a bits bits as util/NodeMask.h load() reads it: its 64-bit words.
     std::vector<std::uint64_t> mask(std::uint32_t bits, const std::string& what) {
         std::vector<std::uint64_t> words(bits / 64);
         read(words.data(), words.size() * 8, what);
