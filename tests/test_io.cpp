@@ -694,7 +694,6 @@ TEST(Vdb, CorruptChunkLengthIsRefusedBeforeOpenVdbReadsIt) {
         ASSERT_NE(map, std::string::npos);
         const std::size_t at = map + 15 + 120 + 16 + 12 + 2 * 4096 + 1;
         ASSERT_LT(at + 8, bytes.size());
-        ASSERT_NE(at, std::string::npos) << flags;
         const std::int64_t tooMany = -std::int64_t(4 * 32768 + 4096);
         std::memcpy(bytes.data() + at, &tooMany, 8);
         const std::string bad = dir.file("bad.vdb");

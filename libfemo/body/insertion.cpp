@@ -594,8 +594,7 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
             InsertIteration it;
             // Y and g at the current state (the pulled-back body level set).
             std::vector<Vec3d> pts(inside.size());
-            for (std::size_t j = 0; j < inside.size(); ++j)
-                pts[j] = Vec3d(current.points[inside[j]]);
+            for (std::size_t j = 0; j < inside.size(); ++j) pts[j] = currentPoints[inside[j]];
             vertexNormalsAndAreas(aroundInside, currentPoints, allNormals, allAreas);
             normals.resize(inside.size());
             areas.resize(inside.size());

@@ -309,13 +309,15 @@ class VdbLayout {
         }
         throw IoError(path_, "unreadable VDB: " + what + " is an unknown map '" + type + "'");
     }
-    /// A node mask of @a bits bits as util/NodeMask.h load() reads it: its 64-bit words.
-    std::vector<std::uint64_t> mask(std::uint32_t bits, const std::string& what) {
-        std::vector<std::uint64_t> words(bits / 64);
-        read(words.data(), words.size() * 8, what);
+    /// A node mask of @a Words 64-bit words, as util/NodeMask.h load() reads it.
+    template <std::size_t Words>
+    std::array<std::uint64_t, Words> mask(const std::string& what) {
+        std::array<std::uint64_t, Words> words{};
+        read(words.data(), Words * 8, what);
         return words;
     }
-    static std::uint32_t countOn(const std::vector<std::uint64_t>& words) {
+    template <std::size_t Words>
+    static std::uint32_t countOn(const std::array<std::uint64_t, Words>& words) {
         std::uint32_t n = 0;
         for (const auto w : words) n += std::uint32_t(__builtin_popcountll(w));
         return n;
@@ -326,7 +328,7 @@ class VdbLayout {
     void compressedValues(std::uint32_t count, std::uint32_t active, const TreeType& t,
                           const std::string& what) {
         std::int8_t metadata = 6;  // NO_MASK_AND_ALL_VALS
-        read(&metadata, 1, what + " compression metadata");
+        read(&metadata, 1, what);  // the hot path: no message built unless it fails
         if (metadata == 2 || metadata == 4 || metadata == 5) skip(t.valueBytes, what);
         if (metadata == 5) skip(t.valueBytes, what);
         if (metadata == 3 || metadata == 4 || metadata == 5) skip(count / 8, what);
@@ -343,7 +345,7 @@ class VdbLayout {
     void data(std::uint64_t bytes, const std::string& what) {
         if (!(compression_ & 5u)) return skip(bytes, what);  // neither zip (1) nor blosc (4)
         std::int64_t stated = 0;
-        read(&stated, 8, what + " chunk length");
+        read(&stated, 8, what);
         const auto wrong = [&](const std::string& why) {
             throw IoError(path_, "unreadable VDB: " + what + ": " + why);
         };
@@ -360,7 +362,7 @@ class VdbLayout {
             return skip(std::uint64_t(stated), what);  // zlib checks its input
         if (stated < 16) wrong("a blosc chunk shorter than its 16-byte header");
         unsigned char header[16] = {};
-        read(header, 16, what + " blosc header");
+        read(header, 16, what);
         std::uint32_t uncompressed = 0, compressed = 0;
         std::memcpy(&uncompressed, header + 4, 4);
         std::memcpy(&compressed, header + 12, 4);
@@ -389,22 +391,25 @@ class VdbLayout {
                 throw IoError(path_, "unreadable VDB: " + what + " has a tile whose active " +
                                          "flag is neither 0 nor 1");
         }
+        // The parts' names, made once (the loops below run per node and per leaf).
+        const std::string nodeMask = what + " node mask", node = what + " node",
+                          leafMask = what + " leaf mask", leaf = what + " leaf";
         // Per root child, per 16^3 node, the active counts of its leaves.
         std::map<std::array<std::int32_t, 3>, std::vector<std::vector<std::uint32_t>>> roots;
         for (std::uint32_t i = 0; i < children; ++i) {
             std::array<std::int32_t, 3> origin{};
             read(origin.data(), 12, what + " child origin");
             std::vector<std::vector<std::uint32_t>> upper;
-            const auto childMask5 = mask(32768, what + " node mask");
-            compressedValues(32768, countOn(mask(32768, what + " node mask")), t, what + " node");
+            const auto childMask5 = mask<512>(nodeMask);
+            compressedValues(32768, countOn(mask<512>(nodeMask)), t, node);
             for (std::uint32_t b = 0; b < 32768; ++b) {
                 if (!(childMask5[b / 64] >> (b % 64) & 1u)) continue;
                 std::vector<std::uint32_t> leaves;
-                const auto childMask4 = mask(4096, what + " node mask");
-                compressedValues(4096, countOn(mask(4096, what + " node mask")), t, what + " node");
+                const auto childMask4 = mask<64>(nodeMask);
+                compressedValues(4096, countOn(mask<64>(nodeMask)), t, node);
                 for (std::uint32_t c = 0; c < 4096; ++c)
                     if (childMask4[c / 64] >> (c % 64) & 1u)
-                        leaves.push_back(countOn(mask(512, what + " leaf mask")));
+                        leaves.push_back(countOn(mask<8>(leafMask)));
                 upper.push_back(std::move(leaves));
             }
             roots[origin] = std::move(upper);
@@ -413,14 +418,14 @@ class VdbLayout {
             for (const auto& leaves : upper)
                 for (const std::uint32_t active : leaves) switch (t.leaf) {
                         case TreeType::Leaf::Values:
-                            skip(64, what + " leaf mask");
-                            compressedValues(512, active, t, what + " leaf");
+                            skip(64, leafMask);
+                            compressedValues(512, active, t, leaf);
                             break;
                         case TreeType::Leaf::Bool:
-                            skip(64 + 12 + 64, what + " leaf");
+                            skip(64 + 12 + 64, leaf);
                             break;
                         case TreeType::Leaf::Mask:
-                            skip(64 + 12, what + " leaf");
+                            skip(64 + 12, leaf);
                             break;
                     }
     }
