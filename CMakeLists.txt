@@ -13,6 +13,13 @@ option(FEMO_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(FEMO_BUILD_BENCH "Build the benchmark programs under bench/" ON)
 set(FEMO_EXCLUDE "" CACHE STRING "Regexes of source paths to leave out (for building part of the tree while another part is being edited)")
 option(FEMO_BUILD_PEERS "Build the peer comparisons (CGAL) under bench/" OFF)
+# Unity builds: a stage's sources compiled as one unit. OpenVDB's and nlohmann-json's inline code
+# (the math maps' virtual functions, tree and accessor methods, json's serializer) is otherwise
+# optimised and emitted again in every unit: in the library's 92 objects, 12 of 18 MB of code were
+# such copies. One unit per stage halves the library's compile time (README, "Build time"). OFF
+# compiles each file on its own, for quick rebuilds of one file and for checking that every file
+# includes what it uses.
+option(FEMO_UNITY "Compile each stage's sources (and the command's) as one unit" ON)
 option(FEMO_PCH "Precompile the heavy third-party headers (cmake/femo_pch.h) once per target family" ON)
 set(FEMO_PCH_HEADER ${CMAKE_CURRENT_SOURCE_DIR}/cmake/femo_pch.h)
 set(FEMO_SANITIZE "" CACHE STRING

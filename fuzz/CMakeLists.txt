@@ -75,8 +75,9 @@ foreach(source ${FEMO_FUZZ_SOURCES})
   set_tests_properties(FuzzReplay.${name} PROPERTIES LABELS fuzz-replay TIMEOUT 300)
 endforeach()
 
-# The seed writer: small valid files of every format, by femo's own writers.
+# The seed writer: small valid files of every format, by femo's own writers. Outside the default
+# build, as the benches are: make_corpus.sh builds it, and scripts/test compiles it.
 if(NOT FEMO_BUILD_FUZZERS)
-  add_executable(fuzz_make_seeds ${CMAKE_CURRENT_SOURCE_DIR}/make_seeds.cpp)
+  add_executable(fuzz_make_seeds EXCLUDE_FROM_ALL ${CMAKE_CURRENT_SOURCE_DIR}/make_seeds.cpp)
   target_link_libraries(fuzz_make_seeds PRIVATE femo_io)
 endif()

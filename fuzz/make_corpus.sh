@@ -7,6 +7,7 @@ set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 build=${1:-$root/build}
 out=$root/fuzz/corpus
+cmake --build "$build" --target fuzz_make_seeds > /dev/null  # not in the default build
 rm -rf "$out"
 "$build/fuzz/fuzz_make_seeds" "$out"
 mkdir -p "$out"/{tissues,colecole,pipeline,pose,strokes}

@@ -16,7 +16,8 @@ function(femo_add_stage stage)
   if(sources)
     add_library(femo_${stage} STATIC ${sources})
     target_link_libraries(femo_${stage} PUBLIC femo_base ${deps})
-    set_target_properties(femo_${stage} PROPERTIES POSITION_INDEPENDENT_CODE ON)
+    set_target_properties(femo_${stage} PROPERTIES POSITION_INDEPENDENT_CODE ON
+      UNITY_BUILD ${FEMO_UNITY} UNITY_BUILD_BATCH_SIZE 0)
     if(FEMO_PCH AND NOT stage STREQUAL "io")  # io's ITK flags differ: no shared PCH there
       target_precompile_headers(femo_${stage} REUSE_FROM femo_pch)
     endif()

@@ -1,4 +1,4 @@
-# One GoogleTest executable per tests/test_*.cpp, each test discovered by CTest.
+# The GoogleTest suite (tests/test_*.cpp), each test discovered by CTest.
 find_package(GTest REQUIRED)
 # The tests' own units at -O1 (after the build type's -O3, so it wins): their work runs in the
 # library, which keeps -O3, and -O1 compiles these template-heavy units in about half the time
@@ -22,11 +22,26 @@ endif()
 file(GLOB FEMO_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 list(FILTER FEMO_TEST_SOURCES EXCLUDE REGEX "test_support\\.cpp$")  # the helpers above
 femo_filter_sources(FEMO_TEST_SOURCES)
-foreach(source ${FEMO_TEST_SOURCES})
-  get_filename_component(name ${source} NAME_WE)
-  add_executable(${name} ${source})
+# With FEMO_UNITY the test files share one executable, compiled six files per unit: each
+# file's GoogleTest, OpenVDB and json code is then optimised once per unit rather than once per
+# file, and one link replaces 33 (README, "Build time"). The CTest names are the same either way.
+if(FEMO_UNITY)
+  set(FEMO_TEST_TARGETS femo_tests)
+  add_executable(femo_tests ${FEMO_TEST_SOURCES})
+  set_target_properties(femo_tests PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 6)
+else()
+  set(FEMO_TEST_TARGETS)
+  foreach(source ${FEMO_TEST_SOURCES})
+    get_filename_component(name ${source} NAME_WE)
+    add_executable(${name} ${source})
+    list(APPEND FEMO_TEST_TARGETS ${name})
+  endforeach()
+endif()
+foreach(name ${FEMO_TEST_TARGETS})
   target_link_libraries(${name} PRIVATE femo_test_support femo GTest::gtest GTest::gtest_main)
   target_link_libraries(${name} PRIVATE ${HDF5_C_LIBRARIES})
+  # The fetus tests read the glTF they write with tinygltf (header-only, libtinygltf-dev).
+  target_include_directories(${name} PRIVATE ${TINYGLTF_INCLUDE_DIR})
   if(FEMO_PCH)
     target_precompile_headers(${name} REUSE_FROM femo_test_support)
   endif()
@@ -44,6 +59,3 @@ add_test(NAME StageRule.CatchesViolations
           ${CMAKE_CURRENT_SOURCE_DIR}/data/include_check)
 set_tests_properties(StageRule.CatchesViolations PROPERTIES PASS_REGULAR_EXPRESSION
   "core/upward.h:3: stage 'core' includes 'libfemo/io/mesh_io.h'.*shape/sideways.cpp:3: stage 'shape' includes 'libfemo/io/vdb_io.h'.*surface/itk.cpp:2: ITK header.*3 violations")
-
-# The fetus tests read the glTF they write with tinygltf (header-only, Debian's libtinygltf-dev).
-target_include_directories(test_fetus PRIVATE ${TINYGLTF_INCLUDE_DIR})

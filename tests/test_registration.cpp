@@ -80,22 +80,9 @@ body::RegistrationOptions with(RegistrationMethod m, double maxResidualMm = 15.0
     return o;
 }
 
-const RegistrationMethod kBoth[] = {RegistrationMethod::Method, RegistrationMethod::LeastSquares};
+using test::invalidInput;
 
-/// The InvalidInput @a f throws (fails the test if it throws nothing or something else).
-template <typename F>
-InvalidInput invalidInput(F f) {
-    try {
-        f();
-    } catch (const InvalidInput& e) {
-        return e;
-    } catch (const std::exception& e) {
-        ADD_FAILURE() << "not an InvalidInput: " << e.what();
-        return InvalidInput("", "");
-    }
-    ADD_FAILURE() << "nothing thrown";
-    return InvalidInput("", "");
-}
+const RegistrationMethod kBoth[] = {RegistrationMethod::Method, RegistrationMethod::LeastSquares};
 
 }  // namespace
 

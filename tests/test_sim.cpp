@@ -28,10 +28,6 @@ using namespace femo::sim;
 using openvdb::Vec3d;
 
 namespace {
-struct Init {
-    Init() { openvdb::initialize(); }
-} init;
-
 /// A full block of nx x ny x nz cells of edge h from @a origin.
 HexLattice block(int nx, int ny, int nz, double h, const Vec3d& origin = Vec3d(0.0)) {
     const openvdb::BBoxd region(origin, origin + h * Vec3d(nx, ny, nz));

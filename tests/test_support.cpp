@@ -1,5 +1,6 @@
 #include "test_support.h"
 
+#include <openvdb/openvdb.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -11,6 +12,14 @@
 
 namespace femo::test {
 namespace fs = std::filesystem;
+
+namespace {
+// OpenVDB's grid types registered before any test runs (every test program links this file).
+[[maybe_unused]] const bool kOpenVdbInitialized = [] {
+    openvdb::initialize();
+    return true;
+}();
+}  // namespace
 
 ScratchDir::ScratchDir(const std::string& tag) {
     static std::atomic<int> counter{0};

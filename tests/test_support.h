@@ -3,7 +3,12 @@
 /// data folder.
 #pragma once
 
+#include <gtest/gtest.h>
+
+#include <exception>
 #include <string>
+
+#include "libfemo/core/error.h"
 
 namespace femo::test {
 
@@ -35,5 +40,21 @@ std::string sharedData(const std::string& rel);
 /// @brief Path to an independent Python 3 with nibabel/h5py (Debian's /usr/bin/python3), or
 /// empty if it lacks them.
 std::string systemPython();
+
+/// @brief The InvalidInput @a f throws (its file() and reason() are what the tests check); a test
+/// failure if it throws nothing or something else.
+template <typename F>
+InvalidInput invalidInput(F&& f) {
+    try {
+        f();
+    } catch (const InvalidInput& e) {
+        return e;
+    } catch (const std::exception& e) {
+        ADD_FAILURE() << "not an InvalidInput: " << e.what();
+        return InvalidInput("", "");
+    }
+    ADD_FAILURE() << "nothing thrown";
+    return InvalidInput("", "");
+}
 
 }  // namespace femo::test

@@ -31,10 +31,6 @@ using femo::surface::PointSamples;
 using openvdb::Vec3d;
 
 namespace {
-struct Init {
-    Init() { openvdb::initialize(); }
-} init;
-
 const openvdb::Mat3d kOblique = test::rotation(Vec3d(1, 2, 0), 27.0);
 const Vec3d kMri(1, 1, 4);
 
@@ -76,20 +72,7 @@ ShapeRun runShape(const test::Shape& shape, const surface::ReconstructOptions& o
                 r.d.rms, r.d.max, 100.0 * r.volumeError, r.s.meshReport.genus());
     return r;
 }
-/// What an InvalidInput thrown by @a f said (file() and reason()); a failure if none was thrown.
-struct Thrown {
-    std::string file, reason;
-};
-template <typename F>
-Thrown invalidInput(F&& f) {
-    try {
-        f();
-    } catch (const InvalidInput& e) {
-        return {e.file(), e.reason()};
-    }
-    ADD_FAILURE() << "no femo::InvalidInput thrown";
-    return {};
-}
+using test::invalidInput;
 }  // namespace
 
 TEST(Wendland, KernelShape) {
@@ -166,13 +149,14 @@ TEST(Normals, PcaNormalsPointOutward) {
     for (std::size_t i = 0; i < s.size(); ++i) {
         EXPECT_GT(s.normals[i].dot((s.points[i] - c).unitSafe()), 0.98);
     }
-    const Thrown tooMany = invalidInput([&] { surface::estimateNormals(s, int(s.size()) + 1); });
-    EXPECT_NE(tooMany.reason.find("neighbours exceeds the 3000 boundary samples"),
+    const InvalidInput tooMany =
+        invalidInput([&] { surface::estimateNormals(s, int(s.size()) + 1); });
+    EXPECT_NE(tooMany.reason().find("neighbours exceeds the 3000 boundary samples"),
               std::string::npos)
-        << tooMany.reason;
-    const Thrown tooFew = invalidInput([&] { surface::estimateNormals(s, 2); });
-    EXPECT_EQ(tooFew.file, "k");
-    EXPECT_EQ(tooFew.reason, "must be at least 3");
+        << tooMany.reason();
+    const InvalidInput tooFew = invalidInput([&] { surface::estimateNormals(s, 2); });
+    EXPECT_EQ(tooFew.file(), "k");
+    EXPECT_EQ(tooFew.reason(), "must be at least 3");
 }
 
 TEST(Normals, NeighbourListsFollowTheKeptSamples) {
@@ -412,9 +396,9 @@ TEST(Reconstruct, BadInputIsReportedNotCrashed) {
     // Absent label: a clear error.
     EXPECT_EQ(invalidInput([&] {
                   surface::reconstructLabels(*labels, {33}, TissueTable::builtin(), {});
-              }).reason,
+              }).reason(),
               "label 33 is absent");
-    EXPECT_EQ(invalidInput([&] { surface::reconstruct(*labels, 33); }).reason,
+    EXPECT_EQ(invalidInput([&] { surface::reconstruct(*labels, 33); }).reason(),
               "label 33 is absent");
     // Single voxel and a tiny label (fewer samples than k): skipped with a reason.
     labels->tree().setValue(openvdb::Coord(1, 1, 1), 21);
@@ -434,9 +418,9 @@ TEST(Reconstruct, BadInputIsReportedNotCrashed) {
     }
     surface::ReconstructOptions big;
     big.neighbours = 100000;
-    const Thrown k = invalidInput([&] { surface::reconstruct(*labels, 20, big); });
-    EXPECT_EQ(k.file, "neighbours");
-    EXPECT_EQ(k.reason, "must lie in 3-1000 (the method uses 50-120)");
+    const InvalidInput k = invalidInput([&] { surface::reconstruct(*labels, 20, big); });
+    EXPECT_EQ(k.file(), "neighbours");
+    EXPECT_EQ(k.reason(), "must lie in 3-1000 (the method uses 50-120)");
 }
 
 TEST(Reconstruct, BadOptionsNameTheirField) {
@@ -460,10 +444,10 @@ TEST(Reconstruct, BadOptionsNameTheirField) {
     for (const auto& c : cases) {
         surface::ReconstructOptions o;
         c.spoil(o);
-        const Thrown t = invalidInput(
+        const InvalidInput t = invalidInput(
             [&] { surface::reconstructLabels(*labels, {20}, TissueTable::builtin(), o); });
-        EXPECT_EQ(t.file, c.file);
-        EXPECT_EQ(t.reason, c.reason) << c.file;
+        EXPECT_EQ(t.file(), c.file);
+        EXPECT_EQ(t.reason(), c.reason) << c.file;
     }
     // The level set and the PSS name theirs.
     const PointSamples s = sphereSamples(Vec3d(0), 10.0, 500);
@@ -471,18 +455,18 @@ TEST(Reconstruct, BadOptionsNameTheirField) {
     const surface::PointSetSurface pss(s, p);
     surface::PssLevelSetOptions lo;
     lo.voxelMm = 0.0;
-    const Thrown voxel = invalidInput([&] { surface::pssLevelSet(pss, s.points, lo); });
-    EXPECT_EQ(voxel.file, "voxelMm");
-    EXPECT_EQ(voxel.reason, "must be positive");
+    const InvalidInput voxel = invalidInput([&] { surface::pssLevelSet(pss, s.points, lo); });
+    EXPECT_EQ(voxel.file(), "voxelMm");
+    EXPECT_EQ(voxel.reason(), "must be positive");
     surface::PoissonOptions po;
     po.voxelMm = -1.0;
-    const Thrown poisson = invalidInput([&] { surface::screenedPoisson(s, po); });
-    EXPECT_EQ(poisson.file, "voxelMm");
-    EXPECT_EQ(poisson.reason, "must be positive");
+    const InvalidInput poisson = invalidInput([&] { surface::screenedPoisson(s, po); });
+    EXPECT_EQ(poisson.file(), "voxelMm");
+    EXPECT_EQ(poisson.reason(), "must be positive");
     p.hermite = -0.1;
-    const Thrown lambda = invalidInput([&] { surface::PointSetSurface bad(s, p); });
-    EXPECT_EQ(lambda.file, "hermite");
-    EXPECT_EQ(lambda.reason, "must lie in [0, 1]");
+    const InvalidInput lambda = invalidInput([&] { surface::PointSetSurface bad(s, p); });
+    EXPECT_EQ(lambda.file(), "hermite");
+    EXPECT_EQ(lambda.reason(), "must lie in [0, 1]");
 }
 
 TEST(Reconstruct, BorderTouchingLabelIsClosedAndReported) {

@@ -19,10 +19,6 @@ using openvdb::Vec3d;
 namespace fs = std::filesystem;
 
 namespace {
-struct Init {
-    Init() { openvdb::initialize(); }
-} init;
-
 /// Fetal body (20, a ball of 14 mm) holding a brain (21, 6 mm), and a 2-voxel label 27 apart,
 /// on a 1 x 1 x 3 mm oblique grid.
 std::string writeMap(const test::ScratchDir& dir) {

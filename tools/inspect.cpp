@@ -34,7 +34,7 @@ void setupInspect(CLI::App& parent) {
     });
 }
 
-CommandRegistrar reg("inspect", 10, &setupInspect);
+CommandRegistrar inspectCommand("inspect", 10, &setupInspect);
 
 }  // namespace
 }  // namespace femo::tools

@@ -69,7 +69,7 @@ void setupRender(CLI::App& parent) {
     cmd->callback([cmd, a] { run(cmd, *a); });
 }
 
-CommandRegistrar reg("render", 115, &setupRender);
+CommandRegistrar renderCommand("render", 115, &setupRender);
 
 }  // namespace
 }  // namespace femo::tools

@@ -43,7 +43,7 @@ void setupRun(CLI::App& parent) {
     cmd->callback([a] { run(*a); });
 }
 
-CommandRegistrar reg("run", 120, &setupRun);
+CommandRegistrar runCommand("run", 120, &setupRun);
 
 }  // namespace
 }  // namespace femo::tools

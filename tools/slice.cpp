@@ -46,7 +46,7 @@ void setupSlice(CLI::App& parent) {
     });
 }
 
-CommandRegistrar reg("slice", 20, &setupSlice);
+CommandRegistrar sliceCommand("slice", 20, &setupSlice);
 
 }  // namespace
 }  // namespace femo::tools

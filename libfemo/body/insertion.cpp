@@ -36,10 +36,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 using openvdb::Vec3d;
 
-double secondsSince(Clock::time_point t0) {
-    return std::chrono::duration<double>(Clock::now() - t0).count();
-}
-
 void require(bool ok, const std::string& name, const std::string& reason) {
     if (!ok) throw InvalidInput(name, reason);
 }

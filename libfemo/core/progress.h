@@ -17,6 +17,11 @@
 
 namespace femo {
 
+/// @brief Seconds of the steady clock since @a t0 (the stages' timing reports).
+inline double secondsSince(std::chrono::steady_clock::time_point t0) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
 class Progress : public openvdb::util::NullInterrupter {
   public:
     enum class Mode { Auto, Bar, Lines, Quiet };

@@ -39,10 +39,6 @@ Vec3d gravityOf(Posture p) {
 
 namespace {
 
-double secondsSince(Clock::time_point t) {
-    return std::chrono::duration<double>(Clock::now() - t).count();
-}
-
 double sampleAt(const openvdb::FloatGrid::ConstAccessor& acc, const openvdb::math::Transform& x,
                 const Vec3d& p) {
     return double(openvdb::tools::BoxSampler::sample(acc, x.worldToIndex(p)));

@@ -19,9 +19,6 @@ namespace femo::fetus {
 
 namespace {
 using Clock = std::chrono::steady_clock;
-double since(Clock::time_point t0) {
-    return std::chrono::duration<double>(Clock::now() - t0).count();
-}
 /// The bone-heat solve on @a mesh itself (steps 1-5 of boneHeatWeights()).
 SkinWeights solveBoneHeat(const TriangleMesh& mesh, const Armature& armature,
                           const openvdb::FloatGrid* levelSet, const BoneHeatOptions& options,
@@ -167,13 +164,13 @@ SkinWeights boneHeatWeights(const TriangleMesh& mesh, const Armature& armature,
         const openvdb::FloatGrid::Ptr coarse =
             shape::resampledLevelSet(*levelSet, options.solveVoxelMm);
         const TriangleMesh solveMesh = meshFromLevelSet(*coarse);
-        rep.remeshSeconds = since(t0);
+        rep.remeshSeconds = secondsSince(t0);
         if (solveMesh.empty()) throw InvalidInput("fetal envelope", "empty at the solve voxel");
         const SkinWeights coarseWeights =
             solveBoneHeat(solveMesh, armature, coarse.get(), options, rep, interrupter);
         t0 = Clock::now();
         out = interpolateWeights(solveMesh.points, coarseWeights, mesh.points, armature, 4);
-        rep.transferSeconds = since(t0);
+        rep.transferSeconds = secondsSince(t0);
         rep.vertices = mesh.points.size();
         int components = 0;
         vertexComponents(mesh, &components);
@@ -249,7 +246,7 @@ SkinWeights solveBoneHeat(const TriangleMesh& mesh, const Armature& armature,
             }
         }
     });
-    rep.visibilitySeconds = since(t0);
+    rep.visibilitySeconds = secondsSince(t0);
     checkInterrupt(interrupter);
 
     // 2. Components; a component where no vertex sees a bone takes the nearest bone everywhere
@@ -292,7 +289,7 @@ SkinWeights solveBoneHeat(const TriangleMesh& mesh, const Armature& armature,
     const Eigen::SparseMatrix<double> A = heat - C;
     Eigen::MatrixXd B = Eigen::MatrixXd::Zero(Eigen::Index(n), kBoneCount);
     for (std::size_t v = 0; v < n; ++v) B(Eigen::Index(v), nearestBone[v]) = ah[Eigen::Index(v)];
-    rep.laplacianSeconds = since(t0);
+    rep.laplacianSeconds = secondsSince(t0);
     checkInterrupt(interrupter);
 
     // 4. One factorisation (block diagonal over the components: each solved on its own), all
@@ -301,11 +298,11 @@ SkinWeights solveBoneHeat(const TriangleMesh& mesh, const Armature& armature,
     sim::SparseCholesky chol;
     chol.factorize(A, "bone-heat system");
     rep.backend = chol.backend();
-    rep.factorSeconds = since(t0);
+    rep.factorSeconds = secondsSince(t0);
     checkInterrupt(interrupter);
     t0 = Clock::now();
     const Eigen::MatrixXd W = chol.solve(B);
-    rep.solveSeconds = since(t0);
+    rep.solveSeconds = secondsSince(t0);
 
     // 5. Clamp to [0, 1], keep the largest, prune the small, renormalise.
     SkinWeights out;

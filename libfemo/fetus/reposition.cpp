@@ -29,10 +29,6 @@ namespace femo::fetus {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double since(Clock::time_point t0) {
-    return std::chrono::duration<double>(Clock::now() - t0).count();
-}
-
 constexpr int kFetalBody = 20, kFluid = 12, kCord = 13, kPlacenta = 11, kSecondFetus = 40;
 constexpr int kAxialBones = 5;  // pelvis, abdomen, thorax, neck, head: kBones[0..4]
 
@@ -323,7 +319,7 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
     res.restEnvelope = meshFromLevelSet(*envelope);
     res.armature = buildArmature(landmarks, envelope.get(), readJointLimits(options.jointLimits));
     const Armature& arm = res.armature;
-    timing["mesh_seconds"] = since(t0);
+    timing["mesh_seconds"] = secondsSince(t0);
     checkInterrupt(interrupter);
     BoneHeatReport heat;
     res.weights =
@@ -382,13 +378,13 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
             cavity->beginValueAll(),
             [half](const openvdb::FloatGrid::ValueAllIter& it) { it.setValue(*it + half); });
     }
-    timing["cavity_union_seconds"] = since(t0);
+    timing["cavity_union_seconds"] = secondsSince(t0);
     const openvdb::FloatGrid::Ptr cavityWide =
         widened(*cavity, options.cavityVoxelMm, options.maxFitTranslationMm + 5.0,
                 3.0 * options.cavityVoxelMm);
-    timing["cavity_wide_seconds"] = since(t0);
+    timing["cavity_wide_seconds"] = secondsSince(t0);
     const Eigen::Vector3d uAxis = uterusAxis(*cavityWide, landmarks);
-    timing["cavity_seconds"] = since(t0);
+    timing["cavity_seconds"] = secondsSince(t0);
     checkInterrupt(interrupter);
 
     // 3. The pose: bones (limits), presentation, the user's root motion, IK.
@@ -474,7 +470,7 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
                            "clearance " +
                                std::to_string(finalClearance) + " mm, needs " +
                                std::to_string(wanted) + " mm); --allow-outside keeps it");
-    timing["skin_fit_seconds"] = since(t0);
+    timing["skin_fit_seconds"] = secondsSince(t0);
     res.pose = pose;
     res.bones = G;
     checkInterrupt(interrupter);
@@ -511,7 +507,7 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
                        {"self_intersection_search_truncated", si.truncated},
                        {"contact_area_mm2", si.intersectingAreaMm2},
                        {"skinning", skinningMethodName(options.skinning)}};
-    timing["checks_seconds"] = since(t0);
+    timing["checks_seconds"] = secondsSince(t0);
     checkInterrupt(interrupter);
 
     // 6. Posed level sets: the envelope, the organs (rigid or skinned, reposition.h).
@@ -590,7 +586,7 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
         rep["envelope"]["level_set_volume_posed_ml"] = after / 1000.0;
         rep["envelope"]["level_set_volume_change_percent"] = 100.0 * (after - before) / before;
     }
-    timing["organs_seconds"] = since(t0);
+    timing["organs_seconds"] = secondsSince(t0);
 
     // 7. The UFU around the posed fetus: the cord re-routed, the fluid recomputed.
     t0 = Clock::now();
@@ -688,7 +684,7 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
         if (cord) openvdb::tools::csgDifference(*f, *onTransform(cord, xform)->deepCopy());
         posedGrids[kFluid] = stampedLike(f, *fluid);
     }
-    timing["ufu_seconds"] = since(t0);
+    timing["ufu_seconds"] = secondsSince(t0);
 
     // 8. The whole UFU, posed grids in place of the originals.
     for (const auto& g : ufu) {
@@ -697,7 +693,7 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
         res.grids.push_back(it != posedGrids.end() ? openvdb::GridBase::Ptr(it->second) : g);
     }
     res.posedEnvelope = std::move(posed);
-    timing["total_seconds"] = since(tStart);
+    timing["total_seconds"] = secondsSince(tStart);
     rep["timing"] = timing;
     rep["pose"] = poseToJson(res.pose);
     return res;

@@ -6,6 +6,8 @@ target_link_libraries(femo_io PRIVATE ${ITK_LIBRARIES} ${HDF5_C_LIBRARIES} PNG::
   OpenEXR::OpenEXR ZLIB::ZLIB
   ITKniftiio)  # nifti_set_debug_level: silence nifticlib (image_io.cpp)
 target_include_directories(femo_io PRIVATE ${HDF5_C_INCLUDE_DIRS})
-if(FEMO_PCH)
-  target_precompile_headers(femo_io PRIVATE ${FEMO_PCH_HEADER})  # its own: ITK's flags differ
+# Its own precompiled header (ITK's flags differ), unless io is one unity unit: that unit parses
+# the headers once anyway, in less time than compiling the header takes.
+if(FEMO_PCH AND NOT FEMO_UNITY)
+  target_precompile_headers(femo_io PRIVATE ${FEMO_PCH_HEADER})
 endif()

@@ -19,6 +19,7 @@
 
 #include "libfemo/core/error.h"
 #include "libfemo/core/progress.h"
+#include "libfemo/sim/polar_decomposition.h"
 #include "libfemo/sim/sparse_cholesky.h"  // useSerialBlas
 
 namespace femo::sim {
@@ -64,16 +65,6 @@ openvdb::Vec3d gaussPoint(int g) {
     const double c = 1.0 / std::sqrt(3.0);
     return openvdb::Vec3d(naturalCorner(g, 0) * c, naturalCorner(g, 1) * c,
                           naturalCorner(g, 2) * c);
-}
-
-/// Rotation of the polar decomposition F = R S (Eigen SVD: F = U S V^T, R = U V^T, the last
-/// singular pair flipped when det(U V^T) < 0 so that R is a proper rotation; Higham 1986).
-Mat3 polarRotation(const Mat3& F) {
-    Eigen::JacobiSVD<Mat3> svd(F, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    Mat3 U = svd.matrixU();
-    const Mat3 V = svd.matrixV();
-    if ((U * V.transpose()).determinant() < 0.0) U.col(2) *= -1.0;
-    return U * V.transpose();
 }
 
 std::string cellName(const openvdb::Coord& c) {

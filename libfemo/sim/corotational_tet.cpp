@@ -12,6 +12,7 @@
 
 #include "libfemo/core/error.h"
 #include "libfemo/core/progress.h"
+#include "libfemo/sim/polar_decomposition.h"
 #include "libfemo/sim/sparse_cholesky.h"
 
 namespace femo::sim {
@@ -38,15 +39,6 @@ Matrix3d deformationGradient(const std::array<std::int32_t, 4>& t, const Element
     Matrix3d F = Matrix3d::Zero();
     for (int a = 0; a < 4; ++a) F += toE(x[std::size_t(t[a])]) * el.grad[a].transpose();
     return F;
-}
-
-/// The rotation of the polar decomposition F = R S (det R = +1).
-Matrix3d polarRotation(const Matrix3d& F) {
-    Eigen::JacobiSVD<Matrix3d> svd(F, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    Matrix3d U = svd.matrixU();
-    const Matrix3d V = svd.matrixV();
-    if ((U * V.transpose()).determinant() < 0.0) U.col(2) = -U.col(2);
-    return U * V.transpose();
 }
 
 /// The unrotated block K_ab of an element (Zienkiewicz & Taylor 6.2).

@@ -19,7 +19,7 @@ namespace femo::surface {
 
 namespace {
 using LeafT = openvdb::FloatTree::LeafNodeType;
-constexpr int kDim = LeafT::DIM;  // 8
+constexpr int kLeafDim = LeafT::DIM;  // 8
 /// Index units of the label map: the surface lies within one of a boundary voxel's centre.
 constexpr double kBoundReach = 1.0;
 
@@ -63,10 +63,10 @@ class PssLevelSet::LeafEvaluation {
     LeafT* run() {
         evaluateLattice();
         estimateCurvature();
-        const double step = 0.5 * (kDim - 1);
-        for (int i = 0; i < kDim; ++i)
-            for (int j = 0; j < kDim; ++j)
-                for (int k = 0; k < kDim; ++k) {
+        const double step = 0.5 * (kLeafDim - 1);
+        for (int i = 0; i < kLeafDim; ++i)
+            for (int j = 0; j < kLeafDim; ++j)
+                for (int k = 0; k < kLeafDim; ++k) {
                     double fi = 0.0;
                     const bool known = interpolateLattice(i, j, k, step, fi);
                     const openvdb::Coord ijk = origin_ + openvdb::Coord(i, j, k);
@@ -110,7 +110,7 @@ class PssLevelSet::LeafEvaluation {
             for (int b = 0; b < 3; ++b)
                 for (int c = 0; c < 3; ++c) {
                     const openvdb::Vec3d idx =
-                        origin_.asVec3d() + openvdb::Vec3d(a, b, c) * (0.5 * (kDim - 1));
+                        origin_.asVec3d() + openvdb::Vec3d(a, b, c) * (0.5 * (kLeafDim - 1));
                     const auto le =
                         ls_.surface_.evaluate(ls_.xform_->indexToWorld(idx), w_.candidates);
                     ++w_.evaluations;
@@ -127,8 +127,8 @@ class PssLevelSet::LeafEvaluation {
                                   {lat_[1][0][1], lat_[1][2][1]},
                                   {lat_[1][1][0], lat_[1][1][2]}};
         for (int ax = 0; ax < 3; ++ax) {
-            const double d2 =
-                (double(ends[ax][0]) - 2.0 * m + ends[ax][1]) / (0.25 * (kDim - 1) * (kDim - 1));
+            const double d2 = (double(ends[ax][0]) - 2.0 * m + ends[ax][1]) /
+                              (0.25 * (kLeafDim - 1) * (kLeafDim - 1));
             if (std::isfinite(d2)) curv_[ax] = d2;
         }
     }
@@ -260,7 +260,7 @@ PssLevelSet::PssLevelSet(const PointSetSurface& surface, const PssLevelSetOption
     exact_ = std::min<double>(options.exactHalfWidth, hw) * voxel_;
     xform_ = femo::makeIsotropicTransform(voxel_);
     support_ = surface.parameters().support;
-    halfDiag_ = 0.5 * (kDim - 1) * std::sqrt(3.0) * voxel_;
+    halfDiag_ = 0.5 * (kLeafDim - 1) * std::sqrt(3.0) * voxel_;
     octantHalfDiag_ = 1.5 * std::sqrt(3.0) * voxel_;
     subsample_ = 2.0 * voxel_ <= options.maxNodeSpacingMm;
     if (const openvdb::BoolGrid* mask = options.mask) {
@@ -310,7 +310,7 @@ std::vector<openvdb::Coord> PssLevelSet::candidateLeaves(
         bySeedLeaf.reserve(end - c * 4096);
         for (std::size_t i = c * 4096; i < end; ++i) {
             const openvdb::Vec3d p = xform_->worldToIndex(seeds[i]);
-            bySeedLeaf.emplace_back(leafKey(openvdb::Coord::floor(p) & ~(kDim - 1)), p);
+            bySeedLeaf.emplace_back(leafKey(openvdb::Coord::floor(p) & ~(kLeafDim - 1)), p);
         }
         std::sort(bySeedLeaf.begin(), bySeedLeaf.end(),
                   [](const auto& a, const auto& b) { return a.first < b.first; });
@@ -323,12 +323,12 @@ std::vector<openvdb::Coord> PssLevelSet::candidateLeaves(
             }
             g = e;
             const openvdb::Coord lo =
-                openvdb::Coord::floor(pmin - openvdb::Vec3d(reach / v - 0.5)) & ~(kDim - 1);
+                openvdb::Coord::floor(pmin - openvdb::Vec3d(reach / v - 0.5)) & ~(kLeafDim - 1);
             const openvdb::Coord hi =
-                openvdb::Coord::floor(pmax + openvdb::Vec3d(reach / v + 0.5)) & ~(kDim - 1);
-            for (int x = lo.x(); x <= hi.x(); x += kDim)
-                for (int y = lo.y(); y <= hi.y(); y += kDim)
-                    for (int z = lo.z(); z <= hi.z(); z += kDim)
+                openvdb::Coord::floor(pmax + openvdb::Vec3d(reach / v + 0.5)) & ~(kLeafDim - 1);
+            for (int x = lo.x(); x <= hi.x(); x += kLeafDim)
+                for (int y = lo.y(); y <= hi.y(); y += kLeafDim)
+                    for (int z = lo.z(); z <= hi.z(); z += kLeafDim)
                         out.push_back(leafKey(openvdb::Coord(x, y, z)));
         }
         std::sort(out.begin(), out.end());
@@ -380,7 +380,7 @@ std::vector<PssLevelSet::LeafT*> PssLevelSet::evaluateLeaves(
 }
 
 PssLevelSet::LeafT* PssLevelSet::evaluateLeaf(const openvdb::Coord& origin, Worker& worker) const {
-    const openvdb::Vec3d centreIdx = origin.asVec3d() + openvdb::Vec3d(0.5 * (kDim - 1));
+    const openvdb::Vec3d centreIdx = origin.asVec3d() + openvdb::Vec3d(0.5 * (kLeafDim - 1));
     const openvdb::Vec3d centre = xform_->indexToWorld(centreIdx);
     surface_.gather(centre, support_ + halfDiag_, worker.candidates);
     if (worker.candidates.count == 0 && !options_.mask) return nullptr;
