@@ -12,6 +12,7 @@
 #include <set>
 
 #include "libfemo/core/error.h"
+#include "libfemo/core/mesh.h"
 #include "libfemo/core/metadata.h"
 #include "libfemo/fat/body_regions.h"
 #include "libfemo/fat/fat_layer.h"
@@ -100,6 +101,32 @@ TEST(Fat, StrokeDisplacesTheSurfaceByTheWendlandProfile) {
         const double chord = 2.0 * Ro * std::sin(th / 2.0);
         const double expected = Ro + alpha * fat::wendland(chord / r);
         EXPECT_NEAR(radiusAlong(*res.envelope, d), expected, 0.25) << deg << " deg";
+    }
+}
+
+TEST(Fat, SkinIsTheEnvelopesOuterShellWhetherShiftedOrRebuilt) {
+    // A 1 mm voxel, 3 voxel band: a 0.5 mm skin is the envelope's values shifted (two voxels of
+    // band stay inside), a 2 mm skin is rebuilt at its depth; both are the outer shell.
+    const double R = 40.0;
+    const auto envelope = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(
+        float(R), openvdb::Vec3f(0.0f), 1.0f, 3.0f);
+    const auto muscle = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(
+        float(R - 8.0), openvdb::Vec3f(0.0f), 1.0f, 3.0f);
+    const double layer = 4.0 / 3.0 * M_PI * (std::pow(R, 3) - std::pow(R - 8.0, 3));
+    const double vEnvelope = enclosedVolume(meshFromLevelSet(*envelope));
+    for (const double s : {0.5, 2.0}) {
+        openvdb::FloatGrid::Ptr skin, fatGrid;
+        const auto eroded = fat::skinAndFat(*envelope, *muscle, s, skin, fatGrid);
+        // The volumes as femo fat's report takes them: those of the level sets' meshes.
+        const double inner = enclosedVolume(meshFromLevelSet(*eroded));
+        // Marching cubes on 1 mm voxels: within 0.03 mm of the radius R - s.
+        EXPECT_NEAR(inner, 4.0 / 3.0 * M_PI * std::pow(R - s, 3), 4.0 * M_PI * R * R * 0.03) << s;
+        const double shell = 4.0 / 3.0 * M_PI * (std::pow(R, 3) - std::pow(R - s, 3));
+        EXPECT_NEAR(vEnvelope - inner, shell, 0.03 * shell) << s;
+        EXPECT_NEAR(enclosedVolume(meshFromLevelSet(*fatGrid)),
+                    inner - 4.0 / 3.0 * M_PI * std::pow(R - 8.0, 3), 0.01 * layer)
+            << s;
+        EXPECT_EQ(skin->getGridClass(), openvdb::GRID_LEVEL_SET);
     }
 }
 

@@ -10,6 +10,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <numbers>
 #include <random>
 #include <set>
@@ -637,4 +638,41 @@ TEST(BendAngle, MaskBoundaryAndNonManifold) {
     EXPECT_EQ(pair.edges, 1u);
     EXPECT_NEAR(pair.maxBendDegrees, 90.0, 1e-9);
     EXPECT_EQ(pair.at, (std::array<float, 3>{0.5f, 0.0f, 0.0f}));
+}
+
+TEST(LeastDistance, EqualsTheLeastOfEveryPointsDistance) {
+    // The pruned search must give exactly the minimum of distancesToMesh, wherever the points
+    // lie: a shell of points around a sphere, points inside its bounding box, and a far cloud.
+    const TriangleMesh sphere = uvSphere(64, 32, 50.0, Vec3d(10.0, -5.0, 20.0));
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<double> u(-1.0, 1.0);
+    for (const double reach : {60.0, 75.0, 200.0, 1000.0}) {
+        std::vector<Vec3d> pts(20000);
+        for (auto& p : pts) {
+            Vec3d d(u(rng), u(rng), u(rng));
+            d.normalize();
+            p = Vec3d(10.0, -5.0, 20.0) + d * (reach * (0.95 + 0.1 * (u(rng) + 1.0)));
+        }
+        const std::vector<double> all = femo::distancesToMesh(pts, sphere);
+        const double least = *std::min_element(all.begin(), all.end());
+        EXPECT_EQ(femo::leastDistanceToMesh(pts, sphere), least) << reach;
+        // Near the analytic truth too: the shell's least radius less the sphere's.
+        EXPECT_NEAR(least, reach * 0.95 - 50.0, 0.02 * reach + 0.5) << reach;
+    }
+    // Points in the corners of the sphere's box come first by box distance (under 1 mm) but lie
+    // 36 mm from the sphere: the nearest point, 5 mm off the sphere and its box, comes after
+    // several blocks of them.
+    std::vector<Vec3d> corners;
+    for (int i = 0; i < 10000; ++i) {
+        const Vec3d s(i % 2 ? 1.0 : -1.0, i / 2 % 2 ? 1.0 : -1.0, i / 4 % 2 ? 1.0 : -1.0);
+        corners.push_back(Vec3d(10.0, -5.0, 20.0) + s * (50.0 - 0.5 * (u(rng) + 1.0)) * Vec3d(1.0));
+    }
+    corners.push_back(Vec3d(10.0 + 55.0, -5.0, 20.0));
+    EXPECT_NEAR(femo::leastDistanceToMesh(corners, sphere), 5.0, 0.1);
+    const std::vector<double> all = femo::distancesToMesh(corners, sphere);
+    EXPECT_EQ(femo::leastDistanceToMesh(corners, sphere),
+              *std::min_element(all.begin(), all.end()));
+    EXPECT_EQ(femo::leastDistanceToMesh({}, sphere), std::numeric_limits<double>::infinity());
+    EXPECT_EQ(femo::leastDistanceToMesh({Vec3d(0.0)}, TriangleMesh{}),
+              std::numeric_limits<double>::infinity());
 }

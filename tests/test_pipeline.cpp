@@ -78,11 +78,13 @@ TEST(PipelineParams, JsonSetsTheStepsOwnParametersByTheirFlagNames) {
     // both).
     const json insertValues = pl::valuesJson(pl::makeStep("insert")->params());
     const json postureValues = pl::valuesJson(pl::makeStep("posture")->params());
-    for (const char* key :
-         {"trunk-below", "shoulder-fraction", "trunk-half-width", "margin", "cell"}) {
+    for (const char* key : {"trunk-below", "shoulder-fraction", "trunk-half-width", "margin"}) {
         ASSERT_TRUE(postureValues.contains(key)) << key;
         EXPECT_EQ(postureValues[key], insertValues[key]) << key;
     }
+    // The lattice is the posture's own: 15 mm cells against the insertion's 10 (posture.h).
+    EXPECT_DOUBLE_EQ(postureValues["cell"].get<double>(), 15.0);
+    EXPECT_DOUBLE_EQ(insertValues["cell"].get<double>(), 10.0);
 }
 
 TEST(PipelineParams, UnknownKeysAndWrongTypesNameTheKey) {

@@ -10,6 +10,7 @@
 #include "libfemo/body/registration.h"
 #include "libfemo/core/error.h"
 #include "libfemo/shape/implicit.h"
+#include "test_support.h"
 
 using namespace femo;
 using body::RegistrationMethod;

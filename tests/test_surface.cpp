@@ -25,6 +25,7 @@
 #include "libfemo/surface/pss_level_set.h"
 #include "libfemo/surface/reconstruct.h"
 #include "tests/test_surface_shapes.h"
+#include "test_support.h"
 
 using namespace femo;
 using femo::surface::PointSamples;

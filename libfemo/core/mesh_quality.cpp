@@ -12,6 +12,7 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <optional>
 #include <string>
 
 #include "libfemo/core/error.h"
@@ -577,38 +578,65 @@ BendReport maxBendAngle(const TriangleMesh& mesh, const std::vector<std::uint8_t
     return report;
 }
 
-std::vector<openvdb::Vec3d> closestPointsOnMesh(const std::vector<openvdb::Vec3d>& points,
-                                                const TriangleMesh& m) {
-    std::vector<openvdb::Vec3d> verts(m.points.size());
-    for (std::size_t i = 0; i < verts.size(); ++i) verts[i] = openvdb::Vec3d(m.points[i]);
-    std::vector<std::vector<std::uint32_t>> faces(verts.size());
-    for (std::size_t f = 0; f < m.triangles.size(); ++f)
-        for (int k = 0; k < 3; ++k) faces[m.triangles[f][k]].push_back(std::uint32_t(f));
-    std::vector<openvdb::Vec3d> out(points);
-    if (verts.empty()) return out;
-    const PointIndex index(verts);
-    tbb::parallel_for(std::size_t(0), points.size(), [&](std::size_t i) {
+namespace {
+
+/// The closest-point search of closestPointsOnMesh(): the faces around the mesh vertices
+/// nearest to a point.
+class ClosestPointSearch {
+  public:
+    explicit ClosestPointSearch(const TriangleMesh& m)
+        : mesh_(m), verts_(m.points.size()), faces_(m.points.size()) {
+        for (std::size_t i = 0; i < verts_.size(); ++i) verts_[i] = Vec3d(m.points[i]);
+        for (std::size_t f = 0; f < m.triangles.size(); ++f)
+            for (int k = 0; k < 3; ++k) faces_[m.triangles[f][k]].push_back(std::uint32_t(f));
+        if (!verts_.empty()) index_.emplace(verts_);
+    }
+    bool empty() const { return verts_.empty(); }
+
+    /// The closest point to @a p over the faces around its 6 nearest vertices.
+    Vec3d closest(const Vec3d& p) const {
         std::vector<std::uint32_t> idx;
         std::vector<double> d2;
-        index.knn(points[i], 6, idx, d2);
+        index_->knn(p, 6, idx, d2);
         double best = std::numeric_limits<double>::infinity();
+        Vec3d out = p;
         for (const auto v : idx) {
-            if ((verts[v] - points[i]).lengthSqr() < best) {
-                best = (verts[v] - points[i]).lengthSqr();
-                out[i] = verts[v];
+            if ((verts_[v] - p).lengthSqr() < best) {
+                best = (verts_[v] - p).lengthSqr();
+                out = verts_[v];
             }
-            for (const auto f : faces[v]) {
-                const auto& t = m.triangles[f];
-                openvdb::Vec3d uvw;
-                const openvdb::Vec3d c = openvdb::math::closestPointOnTriangleToPoint(
-                    verts[t[0]], verts[t[1]], verts[t[2]], points[i], uvw);
-                if ((c - points[i]).lengthSqr() < best) {
-                    best = (c - points[i]).lengthSqr();
-                    out[i] = c;
+            for (const auto f : faces_[v]) {
+                const auto& t = mesh_.triangles[f];
+                Vec3d uvw;
+                const Vec3d c = openvdb::math::closestPointOnTriangleToPoint(
+                    verts_[t[0]], verts_[t[1]], verts_[t[2]], p, uvw);
+                if ((c - p).lengthSqr() < best) {
+                    best = (c - p).lengthSqr();
+                    out = c;
                 }
             }
         }
-    });
+        return out;
+    }
+
+    const std::vector<Vec3d>& vertices() const { return verts_; }
+
+  private:
+    const TriangleMesh& mesh_;
+    std::vector<Vec3d> verts_;
+    std::vector<std::vector<std::uint32_t>> faces_;
+    std::optional<PointIndex> index_;
+};
+
+}  // namespace
+
+std::vector<openvdb::Vec3d> closestPointsOnMesh(const std::vector<openvdb::Vec3d>& points,
+                                                const TriangleMesh& m) {
+    std::vector<openvdb::Vec3d> out(points);
+    const ClosestPointSearch search(m);
+    if (search.empty()) return out;
+    tbb::parallel_for(std::size_t(0), points.size(),
+                      [&](std::size_t i) { out[i] = search.closest(points[i]); });
     return out;
 }
 
@@ -619,6 +647,39 @@ std::vector<double> distancesToMesh(const std::vector<openvdb::Vec3d>& points,
     const std::vector<openvdb::Vec3d> c = closestPointsOnMesh(points, m);
     for (std::size_t i = 0; i < points.size(); ++i) out[i] = (c[i] - points[i]).length();
     return out;
+}
+
+double leastDistanceToMesh(const std::vector<openvdb::Vec3d>& points, const TriangleMesh& m) {
+    const ClosestPointSearch search(m);
+    if (search.empty() || points.empty()) return std::numeric_limits<double>::infinity();
+    // A point's distance to the surface is at least its distance to the mesh's bounding box:
+    // the points are taken nearest the box first, in blocks, until the next one's box distance
+    // exceeds the least distance found (the rest cannot be nearer).
+    openvdb::BBoxd box;
+    for (const auto& v : search.vertices()) box.expand(v);
+    std::vector<std::pair<double, std::uint32_t>> order(points.size());
+    tbb::parallel_for(std::size_t(0), points.size(), [&](std::size_t i) {
+        const Vec3d q = minComponent(maxComponent(points[i], box.min()), box.max());
+        order[i] = {(q - points[i]).length(), std::uint32_t(i)};
+    });
+    tbb::parallel_sort(order.begin(), order.end());
+    constexpr std::size_t kBlock = 2048;
+    double least = std::numeric_limits<double>::infinity();
+    for (std::size_t b = 0; b < order.size() && order[b].first <= least; b += kBlock) {
+        const std::size_t e = std::min(order.size(), b + kBlock);
+        least = std::min(least, tbb::parallel_reduce(
+                                    tbb::blocked_range<std::size_t>(b, e),
+                                    std::numeric_limits<double>::infinity(),
+                                    [&](const tbb::blocked_range<std::size_t>& r, double acc) {
+                                        for (std::size_t k = r.begin(); k != r.end(); ++k) {
+                                            const Vec3d& p = points[order[k].second];
+                                            acc = std::min(acc, (search.closest(p) - p).length());
+                                        }
+                                        return acc;
+                                    },
+                                    [](double x, double y) { return std::min(x, y); }));
+    }
+    return least;
 }
 
 }  // namespace femo

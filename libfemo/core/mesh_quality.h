@@ -80,6 +80,11 @@ BendReport maxBendAngle(const TriangleMesh& mesh,
 std::vector<double> distancesToMesh(const std::vector<openvdb::Vec3d>& points,
                                     const TriangleMesh& mesh);
 
+/// @brief The least of distancesToMesh(@a points, @a mesh), the same value, computed only for
+/// the points that can hold it (nearest the mesh's bounding box first); infinity when either is
+/// empty. TBB-parallel.
+double leastDistanceToMesh(const std::vector<openvdb::Vec3d>& points, const TriangleMesh& mesh);
+
 /// @brief The closest point of the surface of @a mesh to each of @a points (as
 /// distancesToMesh()); a point of an empty mesh is returned as it is.
 std::vector<openvdb::Vec3d> closestPointsOnMesh(const std::vector<openvdb::Vec3d>& points,

@@ -6,6 +6,8 @@
 #include <openvdb/tools/LevelSetRebuild.h>
 #include <openvdb/tools/LevelSetUtil.h>
 #include <openvdb/tools/MeshToVolume.h>
+#include <openvdb/tools/Prune.h>
+#include <openvdb/tools/ValueTransformer.h>
 #include <tbb/parallel_for.h>
 
 #include <chrono>
@@ -221,8 +223,25 @@ openvdb::FloatGrid::Ptr skinAndFat(const openvdb::FloatGrid& envelope,
                                    const openvdb::FloatGrid& muscle, double skinMm,
                                    openvdb::FloatGrid::Ptr& skin, openvdb::FloatGrid::Ptr& fat) {
     if (!(skinMm > 0.0)) throw InvalidInput("skinMm", "the skin thickness must be positive");
-    const openvdb::FloatGrid::Ptr eroded =
-        openvdb::tools::levelSetRebuild(envelope, float(-skinMm), 3.0f);
+    // The envelope is the union of the outer surface's exact distance band (levelSetFromMesh)
+    // with the muscle inside it, so its values there are distances to the skin surface and the
+    // surface eroded by skinMm is the envelope's -skinMm isosurface: its values shifted by
+    // skinMm, while the band keeps two voxels inside (the offset of an exact signed distance;
+    // Osher & Fedkiw 2003, ch. 2). A skin too thick for the band is rebuilt at its depth.
+    const double band = envelope.background();
+    const double voxel = envelope.voxelSize()[0];
+    openvdb::FloatGrid::Ptr eroded;
+    if (band - skinMm >= 2.0 * voxel) {
+        eroded = envelope.deepCopy();
+        const float shift = float(skinMm), outside = float(band);
+        openvdb::tools::foreach (eroded->beginValueOn(),
+                                 [shift, outside](const openvdb::FloatGrid::ValueOnIter& it) {
+                                     it.setValue(std::min(*it + shift, outside));
+                                 });
+        openvdb::tools::pruneLevelSet(eroded->tree());
+    } else {
+        eroded = openvdb::tools::levelSetRebuild(envelope, float(-skinMm), 3.0f);
+    }
     skin = openvdb::tools::csgDifferenceCopy(envelope, *eroded);
     fat = openvdb::tools::csgDifferenceCopy(*eroded, muscle);
     const TissueTable& table = TissueTable::builtin();

@@ -24,7 +24,8 @@
 ///     the stuffed mesh) and becomes the envelope; its level set is again united with the
 ///     muscle's.
 ///  5. Skin: the outermost skinMm of the envelope (tissue 3), the region between the envelope
-///     and its iso-surface -skinMm (openvdb::tools::levelSetRebuild); fat (tissue 2): the
+///     and its iso-surface -skinMm (the envelope's distances shifted by skinMm, or
+///     openvdb::tools::levelSetRebuild for a skin too thick for the band); fat (tissue 2): the
 ///     region between that and the muscle. Three disjoint regions, so the tissue priorities
 ///     never decide between them.
 #pragma once
@@ -116,7 +117,10 @@ LayerSettling settleLayer(const openvdb::FloatGrid& muscle, const openvdb::Float
                           openvdb::util::NullInterrupter* interrupter = nullptr);
 
 /// @brief Step 5 of the file comment: the skin (@a skin, tissue 3) and fat (@a fat, tissue 2)
-/// regions between @a envelope and @a muscle. Returns the envelope eroded by @a skinMm.
+/// regions between @a envelope and @a muscle. Returns the envelope eroded by @a skinMm: its
+/// values shifted by @a skinMm when the band keeps two voxels inside, which is exact where they
+/// are distances to the skin (@a envelope the union of the outer surface's levelSetFromMesh band
+/// with the muscle, as buildFatLayer() and the standing posture make it); else rebuilt.
 /// @throw femo::InvalidInput (file = "skinMm") if @a skinMm is not positive
 openvdb::FloatGrid::Ptr skinAndFat(const openvdb::FloatGrid& envelope,
                                    const openvdb::FloatGrid& muscle, double skinMm,

@@ -9,6 +9,7 @@
 #include "libfemo/core/error.h"
 #include "libfemo/core/mesh_quality.h"
 #include "libfemo/core/metadata.h"
+#include "libfemo/core/progress.h"
 #include "libfemo/core/tissue.h"
 #include "libfemo/sim/ffd_pullback.h"
 
@@ -39,8 +40,7 @@ Eigen::Matrix3d rotationBetween(const openvdb::math::Transform& before,
 double leastDistance(const TriangleMesh& skin, const TriangleMesh& fetus) {
     std::vector<Vec3d> pts(skin.points.size());
     for (std::size_t i = 0; i < pts.size(); ++i) pts[i] = Vec3d(skin.points[i]);
-    const std::vector<double> d = distancesToMesh(pts, fetus);
-    return d.empty() ? 0.0 : *std::min_element(d.begin(), d.end());
+    return pts.empty() ? 0.0 : leastDistanceToMesh(pts, fetus);
 }
 
 }  // namespace
@@ -49,6 +49,12 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
                               const PostureOptions& o,
                               openvdb::util::NullInterrupter* interrupter) {
     const auto t0 = std::chrono::steady_clock::now();
+    nlohmann::json timing;
+    auto tPhase = t0;
+    const auto phaseDone = [&](const char* name) {
+        timing[name] = secondsSince(tPhase);
+        tPhase = std::chrono::steady_clock::now();
+    };
     if (!(o.angleDeg >= 0.0 && o.angleDeg <= 50.0))
         throw InvalidInput("angleDeg", "the standing rotation must be in [0, 50] degrees");
     for (const char* n : {"femoral_head_left", "femoral_head_right"})
@@ -81,6 +87,7 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
         openvdb::tools::csgUnion(*envelope, *skinGrid->deepCopy());
     }
     const TriangleMesh envelopeBefore = meshFromLevelSet(*envelope);
+    phaseDone("envelope");
 
     PostureResult res;
     const Vec3d fl = lm.points.at("femoral_head_left"), fr = lm.points.at("femoral_head_right");
@@ -99,6 +106,7 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
                           "the abdominal wall did not reach equilibrium under the "
                           "turned UFU in " +
                               std::to_string(io.maxSteps) + " iterations");
+    phaseDone("insertion");
     // The muscle follows the FFD; with a fat layer it settles again standing.
     openvdb::FloatGrid::Ptr muscleAfter =
         r.deformed
@@ -106,6 +114,7 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
             : muscle->deepCopy();
     muscleAfter->setName(muscle->getName());
     muscleAfter->insertMeta(*muscle);
+    phaseDone("muscle_pull_back");
     nlohmann::json fatReport = nullptr;
     TriangleMesh finalEnvelope = r.mesh;
     openvdb::FloatGrid::Ptr envelopeAfter = r.levelSet;
@@ -114,6 +123,7 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
         fo.modelName = o.modelName;
         const Vec3d dg = gravityOf(Posture::Standing) - gravityOf(o.from);
         LayerSettling s = settleLayer(*muscleAfter, *r.levelSet, r.mesh, {}, dg, fo, interrupter);
+        phaseDone("fat_settling");
         finalEnvelope = s.outer;
         envelopeAfter = openvdb::tools::csgUnionCopy(
             *levelSetFromMesh(s.outer, muscleAfter->transform(), 3.0f), *muscleAfter);
@@ -130,6 +140,7 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
     }
     for (const auto& g : r.ufuGrids) res.grids.push_back(g);
     res.envelopeMesh = finalEnvelope;
+    phaseDone("layers");
 
     // The report.
     const Eigen::Matrix3d R =
@@ -168,8 +179,9 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
                   {"layered", layered},
                   {"fat_settling", fatReport},
                   {"insertion", r.report}};
-    res.report["seconds"] =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    phaseDone("measurements");
+    res.report["timing_seconds"] = timing;
+    res.report["seconds"] = secondsSince(t0);
     return res;
 }
 

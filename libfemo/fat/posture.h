@@ -38,12 +38,13 @@ namespace femo::fat {
 inline body::InsertOptions postureInsertDefaults() {
     body::InsertOptions o;
     o.motionToleranceMm = 0.25;
+    o.cellMm = 15.0;
     return o;
 }
 /// femo fat's options with the posture's lattice (see PostureOptions::fat).
 inline FatOptions postureFatDefaults() {
     FatOptions o;
-    o.stuffing.latticeMm = 8.0;
+    o.stuffing.latticeMm = 10.0;
     return o;
 }
 
@@ -51,14 +52,19 @@ inline FatOptions postureFatDefaults() {
 struct PostureOptions {
     /// The UFU's rotation, degrees, in [0, 50] (the method's default, 20).
     double angleDeg = 20.0;
-    /// Lattice, contact and margin (femo insert's defaults: 10 mm margin, 10 mm cells), except
-    /// the stop on node motion: 0.25 mm (a tenth of the envelope's 2.5 mm voxel) instead of
-    /// 0.05 mm, as the tail of a turn's equilibrium creeps at a few hundredths of a mm per step.
+    /// Lattice, contact and margin (femo insert's defaults: 10 mm margin), except
+    ///  - the stop on node motion: 0.25 mm (a tenth of the envelope's 2.5 mm voxel) instead of
+    ///    0.05 mm, as the tail of a turn's equilibrium creeps at a few hundredths of a mm per step;
+    ///  - 15 mm cells instead of 10: the turn moves a wall the insertion has already shaped, in
+    ///    one smooth bulge, and a third of the nodes factorise in a sixth of the time. On the
+    ///    30 WG model the two give the same margin (10.10 against 10.02 mm), fetus-to-skin change
+    ///    (-10.4 against -10.8 mm) and body volume (89.18 against 89.13 L); on 10 mm cells the
+    ///    standing twins crush an element beside the turning fundus (README, "The whole model").
     body::InsertOptions insert = postureInsertDefaults();
     /// The standing settling of the fat layer (adipose material as femo fat). Its lattice is
-    /// 8 mm: the settling is a load change on an already settled layer, and its displacement
-    /// differs by 1 % from the 6 mm lattice's (2.64 against 2.66 mm on the 30 WG model) at 40 %
-    /// of the time.
+    /// 10 mm: the settling is a load change on an already settled layer, and on the 30 WG model
+    /// its largest envelope displacement differs by 1 % from the 8 mm lattice's (3.56 against
+    /// 3.59 mm; the mean 0.727 against 0.730 mm) at 45 % of the time (femo posture's report).
     FatOptions fat = postureFatDefaults();
     /// The posture the model is in (the fat's rest load), from its femo:posture.
     Posture from = Posture::Supine;
@@ -76,7 +82,8 @@ struct PostureResult {
                             ///< about_axis_deg, axis_deviation_deg}, "least_wall_margin_mm",
                             ///< "fetus_to_skin_mm" {before, after, change}, "body_volume_ml"
                             ///< {before, after}, "insertion" (femo insert's report),
-                            ///< "fat_settling", "seconds"}
+                            ///< "fat_settling", "timing_seconds" {envelope, insertion,
+                            ///< muscle_pull_back, fat_settling, layers, measurements}, "seconds"}
 };
 
 /// @brief The standing posture of a model (see the file comment).

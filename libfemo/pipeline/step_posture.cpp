@@ -37,7 +37,7 @@ class PostureStep final : public Step {
         param("margin", &o.insert.marginMm,
               "Least depth of the UFU under the skin, mm (default 10)")
             .field("marginMm");
-        param("cell", &o.insert.cellMm, "FFD lattice cell, mm (default 10)").field("cellMm");
+        param("cell", &o.insert.cellMm, "FFD lattice cell, mm (default 15)").field("cellMm");
         // The trunk region as femo insert's: a model inserted with a widened region (the twins)
         // needs the same region to turn.
         param("trunk-below", &o.insert.trunkBelowMm,
