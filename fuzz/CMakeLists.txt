@@ -43,6 +43,12 @@ foreach(source ${FEMO_FUZZ_SOURCES})
   target_link_libraries(fuzz_${name}_unit PUBLIC femo_${stage})
   target_include_directories(fuzz_${name}_unit PRIVATE ${PROJECT_SOURCE_DIR})
   set_target_properties(fuzz_${name}_unit PROPERTIES POSITION_INDEPENDENT_CODE ON)
+  if(NOT FEMO_BUILD_FUZZERS)
+    # The replay programs only read their few inputs: -O1 compiles each unit in two thirds of
+    # -O3's time (after the build type's -O3, so it wins; the stages' precompiled header stays
+    # valid, both define __OPTIMIZE__).
+    target_compile_options(fuzz_${name}_unit PRIVATE -O1)
+  endif()
   if(FEMO_PCH)
     target_precompile_headers(fuzz_${name}_unit REUSE_FROM femo_pch)
   endif()

@@ -4,21 +4,20 @@
 
 namespace femo {
 
-namespace {
-struct Cloud {
-    const std::vector<openvdb::Vec3d>* pts;
-    std::size_t kdtree_get_point_count() const { return pts->size(); }
-    double kdtree_get_pt(std::size_t i, std::size_t d) const { return (*pts)[i][d]; }
-    template <class BBox>
-    bool kdtree_get_bbox(BBox&) const {
-        return false;
-    }
-};
-using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, Cloud>, Cloud,
-                                                 3, std::uint32_t>;
-}  // namespace
-
+// The adaptor types are Impl's own: a type of an anonymous namespace as Impl's field would give
+// Impl internal linkage in part (GCC's -Wsubobject-linkage when a unity build includes this file).
 struct PointIndex::Impl {
+    struct Cloud {
+        const std::vector<openvdb::Vec3d>* pts;
+        std::size_t kdtree_get_point_count() const { return pts->size(); }
+        double kdtree_get_pt(std::size_t i, std::size_t d) const { return (*pts)[i][d]; }
+        template <class BBox>
+        bool kdtree_get_bbox(BBox&) const {
+            return false;
+        }
+    };
+    using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, Cloud>,
+                                                     Cloud, 3, std::uint32_t>;
     Cloud cloud;
     Tree tree;
     explicit Impl(const std::vector<openvdb::Vec3d>& p)
