@@ -77,6 +77,7 @@ int main(int argc, char** argv) {
         out["posture_self_intersections"] = findSelfIntersections(p.envelopeMesh).pairs;
         out["posture_iterations"] = p.report["insertion"]["iterations"].size();
         out["posture_timing_seconds"] = p.report["insertion"]["timing_seconds"];
+        out["posture_phase_seconds"] = p.report["timing_seconds"];
         std::cout << out.dump() << std::endl;
     } catch (const std::exception& e) {
         std::fprintf(stderr, "bench_fat: %s\n", e.what());

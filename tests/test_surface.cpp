@@ -24,8 +24,8 @@
 #include "libfemo/surface/pss.h"
 #include "libfemo/surface/pss_level_set.h"
 #include "libfemo/surface/reconstruct.h"
-#include "tests/test_surface_shapes.h"
 #include "test_support.h"
+#include "tests/test_surface_shapes.h"
 
 using namespace femo;
 using femo::surface::PointSamples;

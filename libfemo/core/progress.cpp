@@ -38,8 +38,7 @@ void Progress::start(const char* name) {
 }
 
 void Progress::end() {
-    const double s =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
+    const double s = secondsSince(started_);
     if (mode_ == Mode::Bar) {
         std::fprintf(stderr, "\r\033[K%-40s done (%.2f s)\n", task_.c_str(), s);
     } else if (mode_ == Mode::Lines) {

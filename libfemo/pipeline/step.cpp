@@ -48,8 +48,4 @@ std::string formatted(const char* format, ...) {
     return line;
 }
 
-double secondsSince(std::chrono::steady_clock::time_point t0) {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
-
 }  // namespace femo::pipeline

@@ -6,6 +6,7 @@
 #include <memory>
 #include <string>
 
+#include "libfemo/core/progress.h"  // secondsSince
 #include "libfemo/pipeline/step.h"
 
 namespace femo::pipeline {
@@ -22,8 +23,5 @@ std::unique_ptr<Step> makeExportStep();
 
 /// printf into a string (the steps' one-line summaries).
 std::string formatted(const char* format, ...) __attribute__((format(printf, 1, 2)));
-
-/// Seconds since @a t0.
-double secondsSince(std::chrono::steady_clock::time_point t0);
 
 }  // namespace femo::pipeline

@@ -802,8 +802,7 @@ StepReport CorotationalSolver::stepImpl(const std::vector<openvdb::Vec3d>& fext,
     report.maxDisplacement = maxNorm(x_, &lattice_.restPositions());
     report.maxStep = maxNorm(x_, &xStart);
     report.maxVelocity = maxNorm(v_, nullptr);
-    report.seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    report.seconds = secondsSince(start);
     return report;
 }
 

@@ -395,7 +395,7 @@ std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::u
     }
     rep.volumeChangePercent = 100.0 * (vNow - vRest) / vRest;
     rep.minJacobian = minJacobianAt(x);
-    rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    rep.seconds = secondsSince(t0);
     if (report) *report = rep;
     return x;
 }

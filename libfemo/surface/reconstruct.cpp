@@ -43,8 +43,7 @@ struct Task {
     ~Task() {
         if (i) i->end();
         if (report) {
-            report->stageSeconds.emplace_back(
-                name, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+            report->stageSeconds.emplace_back(name, secondsSince(t0));
         }
     }
 };
@@ -197,8 +196,7 @@ openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask,
         Task task(interrupter, "naive marching cubes", &report);
         const TriangleMesh mesh = naiveMesh(mask);
         grid = levelSetWithCavities(mesh, voxel, hw);
-        report.seconds =
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        report.seconds = secondsSince(t0);
         return grid;
     }
 
@@ -262,7 +260,7 @@ openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask,
                            "), Poisson chosen");
         }
     }
-    report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    report.seconds = secondsSince(t0);
     return grid;
 }
 
@@ -398,7 +396,7 @@ std::vector<LabelSurface> reconstructLabels(const openvdb::Int32Grid& labels, st
     auto timed = [](auto&& f) {
         const auto t0 = std::chrono::steady_clock::now();
         f();
-        return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        return secondsSince(t0);
     };
     // Tissues side by side (TBB nests their own parallel loops): the serial parts of one
     // (sampling, tree assembly, component filter) overlap the parallel parts of another. The
