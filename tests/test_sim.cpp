@@ -21,6 +21,8 @@
 #include "libfemo/sim/corotational_hex.h"
 #include "libfemo/sim/ffd_pullback.h"
 #include "libfemo/sim/hex_lattice.h"
+#include "libfemo/sim/krylov.h"
+#include "libfemo/sim/multigrid.h"
 #include "tests/test_support.h"
 
 using namespace femo;
@@ -184,13 +186,19 @@ TEST_P(SimPatch, UniformTractionGivesTheAnalyticUniaxialSolution) {
 INSTANTIATE_TEST_SUITE_P(Sim, SimPatch,
                          ::testing::Values(LinearSolverKind::SimplicialLDLT,
                                            LinearSolverKind::Cholmod,
-                                           LinearSolverKind::ConjugateGradient),
+                                           LinearSolverKind::ConjugateGradient,
+                                           LinearSolverKind::CholmodCG,
+                                           LinearSolverKind::MultigridCG),
                          [](const auto& info) {
                              switch (info.param) {
                                  case LinearSolverKind::SimplicialLDLT:
                                      return "LDLT";
                                  case LinearSolverKind::Cholmod:
                                      return "CHOLMOD";
+                                 case LinearSolverKind::CholmodCG:
+                                     return "CholmodCG";
+                                 case LinearSolverKind::MultigridCG:
+                                     return "Multigrid";
                                  default:
                                      return "CG";
                              }
@@ -547,49 +555,251 @@ TEST(Sim, WriteVtuParsesAsXmlWithTheRightCounts) {
     EXPECT_EQ(s.str(), want.str());
 }
 
-TEST(Sim, TimingOfOneStepOnAHalfFullBodySizedBox) {
-    // 10 mm lattice over a 400 x 300 x 600 mm box, its lower half full: 36000 elements.
+// Multigrid CG on a body-sized lattice (10 mm cells over a 400 x 300 x 600 mm box, its lower
+// half full: 36000 elements, 118k dofs) against the analytic column under its own weight. With
+// nu = 0, the base held and the sides free, the displacement is u_z(z) = -rho g (H z - z^2 / 2)
+// / E, which trilinear elements with lumped loads reproduce at the nodes (the 1-D bar's nodal
+// exactness, Hughes sec. 1.10); F is symmetric, so the corotational R is I and the element is
+// linear. A direct factorisation of this system takes minutes here; the V-cycle needs no fill.
+TEST(Sim, MultigridSolvesABodySizedColumnUnderItsWeight) {
     const openvdb::BBoxd box(Vec3d(0.0), Vec3d(400, 300, 600));
-    const auto t0 = std::chrono::steady_clock::now();
     HexLattice L = HexLattice::fromPredicate(
         box, [](const openvdb::BBoxd& b) { return b.getCenter()[2] < 300; }, 10.0);
     L.fixWhere([](const Vec3d& p) { return p[2] < 1e-9; });
-    const double tLattice =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     ASSERT_EQ(L.elementCount(), 36000u);
-    // Backward Euler with CG always; quasi-static Newton with CG and backward Euler with LDLT on
-    // request (LDLT's fill-in on a 3-D lattice of 118k dofs takes tens of minutes here).
-    struct Run {
-        Integration method;
-        LinearSolverKind kind;
-        const char *name, *env;
-    };
-    for (const Run& run : {Run{Integration::BackwardEuler, LinearSolverKind::ConjugateGradient,
-                               "backward Euler, CG", nullptr},
-                           Run{Integration::QuasiStatic, LinearSolverKind::ConjugateGradient,
-                               "quasi-static Newton, CG", "FEMO_SIM_TIME_QS"},
-                           Run{Integration::BackwardEuler, LinearSolverKind::SimplicialLDLT,
-                               "backward Euler, LDLT", "FEMO_SIM_TIME_LDLT"}}) {
-        if (run.env && !std::getenv(run.env)) continue;
-        CorotationalOptions opt;
-        opt.method = run.method;
-        opt.linearSolver = run.kind;
-        opt.linearTolerance = 1e-8;
-        opt.linearMaxIterations = 20000;
-        opt.tolerance = 1e-6;
-        CorotationalSolver s(L, opt);
-        const auto g = s.gravity(Vec3d(0, 0, -9810));
-        const StepReport first = s.step(g);
-        const StepReport second = s.step(g);
-        std::printf(
-            "[sim timing] %zu elements, %zu nodes, lattice %.3f s; %s: first step %.3f s "
-            "(pattern + %d Newton), second %.3f s (%d Newton, %d CG iterations), max |u| "
-            "%.4f mm\n",
-            L.elementCount(), L.nodeCount(), tLattice, run.name, first.seconds, first.iterations,
-            second.seconds, second.iterations, second.linearIterations, second.maxDisplacement);
-        std::fflush(stdout);
-        EXPECT_GT(second.maxDisplacement, 0.0);
+    CorotationalOptions opt;
+    opt.youngKPa = 1000.0;  // strain 3e-3 at the base: small
+    opt.poisson = 0.0;
+    opt.linearSolver = LinearSolverKind::MultigridCG;
+    opt.linearTolerance = 1e-11;
+    opt.tolerance = 1e-10;
+    CorotationalSolver s(L, opt);
+    const double g = 9810.0, rho = opt.massDensity * 1e-9, H = 300.0;  // mm/s^2, kg/mm^3, mm
+    const StepReport r = s.step(s.gravity(Vec3d(0, 0, -g)));
+    EXPECT_TRUE(r.converged) << r.iterations << " Newton iterations, residual " << r.residualNorm;
+    EXPECT_EQ(r.factorisations, 0);
+    // Iterations per Newton solve stay small on 118k dofs (Jacobi CG needs hundreds).
+    EXPECT_LE(r.linearIterations, 40 * r.iterations);
+    double worst = 0.0, largest = 0.0;
+    for (std::size_t n = 0; n < L.nodeCount(); ++n) {
+        const double z = L.restPositions()[n][2];
+        // rho g in kg/mm^2/s^2 over E in kPa = mN/mm^2 = kg/(mm s^2) gives 1/mm.
+        const double uz = -rho * g * (H * z - 0.5 * z * z) / opt.youngKPa;
+        const Vec3d u = s.positions()[n] - L.restPositions()[n];
+        worst = std::max(worst, (u - Vec3d(0, 0, uz)).length());
+        largest = std::max(largest, std::abs(uz));
     }
+    EXPECT_NEAR(largest, 0.5 * rho * g * H * H / opt.youngKPa, 1e-12);
+    EXPECT_GT(largest, 0.4);
+    EXPECT_LT(worst, 1e-6 * largest);
+}
+
+// The iterative solvers reach the direct solver's equilibrium on a large deformation (the issue
+// asks 0.1 mm; they agree to the tolerances' order).
+TEST(Sim, IterativeSolversReachTheDirectEquilibrium) {
+    HexLattice L = block(12, 4, 4, 10.0);
+    L.fixWhere([](const Vec3d& p) { return p[0] < 1e-9; });
+    std::vector<Vec3d> f(L.nodeCount(), Vec3d(0.0));
+    for (std::size_t n = 0; n < L.nodeCount(); ++n)
+        if (L.restPositions()[n][0] > 119.0) f[n] = Vec3d(0.0, 0.0, -2.0);
+    CorotationalOptions direct;
+    direct.linearSolver = LinearSolverKind::Cholmod;
+    direct.maxIterations = 60;
+    direct.tolerance = 1e-10;
+    StepReport rd;
+    const auto xd = solveQuasiStatic(L, f, direct, &rd);
+    double tip = 0.0;
+    for (std::size_t n = 0; n < xd.size(); ++n)
+        tip = std::max(tip, (xd[n] - L.restPositions()[n]).length());
+    EXPECT_GT(tip, 10.0);  // rotations of several degrees: the tangent changes along the way
+    for (const LinearSolverKind kind :
+         {LinearSolverKind::MultigridCG, LinearSolverKind::CholmodCG}) {
+        CorotationalOptions o = direct;
+        o.linearSolver = kind;
+        o.linearTolerance = 1e-8;
+        StepReport ri;
+        const auto xi = solveQuasiStatic(L, f, o, &ri);
+        double diff = 0.0;
+        for (std::size_t n = 0; n < xd.size(); ++n) diff = std::max(diff, (xd[n] - xi[n]).length());
+        EXPECT_LT(diff, 1e-4) << int(kind);
+        EXPECT_GT(ri.linearIterations, 0);
+        if (kind == LinearSolverKind::MultigridCG) EXPECT_EQ(ri.factorisations, 0);
+        if (kind == LinearSolverKind::CholmodCG) EXPECT_LT(ri.factorisations, rd.factorisations);
+    }
+}
+
+namespace {
+/// The rows and columns of the free dofs of @a L in @a K (all dofs, node-major), and the
+/// free-dof numbering the solver uses.
+Eigen::SparseMatrix<double> freeBlock(const HexLattice& L, const Eigen::SparseMatrix<double>& K,
+                                      std::vector<std::int32_t>& freeIndex) {
+    freeIndex.assign(3 * L.nodeCount(), -1);
+    int count = 0;
+    for (std::size_t n = 0; n < L.nodeCount(); ++n)
+        for (int k = 0; k < 3; ++k)
+            if (!(L.fixedMask(n) >> k & 1)) freeIndex[3 * n + k] = count++;
+    std::vector<Eigen::Triplet<double>> t;
+    for (int c = 0; c < K.outerSize(); ++c)
+        for (Eigen::SparseMatrix<double>::InnerIterator it(K, c); it; ++it)
+            if (freeIndex[it.row()] >= 0 && freeIndex[c] >= 0)
+                t.emplace_back(freeIndex[it.row()], freeIndex[c], it.value());
+    Eigen::SparseMatrix<double> A(count, count);
+    A.setFromTriplets(t.begin(), t.end());
+    return A;
+}
+
+struct Iterations {
+    int multigrid = 0, jacobi = 0, levels = 0;
+};
+
+/// CG iterations to 1e-8 on the stiffness of an n^3 block held at its base under a smooth
+/// load, with the V-cycle and with block Jacobi.
+Iterations iterationsOnACube(int n) {
+    HexLattice L = block(n, n, n, 40.0 / n);
+    L.fixWhere([](const Vec3d& p) { return p[2] < 1e-9; });
+    CorotationalOptions o;
+    CorotationalSolver s(L, o);
+    std::vector<std::int32_t> freeIndex;
+    const Eigen::SparseMatrix<double> A = freeBlock(L, s.stiffnessMatrix(), freeIndex);
+    Eigen::VectorXd b(A.rows());
+    for (Eigen::Index i = 0; i < b.size(); ++i) b[i] = std::sin(0.37 * double(i)) + 0.5;
+    MultigridOptions mo;
+    mo.coarsestDofs = 200;  // several levels on both sizes
+    LatticeMultigrid mg(L, freeIndex, A.rows(), mo);
+    mg.setOperator(A);
+    Iterations it;
+    it.levels = mg.levels();
+    Eigen::VectorXd x;
+    const CgReport rm = conjugateGradient(
+        A, b, [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) { mg.apply(r, z); }, 1e-8, 500, x,
+        "test");
+    EXPECT_TRUE(rm.converged);
+    Eigen::VectorXd check;
+    symmetricMultiply(A, x, check);
+    EXPECT_LT((check - b).norm(), 1e-7 * b.norm());
+    it.multigrid = rm.iterations;
+    const BlockJacobi jacobi(A, "test");
+    x.resize(0);
+    const CgReport rj = conjugateGradient(
+        A, b, [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) { jacobi.apply(r, z); }, 1e-8, 5000,
+        x, "test");
+    EXPECT_TRUE(rj.converged);
+    it.jacobi = rj.iterations;
+    return it;
+}
+}  // namespace
+
+// The V-cycle's iterations do not grow with the lattice (the point of multigrid) while block
+// Jacobi's grow with its width; and the cycle is a symmetric positive definite operator, which
+// CG needs of a preconditioner.
+TEST(Multigrid, IterationsDoNotGrowWithTheLattice) {
+    const Iterations coarse = iterationsOnACube(8), fine = iterationsOnACube(16);
+    EXPECT_GT(fine.levels, coarse.levels);
+    EXPECT_LE(fine.multigrid, coarse.multigrid + 3);
+    EXPECT_LE(fine.multigrid, 25);
+    EXPECT_GT(double(fine.jacobi), 1.5 * double(coarse.jacobi));
+}
+
+TEST(Multigrid, CycleIsSymmetricAndPositive) {
+    HexLattice L = block(10, 6, 5, 10.0);
+    L.fixWhere([](const Vec3d& p) { return p[0] < 1e-9; });
+    L.fixWhere([](const Vec3d& p) { return p[0] > 99.0; }, kFixY);  // a partly held face
+    CorotationalSolver s(L, CorotationalOptions{});
+    std::vector<std::int32_t> freeIndex;
+    const Eigen::SparseMatrix<double> A = freeBlock(L, s.stiffnessMatrix(), freeIndex);
+    MultigridOptions mo;
+    mo.coarsestDofs = 100;
+    LatticeMultigrid mg(L, freeIndex, A.rows(), mo);
+    mg.setOperator(A);
+    ASSERT_GE(mg.levels(), 3);
+    std::mt19937 rng(7);
+    std::normal_distribution<double> normal;
+    for (int trial = 0; trial < 3; ++trial) {
+        Eigen::VectorXd u(A.rows()), v(A.rows()), Mu, Mv;
+        for (Eigen::Index i = 0; i < u.size(); ++i) u[i] = normal(rng), v[i] = normal(rng);
+        mg.apply(u, Mu);
+        mg.apply(v, Mv);
+        EXPECT_NEAR(v.dot(Mu), u.dot(Mv), 1e-9 * std::abs(v.dot(Mu)) + 1e-15);
+        EXPECT_GT(u.dot(Mu), 0.0);
+    }
+    // One level (nothing coarsened) is the coarsest level's exact solve.
+    MultigridOptions one;
+    one.coarsestDofs = A.rows();
+    LatticeMultigrid exact(L, freeIndex, A.rows(), one);
+    exact.setOperator(A);
+    EXPECT_EQ(exact.levels(), 1);
+    Eigen::VectorXd b = Eigen::VectorXd::Ones(A.rows()), x, Ax;
+    exact.apply(b, x);
+    symmetricMultiply(A, x, Ax);
+    EXPECT_LT((Ax - b).norm(), 1e-6 * b.norm());
+}
+
+TEST(Krylov, ConjugateGradientsMatchADirectSolve) {
+    // A random sparse SPD matrix: a diagonally dominant symmetric band.
+    const int n = 300;
+    std::vector<Eigen::Triplet<double>> t;
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<double> unit(-1.0, 1.0);
+    for (int i = 0; i < n; ++i) {
+        t.emplace_back(i, i, 8.0 + unit(rng));
+        for (int d : {1, 3, 7})
+            if (i + d < n) {
+                const double v = unit(rng);
+                t.emplace_back(i, i + d, v);
+                t.emplace_back(i + d, i, v);
+            }
+    }
+    Eigen::SparseMatrix<double> A(n, n);
+    A.setFromTriplets(t.begin(), t.end());
+    Eigen::VectorXd b(n);
+    for (int i = 0; i < n; ++i) b[i] = unit(rng);
+    const Eigen::VectorXd exact = Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>>(A).solve(b);
+    Eigen::VectorXd x;
+    const CgReport r = conjugateGradient(
+        A, b, [](const Eigen::VectorXd& v, Eigen::VectorXd& z) { z = v; }, 1e-12, 1000, x, "test");
+    EXPECT_TRUE(r.converged);
+    EXPECT_LT((x - exact).norm(), 1e-10 * exact.norm());
+    // Started at the solution, nothing is left to do; with too few iterations it says so.
+    Eigen::VectorXd start = exact;
+    EXPECT_EQ(conjugateGradient(
+                  A, b, [](const Eigen::VectorXd& v, Eigen::VectorXd& z) { z = v; }, 1e-8, 1000,
+                  start, "test")
+                  .iterations,
+              0);
+    Eigen::VectorXd y;
+    EXPECT_FALSE(
+        conjugateGradient(
+            A, b, [](const Eigen::VectorXd& v, Eigen::VectorXd& z) { z = v; }, 1e-12, 2, y, "test")
+            .converged);
+    // An indefinite matrix is a SolverError, not a wrong answer.
+    Eigen::SparseMatrix<double> negative = -A;
+    Eigen::VectorXd w;
+    EXPECT_THROW(conjugateGradient(
+                     negative, b, [](const Eigen::VectorXd& v, Eigen::VectorXd& z) { z = v; }, 1e-8,
+                     100, w, "test"),
+                 SolverError);
+}
+
+TEST(Krylov, BlockJacobiIsExactOnABlockDiagonalMatrix) {
+    std::vector<Eigen::Triplet<double>> t;
+    for (int b = 0; b < 50; ++b) {
+        const Eigen::Matrix3d M =
+            Eigen::Matrix3d::Identity() * (2.0 + b % 5) + Eigen::Matrix3d::Constant(0.3 + 0.01 * b);
+        for (int i = 0; i < 3; ++i)
+            for (int j = 0; j < 3; ++j) t.emplace_back(3 * b + i, 3 * b + j, M(i, j));
+    }
+    Eigen::SparseMatrix<double> A(150, 150);
+    A.setFromTriplets(t.begin(), t.end());
+    const BlockJacobi jacobi(A, "test");
+    const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(150, -1.0, 2.0);
+    Eigen::VectorXd x;
+    const CgReport r = conjugateGradient(
+        A, b, [&](const Eigen::VectorXd& v, Eigen::VectorXd& z) { jacobi.apply(v, z); }, 1e-12, 10,
+        x, "test");
+    EXPECT_EQ(r.iterations, 1);
+    Eigen::VectorXd Ax;
+    symmetricMultiply(A, x, Ax);
+    EXPECT_LT((Ax - b).norm(), 1e-12 * b.norm());
 }
 
 // The chord method (factorisation reused) and the line search reach the same equilibrium as

@@ -91,6 +91,10 @@ const char* solverName(sim::LinearSolverKind k) {
             return "cholmod";
         case sim::LinearSolverKind::ConjugateGradient:
             return "cg";
+        case sim::LinearSolverKind::CholmodCG:
+            return "cholmod-cg";
+        case sim::LinearSolverKind::MultigridCG:
+            return "multigrid";
     }
     return "?";
 }
@@ -534,7 +538,11 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
     so.method = sim::Integration::QuasiStatic;
     so.maxIterations = o.newtonIterations;
     so.linearSolver = o.linearSolver;
-    so.chordContraction = o.linearSolver == sim::LinearSolverKind::ConjugateGradient ? 0.0 : 0.9;
+    so.chordContraction = o.linearSolver == sim::LinearSolverKind::Cholmod ||
+                                  o.linearSolver == sim::LinearSolverKind::SimplicialLDLT
+                              ? 0.9
+                              : 0.0;
+    so.linearTolerance = o.linearTolerance;
     sim::CorotationalSolver solver(lattice, so);
     solver.setStiffnessScales(scales);
     timing["solver_setup"] = secondsSince(tPhase);

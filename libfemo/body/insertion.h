@@ -136,9 +136,13 @@ struct InsertOptions {
     /// Spacing of the contact integration, mm: the multiple of the outer UFU grid's voxel nearest
     /// to this (at least one voxel).
     double contactVoxelMm = 2.0;
-    /// Linear solver of the FEM (CHOLMOD's supernodal Cholesky, factorisation reused by the
-    /// chord method while it converges).
-    sim::LinearSolverKind linearSolver = sim::LinearSolverKind::Cholmod;
+    /// Linear solver of the FEM: conjugate gradients preconditioned by geometric multigrid on
+    /// the lattice (Cholmod: the direct solver, its factor reused by the chord method while it
+    /// converges; CholmodCG: CG on a reused factor).
+    sim::LinearSolverKind linearSolver = sim::LinearSolverKind::MultigridCG;
+    /// Relative residual of each CG solve (the iterative solvers). At 1e-3 the 30 WG envelope
+    /// is within 0.001 mm of the one solved to 1e-6 (bench/insert.sh).
+    double linearTolerance = 1e-3;
     /// Newton (chord) iterations per quasi-static step (the outer iterations continue the solve).
     int newtonIterations = 2;
     /// Name the UFU's errors are given (the command passes the file path).

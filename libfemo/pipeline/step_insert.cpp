@@ -105,7 +105,10 @@ class InsertStep final : public Step {
         param("tether", &o.tetherNPerMm,
               "Stiffness of each landmark tether of --free-ufu, N/mm (default 50)")
             .field("tetherNPerMm");
-        param("solver", &solver_, "FEM linear solver: cholmod (default), ldlt or cg");
+        param("solver", &solver_,
+              "FEM linear solver: multigrid (default: CG preconditioned by geometric multigrid), "
+              "cholmod (direct, its factor reused by the chord method), cholmod-cg (CG on a "
+              "reused CHOLMOD factor), ldlt or cg");
         param("out", &out_, "Output folder").need().outputFolder();
     }
     std::string name() const override { return "insert"; }
@@ -126,14 +129,20 @@ class InsertStep final : public Step {
             throw ParameterError("method",
                                  "must be method or least-squares, not '" + method_ + "'");
         }
-        if (solver_ == "cholmod") {
+        if (solver_ == "multigrid") {
+            o.linearSolver = sim::LinearSolverKind::MultigridCG;
+        } else if (solver_ == "cholmod-cg") {
+            o.linearSolver = sim::LinearSolverKind::CholmodCG;
+        } else if (solver_ == "cholmod") {
             o.linearSolver = sim::LinearSolverKind::Cholmod;
         } else if (solver_ == "ldlt") {
             o.linearSolver = sim::LinearSolverKind::SimplicialLDLT;
         } else if (solver_ == "cg") {
             o.linearSolver = sim::LinearSolverKind::ConjugateGradient;
         } else {
-            throw ParameterError("solver", "must be cholmod, ldlt or cg, not '" + solver_ + "'");
+            throw ParameterError(
+                "solver",
+                "must be multigrid, cholmod-cg, cholmod, ldlt or cg, not '" + solver_ + "'");
         }
         // The body: a `femo body` folder or a mesh with its frame and landmarks.
         std::string meshPath = body_, lmPath = landmarks_;
@@ -202,7 +211,7 @@ class InsertStep final : public Step {
 
   private:
     std::string body_, frame_, landmarks_, ufu_, ufuLandmarks_, maternal_,
-        method_ = "method", solver_ = "cholmod", out_;
+        method_ = "method", solver_ = "multigrid", out_;
     body::InsertOptions options_;
 };
 

@@ -19,6 +19,7 @@
 
 #include "libfemo/core/error.h"
 #include "libfemo/core/progress.h"
+#include "libfemo/sim/krylov.h"
 #include "libfemo/sim/polar_decomposition.h"
 #include "libfemo/sim/sparse_cholesky.h"  // useSerialBlas
 
@@ -137,6 +138,11 @@ struct CorotationalSolver::Factor {
     Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>, Eigen::Lower> cholmod;
     bool analysed = false;  ///< symbolic analysis of the current pattern done
     bool valid = false;     ///< holds a numeric factorisation (reusable under the chord method)
+    std::unique_ptr<LatticeMultigrid> multigrid;  ///< MultigridCG's hierarchy of the pattern
+    std::uint64_t multigridAt = 0;                ///< the assembly its operators are of
+    int freshIterations = 0;       ///< CG iterations of the first solve on refreshed coarse levels
+    int lastIterations = 0;        ///< CG iterations of the last solve
+    Eigen::VectorXd lastResponse;  ///< linearResponse()'s last solution (its next start)
 };
 
 /// Per-element state at given positions.
@@ -161,7 +167,7 @@ CorotationalSolver::CorotationalSolver(HexLattice lattice, const CorotationalOpt
     if (!(o.massDensity > 0.0)) throw InvalidInput("", "mass density must be positive");
     if (!(o.damping >= 0.0) || !(o.stiffnessDamping >= 0.0))
         throw InvalidInput("", "damping coefficients must not be negative");
-    if (o.maxIterations < 1 || o.linearMaxIterations < 1)
+    if (o.maxIterations < 1 || o.linearMaxIterations < 1 || o.refreshIterations < 1)
         throw InvalidInput("", "iteration limits must be at least 1");
     if (!(o.tolerance > 0.0) || !(o.linearTolerance > 0.0))
         throw InvalidInput("", "tolerances must be positive");
@@ -242,6 +248,7 @@ void CorotationalSolver::setPositions(const std::vector<openvdb::Vec3d>& positio
     requireNodeVectors("setPositions", positions, x_.size());
     x_ = positions;
     evaluated_.reset();
+    tangentFresh_ = false;
 }
 
 void CorotationalSolver::setVelocities(const std::vector<openvdb::Vec3d>& velocities) {
@@ -259,6 +266,7 @@ void CorotationalSolver::setStiffnessScales(std::vector<double> scales) {
     scale_ = std::move(scales);
     if (factor_) factor_->valid = false;  // the values changed, not the pattern
     evaluated_.reset();
+    tangentFresh_ = false;
 }
 
 void CorotationalSolver::fixNode(std::size_t n, std::uint8_t mask) {
@@ -433,6 +441,7 @@ void CorotationalSolver::assemble(const Pattern& p, const Workspace& w, double c
     // One parallel task per node writes the columns of that node's free components (their rows
     // are fixed by the pattern), so no two tasks touch the same value.
     const std::size_t nn = x_.size();
+    ++assemblies_;
     coupling.setZero(p.nFree);
     double* values = A.valuePtr();
     tbb::parallel_for(
@@ -481,82 +490,157 @@ void CorotationalSolver::assemble(const Pattern& p, const Workspace& w, double c
         });
 }
 
+bool CorotationalSolver::iterative() const {
+    return options_.linearSolver == LinearSolverKind::ConjugateGradient ||
+           options_.linearSolver == LinearSolverKind::CholmodCG ||
+           options_.linearSolver == LinearSolverKind::MultigridCG;
+}
+
+void CorotationalSolver::factorise(const Eigen::SparseMatrix<double>& A, StepReport& report) {
+    if (!factor_) factor_ = std::make_unique<Factor>();
+    Factor& f = *factor_;
+    const bool ldlt = options_.linearSolver == LinearSolverKind::SimplicialLDLT;
+    f.valid = false;
+    if (!f.analysed) {  // ordering + elimination tree, kept while the pattern is
+        if (ldlt) {
+            f.ldlt.analyzePattern(A);
+        } else {
+            useSerialBlas();
+            // METIS nested dissection: on the body lattices it factorises ~10 % faster than
+            // CHOLMOD's default choice (AMD first); measured in bench_insert.
+            auto& cc = f.cholmod.cholmod();
+            cc.nmethods = 1;
+            cc.method[0].ordering = CHOLMOD_METIS;
+            f.cholmod.analyzePattern(A);
+            if (f.cholmod.info() != Eigen::Success) {  // a CHOLMOD built without METIS
+                cc.nmethods = 0;
+                f.cholmod.analyzePattern(A);
+            }
+        }
+        if ((ldlt ? f.ldlt.info() : f.cholmod.info()) != Eigen::Success)
+            throw SolverError("", "sparse Cholesky analysis failed");
+        f.analysed = true;
+    }
+    if (ldlt) {
+        f.ldlt.factorize(A);
+        if (f.ldlt.info() != Eigen::Success)
+            throw SolverError(
+                "", "LDLT factorisation failed (is the lattice held against rigid motion?)");
+        // A is symmetric positive definite once the rigid modes are held: a pivot that is not
+        // clearly positive means a singular system (too few fixed components).
+        const Eigen::VectorXd& d = f.ldlt.vectorD();
+        const double dmax = d.cwiseAbs().maxCoeff();
+        if (!(d.minCoeff() > 1e-12 * dmax))
+            throw SolverError(
+                "", "singular stiffness system (is the lattice held against rigid motion?)");
+    } else {
+        f.cholmod.factorize(A);  // fails unless A is positive definite
+        if (f.cholmod.info() != Eigen::Success)
+            throw SolverError("",
+                              "CHOLMOD factorisation failed: the stiffness is not positive "
+                              "definite (is the lattice held against rigid motion?)");
+    }
+    f.valid = true;
+    ++report.factorisations;
+}
+
 Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
-                                          const Eigen::VectorXd& b, bool refactor,
-                                          StepReport& report) {
-    Eigen::VectorXd x;
+                                          const Eigen::VectorXd& b, bool refactor, double tolerance,
+                                          StepReport& report, const Eigen::VectorXd* guess) {
+    // An iterative solver starts from the guess (a direct one has no use for it).
+    Eigen::VectorXd x = guess && guess->size() == b.size() ? *guess : Eigen::VectorXd();
     const double bn = b.norm();
     if (bn == 0.0) return Eigen::VectorXd::Zero(b.size());
     // A is the factorised matrix only when it is factorised here (under the chord method the
     // caller does not assemble the tangent it will not factorise).
-    bool factorised = options_.linearSolver == LinearSolverKind::ConjugateGradient;
-    if (options_.linearSolver != LinearSolverKind::ConjugateGradient) {
-        if (!factor_) factor_ = std::make_unique<Factor>();
-        Factor& f = *factor_;
-        const bool ldlt = options_.linearSolver == LinearSolverKind::SimplicialLDLT;
-        if (refactor || !f.valid) {
-            f.valid = false;
-            if (!f.analysed) {  // ordering + elimination tree, kept while the pattern is
-                if (ldlt) {
-                    f.ldlt.analyzePattern(A);
-                } else {
-                    useSerialBlas();
-                    // METIS nested dissection: on the body lattices it factorises ~10 % faster
-                    // than CHOLMOD's default choice (AMD first); measured in bench_insert.
-                    auto& cc = f.cholmod.cholmod();
-                    cc.nmethods = 1;
-                    cc.method[0].ordering = CHOLMOD_METIS;
-                    f.cholmod.analyzePattern(A);
-                    if (f.cholmod.info() != Eigen::Success) {  // a CHOLMOD built without METIS
-                        cc.nmethods = 0;
-                        f.cholmod.analyzePattern(A);
-                    }
-                }
-                if ((ldlt ? f.ldlt.info() : f.cholmod.info()) != Eigen::Success)
-                    throw SolverError("", "sparse Cholesky analysis failed");
-                f.analysed = true;
+    bool factorised = false;
+    switch (options_.linearSolver) {
+        case LinearSolverKind::SimplicialLDLT:
+        case LinearSolverKind::Cholmod: {
+            if (refactor || !holdsFactor()) {
+                factorise(A, report);
+                factorised = true;
             }
-            if (ldlt) {
-                f.ldlt.factorize(A);
-                if (f.ldlt.info() != Eigen::Success)
-                    throw SolverError(
-                        "",
-                        "LDLT factorisation failed (is the lattice held against rigid motion?)");
-                // A is symmetric positive definite once the rigid modes are held: a pivot that
-                // is not clearly positive means a singular system (too few fixed components).
-                const Eigen::VectorXd& d = f.ldlt.vectorD();
-                const double dmax = d.cwiseAbs().maxCoeff();
-                if (!(d.minCoeff() > 1e-12 * dmax))
-                    throw SolverError(
-                        "",
-                        "singular stiffness system (is the lattice held against rigid motion?)");
-            } else {
-                f.cholmod.factorize(A);  // fails unless A is positive definite
-                if (f.cholmod.info() != Eigen::Success)
-                    throw SolverError("",
-                                      "CHOLMOD factorisation failed: the stiffness is not "
-                                      "positive definite (is the lattice held against rigid "
-                                      "motion?)");
-            }
-            f.valid = true;
-            ++report.factorisations;
-            factorised = true;
+            const Factor& f = *factor_;
+            const bool ldlt = options_.linearSolver == LinearSolverKind::SimplicialLDLT;
+            x = ldlt ? Eigen::VectorXd(f.ldlt.solve(b)) : Eigen::VectorXd(f.cholmod.solve(b));
+            if ((ldlt ? f.ldlt.info() : f.cholmod.info()) != Eigen::Success)
+                throw SolverError("", "sparse Cholesky solve failed");
+            break;
         }
-        x = ldlt ? Eigen::VectorXd(f.ldlt.solve(b)) : Eigen::VectorXd(f.cholmod.solve(b));
-        if ((ldlt ? f.ldlt.info() : f.cholmod.info()) != Eigen::Success)
-            throw SolverError("", "sparse Cholesky solve failed");
-    } else {
-        Eigen::ConjugateGradient<Eigen::SparseMatrix<double>, Eigen::Lower | Eigen::Upper> cg;
-        cg.setMaxIterations(options_.linearMaxIterations);
-        cg.setTolerance(options_.linearTolerance);
-        cg.compute(A);
-        if (cg.info() != Eigen::Success) throw SolverError("", "conjugate gradients setup failed");
-        x = cg.solve(b);
-        report.linearIterations += int(cg.iterations());
-        if (cg.info() != Eigen::Success)
-            throw SolverError("", "conjugate gradients did not converge in " +
-                                      std::to_string(cg.iterations()) + " iterations (residual " +
-                                      std::to_string(cg.error()) + ")");
+        case LinearSolverKind::CholmodCG: {
+            if (!holdsFactor()) factorise(A, report);
+            const auto& cholmod = factor_->cholmod;
+            const Preconditioner byFactor = [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) {
+                z = cholmod.solve(r);
+                if (cholmod.info() != Eigen::Success)
+                    throw SolverError("", "sparse Cholesky solve failed");
+            };
+            CgReport cg = conjugateGradient(A, b, byFactor, tolerance, options_.refreshIterations,
+                                            x, "lattice stiffness system");
+            report.linearIterations += cg.iterations;
+            if (!cg.converged) {  // the held factor is too far from this tangent: refresh it
+                factorise(A, report);
+                cg = conjugateGradient(A, b, byFactor, tolerance, options_.linearMaxIterations, x,
+                                       "lattice stiffness system");
+                report.linearIterations += cg.iterations;
+                if (!cg.converged)
+                    throw SolverError("",
+                                      "conjugate gradients on a fresh factor did not "
+                                      "converge (residual " +
+                                          std::to_string(cg.relativeResidual) + ")");
+            }
+            report.linearResidual = std::max(report.linearResidual, cg.relativeResidual);
+            break;
+        }
+        case LinearSolverKind::MultigridCG: {
+            if (!factor_) factor_ = std::make_unique<Factor>();
+            Factor& f = *factor_;
+            if (!f.multigrid)
+                f.multigrid = std::make_unique<LatticeMultigrid>(
+                    lattice_, pattern_->freeIndex, pattern_->nFree, options_.multigrid);
+            // The coarse levels are rebuilt only when CG needs more iterations than it did on
+            // a fresh hierarchy (MultigridOptions::refreshExtraIterations); the finest
+            // smoother follows every tangent.
+            const bool refreshCoarse =
+                !f.valid ||
+                f.lastIterations > f.freshIterations + options_.multigrid.refreshExtraIterations;
+            if (f.multigridAt != assemblies_ || refreshCoarse) {
+                f.multigrid->setOperator(A, refreshCoarse);
+                f.multigridAt = assemblies_;
+                f.valid = true;
+            }
+            const LatticeMultigrid& mg = *f.multigrid;
+            const CgReport cg = conjugateGradient(
+                A, b, [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) { mg.apply(r, z); },
+                tolerance, options_.linearMaxIterations, x, "lattice stiffness system");
+            report.linearIterations += cg.iterations;
+            f.lastIterations = cg.iterations;
+            if (refreshCoarse) f.freshIterations = cg.iterations;
+            if (!cg.converged)
+                throw SolverError("", "multigrid conjugate gradients did not converge in " +
+                                          std::to_string(cg.iterations) + " iterations (residual " +
+                                          std::to_string(cg.relativeResidual) + ")");
+            report.linearResidual = std::max(report.linearResidual, cg.relativeResidual);
+            break;
+        }
+        case LinearSolverKind::ConjugateGradient: {
+            Eigen::ConjugateGradient<Eigen::SparseMatrix<double>, Eigen::Lower | Eigen::Upper> cg;
+            cg.setMaxIterations(options_.linearMaxIterations);
+            cg.setTolerance(tolerance);
+            cg.compute(A);
+            if (cg.info() != Eigen::Success)
+                throw SolverError("", "conjugate gradients setup failed");
+            x = cg.solve(b);
+            report.linearIterations += int(cg.iterations());
+            if (cg.info() != Eigen::Success)
+                throw SolverError("", "conjugate gradients did not converge in " +
+                                          std::to_string(cg.iterations()) +
+                                          " iterations (residual " + std::to_string(cg.error()) +
+                                          ")");
+            factorised = true;
+            break;
+        }
     }
     if (!x.allFinite()) throw SolverError("", "linear solve produced non-finite values");
     if (factorised)
@@ -597,10 +681,11 @@ std::vector<openvdb::Vec3d> CorotationalSolver::linearResponse(
     Workspace w;
     if (!takeEvaluation(w)) evaluate(x_, nullptr, w);  // throws on an inverted element
     const bool refactor = options_.chordContraction == 0.0;
-    if (refactor || !holdsFactor()) {
+    if (refactor || iterative() || !holdsFactor()) {
         Eigen::VectorXd coupling;
         const std::vector<double> known(3 * x_.size(), 0.0);
         assemble(p, w, 0.0, 1.0, known, p.A, coupling);
+        tangentFresh_ = true;  // the next step's first iteration is at these positions
     }
     keepEvaluation(std::move(w));
     Eigen::VectorXd b(p.nFree);
@@ -610,7 +695,11 @@ std::vector<openvdb::Vec3d> CorotationalSolver::linearResponse(
             if (c >= 0) b[c] = forces[n][k];
         }
     StepReport report;
-    const Eigen::VectorXd u = solve(p.A, b, refactor, report);
+    // The response to a load much like the last one starts from the last response.
+    if (!factor_) factor_ = std::make_unique<Factor>();
+    const Eigen::VectorXd u =
+        solve(p.A, b, refactor, options_.linearTolerance, report, &factor_->lastResponse);
+    factor_->lastResponse = u;
     std::vector<openvdb::Vec3d> out(x_.size(), openvdb::Vec3d(0.0));
     for (std::size_t n = 0; n < x_.size(); ++n)
         for (int k = 0; k < 3; ++k) {
@@ -666,7 +755,10 @@ StepReport CorotationalSolver::stepImpl(const std::vector<openvdb::Vec3d>& fext,
     if (!pattern_) {
         pattern_ = makePattern(lattice_.fixedMasks());
         factor_.reset();
+        tangentFresh_ = false;
     }
+    const bool tangentWasFresh = tangentFresh_;
+    tangentFresh_ = false;
     Pattern& p = *pattern_;
     const std::size_t nn = x_.size();
     const double dt = options_.timeStep;
@@ -704,6 +796,8 @@ StepReport CorotationalSolver::stepImpl(const std::vector<openvdb::Vec3d>& fext,
         // w holds the state at x_ when `fresh`: from linearResponse() or the last step at the
         // same positions, or from the line search's accepted trial.
         bool fresh = takeEvaluation(w);
+        // p.A already holds the tangent at x_ when linearResponse() assembled it there.
+        bool tangentHeld = fresh && tangentWasFresh;
         for (;;) {
             checkInterrupt(interrupter);
             if (!fresh) evaluate(x_, nullptr, w);
@@ -731,13 +825,25 @@ StepReport CorotationalSolver::stepImpl(const std::vector<openvdb::Vec3d>& fext,
                 options_.chordContraction == 0.0 ||
                 (report.iterations > 0 && rn > options_.chordContraction * rnPrev);
             rnPrev = rn;
-            if (refactor || moving || !holdsFactor())
+            if (!moving && tangentHeld)
+                coupling.setZero(p.nFree);
+            else if (refactor || moving || iterative() || !holdsFactor())
                 assemble(p, w, 0.0, 1.0, known, p.A, coupling);
             else
                 coupling.setZero(p.nFree);
+            tangentHeld = false;
             const Eigen::VectorXd b = r - coupling;
             fRef = std::max(fRef, b.norm());
-            const Eigen::VectorXd dx = solve(p.A, b, refactor, report);
+            // Inexact Newton (Eisenstat & Walker, SIAM J. Sci. Comput. 17, 1996): a correction
+            // solved only as far as the Newton stop needs; ConjugateGradient keeps its own
+            // fixed tolerance.
+            const double forcing =
+                options_.linearSolver == LinearSolverKind::CholmodCG ||
+                        options_.linearSolver == LinearSolverKind::MultigridCG
+                    ? std::clamp(0.5 * options_.tolerance * fRef / std::max(rn, 1e-300),
+                                 options_.linearTolerance, 0.1)
+                    : options_.linearTolerance;
+            const Eigen::VectorXd dx = solve(p.A, b, refactor, forcing, report);
             // Backtracking line search on |r| (Nocedal & Wright, "Numerical Optimization",
             // sec. 3.1): the step is halved while it inverts an element or increases the
             // residual, which the neglected derivative of R can make a full step do at large
@@ -786,7 +892,7 @@ StepReport CorotationalSolver::stepImpl(const std::vector<openvdb::Vec3d>& fext,
                     known[3 * n + std::size_t(k)] = (target_[n][k] - x_[n][k]) / dt - v_[n][k];
             }
         assemble(p, w, 1.0 + dt * alpha, dt * beta + dt * dt, known, p.A, coupling);
-        const Eigen::VectorXd dv = solve(p.A, r - coupling, true, report);
+        const Eigen::VectorXd dv = solve(p.A, r - coupling, true, options_.linearTolerance, report);
         report.iterations = 1;
         for (std::size_t n = 0; n < nn; ++n)
             for (int k = 0; k < 3; ++k) {

@@ -29,6 +29,7 @@
 #include <vector>
 
 #include "libfemo/sim/hex_lattice.h"
+#include "libfemo/sim/multigrid.h"
 
 namespace femo::sim {
 
@@ -55,9 +56,16 @@ enum class Integration {
 /// blocks, METIS/AMD orderings) factorises body-scale lattices in seconds; CG needs no
 /// factorisation but many iterations on stiff, nearly incompressible lattices.
 enum class LinearSolverKind {
-    SimplicialLDLT,    ///< Eigen's sparse LDL^T (symbolic analysis cached)
-    Cholmod,           ///< CHOLMOD supernodal LL^T through Eigen::CholmodSupernodalLLT
-    ConjugateGradient  ///< Eigen's CG with a Jacobi preconditioner
+    SimplicialLDLT,     ///< Eigen's sparse LDL^T (symbolic analysis cached)
+    Cholmod,            ///< CHOLMOD supernodal LL^T through Eigen::CholmodSupernodalLLT
+    ConjugateGradient,  ///< Eigen's CG with a Jacobi preconditioner
+    /// Conjugate gradients (krylov.h) on the current tangent, preconditioned by a CHOLMOD
+    /// factorisation of an earlier one: the factor is refreshed only when CG stalls (more than
+    /// refreshIterations iterations), so a whole insertion factorises about once.
+    CholmodCG,
+    /// Conjugate gradients preconditioned by a geometric multigrid V-cycle on the lattice's
+    /// levels (multigrid.h): no factorisation of the fine system, a cost linear in the nodes.
+    MultigridCG
 };
 
 /// Options of the corotational solver (units in the file comment).
@@ -73,9 +81,16 @@ struct CorotationalOptions {
     int maxIterations = 20;          ///< Newton iterations per QuasiStatic step
     double tolerance = 1e-8;         ///< Newton stop: |r| <= tolerance * reference force (see step)
     int linearMaxIterations = 2000;  ///< CG iterations per solve
-    double linearTolerance = 1e-10;  ///< CG relative residual |A x - b| / |b|
-    double minJacobian = 0.01;       ///< det F at or below this at a Gauss point = inverted element
-    bool corotational = true;  ///< false: plain small-strain linear elements (R = I), to compare
+    /// CG relative residual |A x - b| / |b|. ConjugateGradient solves every system to it;
+    /// CholmodCG solves linearResponse() to it and each Newton correction only as far as the
+    /// Newton stop needs (inexact Newton, Eisenstat & Walker 1996), never looser than 0.1.
+    double linearTolerance = 1e-10;
+    /// CholmodCG: CG iterations on a held factor before it is refreshed at the current tangent.
+    int refreshIterations = 8;
+    /// MultigridCG: the hierarchy's options.
+    MultigridOptions multigrid;
+    double minJacobian = 0.01;  ///< det F at or below this at a Gauss point = inverted element
+    bool corotational = true;   ///< false: plain small-strain linear elements (R = I), to compare
     /// QuasiStatic with a factorising solver: keep the factorisation of an earlier tangent (from
     /// this step or an earlier one) while each Newton iteration still divides the residual by at
     /// least 1 / chordContraction, refactorising otherwise: the chord method (Kelley, "Iterative
@@ -201,7 +216,12 @@ class CorotationalSolver {
                   const std::vector<double>& known, Eigen::SparseMatrix<double>& A,
                   Eigen::VectorXd& coupling) const;
     Eigen::VectorXd solve(const Eigen::SparseMatrix<double>& A, const Eigen::VectorXd& b,
-                          bool refactor, StepReport& report);
+                          bool refactor, double tolerance, StepReport& report,
+                          const Eigen::VectorXd* guess = nullptr);
+    /// Numeric factorisation of @a A into factor_ (CHOLMOD or LDLT), its analysis cached.
+    void factorise(const Eigen::SparseMatrix<double>& A, StepReport& report);
+    /// The solver works on the current tangent each iteration (CG or CG on a held factor).
+    bool iterative() const;
     StepReport stepImpl(const std::vector<openvdb::Vec3d>& fext,
                         openvdb::util::NullInterrupter* interrupter);
 
@@ -214,8 +234,10 @@ class CorotationalSolver {
     // Node -> incident (element, local index) and neighbour lists, CSR.
     std::vector<std::int32_t> incStart_, incElem_, nbrStart_, nbr_;
     std::vector<std::uint8_t> incLocal_, incSlot_;  ///< incSlot_[8 i + b]: neighbour slot of b
-    std::unique_ptr<Pattern> pattern_;  ///< free-dof pattern, rebuilt on constraint change
-    std::unique_ptr<Factor> factor_;    ///< the factorisation (LDLT or CHOLMOD) of the pattern
+    std::unique_ptr<Pattern> pattern_;      ///< free-dof pattern, rebuilt on constraint change
+    std::unique_ptr<Factor> factor_;        ///< the factorisation (LDLT or CHOLMOD) of the pattern
+    mutable std::uint64_t assemblies_ = 0;  ///< tangents assembled (the multigrid follows them)
+    bool tangentFresh_ = false;  ///< pattern_->A is the tangent at the kept evaluation's positions
     // The element state at evaluatedAt_ (linearResponse() and a step's last Newton iterate are
     // at the positions the next step starts from): evaluating costs an SVD per element.
     std::unique_ptr<Workspace> evaluated_;

@@ -12,6 +12,7 @@
 
 #include "libfemo/core/error.h"
 #include "libfemo/core/progress.h"
+#include "libfemo/sim/krylov.h"
 #include "libfemo/sim/polar_decomposition.h"
 #include "libfemo/sim/sparse_cholesky.h"
 
@@ -48,101 +49,21 @@ inline Matrix3d stiffnessBlock(const Element& el, int a, int b, double lambda, d
                         mu * ga.dot(gb) * Matrix3d::Identity());
 }
 
-/// Sums of fixed chunks added in order: the same result for any thread count.
-template <typename F>
-double deterministicSum(std::size_t n, const F& term) {
-    constexpr std::size_t kChunk = 8192;
-    const std::size_t chunks = (n + kChunk - 1) / kChunk;
-    std::vector<double> part(chunks, 0.0);
-    tbb::parallel_for(std::size_t(0), chunks, [&](std::size_t c) {
-        double sum = 0.0;
-        const std::size_t end = std::min(n, (c + 1) * kChunk);
-        for (std::size_t i = c * kChunk; i < end; ++i) sum += term(i);
-        part[c] = sum;
-    });
-    double sum = 0.0;
-    for (const double v : part) sum += v;
-    return sum;
-}
-
-/// Preconditioned conjugate gradients (Hestenes & Stiefel 1952; Saad, "Iterative Methods for
-/// Sparse Linear Systems", 2nd ed., alg. 9.1) on the symmetric @a A (both triangles stored,
-/// column-major, so a column is a row), with the inverse 3 x 3 diagonal blocks of its nodes as
-/// the preconditioner. Throws unless |b - A x| <= tol |b| within maxIterations.
+/// Block-Jacobi preconditioned conjugate gradients (krylov.h) on the tangent; throws unless
+/// |b - A x| <= tol |b| within maxIterations.
 Eigen::VectorXd blockJacobiCg(const Eigen::SparseMatrix<double>& A, const Eigen::VectorXd& b,
                               double tol, int maxIterations, int* iterations) {
-    const Eigen::Index n = A.rows();
-    const std::size_t nodes = std::size_t(n / 3);
-    std::vector<Matrix3d> Minv(nodes);
-    std::vector<std::uint8_t> singular(nodes, 0);
-    tbb::parallel_for(std::size_t(0), nodes, [&](std::size_t i) {
-        Matrix3d D = Matrix3d::Zero();
-        for (int b2 = 0; b2 < 3; ++b2) {
-            const Eigen::Index c = Eigen::Index(3 * i) + b2;
-            for (Eigen::Index k = A.outerIndexPtr()[c]; k < A.outerIndexPtr()[c + 1]; ++k) {
-                const Eigen::Index r = A.innerIndexPtr()[k];
-                if (r >= Eigen::Index(3 * i) && r < Eigen::Index(3 * i + 3))
-                    D(r - Eigen::Index(3 * i), b2) = A.valuePtr()[k];
-            }
-        }
-        Eigen::LLT<Matrix3d> llt(D);
-        if (llt.info() != Eigen::Success)
-            singular[i] = 1;
-        else
-            Minv[i] = llt.solve(Matrix3d::Identity());
-    });
-    for (std::size_t i = 0; i < nodes; ++i)
-        if (singular[i])
-            throw SolverError("fat settling system",
-                              "a node's diagonal block is not positive "
-                              "definite (node " +
-                                  std::to_string(i) + ")");
-    const auto multiply = [&](const Eigen::VectorXd& x, Eigen::VectorXd& y) {
-        tbb::parallel_for(Eigen::Index(0), n, [&](Eigen::Index c) {
-            double sum = 0.0;
-            for (Eigen::Index k = A.outerIndexPtr()[c]; k < A.outerIndexPtr()[c + 1]; ++k)
-                sum += A.valuePtr()[k] * x[A.innerIndexPtr()[k]];
-            y[c] = sum;
-        });
-    };
-    const auto precondition = [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) {
-        tbb::parallel_for(std::size_t(0), nodes, [&](std::size_t i) {
-            z.segment<3>(Eigen::Index(3 * i)) = Minv[i] * r.segment<3>(Eigen::Index(3 * i));
-        });
-    };
-    const auto dot = [&](const Eigen::VectorXd& u, const Eigen::VectorXd& v) {
-        return deterministicSum(
-            std::size_t(n), [&](std::size_t i) { return u[Eigen::Index(i)] * v[Eigen::Index(i)]; });
-    };
-    Eigen::VectorXd x = Eigen::VectorXd::Zero(n), r = b, z(n), p(n), Ap(n);
-    const double bNorm = std::sqrt(dot(b, b));
-    *iterations = 0;
-    if (bNorm == 0.0) return x;
-    precondition(r, z);
-    p = z;
-    double rz = dot(r, z);
-    for (int it = 1; it <= maxIterations; ++it) {
-        multiply(p, Ap);
-        const double pAp = dot(p, Ap);
-        if (!(pAp > 0.0) || !std::isfinite(pAp))
-            throw SolverError("fat settling system",
-                              "the stiffness matrix is not positive "
-                              "definite (conjugate gradients broke down)");
-        const double alpha = rz / pAp;
-        tbb::parallel_for(Eigen::Index(0), n, [&](Eigen::Index i) {
-            x[i] += alpha * p[i];
-            r[i] -= alpha * Ap[i];
-        });
-        *iterations = it;
-        if (std::sqrt(dot(r, r)) <= tol * bNorm) return x;
-        precondition(r, z);
-        const double rzNext = dot(r, z);
-        const double beta = rzNext / rz;
-        rz = rzNext;
-        tbb::parallel_for(Eigen::Index(0), n, [&](Eigen::Index i) { p[i] = z[i] + beta * p[i]; });
-    }
-    throw SolverError("fat settling system", "conjugate gradients did not converge in " +
-                                                 std::to_string(maxIterations) + " iterations");
+    constexpr const char* kWhat = "fat settling system";
+    const BlockJacobi jacobi(A, kWhat);
+    Eigen::VectorXd x;
+    const CgReport rep = conjugateGradient(
+        A, b, [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) { jacobi.apply(r, z); }, tol,
+        maxIterations, x, kWhat);
+    *iterations = rep.iterations;
+    if (!rep.converged)
+        throw SolverError(kWhat, "conjugate gradients did not converge in " +
+                                     std::to_string(maxIterations) + " iterations");
+    return x;
 }
 
 }  // namespace
