@@ -17,6 +17,7 @@
 #include <cstdlib>
 #include <limits>
 #include <map>
+#include <optional>
 #include <sstream>
 
 #include "libfemo/core/error.h"
@@ -265,19 +266,189 @@ void vertexNormalsAndAreas(const TriangleMesh& mesh, const std::vector<Vec3d>& p
     }
 }
 
-InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyLandmarks,
-                       const openvdb::GridPtrVec& ufuGrids, const io::Landmarks* ufuLandmarks,
-                       const InsertOptions& o, const MaternalTissues* maternal,
-                       openvdb::util::NullInterrupter* interrupter) {
-    const auto t0 = Clock::now();
-    checkOptions(o);
-    const MeshReport before = analyzeMesh(inputMesh);
-    if (!before.closed || before.volumeMm3 <= 0.0)
-        throw TopologyError(o.registration.bodyName, "the body mesh is not closed and outward");
+namespace {
 
+/// One evaluation of the contact at a UFU scale (InsertionRun::contactAt): Y and g, and the
+/// vertices' penetration into the dilated UFU, its area-weighted mean and its maximum.
+struct ContactAtScale {
+    sim::ContactForces c;
+    double meanPen = 0.0, maxPen = 0.0;
+};
+
+/// The corotational solver's options of the enlargement (insertion.h, step 5).
+sim::CorotationalOptions enlargementSolverOptions(const InsertOptions& o) {
+    sim::CorotationalOptions so;
+    so.youngKPa = o.youngKPa;
+    so.poisson = o.poisson;
+    so.method = sim::Integration::QuasiStatic;
+    so.maxIterations = o.newtonIterations;
+    so.linearSolver = o.linearSolver;
+    so.chordContraction = o.linearSolver == sim::LinearSolverKind::ConjugateGradient ? 0.0 : 0.9;
+    return so;
+}
+
+/// The report's row of each iteration.
+nlohmann::json iterationRows(const std::vector<InsertIteration>& iterations) {
+    nlohmann::json rows = nlohmann::json::array();
+    for (const auto& it : iterations)
+        rows.push_back({{"y_mm3", it.yMm3},
+                        {"scale", it.scale},
+                        {"turn_deg", it.turnDeg},
+                        {"max_node_displacement_mm", it.maxNodeDisplacementMm},
+                        {"overlap_area_mm2", it.overlapAreaMm2},
+                        {"max_penetration_mm", it.maxPenetrationMm},
+                        {"lambda_kpa_per_mm3", it.lambda},
+                        {"pressure_kpa", it.pressureKPa},
+                        {"contact_seconds", it.contactSeconds},
+                        {"solver_seconds", it.solverSeconds},
+                        {"pull_back_seconds", it.pullBackSeconds},
+                        {"ufu_translation_mm", it.ufuTranslationMm},
+                        {"ufu_rotation_deg", it.ufuRotationDeg},
+                        {"newton_iterations", it.newtonIterations},
+                        {"factorisations", it.factorisations},
+                        {"seconds", it.seconds}});
+    return rows;
+}
+
+/// The state that the phases of insertUfu() share, in the order of the steps of insertion.h
+/// that set it. Each phase is one member function; insertUfu() calls them in order.
+struct InsertionRun {
+    InsertionRun(const TriangleMesh& inputMesh, const io::Landmarks& bodyLandmarks,
+                 const InsertOptions& o, openvdb::util::NullInterrupter* interrupter);
+
+    /// Record the time since the last lap as the phase @a phase of the report.
+    void lap(const char* phase);
+    /// Steps 1-2: deep-copy and register the UFU, and build its outer surface's contact grid.
+    void registerUfu(const openvdb::GridPtrVec& ufuGrids, const io::Landmarks* ufuLandmarks);
+    /// Step 3, first part: the trunk region and the body's rest level set.
+    void trunkRegionAndLevelSet();
+    /// Y at rest of the UFU at full size and fully turned (with the real margin).
+    void initialOverlap();
+    /// Y of the UFU scaled by @a scale (at the current turn and pose) against @a bodyLevelSet,
+    /// with the margin @a margin.
+    double overlapAt(const openvdb::FloatGrid& bodyLevelSet, double scale, double margin) const;
+    /// Throw unless the UFU can be held: placed by default it must fit, and it must not cross a
+    /// fixed face.
+    void checkCanFit(bool registered) const;
+    /// Step 3: the body mesh subdivided if coarse, the lattice, its constraints and embedding.
+    void buildLattice();
+    /// The report's parameters, trunk region and lattice.
+    void reportSetup();
+    /// Step 4: the start scale s0 (or the start of the turn).
+    void chooseStartScale();
+    /// Step 5: the solver, then (when the UFU does not fit) the growth loop until converged or
+    /// maxSteps.
+    void grow();
+    /// Step 5, before the loop: the pulled-back level set, the loads, the faces around the
+    /// moving vertices.
+    void startGrowth();
+    /// Step 5, one iteration's contact: Y and g at the current state, the scale and the turn
+    /// advanced while the abdomen holds the UFU.
+    ContactAtScale contactOfIteration();
+    /// Y and g at the scale @a scale, and the penetration of the vertices pts.
+    ContactAtScale contactAt(double scale);
+    /// The pressure increment dp of the load -g, capped so that no node moves more than
+    /// maxStepMm; sets the per-vertex and per-node unit loads.
+    double pressureIncrement(const ContactAtScale& e, std::vector<Vec3d>& unitLoad,
+                             std::vector<Vec3d>& loadNodes);
+    /// One solver step under the accumulated load plus @a dp times @a loadNodes, @a dp halved
+    /// while the step inverts an element.
+    sim::StepReport solveStep(double& dp, const std::vector<Vec3d>& loadNodes);
+    /// The free UFU's tethered pose under the reaction of the accumulated penalty.
+    void moveFreeUfu(InsertIteration& it);
+    /// The body mesh and level set moved with the lattice's new nodes.
+    void followLattice(InsertIteration& it);
+    /// Per-vertex values of the embedded vertices, mapped to the lattice nodes (FFD transpose).
+    std::vector<Vec3d> toNodes(const std::vector<Vec3d>& perVertex) const;
+    /// Step 6: the outputs (the free UFU's grids moved to its final pose, the body's mesh and
+    /// level set, the lattice).
+    void outputs();
+    /// The report's measurements of the result.
+    void measurements(const MaternalTissues* maternal);
+
+    // The inputs.
+    const TriangleMesh& inputMesh;
+    const io::Landmarks& bodyLandmarks;
+    const InsertOptions& o;
+    openvdb::util::NullInterrupter* interrupter;
+    const MeshReport before;
     InsertResult res;
     nlohmann::json timing;
-    auto tPhase = Clock::now();
+    Clock::time_point tPhase = Clock::now();
+
+    // Steps 1-2: the UFU.
+    openvdb::BBoxd ufuBox;
+    Vec3d centre{0.0};  // the scaling centre (bounding-box centre)
+    double cv = 0.0, simMargin = 0.0;
+    openvdb::FloatGrid::Ptr contactUfu;
+
+    // Step 3: the trunk region, the body and the lattice.
+    Vec3d fl{0.0}, fr{0.0}, disc{0.0};  // femoral heads and L3/L4 disc
+    double halfWidth = 0.0;
+    Vec3d rmin{0.0}, rmax{0.0};
+    openvdb::BBoxd region;
+    TriangleMesh mesh;
+    openvdb::FloatGrid::ConstPtr restBody;
+    shape::Rigid ufuPose;  // the free UFU's motion from its registered pose (identity if held)
+    // The posture's turn, as a fraction of rotationDeg (InsertOptions::rotationDeg): the
+    // deformation is needed if the fully turned UFU does not fit.
+    bool turning = false;
+    double turn = 0.0;
+    double y1 = 0.0;
+    sim::HexLattice lattice;
+    std::size_t faceNodes = 0, posteriorNodes = 0, stiff = 0;
+    std::vector<double> scales;
+    std::vector<std::size_t> inside;
+    sim::Embedding embedding;
+
+    // Steps 4-5: the growth.
+    double s0 = 1.0;
+    std::string note;
+    std::vector<Vec3d> nodes;
+    TriangleMesh current;
+    double finalY = 0.0, pressure = 0.0;
+    openvdb::FloatGrid::ConstPtr body;
+    // The growth loop's own state.
+    std::optional<sim::CorotationalSolver> solver;
+    std::optional<sim::PulledBackLevelSet> pulled;
+    std::vector<Vec3d> nodeForce;
+    std::vector<Vec3d> vertexForce;  // accumulated f_i, mN
+    std::array<Vec3d, 3> tether;     // the springs' anchors
+    Eigen::Matrix<double, 6, 1> motion = Eigen::Matrix<double, 6, 1>::Zero();
+    double lastPoseMotion = 0.0;
+    double lastMotion = std::numeric_limits<double>::infinity();
+    std::vector<Vec3d> pts, normals, allNormals;
+    std::vector<double> areas, allAreas;
+    TriangleMesh aroundInside;
+    std::vector<Vec3d> currentPoints;
+    double growthStep = 0.0, maxStepMm = 0.0, s = 1.0;
+    // The bar: the growth to 80 %, then the settling (the inner loops' own percentages
+    // say nothing of the whole).
+    SerialInterrupter bar;
+
+    // Step 6: the outputs.
+    openvdb::FloatGrid::ConstPtr posedUfu;
+};
+
+InsertionRun::InsertionRun(const TriangleMesh& inputMesh, const io::Landmarks& bodyLandmarks,
+                           const InsertOptions& o, openvdb::util::NullInterrupter* interrupter)
+    : inputMesh(inputMesh),
+      bodyLandmarks(bodyLandmarks),
+      o(o),
+      interrupter(interrupter),
+      before(analyzeMesh(inputMesh)),
+      bar(interrupter) {
+    if (!before.closed || before.volumeMm3 <= 0.0)
+        throw TopologyError(o.registration.bodyName, "the body mesh is not closed and outward");
+}
+
+void InsertionRun::lap(const char* phase) {
+    timing[phase] = secondsSince(tPhase);
+    tPhase = Clock::now();
+}
+
+void InsertionRun::registerUfu(const openvdb::GridPtrVec& ufuGrids,
+                               const io::Landmarks* ufuLandmarks) {
     // 1. Every UFU level set deep-copied; registered, or placed by default (first trimester).
     std::vector<openvdb::GridBase::Ptr> copies;
     openvdb::FloatGrid::Ptr wall;
@@ -299,6 +470,7 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
     }
     if (levelSets.empty())
         throw InvalidInput(o.ufuName, "no level set (FloatGrid of class level set) in the UFU");
+    res.report["dropped_grids"] = dropped;
     // 2. The outer surface: the uterine wall united with the images' maternal organs (tissue ids
     // below 10, e.g. the bladder), which the wall does not enclose; every id from 10 up is
     // nested in the wall by the tissue table's nesting rule. Without a wall, every level set.
@@ -315,80 +487,76 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
     }
     for (auto& g : copies) applyRigid(*g, res.registration.transform);
     res.ufuGrids.assign(copies.begin(), copies.end());
-    openvdb::BBoxd ufuBox;
     for (const auto& g : outerParts) ufuBox.expand(activeWorldBounds(*g));
-    const Vec3d centre = ufuBox.getCenter();  // the scaling centre (bounding-box centre)
+    centre = ufuBox.getCenter();
 
     // The contact grid: the outer surface resampled axis-aligned at the contact spacing (a
     // multiple of the first part's voxel), its exterior band then extended to the largest
     // margin (m + safety) / s_min.
     const double uv = outerParts.front()->voxelSize()[0];
-    const double cv = uv * std::max(1.0, std::round(o.contactVoxelMm / uv));
-    const double simMargin = o.marginMm + o.marginSafetyMm;
+    cv = uv * std::max(1.0, std::round(o.contactVoxelMm / uv));
+    simMargin = o.marginMm + o.marginSafetyMm;
     const double sMin = o.startScale > 0.0 ? o.startScale : 0.3;
     const double maxMargin = simMargin / sMin;
-    openvdb::FloatGrid::Ptr contactUfu = shape::resampledLevelSet(*outerParts.front(), cv);
+    contactUfu = shape::resampledLevelSet(*outerParts.front(), cv);
     for (std::size_t i = 1; i < outerParts.size(); ++i)
         openvdb::tools::csgUnion(*contactUfu, *shape::resampledLevelSet(*outerParts[i], cv));
     nlohmann::json outerNames = nlohmann::json::array();
     for (const auto& g : outerParts) outerNames.push_back(g->getName());
     res.report["outer_surface"] = outerNames;
-    {
-        sim::ContactOptions wo;
-        wo.marginMm = maxMargin;
-        contactUfu = sim::widenedForMargin(*contactUfu, wo);
-    }
-    timing["ufu_setup"] = secondsSince(tPhase);
-    tPhase = Clock::now();
-    checkInterrupt(interrupter);
+    sim::ContactOptions wo;
+    wo.marginMm = maxMargin;
+    contactUfu = sim::widenedForMargin(*contactUfu, wo);
+}
 
+void InsertionRun::trunkRegionAndLevelSet() {
     // 3. Trunk region, lattice, constraints, posterior region, embedding.
-    const Vec3d fl = bodyLandmarks.at("femoral_head_left"),
-                fr = bodyLandmarks.at("femoral_head_right"), disc = bodyLandmarks.at("l3_l4_disc");
+    fl = bodyLandmarks.at("femoral_head_left");
+    fr = bodyLandmarks.at("femoral_head_right");
+    disc = bodyLandmarks.at("l3_l4_disc");
     const Vec3d mid = 0.5 * (fl + fr);
-    const double halfWidth =
-        o.trunkHalfWidthMm > 0.0 ? o.trunkHalfWidthMm : 1.8 * 0.5 * (fl - fr).length();
+    halfWidth = o.trunkHalfWidthMm > 0.0 ? o.trunkHalfWidthMm : 1.8 * 0.5 * (fl - fr).length();
     const openvdb::BBoxd& bb = before.bounds;
     const double stature = bb.max()[2] - bb.min()[2];
-    Vec3d rmin(mid[0] - halfWidth, bb.min()[1] - o.cellMm, std::min(fl[2], fr[2]) - o.trunkBelowMm);
-    Vec3d rmax(mid[0] + halfWidth, bb.max()[1] + o.cellMm,
-               bb.min()[2] + o.shoulderFraction * stature);
+    rmin =
+        Vec3d(mid[0] - halfWidth, bb.min()[1] - o.cellMm, std::min(fl[2], fr[2]) - o.trunkBelowMm);
+    rmax = Vec3d(mid[0] + halfWidth, bb.max()[1] + o.cellMm,
+                 bb.min()[2] + o.shoulderFraction * stature);
     require(rmax[2] > rmin[2] + 2.0 * o.cellMm, "shoulderFraction",
             "the trunk region's top is not above its bottom (femoral heads minus trunkBelowMm)");
     for (int k = 0; k < 3; ++k)  // whole cells, so that the faces are lattice planes
         rmax[k] = rmin[k] + o.cellMm * std::ceil((rmax[k] - rmin[k]) / o.cellMm - 1e-9);
-    const openvdb::BBoxd region(rmin, rmax);
+    region = openvdb::BBoxd(rmin, rmax);
 
-    TriangleMesh mesh = inputMesh;
+    mesh = inputMesh;
 
-    openvdb::FloatGrid::ConstPtr restBody = o.bodyLevelSet;
+    restBody = o.bodyLevelSet;
     const bool reuseLevelSet =
         restBody && restBody->getGridClass() == openvdb::GRID_LEVEL_SET &&
         restBody->hasUniformVoxels() &&
         std::abs(restBody->voxelSize()[0] - o.levelSetVoxelMm) < 1e-6 * o.levelSetVoxelMm;
     if (!reuseLevelSet) restBody = levelSetFromMesh(mesh, o.levelSetVoxelMm, 3.0f);
     res.report["body_level_set"] = reuseLevelSet ? "given" : "built from the mesh";
-    timing["body_level_set"] = secondsSince(tPhase);
-    tPhase = Clock::now();
-    checkInterrupt(interrupter);
-    shape::Rigid ufuPose;  // the free UFU's motion from its registered pose (identity if held)
-    // The posture's turn, as a fraction of rotationDeg (InsertOptions::rotationDeg): the
-    // deformation is needed if the fully turned UFU does not fit.
-    const bool turning = o.rotationDeg != 0.0;
-    double turn = turning ? 1.0 : 0.0;
-    const auto yAt = [&](const openvdb::FloatGrid& body, double s, double margin) {
-        sim::ContactOptions co;
-        co.marginMm = margin / s;
-        return sim::intersectionVolume(
-                   *scaledAbout(*contactUfu, centre, s, turnedBy(o, turn, ufuPose)), body, co,
-                   interrupter)
-            .volumeMm3;
-    };
-    const double y1 = yAt(*restBody, 1.0, o.marginMm);
-    timing["initial_y"] = secondsSince(tPhase);
-    tPhase = Clock::now();
-    res.report["initial_y_mm3"] = y1;
-    if (!ufuLandmarks && y1 > o.yToleranceMm3) {
+}
+
+double InsertionRun::overlapAt(const openvdb::FloatGrid& bodyLevelSet, double scale,
+                               double margin) const {
+    sim::ContactOptions co;
+    co.marginMm = margin / scale;
+    return sim::intersectionVolume(
+               *scaledAbout(*contactUfu, centre, scale, turnedBy(o, turn, ufuPose)), bodyLevelSet,
+               co, interrupter)
+        .volumeMm3;
+}
+
+void InsertionRun::initialOverlap() {
+    turning = o.rotationDeg != 0.0;
+    turn = turning ? 1.0 : 0.0;
+    y1 = overlapAt(*restBody, 1.0, o.marginMm);
+}
+
+void InsertionRun::checkCanFit(bool registered) const {
+    if (!registered && y1 > o.yToleranceMm3) {
         std::ostringstream msg;
         msg.precision(0);
         msg << std::fixed << "without UFU landmarks the UFU is placed at the default pelvic "
@@ -412,7 +580,9 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
             throw InvalidInput(o.ufuName, msg.str());
         }
     }
+}
 
+void InsertionRun::buildLattice() {
     // The contact is sampled at the vertices, so a coarse body (a game-resolution mesh) is
     // subdivided at its edge midpoints until its trunk-region edges average at most
     // refineEdgeMm: the same surface, with vertices dense enough to feel the UFU and to bend
@@ -434,17 +604,15 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
                                {"input_faces", inputMesh.triangles.size()},
                                {"midpoint_subdivisions", refinements},
                                {"faces", mesh.triangles.size()}};
-    sim::HexLattice lattice =
-        sim::HexLattice::fromLevelSet(*restBody, region, o.cellMm, interrupter);
+    lattice = sim::HexLattice::fromLevelSet(*restBody, region, o.cellMm, interrupter);
     if (lattice.empty()) throw InvalidInput(o.registration.bodyName, "no body in the trunk region");
     const double tol = 1e-6 * o.cellMm;
-    const std::size_t faceNodes = lattice.fixWhere([&](const Vec3d& p) {
+    faceNodes = lattice.fixWhere([&](const Vec3d& p) {
         return std::abs(p[0] - rmin[0]) < tol || std::abs(p[0] - rmax[0]) < tol ||
                std::abs(p[2] - rmin[2]) < tol || std::abs(p[2] - rmax[2]) < tol;
     });
     const double spineY = disc[1] - o.spineOffsetMm;
-    std::size_t posteriorNodes = 0, stiff = 0;
-    std::vector<double> scales(lattice.elementCount(), 1.0);
+    scales.assign(lattice.elementCount(), 1.0);
     if (o.posteriorStiffness == 0.0) {
         posteriorNodes = lattice.fixWhere([&](const Vec3d& p) { return p[1] > spineY; });
     } else {
@@ -455,7 +623,6 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
             }
     }
     // Vertices strictly inside the region in x and z move with the lattice; the others never.
-    std::vector<std::size_t> inside;
     std::vector<Vec3d> insidePts;
     for (std::size_t i = 0; i < mesh.points.size(); ++i) {
         const Vec3d p(mesh.points[i]);
@@ -464,12 +631,11 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
             insidePts.push_back(p);
         }
     }
-    const sim::Embedding embedding = sim::embed(lattice, insidePts);
-    timing["lattice"] = secondsSince(tPhase);
-    tPhase = Clock::now();
+    embedding = sim::embed(lattice, insidePts);
+}
 
+void InsertionRun::reportSetup() {
     res.report["registration"] = res.registration.toJson();
-    res.report["dropped_grids"] = dropped;
     res.report["parameters"] = {{"margin_mm", o.marginMm},
                                 {"margin_safety_mm", o.marginSafetyMm},
                                 {"cell_mm", o.cellMm},
@@ -499,10 +665,10 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
                              {"embedded_vertices", inside.size() - embedding.outside},
                              {"vertices_in_no_element", embedding.outside}};
     res.report["ufu_centre"] = vec(centre);
+}
 
+void InsertionRun::chooseStartScale() {
     // 4. The start scale.
-    double s0 = 1.0;
-    std::string note;
     if (y1 <= o.yToleranceMm3) {
         note = turning ? "the turned UFU fits with the margin: no deformation"
                        : "the UFU fits with the margin at full size: no deformation";
@@ -512,252 +678,252 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
         s0 = o.startScale;
     } else {
         double lo = 0.3, hi = 1.0;
-        if (yAt(*restBody, lo, simMargin) > o.yToleranceMm3) {
+        if (overlapAt(*restBody, lo, simMargin) > o.yToleranceMm3) {
             s0 = lo;
             note = "the UFU does not fit even at scale 0.3: growth starts there";
         } else {
             for (int k = 0; k < 8; ++k) {
                 const double m = 0.5 * (lo + hi);
-                (yAt(*restBody, m, simMargin) <= o.yToleranceMm3 ? lo : hi) = m;
+                (overlapAt(*restBody, m, simMargin) <= o.yToleranceMm3 ? lo : hi) = m;
             }
             s0 = lo;
         }
     }
     res.report["start_scale"] = s0;
-    timing["start_scale"] = secondsSince(tPhase);
-    tPhase = Clock::now();
+}
 
+std::vector<Vec3d> InsertionRun::toNodes(const std::vector<Vec3d>& perVertex) const {
+    std::vector<Vec3d> f(lattice.nodeCount(), Vec3d(0.0));
+    for (std::size_t j = 0; j < inside.size(); ++j) {
+        if (embedding.element[j] < 0) continue;
+        for (int a = 0; a < 8; ++a)
+            f[std::size_t(embedding.nodes[j][a])] += embedding.weights[j][a] * perVertex[j];
+    }
+    return f;
+}
+
+void InsertionRun::grow() {
     // 5. The enlargement.
-    sim::CorotationalOptions so;
-    so.youngKPa = o.youngKPa;
-    so.poisson = o.poisson;
-    so.method = sim::Integration::QuasiStatic;
-    so.maxIterations = o.newtonIterations;
-    so.linearSolver = o.linearSolver;
-    so.chordContraction = o.linearSolver == sim::LinearSolverKind::ConjugateGradient ? 0.0 : 0.9;
-    sim::CorotationalSolver solver(lattice, so);
-    solver.setStiffnessScales(scales);
-    timing["solver_setup"] = secondsSince(tPhase);
-    tPhase = Clock::now();
-    std::vector<Vec3d> nodes = lattice.restPositions();
-    TriangleMesh current = mesh;
-    double finalY = y1, pressure = 0.0;
-    openvdb::FloatGrid::ConstPtr body = restBody;
-    if (y1 > o.yToleranceMm3) {
-        res.deformed = true;
-        sim::PullBackOptions po;
-        po.movedToleranceMm = 0.05 * o.levelSetVoxelMm;  // each image within 1/20 voxel
-        sim::PulledBackLevelSet pulled(restBody, lattice, po);
-        std::vector<Vec3d> nodeForce(lattice.nodeCount(), Vec3d(0.0));
-        std::vector<Vec3d> vertexForce(inside.size(), Vec3d(0.0));  // accumulated f_i, mN
-        const std::array<Vec3d, 3> tether = {fl, fr, disc};         // the springs' anchors
-        Eigen::Matrix<double, 6, 1> motion = Eigen::Matrix<double, 6, 1>::Zero();
-        double lastPoseMotion = 0.0;
-        std::vector<Vec3d> normals, allNormals;
-        std::vector<double> areas, allAreas;
-        // The normals and areas of the moving vertices need only the faces around them (in the
-        // mesh's order, so the sums are the same), and the positions of the moved vertices.
-        TriangleMesh aroundInside;
-        {
-            std::vector<char> isInside(current.points.size(), 0);
-            for (const auto i : inside) isInside[i] = 1;
-            for (const auto& t : current.triangles)
-                if (isInside[t[0]] || isInside[t[1]] || isInside[t[2]])
-                    aroundInside.triangles.push_back(t);
-        }
-        std::vector<Vec3d> currentPoints = toVec3d(current.points);
-        double lastMotion = std::numeric_limits<double>::infinity();
-        const auto toNodes = [&](const std::vector<Vec3d>& perVertex) {
-            std::vector<Vec3d> f(lattice.nodeCount(), Vec3d(0.0));
-            for (std::size_t j = 0; j < inside.size(); ++j) {
-                if (embedding.element[j] < 0) continue;
-                for (int a = 0; a < 8; ++a)
-                    f[std::size_t(embedding.nodes[j][a])] += embedding.weights[j][a] * perVertex[j];
-            }
-            return f;
-        };
-        const double growthStep = (1.0 - s0) / double(o.growthSteps);
-        const double maxStepMm = o.maxStepMm > 0.0 ? o.maxStepMm : o.cellMm;
-        double s = s0;
-        // The bar: the growth to 80 %, then the settling (the inner loops' own percentages
-        // say nothing of the whole).
-        SerialInterrupter bar(interrupter);
-        for (int k = 1; k <= o.maxSteps; ++k) {
-            const double grown = s0 < 1.0 ? (s - s0) / (1.0 - s0) : turning ? turn : 1.0;
-            bar.setPercent(std::min(99, int(80.0 * grown + 20.0 * double(k) / o.maxSteps)));
-            checkInterrupt(&bar);
-            const auto ti = Clock::now();
-            InsertIteration it;
-            // Y and g at the current state (the pulled-back body level set).
-            std::vector<Vec3d> pts(inside.size());
-            for (std::size_t j = 0; j < inside.size(); ++j) pts[j] = currentPoints[inside[j]];
-            vertexNormalsAndAreas(aroundInside, currentPoints, allNormals, allAreas);
-            normals.resize(inside.size());
-            areas.resize(inside.size());
-            for (std::size_t j = 0; j < inside.size(); ++j) {
-                normals[j] = allNormals[inside[j]];
-                areas[j] = allAreas[inside[j]];
-            }
-            // Y and g at a scale, and the vertices' penetration into the dilated UFU,
-            // m' - phi_u(x_i) (phi_u of the scaled UFU is s times the grid's value): its
-            // area-weighted mean over the overlap drives the pressure step, its maximum the
-            // stop. Y alone would also count the sub-voxel disagreement of the pulled-back level
-            // set with the mesh, and the overlap of the smoothed Heavisides where the skin lies
-            // within a sample voxel of the margin.
-            struct Eval {
-                sim::ContactForces c;
-                double meanPen = 0.0, maxPen = 0.0;
-            };
-            const auto evaluateAt = [&](double scale) {
-                Eval e;
-                sim::ContactOptions co;
-                co.marginMm = simMargin / scale;
-                const auto scaled =
-                    scaledAbout(*contactUfu, centre, scale, turnedBy(o, turn, ufuPose));
-                e.c = sim::contactForces(*scaled, *body, pts, normals, areas, co, &bar);
-                const openvdb::FloatGrid::ConstAccessor acc = scaled->getConstAccessor();
-                openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor,
-                                            openvdb::tools::BoxSampler>
-                    phiU(acc, scaled->transform());
-                double sum = 0.0;
-                e.maxPen = -std::numeric_limits<double>::infinity();
-                for (std::size_t j = 0; j < inside.size(); ++j) {
-                    const double pen = simMargin - scale * double(phiU.wsSample(pts[j]));
-                    e.maxPen = std::max(e.maxPen, pen);
-                    if (pen > 0.0) sum += e.c.gradient[j].length() * pen;
-                }
-                e.meanPen = e.c.overlapAreaMm2 > 0.0 ? sum / e.c.overlapAreaMm2 : 0.0;
-                return e;
-            };
-            Eval e = evaluateAt(s);
-            // The UFU grows by one step once the abdomen holds it at the current scale (mean
-            // vertex penetration at most growthDepthMm), so that the lattice never lags far.
-            while (s < 1.0 && e.meanPen <= o.growthDepthMm) {
-                s = std::min(1.0, s + growthStep);
-                if (1.0 - s < 1e-9) s = 1.0;
-                e = evaluateAt(s);
-                if (e.c.volume.volumeMm3 > o.yToleranceMm3) break;
-            }
-            // The posture's turn advances the same way.
-            while (turning && turn < 1.0 && e.meanPen <= o.growthDepthMm) {
-                turn = std::min(1.0, turn + 1.0 / double(o.growthSteps));
-                if (1.0 - turn < 1e-9) turn = 1.0;
-                e = evaluateAt(s);
-                if (e.c.volume.volumeMm3 > o.yToleranceMm3) break;
-            }
-            const sim::ContactForces& c = e.c;
-            it.scale = s;
-            it.turnDeg = turn * o.rotationDeg;
-            it.maxPenetrationMm = e.maxPen;
-            it.contactSeconds = secondsSince(ti);
-            it.yMm3 = finalY = c.volume.volumeMm3;
-            it.overlapAreaMm2 = c.overlapAreaMm2;
-            const bool holds =
-                it.yMm3 <= o.yToleranceMm3 || it.maxPenetrationMm <= o.marginSafetyMm;
-            if (s == 1.0 && (!turning || turn == 1.0) && holds &&
-                lastMotion <= o.motionToleranceMm && lastPoseMotion <= o.motionToleranceMm) {
-                res.converged = true;
-                it.pressureKPa = pressure;
-                it.seconds = secondsSince(ti);
-                res.iterations.push_back(it);
-                break;
-            }
-            const auto ts = Clock::now();
-            // The pressure increment dp (insertion.h, step 5), capped so that no node is
-            // predicted to move more than maxStepMm, halved while the step inverts an element.
-            double dp = 0.0;
-            std::vector<Vec3d> loadNodes, unitLoad;
-            if (!holds && it.yMm3 > 0.0 && c.overlapAreaMm2 > 0.0) {
-                unitLoad.resize(inside.size());
-                for (std::size_t j = 0; j < inside.size(); ++j) unitLoad[j] = -c.gradient[j];
-                loadNodes = toNodes(unitLoad);
-                const std::vector<Vec3d> response = solver.linearResponse(loadNodes);
-                const std::vector<Vec3d> u = sim::deform(embedding, response);
-                double work = 0.0, largest = 0.0;  // sum_i G_i . u_G(x_i); max_n |u_G,n|
-                for (std::size_t j = 0; j < inside.size(); ++j)
-                    if (embedding.element[j] >= 0) work += unitLoad[j].dot(u[j]);
-                for (const auto& r : response) largest = std::max(largest, r.length());
-                const double delta = work / c.overlapAreaMm2;  // mm per kPa
-                const double depth = e.meanPen;
-                if (delta > 0.0) {
-                    dp = o.relaxation * depth / delta;
-                    if (largest * dp > maxStepMm) dp = maxStepMm / largest;
-                }
-            }
-            sim::StepReport step;
-            for (int attempt = 0;; ++attempt) {
-                std::vector<Vec3d> f = nodeForce;
-                if (dp > 0.0)
-                    for (std::size_t n = 0; n < f.size(); ++n) f[n] += dp * loadNodes[n];
-                try {
-                    step = solver.step(f, &bar);  // the state is kept on failure
-                    nodeForce = std::move(f);
-                    break;
-                } catch (const TopologyError& e) {
-                    if (attempt == 4 || dp == 0.0)
-                        throw InvalidInput(o.ufuName, "the UFU cannot fit: " + e.reason());
-                    dp *= 0.5;
-                }
-            }
-            if (dp > 0.0) {
-                it.lambda = dp / it.yMm3;
-                pressure += dp;
-                for (std::size_t j = 0; j < inside.size(); ++j) vertexForce[j] += dp * unitLoad[j];
-            }
-            if (o.freeUfu) {
-                // The reaction of the accumulated penalty on the UFU, about its centre, and the
-                // tethered pose it takes, half-way each iteration (the contact moves with it).
-                Vec3d F(0.0), T(0.0);
-                for (std::size_t j = 0; j < inside.size(); ++j) {
-                    F -= vertexForce[j];
-                    T += (Vec3d(current.points[inside[j]]) - centre).cross(-vertexForce[j]);
-                }
-                const Eigen::Matrix<double, 6, 1> target =
-                    tetheredMotion(tether, centre, 1000.0 * o.tetherNPerMm, F, T);
-                const Eigen::Matrix<double, 6, 1> next = 0.5 * (motion + target);
-                const double radius = 0.5 * (ufuBox.max() - ufuBox.min()).length();
-                lastPoseMotion =
-                    (next - motion).head<3>().norm() + radius * (next - motion).tail<3>().norm();
-                motion = next;
-                ufuPose = rigidOfMotion(motion, centre);
-                it.ufuTranslationMm = motion.head<3>().norm();
-                it.ufuRotationDeg = motion.tail<3>().norm() * 180.0 / M_PI;
-            }
-            it.newtonIterations = step.iterations;
-            it.factorisations = step.factorisations;
-            lastMotion = it.maxNodeDisplacementMm = step.maxStep;
-            it.solverSeconds = secondsSince(ts);
+    solver.emplace(lattice, enlargementSolverOptions(o));
+    solver->setStiffnessScales(scales);
+    lap("solver_setup");
+    nodes = lattice.restPositions();
+    current = mesh;
+    finalY = y1;
+    body = restBody;
+    if (!(y1 > o.yToleranceMm3)) {
+        res.converged = true;
+        return;
+    }
+    res.deformed = true;
+    startGrowth();
+    for (int k = 1; k <= o.maxSteps; ++k) {
+        const double grown = s0 < 1.0 ? (s - s0) / (1.0 - s0) : turning ? turn : 1.0;
+        bar.setPercent(std::min(99, int(80.0 * grown + 20.0 * double(k) / o.maxSteps)));
+        checkInterrupt(&bar);
+        const auto ti = Clock::now();
+        InsertIteration it;
+        const ContactAtScale e = contactOfIteration();
+        const sim::ContactForces& c = e.c;
+        it.scale = s;
+        it.turnDeg = turn * o.rotationDeg;
+        it.maxPenetrationMm = e.maxPen;
+        it.contactSeconds = secondsSince(ti);
+        it.yMm3 = finalY = c.volume.volumeMm3;
+        it.overlapAreaMm2 = c.overlapAreaMm2;
+        const bool holds = it.yMm3 <= o.yToleranceMm3 || it.maxPenetrationMm <= o.marginSafetyMm;
+        if (s == 1.0 && (!turning || turn == 1.0) && holds && lastMotion <= o.motionToleranceMm &&
+            lastPoseMotion <= o.motionToleranceMm) {
+            res.converged = true;
             it.pressureKPa = pressure;
-            nodes = solver.positions();
-            const std::vector<Vec3d> moved = sim::deform(embedding, nodes);
-            for (std::size_t j = 0; j < inside.size(); ++j)
-                current.points[inside[j]] = openvdb::Vec3s(moved[j]);
-            for (const auto i : inside) currentPoints[i] = Vec3d(current.points[i]);
-            const auto tp = Clock::now();
-            pulled.update(nodes, &bar);
-            body = pulled.grid();
-            it.pullBackSeconds = secondsSince(tp);
             it.seconds = secondsSince(ti);
             res.iterations.push_back(it);
+            break;
         }
-        if (!res.converged)
-            note += std::string(note.empty() ? "" : "; ") +
-                    "not converged within maxSteps: the last state is returned";
-    } else {
-        res.converged = true;
+        const auto ts = Clock::now();
+        // The pressure increment dp (insertion.h, step 5), capped so that no node is predicted
+        // to move more than maxStepMm, halved while the step inverts an element.
+        double dp = 0.0;
+        std::vector<Vec3d> loadNodes, unitLoad;
+        if (!holds && it.yMm3 > 0.0 && c.overlapAreaMm2 > 0.0)
+            dp = pressureIncrement(e, unitLoad, loadNodes);
+        const sim::StepReport step = solveStep(dp, loadNodes);
+        if (dp > 0.0) {
+            it.lambda = dp / it.yMm3;
+            pressure += dp;
+            for (std::size_t j = 0; j < inside.size(); ++j) vertexForce[j] += dp * unitLoad[j];
+        }
+        if (o.freeUfu) moveFreeUfu(it);
+        it.newtonIterations = step.iterations;
+        it.factorisations = step.factorisations;
+        lastMotion = it.maxNodeDisplacementMm = step.maxStep;
+        it.solverSeconds = secondsSince(ts);
+        it.pressureKPa = pressure;
+        followLattice(it);
+        it.seconds = secondsSince(ti);
+        res.iterations.push_back(it);
     }
-    checkInterrupt(interrupter);
+    if (!res.converged)
+        note += std::string(note.empty() ? "" : "; ") +
+                "not converged within maxSteps: the last state is returned";
+}
 
-    timing["iterations"] = secondsSince(tPhase);
-    tPhase = Clock::now();
+void InsertionRun::startGrowth() {
+    sim::PullBackOptions po;
+    po.movedToleranceMm = 0.05 * o.levelSetVoxelMm;  // each image within 1/20 voxel
+    pulled.emplace(restBody, lattice, po);
+    nodeForce.assign(lattice.nodeCount(), Vec3d(0.0));
+    vertexForce.assign(inside.size(), Vec3d(0.0));
+    tether = {fl, fr, disc};
+    // The normals and areas of the moving vertices need only the faces around them (in the
+    // mesh's order, so the sums are the same), and the positions of the moved vertices.
+    {
+        std::vector<char> isInside(current.points.size(), 0);
+        for (const auto i : inside) isInside[i] = 1;
+        for (const auto& t : current.triangles)
+            if (isInside[t[0]] || isInside[t[1]] || isInside[t[2]])
+                aroundInside.triangles.push_back(t);
+    }
+    currentPoints = toVec3d(current.points);
+    growthStep = (1.0 - s0) / double(o.growthSteps);
+    maxStepMm = o.maxStepMm > 0.0 ? o.maxStepMm : o.cellMm;
+    s = s0;
+}
+
+ContactAtScale InsertionRun::contactOfIteration() {
+    // Y and g at the current state (the pulled-back body level set).
+    pts.resize(inside.size());
+    for (std::size_t j = 0; j < inside.size(); ++j) pts[j] = currentPoints[inside[j]];
+    vertexNormalsAndAreas(aroundInside, currentPoints, allNormals, allAreas);
+    normals.resize(inside.size());
+    areas.resize(inside.size());
+    for (std::size_t j = 0; j < inside.size(); ++j) {
+        normals[j] = allNormals[inside[j]];
+        areas[j] = allAreas[inside[j]];
+    }
+    ContactAtScale e = contactAt(s);
+    // The UFU grows by one step once the abdomen holds it at the current scale (mean
+    // vertex penetration at most growthDepthMm), so that the lattice never lags far.
+    while (s < 1.0 && e.meanPen <= o.growthDepthMm) {
+        s = std::min(1.0, s + growthStep);
+        if (1.0 - s < 1e-9) s = 1.0;
+        e = contactAt(s);
+        if (e.c.volume.volumeMm3 > o.yToleranceMm3) break;
+    }
+    // The posture's turn advances the same way.
+    while (turning && turn < 1.0 && e.meanPen <= o.growthDepthMm) {
+        turn = std::min(1.0, turn + 1.0 / double(o.growthSteps));
+        if (1.0 - turn < 1e-9) turn = 1.0;
+        e = contactAt(s);
+        if (e.c.volume.volumeMm3 > o.yToleranceMm3) break;
+    }
+    return e;
+}
+
+ContactAtScale InsertionRun::contactAt(double scale) {
+    // Y and g at a scale, and the vertices' penetration into the dilated UFU,
+    // m' - phi_u(x_i) (phi_u of the scaled UFU is s times the grid's value): its
+    // area-weighted mean over the overlap drives the pressure step, its maximum the
+    // stop. Y alone would also count the sub-voxel disagreement of the pulled-back level
+    // set with the mesh, and the overlap of the smoothed Heavisides where the skin lies
+    // within a sample voxel of the margin.
+    ContactAtScale e;
+    sim::ContactOptions co;
+    co.marginMm = simMargin / scale;
+    const auto scaled = scaledAbout(*contactUfu, centre, scale, turnedBy(o, turn, ufuPose));
+    e.c = sim::contactForces(*scaled, *body, pts, normals, areas, co, &bar);
+    const openvdb::FloatGrid::ConstAccessor acc = scaled->getConstAccessor();
+    openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> phiU(
+        acc, scaled->transform());
+    double sum = 0.0;
+    e.maxPen = -std::numeric_limits<double>::infinity();
+    for (std::size_t j = 0; j < inside.size(); ++j) {
+        const double pen = simMargin - scale * double(phiU.wsSample(pts[j]));
+        e.maxPen = std::max(e.maxPen, pen);
+        if (pen > 0.0) sum += e.c.gradient[j].length() * pen;
+    }
+    e.meanPen = e.c.overlapAreaMm2 > 0.0 ? sum / e.c.overlapAreaMm2 : 0.0;
+    return e;
+}
+
+double InsertionRun::pressureIncrement(const ContactAtScale& e, std::vector<Vec3d>& unitLoad,
+                                       std::vector<Vec3d>& loadNodes) {
+    const sim::ContactForces& c = e.c;
+    double dp = 0.0;
+    unitLoad.resize(inside.size());
+    for (std::size_t j = 0; j < inside.size(); ++j) unitLoad[j] = -c.gradient[j];
+    loadNodes = toNodes(unitLoad);
+    const std::vector<Vec3d> response = solver->linearResponse(loadNodes);
+    const std::vector<Vec3d> u = sim::deform(embedding, response);
+    double work = 0.0, largest = 0.0;  // sum_i G_i . u_G(x_i); max_n |u_G,n|
+    for (std::size_t j = 0; j < inside.size(); ++j)
+        if (embedding.element[j] >= 0) work += unitLoad[j].dot(u[j]);
+    for (const auto& r : response) largest = std::max(largest, r.length());
+    const double delta = work / c.overlapAreaMm2;  // mm per kPa
+    const double depth = e.meanPen;
+    if (delta > 0.0) {
+        dp = o.relaxation * depth / delta;
+        if (largest * dp > maxStepMm) dp = maxStepMm / largest;
+    }
+    return dp;
+}
+
+sim::StepReport InsertionRun::solveStep(double& dp, const std::vector<Vec3d>& loadNodes) {
+    for (int attempt = 0;; ++attempt) {
+        std::vector<Vec3d> f = nodeForce;
+        if (dp > 0.0)
+            for (std::size_t n = 0; n < f.size(); ++n) f[n] += dp * loadNodes[n];
+        try {
+            const sim::StepReport step = solver->step(f, &bar);  // the state is kept on failure
+            nodeForce = std::move(f);
+            return step;
+        } catch (const TopologyError& e) {
+            if (attempt == 4 || dp == 0.0)
+                throw InvalidInput(o.ufuName, "the UFU cannot fit: " + e.reason());
+            dp *= 0.5;
+        }
+    }
+}
+
+void InsertionRun::moveFreeUfu(InsertIteration& it) {
+    // The reaction of the accumulated penalty on the UFU, about its centre, and the
+    // tethered pose it takes, half-way each iteration (the contact moves with it).
+    Vec3d F(0.0), T(0.0);
+    for (std::size_t j = 0; j < inside.size(); ++j) {
+        F -= vertexForce[j];
+        T += (Vec3d(current.points[inside[j]]) - centre).cross(-vertexForce[j]);
+    }
+    const Eigen::Matrix<double, 6, 1> target =
+        tetheredMotion(tether, centre, 1000.0 * o.tetherNPerMm, F, T);
+    const Eigen::Matrix<double, 6, 1> next = 0.5 * (motion + target);
+    const double radius = 0.5 * (ufuBox.max() - ufuBox.min()).length();
+    lastPoseMotion = (next - motion).head<3>().norm() + radius * (next - motion).tail<3>().norm();
+    motion = next;
+    ufuPose = rigidOfMotion(motion, centre);
+    it.ufuTranslationMm = motion.head<3>().norm();
+    it.ufuRotationDeg = motion.tail<3>().norm() * 180.0 / M_PI;
+}
+
+void InsertionRun::followLattice(InsertIteration& it) {
+    nodes = solver->positions();
+    const std::vector<Vec3d> moved = sim::deform(embedding, nodes);
+    for (std::size_t j = 0; j < inside.size(); ++j)
+        current.points[inside[j]] = openvdb::Vec3s(moved[j]);
+    for (const auto i : inside) currentPoints[i] = Vec3d(current.points[i]);
+    const auto tp = Clock::now();
+    pulled->update(nodes, &bar);
+    body = pulled->grid();
+    it.pullBackSeconds = secondsSince(tp);
+}
+
+void InsertionRun::outputs() {
     // 6. Outputs and measurements (the free UFU's grids moved to its final pose).
     turn = turning ? 1.0 : 0.0;
     if (turning)
         for (auto& g : res.ufuGrids) applyRigid(*g, turnedBy(o, 1.0, shape::Rigid{}));
     if (o.freeUfu)
         for (auto& g : res.ufuGrids) applyRigid(*g, ufuPose);
-    const openvdb::FloatGrid::ConstPtr posedUfu =
-        scaledAbout(*contactUfu, centre, 1.0, turnedBy(o, turn, ufuPose));
+    posedUfu = scaledAbout(*contactUfu, centre, 1.0, turnedBy(o, turn, ufuPose));
     res.mesh = current;
     res.levelSet =
         res.deformed ? levelSetFromMesh(current, o.levelSetVoxelMm, 3.0f) : restBody->deepCopy();
@@ -767,8 +933,11 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
     res.levelSet->insertMeta(meta::kSource, openvdb::StringMetadata("femo insert"));
     res.lattice = lattice;
     res.nodePositions = nodes;
+}
+
+void InsertionRun::measurements(const MaternalTissues* maternal) {
     // The final Y with the real margin on the exact level set of the deformed mesh.
-    const double finalExactY = yAt(*res.levelSet, 1.0, o.marginMm);
+    const double finalExactY = overlapAt(*res.levelSet, 1.0, o.marginMm);
 
     // Least wall margin: the least distance from the skin to the outer UFU surface, the minimum
     // over the body's vertices of phi_u (the outer UFU's signed distance, exact in its widened
@@ -811,24 +980,6 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
                 outsideMove =
                     std::max(outsideMove, double((current.points[i] - mesh.points[i]).length()));
     }
-    nlohmann::json rows = nlohmann::json::array();
-    for (const auto& it : res.iterations)
-        rows.push_back({{"y_mm3", it.yMm3},
-                        {"scale", it.scale},
-                        {"turn_deg", it.turnDeg},
-                        {"max_node_displacement_mm", it.maxNodeDisplacementMm},
-                        {"overlap_area_mm2", it.overlapAreaMm2},
-                        {"max_penetration_mm", it.maxPenetrationMm},
-                        {"lambda_kpa_per_mm3", it.lambda},
-                        {"pressure_kpa", it.pressureKPa},
-                        {"contact_seconds", it.contactSeconds},
-                        {"solver_seconds", it.solverSeconds},
-                        {"pull_back_seconds", it.pullBackSeconds},
-                        {"ufu_translation_mm", it.ufuTranslationMm},
-                        {"ufu_rotation_deg", it.ufuRotationDeg},
-                        {"newton_iterations", it.newtonIterations},
-                        {"factorisations", it.factorisations},
-                        {"seconds", it.seconds}});
     res.report["ufu_pose"] = {
         {"free", o.freeUfu},
         {"tether_n_per_mm", o.tetherNPerMm},
@@ -840,7 +991,7 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
         {"centre_motion_mm", vec(ufuPose.apply(centre) - centre)}};
     res.report["deformed"] = res.deformed;
     res.report["note"] = note;
-    res.report["iterations"] = rows;
+    res.report["iterations"] = iterationRows(res.iterations);
     res.report["converged"] = res.converged;
     res.report["final_y_mm3"] = finalY;
     res.report["final_y_exact_mm3"] = finalExactY;
@@ -868,10 +1019,42 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
         {"largest_bend_before_deg", bendBefore.maxBendDegrees}};
     if (maternal && maternal->labels)
         res.report["maternal"] = warpMaternal(*maternal, lattice, nodes, *posedUfu, res);
-    timing["measurements"] = secondsSince(tPhase);
-    res.report["timing_seconds"] = timing;
-    res.report["seconds"] = secondsSince(t0);
-    return res;
+}
+
+}  // namespace
+
+InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyLandmarks,
+                       const openvdb::GridPtrVec& ufuGrids, const io::Landmarks* ufuLandmarks,
+                       const InsertOptions& o, const MaternalTissues* maternal,
+                       openvdb::util::NullInterrupter* interrupter) {
+    const auto t0 = Clock::now();
+    checkOptions(o);
+    InsertionRun run(inputMesh, bodyLandmarks, o, interrupter);
+    // The phases, timed as the report's timing_seconds.
+    run.registerUfu(ufuGrids, ufuLandmarks);
+    run.lap("ufu_setup");
+    checkInterrupt(interrupter);
+    run.trunkRegionAndLevelSet();
+    run.lap("body_level_set");
+    checkInterrupt(interrupter);
+    run.initialOverlap();
+    run.lap("initial_y");
+    run.res.report["initial_y_mm3"] = run.y1;
+    run.checkCanFit(ufuLandmarks != nullptr);
+    run.buildLattice();
+    run.lap("lattice");
+    run.reportSetup();
+    run.chooseStartScale();
+    run.lap("start_scale");
+    run.grow();
+    checkInterrupt(interrupter);
+    run.lap("iterations");
+    run.outputs();
+    run.measurements(maternal);
+    run.lap("measurements");
+    run.res.report["timing_seconds"] = run.timing;
+    run.res.report["seconds"] = secondsSince(t0);
+    return std::move(run.res);
 }
 
 }  // namespace femo::body
