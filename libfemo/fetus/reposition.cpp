@@ -294,124 +294,48 @@ Eigen::Isometry3d fitInside(const std::vector<openvdb::Vec3s>& points,
     return T;
 }
 
-RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landmarks& landmarks,
-                                 const PoseRequest& request, const RepositionOptions& options,
-                                 openvdb::util::NullInterrupter* interrupter) {
-    const auto tStart = Clock::now();
-    if (!(options.clearanceMm >= 0)) throw InvalidInput("clearanceMm", "must be >= 0");
-    if (!(options.cavityVoxelMm > 0)) throw InvalidInput("cavityVoxelMm", "must be positive");
-    if (options.cordSegments < 4) throw InvalidInput("cordSegments", "must be at least 4");
-    const openvdb::FloatGrid::Ptr envelope = levelSetOf(ufu, kFetalBody);
-    if (!envelope)
-        throw InvalidInput("fetal_body", "the UFU has no fetal body level set (tissue 20)");
-    if (levelSetOf(ufu, kSecondFetus))
-        throw InvalidInput("fetal_body_2",
-                           "twins: femo pose poses a single fetus (tissue 20); "
-                           "the second fetus (40-48) is not supported");
-    const openvdb::math::Transform& xform = envelope->transform();
-    const double voxel = envelope->voxelSize()[0];
-    RepositionResult res;
-    nlohmann::json& rep = res.report;
-    nlohmann::json timing;
+namespace {
 
-    // 1. Armature and weights on the envelope as segmented.
-    auto t0 = Clock::now();
-    res.restEnvelope = meshFromLevelSet(*envelope);
-    res.armature = buildArmature(landmarks, envelope.get(), readJointLimits(options.jointLimits));
+/// The report's "bones" and "weights": each bone's dominant vertices and largest weight, and
+/// the bone-heat figures.
+void reportWeights(const RepositionResult& res, const BoneHeatReport& heat,
+                   const RepositionOptions& options, nlohmann::json& rep) {
     const Armature& arm = res.armature;
-    timing["mesh_seconds"] = secondsSince(t0);
-    checkInterrupt(interrupter);
-    BoneHeatReport heat;
-    res.weights =
-        boneHeatWeights(res.restEnvelope, arm, envelope.get(), options.heat, &heat, interrupter);
-    timing["weights_seconds"] = heat.remeshSeconds + heat.laplacianSeconds +
-                                heat.visibilitySeconds + heat.factorSeconds + heat.solveSeconds +
-                                heat.transferSeconds;
-    {
-        nlohmann::json bones = nlohmann::json::array();
-        std::array<double, kBoneCount> maxW{}, area{};
-        for (std::size_t v = 0; v < res.weights.size(); ++v)
-            for (int s = 0; s < SkinWeights::kMaxInfluences; ++s) {
-                const int j = res.weights.bones[v][s];
-                maxW[j] = std::max(maxW[j], double(res.weights.weights[v][s]));
-                if (s == 0) area[j] += 1;
-            }
-        for (int j = 0; j < kBoneCount; ++j)
-            bones.push_back({{"name", kBones[j].name},
-                             {"parent", kBones[j].parent < 0 ? "" : kBones[kBones[j].parent].name},
-                             {"length_mm", arm.bones[j].length()},
-                             {"dominant_vertices", area[j]},
-                             {"max_weight", maxW[j]}});
-        rep["bones"] = bones;
-        rep["weights"] = {{"vertices", heat.vertices},
-                          {"components", heat.components},
-                          {"vertices_seeing_no_bone", heat.verticesSeeingNoBone},
-                          {"components_seeing_no_bone", heat.componentsSeeingNoBone},
-                          {"max_influences", options.heat.maxInfluences},
-                          {"pruned_below", options.heat.pruneBelow},
-                          {"solve_vertices", heat.solveVertices},
-                          {"solve_voxel_mm", options.heat.solveVoxelMm},
-                          {"solver", heat.backend},
-                          {"remesh_seconds", heat.remeshSeconds},
-                          {"transfer_seconds", heat.transferSeconds},
-                          {"visibility_seconds", heat.visibilitySeconds},
-                          {"laplacian_seconds", heat.laplacianSeconds},
-                          {"factor_seconds", heat.factorSeconds},
-                          {"solve_seconds", heat.solveSeconds}};
-    }
-    checkInterrupt(interrupter);
+    nlohmann::json bones = nlohmann::json::array();
+    std::array<double, kBoneCount> maxW{}, area{};
+    for (std::size_t v = 0; v < res.weights.size(); ++v)
+        for (int s = 0; s < SkinWeights::kMaxInfluences; ++s) {
+            const int j = res.weights.bones[v][s];
+            maxW[j] = std::max(maxW[j], double(res.weights.weights[v][s]));
+            if (s == 0) area[j] += 1;
+        }
+    for (int j = 0; j < kBoneCount; ++j)
+        bones.push_back({{"name", kBones[j].name},
+                         {"parent", kBones[j].parent < 0 ? "" : kBones[kBones[j].parent].name},
+                         {"length_mm", arm.bones[j].length()},
+                         {"dominant_vertices", area[j]},
+                         {"max_weight", maxW[j]}});
+    rep["bones"] = bones;
+    rep["weights"] = {{"vertices", heat.vertices},
+                      {"components", heat.components},
+                      {"vertices_seeing_no_bone", heat.verticesSeeingNoBone},
+                      {"components_seeing_no_bone", heat.componentsSeeingNoBone},
+                      {"max_influences", options.heat.maxInfluences},
+                      {"pruned_below", options.heat.pruneBelow},
+                      {"solve_vertices", heat.solveVertices},
+                      {"solve_voxel_mm", options.heat.solveVoxelMm},
+                      {"solver", heat.backend},
+                      {"remesh_seconds", heat.remeshSeconds},
+                      {"transfer_seconds", heat.transferSeconds},
+                      {"visibility_seconds", heat.visibilitySeconds},
+                      {"laplacian_seconds", heat.laplacianSeconds},
+                      {"factor_seconds", heat.factorSeconds},
+                      {"solve_seconds", heat.solveSeconds}};
+}
 
-    // 2. The cavity (fluid, fetus and cord as segmented) at the UFU's voxel, and on a coarser
-    // grid with a wide outer band for the fit.
-    t0 = Clock::now();
-    // The parts share their interfaces, where the union's distance is ~0 (a seam along the
-    // fetal skin): the union is rebuilt at the half-voxel iso-surface, which holds the seams
-    // inside, and shifted back by the half voxel (a closing by half a voxel).
-    openvdb::FloatGrid::Ptr cavity = envelope->deepCopy();
-    for (int id : {kFluid, kCord})
-        if (auto g = levelSetOf(ufu, id))
-            openvdb::tools::csgUnion(*cavity, *onTransform(g, xform)->deepCopy());
-    {
-        const float half = float(0.5 * voxel);
-        cavity = openvdb::tools::levelSetRebuild(*cavity, half, 3.f, 3.f, &xform);
-        openvdb::tools::foreach (
-            cavity->beginValueAll(),
-            [half](const openvdb::FloatGrid::ValueAllIter& it) { it.setValue(*it + half); });
-    }
-    timing["cavity_union_seconds"] = secondsSince(t0);
-    const openvdb::FloatGrid::Ptr cavityWide =
-        widened(*cavity, options.cavityVoxelMm, options.maxFitTranslationMm + 5.0,
-                3.0 * options.cavityVoxelMm);
-    timing["cavity_wide_seconds"] = secondsSince(t0);
-    const Eigen::Vector3d uAxis = uterusAxis(*cavityWide, landmarks);
-    timing["cavity_seconds"] = secondsSince(t0);
-    checkInterrupt(interrupter);
-
-    // 3. The pose: bones (limits), presentation, the user's root motion, IK.
-    Pose pose = request.spec.pose;
-    const std::vector<ClampedJoint> clamped = clampToLimits(arm, pose);
-    if (options.strict && !clamped.empty()) {
-        const auto& c = clamped.front();
-        throw InvalidInput(c.bone, "the pose exceeds the joint limits (requested [" +
-                                       std::to_string(c.requestedDeg[0]) + ", " +
-                                       std::to_string(c.requestedDeg[1]) + ", " +
-                                       std::to_string(c.requestedDeg[2]) +
-                                       "] deg); without --strict it is clamped");
-    }
-    if (request.spec.absoluteRoot) {
-        pose.root = *request.spec.absoluteRoot;
-    } else {
-        const auto G = forwardKinematics(arm, pose);
-        const Eigen::Vector3d centroid = armatureCentroid(arm, &G);
-        Eigen::Isometry3d user = Eigen::Isometry3d::Identity();
-        user.linear() = request.spec.rootRotation;
-        user.translation() =
-            centroid - request.spec.rootRotation * centroid + request.spec.rootTranslationMm;
-        pose.root = user * presentationRoot(request.spec.presentation, posedCranialAxis(arm, G),
-                                            uAxis, centroid);
-    }
-    std::vector<IkResult> ik;
-    if (!request.targets.empty()) ik = solveIk(arm, pose, request.targets, options.ik);
+/// The report's "joint_limits_clamped" and "ik".
+void reportPoseRequest(const std::vector<ClampedJoint>& clamped, const std::vector<IkResult>& ik,
+                       nlohmann::json& rep) {
     nlohmann::json clampedJson = nlohmann::json::array();
     for (const auto& c : clamped)
         clampedJson.push_back(
@@ -427,12 +351,185 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
                           {"residual_mm", r.residualMm},
                           {"iterations", r.iterations}});
     rep["ik"] = ikJson;
-    checkInterrupt(interrupter);
+}
 
-    // 4. Skin the envelope; fit it into the cavity (the correction becomes part of the root).
-    t0 = Clock::now();
-    auto G = forwardKinematics(arm, pose);
-    TriangleMesh posed = skinMesh(res.restEnvelope, res.weights, G, options.skinning);
+/// The cord's path from @a path (ends held): a polyline relaxed (Laplacian smoothing) away
+/// from the posed fetus @a fetus (at least @a keep mm but near the umbilicus @a target) and
+/// inside the cavity @a cavity (@a radius from its wall), re-spaced along its length every step.
+void relaxCordPath(std::vector<Eigen::Vector3d>& path, Probe& fetus, Probe& cavity,
+                   const Eigen::Vector3d& target, double radius, double keep) {
+    const int n = int(path.size()) - 1;
+    for (int it = 0; it < 340; ++it) {
+        // The last 40 steps only project (no smoothing), so the constraints hold at the end.
+        const double smoothing = it < 300 ? 0.5 : 0.0;
+        std::vector<Eigen::Vector3d> next = path;
+        for (int i = 1; i < n; ++i) {
+            Eigen::Vector3d x = path[i] + smoothing * (0.5 * (path[i - 1] + path[i + 1]) - path[i]);
+            const bool nearUmbilicus = (x - target).norm() < 3.0 * radius;
+            const double df = fetus(x);
+            if (!nearUmbilicus && df < keep) {
+                const Eigen::Vector3d g = fetus.gradient(x);
+                if (g.norm() > 1e-9) x += (keep - df) * g.normalized();
+            }
+            const double dc = cavity(x);
+            if (dc > -radius) {
+                const Eigen::Vector3d g = cavity.gradient(x);
+                if (g.norm() > 1e-9) x -= (dc + radius) * g.normalized();
+            }
+            next[i] = x;
+        }
+        // Re-space by arc length so the segments stay even.
+        std::vector<double> s(std::size_t(n) + 1, 0.0);
+        for (int i = 1; i <= n; ++i) s[i] = s[i - 1] + (next[i] - next[i - 1]).norm();
+        for (int i = 1; i < n; ++i) {
+            const double want = s[n] * double(i) / n;
+            int k = 1;
+            while (k < n && s[k] < want) ++k;
+            const double f = (want - s[k - 1]) / std::max(1e-12, s[k] - s[k - 1]);
+            path[i] = next[k - 1] + f * (next[k] - next[k - 1]);
+        }
+    }
+}
+
+/// The state that the steps of repositionFetus() share, in the order of the steps that set it.
+/// Each step is one member function; repositionFetus() calls them in order.
+struct RepositionRun {
+    RepositionRun(const openvdb::GridPtrVec& ufu, const io::Landmarks& landmarks,
+                  const PoseRequest& request, const RepositionOptions& options,
+                  openvdb::util::NullInterrupter* interrupter,
+                  const openvdb::FloatGrid::Ptr& envelope)
+        : ufu(ufu),
+          landmarks(landmarks),
+          request(request),
+          options(options),
+          interrupter(interrupter),
+          envelope(envelope),
+          xform(envelope->transform()),
+          voxel(envelope->voxelSize()[0]) {}
+
+    /// 1. Armature and weights on the envelope as segmented.
+    void armatureAndWeights();
+    /// 2. The cavity at the UFU's voxel, and on a coarser grid with a wide band for the fit.
+    void buildCavity();
+    /// 3. The pose: bones (limits), presentation, the user's root motion, IK.
+    void choosePose();
+    /// 4. Skin the envelope; fit it into the cavity (the correction becomes part of the root).
+    void skinAndFit();
+    /// 5. Envelope checks: volume, inverted faces, self-intersections.
+    void checkEnvelope();
+    /// 6. Posed level sets: the envelope, the organs (rigid or skinned, reposition.h).
+    void poseOrgans();
+    /// 6, one organ: its posed level set (in posedGrids) and mesh; its report row.
+    nlohmann::json poseOrgan(int id, const openvdb::FloatGrid::Ptr& organ,
+                             const TriangleMesh& mesh);
+    /// 7. The UFU around the posed fetus: the cord re-routed, the fluid recomputed.
+    void rebuildUfu();
+    /// 7, the cord: re-routed from the placenta to the posed umbilicus.
+    void rerouteCord(openvdb::FloatGrid::Ptr& cord, const openvdb::FloatGrid& placenta);
+    /// 8. The whole UFU, posed grids in place of the originals.
+    void assemble();
+
+    // The inputs.
+    const openvdb::GridPtrVec& ufu;
+    const io::Landmarks& landmarks;
+    const PoseRequest& request;
+    const RepositionOptions& options;
+    openvdb::util::NullInterrupter* interrupter;
+    const openvdb::FloatGrid::Ptr envelope;
+    const openvdb::math::Transform& xform;
+    const double voxel;
+    RepositionResult res;
+    nlohmann::json& rep = res.report;
+    nlohmann::json timing;
+
+    // 2. The cavity.
+    openvdb::FloatGrid::Ptr cavity, cavityWide;
+    Eigen::Vector3d uAxis = Eigen::Vector3d::Zero();
+    // 3-4. The pose, the bones' motions and the posed envelope.
+    Pose pose;
+    std::array<Eigen::Isometry3d, kBoneCount> G;
+    TriangleMesh posed;
+    // 6. The posed level sets.
+    bool unchanged = false;
+    openvdb::FloatGrid::Ptr posedEnvelope;
+    std::map<int, openvdb::FloatGrid::Ptr> posedGrids;
+};
+
+void RepositionRun::armatureAndWeights() {
+    const auto t0 = Clock::now();
+    res.restEnvelope = meshFromLevelSet(*envelope);
+    res.armature = buildArmature(landmarks, envelope.get(), readJointLimits(options.jointLimits));
+    const Armature& arm = res.armature;
+    timing["mesh_seconds"] = secondsSince(t0);
+    checkInterrupt(interrupter);
+    BoneHeatReport heat;
+    res.weights =
+        boneHeatWeights(res.restEnvelope, arm, envelope.get(), options.heat, &heat, interrupter);
+    timing["weights_seconds"] = heat.remeshSeconds + heat.laplacianSeconds +
+                                heat.visibilitySeconds + heat.factorSeconds + heat.solveSeconds +
+                                heat.transferSeconds;
+    reportWeights(res, heat, options, rep);
+}
+
+void RepositionRun::buildCavity() {
+    // The cavity: fluid, fetus and cord as segmented.
+    const auto t0 = Clock::now();
+    // The parts share their interfaces, where the union's distance is ~0 (a seam along the
+    // fetal skin): the union is rebuilt at the half-voxel iso-surface, which holds the seams
+    // inside, and shifted back by the half voxel (a closing by half a voxel).
+    cavity = envelope->deepCopy();
+    for (int id : {kFluid, kCord})
+        if (auto g = levelSetOf(ufu, id))
+            openvdb::tools::csgUnion(*cavity, *onTransform(g, xform)->deepCopy());
+    {
+        const float half = float(0.5 * voxel);
+        cavity = openvdb::tools::levelSetRebuild(*cavity, half, 3.f, 3.f, &xform);
+        openvdb::tools::foreach (
+            cavity->beginValueAll(),
+            [half](const openvdb::FloatGrid::ValueAllIter& it) { it.setValue(*it + half); });
+    }
+    timing["cavity_union_seconds"] = secondsSince(t0);
+    cavityWide = widened(*cavity, options.cavityVoxelMm, options.maxFitTranslationMm + 5.0,
+                         3.0 * options.cavityVoxelMm);
+    timing["cavity_wide_seconds"] = secondsSince(t0);
+    uAxis = uterusAxis(*cavityWide, landmarks);
+    timing["cavity_seconds"] = secondsSince(t0);
+}
+
+void RepositionRun::choosePose() {
+    const Armature& arm = res.armature;
+    pose = request.spec.pose;
+    const std::vector<ClampedJoint> clamped = clampToLimits(arm, pose);
+    if (options.strict && !clamped.empty()) {
+        const auto& c = clamped.front();
+        throw InvalidInput(c.bone, "the pose exceeds the joint limits (requested [" +
+                                       std::to_string(c.requestedDeg[0]) + ", " +
+                                       std::to_string(c.requestedDeg[1]) + ", " +
+                                       std::to_string(c.requestedDeg[2]) +
+                                       "] deg); without --strict it is clamped");
+    }
+    if (request.spec.absoluteRoot) {
+        pose.root = *request.spec.absoluteRoot;
+    } else {
+        const auto requested = forwardKinematics(arm, pose);
+        const Eigen::Vector3d centroid = armatureCentroid(arm, &requested);
+        Eigen::Isometry3d user = Eigen::Isometry3d::Identity();
+        user.linear() = request.spec.rootRotation;
+        user.translation() =
+            centroid - request.spec.rootRotation * centroid + request.spec.rootTranslationMm;
+        pose.root = user * presentationRoot(request.spec.presentation,
+                                            posedCranialAxis(arm, requested), uAxis, centroid);
+    }
+    std::vector<IkResult> ik;
+    if (!request.targets.empty()) ik = solveIk(arm, pose, request.targets, options.ik);
+    reportPoseRequest(clamped, ik, rep);
+}
+
+void RepositionRun::skinAndFit() {
+    const auto t0 = Clock::now();
+    const Armature& arm = res.armature;
+    G = forwardKinematics(arm, pose);
+    posed = skinMesh(res.restEnvelope, res.weights, G, options.skinning);
     // The check is on the UFU's own voxels, to within half of one (the resolution of the
     // segmentation); the fit samples the coarser wide grid and aims a quarter voxel beyond.
     const double restClearance = leastClearance(res.restEnvelope.points, *cavity);
@@ -473,10 +570,10 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
     timing["skin_fit_seconds"] = secondsSince(t0);
     res.pose = pose;
     res.bones = G;
-    checkInterrupt(interrupter);
+}
 
-    // 5. Envelope checks: volume, inverted faces, self-intersections.
-    t0 = Clock::now();
+void RepositionRun::checkEnvelope() {
+    const auto t0 = Clock::now();
     const double volRest = enclosedVolume(res.restEnvelope), volPosed = enclosedVolume(posed);
     std::size_t inverted = 0;
     std::vector<std::uint8_t> moved(posed.triangles.size(), 0);
@@ -508,15 +605,15 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
                        {"contact_area_mm2", si.intersectingAreaMm2},
                        {"skinning", skinningMethodName(options.skinning)}};
     timing["checks_seconds"] = secondsSince(t0);
-    checkInterrupt(interrupter);
+}
 
-    // 6. Posed level sets: the envelope, the organs (rigid or skinned, reposition.h).
-    t0 = Clock::now();
-    const bool unchanged = pose.isIdentity();
-    openvdb::FloatGrid::Ptr posedEnvelope =
+void RepositionRun::poseOrgans() {
+    const auto t0 = Clock::now();
+    unchanged = pose.isIdentity();
+    posedEnvelope =
         unchanged ? envelope : stampedLike(levelSetFromMesh(posed, xform, 3.f), *envelope);
     nlohmann::json organs = nlohmann::json::array();
-    std::map<int, openvdb::FloatGrid::Ptr> posedGrids{{kFetalBody, posedEnvelope}};
+    posedGrids = {{kFetalBody, posedEnvelope}};
     for (const auto& g : ufu) {
         const int id = tissueIdOf(*g);
         if (id <= kFetalBody || id > 28) continue;
@@ -524,57 +621,7 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
         if (!organ || organ->getGridClass() != openvdb::GRID_LEVEL_SET) continue;
         const TriangleMesh mesh = meshFromLevelSet(*organ);
         if (mesh.empty()) continue;
-        const SkinWeights w = axialBoneWeights(mesh.points, arm);
-        // The bone nearest each vertex (its largest weight): an organ that spans three or more
-        // bones (the spine) bends with them; a compact one moves with its own bone.
-        std::array<double, kAxialBones> nearest{};
-        for (std::size_t v = 0; v < w.size(); ++v) nearest[w.bones[v][0]] += 1.0;
-        const int dominant =
-            int(std::max_element(nearest.begin(), nearest.end()) - nearest.begin());
-        const double share = nearest[dominant] / std::max(1.0, double(w.size()));
-        int spanned = 0;
-        for (double c : nearest) spanned += c >= options.spanShare * double(w.size());
-        const bool rigid = spanned < 3;
-        TriangleMesh moved;
-        if (rigid) {
-            moved.triangles = mesh.triangles;
-            moved.points.resize(mesh.points.size());
-            for (std::size_t v = 0; v < mesh.points.size(); ++v) {
-                const Eigen::Vector3d x = G[dominant] * toEigen(mesh.points[v]);
-                moved.points[v] = openvdb::Vec3s(float(x[0]), float(x[1]), float(x[2]));
-            }
-        } else {
-            moved = skinMesh(mesh, w, G, options.skinning);
-        }
-        openvdb::FloatGrid::Ptr posedOrgan =
-            unchanged ? organ
-                      : stampedLike(levelSetFromMesh(moved, organ->transform(), 3.f), *organ);
-        // Where the segmented envelope is fused (a chin on the chest, a thigh on the belly) the
-        // skin folds under a flexion while a rigid organ keeps its shape, and can cross it: the
-        // organ is clipped to the posed envelope, and the clipped volume reported.
-        const std::int64_t crossed = voxelsOutside(*posedOrgan, *posedEnvelope);
-        double clippedMl = 0;
-        if (crossed > 0) {
-            const double before = levelSetVolume(*posedOrgan);
-            posedOrgan = posedOrgan->deepCopy();
-            openvdb::tools::csgIntersection(
-                *posedOrgan, *onTransform(posedEnvelope, posedOrgan->transform())->deepCopy());
-            clippedMl = (before - levelSetVolume(*posedOrgan)) / 1000.0;
-        }
-        const std::int64_t outside = voxelsOutside(*posedOrgan, *posedEnvelope);
-        const double vRest = enclosedVolume(mesh), vPosed = enclosedVolume(moved);
-        organs.push_back({{"tissue_id", id},
-                          {"name", organ->getName()},
-                          {"follows", rigid ? std::string("rigid:") + kBones[dominant].name
-                                            : std::string("skinned")},
-                          {"dominant_share", share},
-                          {"volume_rest_ml", vRest / 1000.0},
-                          {"volume_posed_ml", vPosed / 1000.0},
-                          {"voxels_crossing_envelope", crossed},
-                          {"ml_clipped_to_envelope", clippedMl},
-                          {"voxels_outside_envelope", outside}});
-        posedGrids[id] = posedOrgan;
-        res.posedOrgans[id] = std::move(moved);
+        organs.push_back(poseOrgan(id, organ, mesh));
         checkInterrupt(interrupter);
     }
     rep["organs"] = organs;
@@ -587,93 +634,67 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
         rep["envelope"]["level_set_volume_change_percent"] = 100.0 * (after - before) / before;
     }
     timing["organs_seconds"] = secondsSince(t0);
+}
 
-    // 7. The UFU around the posed fetus: the cord re-routed, the fluid recomputed.
-    t0 = Clock::now();
+nlohmann::json RepositionRun::poseOrgan(int id, const openvdb::FloatGrid::Ptr& organ,
+                                        const TriangleMesh& mesh) {
+    const SkinWeights w = axialBoneWeights(mesh.points, res.armature);
+    // The bone nearest each vertex (its largest weight): an organ that spans three or more
+    // bones (the spine) bends with them; a compact one moves with its own bone.
+    std::array<double, kAxialBones> nearest{};
+    for (std::size_t v = 0; v < w.size(); ++v) nearest[w.bones[v][0]] += 1.0;
+    const int dominant = int(std::max_element(nearest.begin(), nearest.end()) - nearest.begin());
+    const double share = nearest[dominant] / std::max(1.0, double(w.size()));
+    int spanned = 0;
+    for (double c : nearest) spanned += c >= options.spanShare * double(w.size());
+    const bool rigid = spanned < 3;
+    TriangleMesh moved;
+    if (rigid) {
+        moved.triangles = mesh.triangles;
+        moved.points.resize(mesh.points.size());
+        for (std::size_t v = 0; v < mesh.points.size(); ++v) {
+            const Eigen::Vector3d x = G[dominant] * toEigen(mesh.points[v]);
+            moved.points[v] = openvdb::Vec3s(float(x[0]), float(x[1]), float(x[2]));
+        }
+    } else {
+        moved = skinMesh(mesh, w, G, options.skinning);
+    }
+    openvdb::FloatGrid::Ptr posedOrgan =
+        unchanged ? organ : stampedLike(levelSetFromMesh(moved, organ->transform(), 3.f), *organ);
+    // Where the segmented envelope is fused (a chin on the chest, a thigh on the belly) the
+    // skin folds under a flexion while a rigid organ keeps its shape, and can cross it: the
+    // organ is clipped to the posed envelope, and the clipped volume reported.
+    const std::int64_t crossed = voxelsOutside(*posedOrgan, *posedEnvelope);
+    double clippedMl = 0;
+    if (crossed > 0) {
+        const double before = levelSetVolume(*posedOrgan);
+        posedOrgan = posedOrgan->deepCopy();
+        openvdb::tools::csgIntersection(
+            *posedOrgan, *onTransform(posedEnvelope, posedOrgan->transform())->deepCopy());
+        clippedMl = (before - levelSetVolume(*posedOrgan)) / 1000.0;
+    }
+    const std::int64_t outside = voxelsOutside(*posedOrgan, *posedEnvelope);
+    const double vRest = enclosedVolume(mesh), vPosed = enclosedVolume(moved);
+    posedGrids[id] = posedOrgan;
+    res.posedOrgans[id] = std::move(moved);
+    return {
+        {"tissue_id", id},
+        {"name", organ->getName()},
+        {"follows", rigid ? std::string("rigid:") + kBones[dominant].name : std::string("skinned")},
+        {"dominant_share", share},
+        {"volume_rest_ml", vRest / 1000.0},
+        {"volume_posed_ml", vPosed / 1000.0},
+        {"voxels_crossing_envelope", crossed},
+        {"ml_clipped_to_envelope", clippedMl},
+        {"voxels_outside_envelope", outside}};
+}
+
+void RepositionRun::rebuildUfu() {
+    const auto t0 = Clock::now();
     openvdb::FloatGrid::Ptr cord = levelSetOf(ufu, kCord), fluid = levelSetOf(ufu, kFluid);
     const openvdb::FloatGrid::Ptr placenta = levelSetOf(ufu, kPlacenta);
     if (!unchanged && cord && placenta) {
-        std::vector<Eigen::Vector3d> inside;
-        interiorVoxels(*cord, inside);
-        if (inside.empty()) throw InvalidInput(cord->getName(), "the umbilical cord is empty");
-        Probe placentaProbe(*placenta), fetusProbe(*envelope);
-        Eigen::Vector3d insertion = inside[0], umbilicus = inside[0];
-        double bestP = 1e300, bestF = 1e300;
-        for (const auto& p : inside) {
-            const double a = placentaProbe(p), b = fetusProbe(p);
-            if (a < bestP) bestP = a, insertion = p;
-            if (b < bestF) bestF = b, umbilicus = p;
-        }
-        // Radius of a tube from its volume and area: V = pi r^2 L, A = 2 pi r L -> r = 2V/A.
-        const MeshReport cm = analyzeMesh(meshFromLevelSet(*cord));
-        const double radius = std::clamp(2.0 * std::abs(cm.volumeMm3) / cm.areaMm2, voxel, 20.0);
-        const Eigen::Vector3d target = G[1] * umbilicus;  // the abdomen bone carries it
-        // The path: a polyline relaxed (Laplacian smoothing) away from the posed fetus and
-        // inside the cavity, its ends held, re-spaced along its length every step.
-        const openvdb::FloatGrid::Ptr fetusWide =
-            widened(*posedEnvelope, options.cavityVoxelMm, 10.0, 80.0);
-        Probe fp(*fetusWide), cp(*cavityWide);
-        const int n = options.cordSegments;
-        std::vector<Eigen::Vector3d> path(std::size_t(n) + 1);
-        for (int i = 0; i <= n; ++i) path[i] = insertion + (target - insertion) * (double(i) / n);
-        const double keep = radius + options.clearanceMm;
-        for (int it = 0; it < 340; ++it) {
-            // The last 40 steps only project (no smoothing), so the constraints hold at the end.
-            const double smoothing = it < 300 ? 0.5 : 0.0;
-            std::vector<Eigen::Vector3d> next = path;
-            for (int i = 1; i < n; ++i) {
-                Eigen::Vector3d x =
-                    path[i] + smoothing * (0.5 * (path[i - 1] + path[i + 1]) - path[i]);
-                const bool nearUmbilicus = (x - target).norm() < 3.0 * radius;
-                const double df = fp(x);
-                if (!nearUmbilicus && df < keep) {
-                    const Eigen::Vector3d g = fp.gradient(x);
-                    if (g.norm() > 1e-9) x += (keep - df) * g.normalized();
-                }
-                const double dc = cp(x);
-                if (dc > -radius) {
-                    const Eigen::Vector3d g = cp.gradient(x);
-                    if (g.norm() > 1e-9) x -= (dc + radius) * g.normalized();
-                }
-                next[i] = x;
-            }
-            // Re-space by arc length so the segments stay even.
-            std::vector<double> s(std::size_t(n) + 1, 0.0);
-            for (int i = 1; i <= n; ++i) s[i] = s[i - 1] + (next[i] - next[i - 1]).norm();
-            for (int i = 1; i < n; ++i) {
-                const double want = s[n] * double(i) / n;
-                int k = 1;
-                while (k < n && s[k] < want) ++k;
-                const double f = (want - s[k - 1]) / std::max(1e-12, s[k] - s[k - 1]);
-                path[i] = next[k - 1] + f * (next[k] - next[k - 1]);
-            }
-        }
-        std::vector<shape::ShapePtr> pieces;
-        double length = 0, least = 1e300;
-        for (int i = 0; i < n; ++i) {
-            pieces.push_back(shape::capsule(toVdb(path[i]), toVdb(path[i + 1]), radius));
-            length += (path[i + 1] - path[i]).norm();
-            if ((path[i] - target).norm() >= 3.0 * radius)
-                least = std::min(least, fp(path[i]) - radius);
-        }
-        const shape::ShapePtr tube = shape::unite(pieces);
-        openvdb::FloatGrid::Ptr tubeGrid =
-            onTransform(shape::levelSetOfShape(*tube, voxel, 3.f, interrupter), xform)->deepCopy();
-        openvdb::FloatGrid::Ptr inCavity = cavity->deepCopy();
-        openvdb::tools::csgIntersection(*tubeGrid, *inCavity);
-        const double cordBefore = levelSetVolume(*cord);
-        cord = stampedLike(tubeGrid, *cord);
-        rep["cord"] = {{"rerouted", true},
-                       {"radius_mm", radius},
-                       {"length_mm", length},
-                       {"placental_insertion", {insertion[0], insertion[1], insertion[2]}},
-                       {"umbilicus_rest", {umbilicus[0], umbilicus[1], umbilicus[2]}},
-                       {"umbilicus_posed", {target[0], target[1], target[2]}},
-                       {"least_clearance_to_fetus_mm", least},
-                       // The relaxed path is about the shortest: a coiled cord loses length.
-                       {"volume_before_ml", cordBefore / 1000.0},
-                       {"volume_after_ml", levelSetVolume(*cord) / 1000.0}};
-        posedGrids[kCord] = cord;
+        rerouteCord(cord, *placenta);
     } else {
         rep["cord"] = {{"rerouted", false},
                        {"why", unchanged ? "identity pose" : "the UFU has no cord or placenta"}};
@@ -685,18 +706,103 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
         posedGrids[kFluid] = stampedLike(f, *fluid);
     }
     timing["ufu_seconds"] = secondsSince(t0);
+}
 
-    // 8. The whole UFU, posed grids in place of the originals.
+void RepositionRun::rerouteCord(openvdb::FloatGrid::Ptr& cord, const openvdb::FloatGrid& placenta) {
+    std::vector<Eigen::Vector3d> inside;
+    interiorVoxels(*cord, inside);
+    if (inside.empty()) throw InvalidInput(cord->getName(), "the umbilical cord is empty");
+    Probe placentaProbe(placenta), fetusProbe(*envelope);
+    Eigen::Vector3d insertion = inside[0], umbilicus = inside[0];
+    double bestP = 1e300, bestF = 1e300;
+    for (const auto& p : inside) {
+        const double a = placentaProbe(p), b = fetusProbe(p);
+        if (a < bestP) bestP = a, insertion = p;
+        if (b < bestF) bestF = b, umbilicus = p;
+    }
+    // Radius of a tube from its volume and area: V = pi r^2 L, A = 2 pi r L -> r = 2V/A.
+    const MeshReport cm = analyzeMesh(meshFromLevelSet(*cord));
+    const double radius = std::clamp(2.0 * std::abs(cm.volumeMm3) / cm.areaMm2, voxel, 20.0);
+    const Eigen::Vector3d target = G[1] * umbilicus;  // the abdomen bone carries it
+    // The path: a polyline relaxed away from the posed fetus and inside the cavity.
+    const openvdb::FloatGrid::Ptr fetusWide =
+        widened(*posedEnvelope, options.cavityVoxelMm, 10.0, 80.0);
+    Probe fp(*fetusWide), cp(*cavityWide);
+    const int n = options.cordSegments;
+    std::vector<Eigen::Vector3d> path(std::size_t(n) + 1);
+    for (int i = 0; i <= n; ++i) path[i] = insertion + (target - insertion) * (double(i) / n);
+    relaxCordPath(path, fp, cp, target, radius, radius + options.clearanceMm);
+    std::vector<shape::ShapePtr> pieces;
+    double length = 0, least = 1e300;
+    for (int i = 0; i < n; ++i) {
+        pieces.push_back(shape::capsule(toVdb(path[i]), toVdb(path[i + 1]), radius));
+        length += (path[i + 1] - path[i]).norm();
+        if ((path[i] - target).norm() >= 3.0 * radius)
+            least = std::min(least, fp(path[i]) - radius);
+    }
+    const shape::ShapePtr tube = shape::unite(pieces);
+    openvdb::FloatGrid::Ptr tubeGrid =
+        onTransform(shape::levelSetOfShape(*tube, voxel, 3.f, interrupter), xform)->deepCopy();
+    openvdb::FloatGrid::Ptr inCavity = cavity->deepCopy();
+    openvdb::tools::csgIntersection(*tubeGrid, *inCavity);
+    const double cordBefore = levelSetVolume(*cord);
+    cord = stampedLike(tubeGrid, *cord);
+    rep["cord"] = {{"rerouted", true},
+                   {"radius_mm", radius},
+                   {"length_mm", length},
+                   {"placental_insertion", {insertion[0], insertion[1], insertion[2]}},
+                   {"umbilicus_rest", {umbilicus[0], umbilicus[1], umbilicus[2]}},
+                   {"umbilicus_posed", {target[0], target[1], target[2]}},
+                   {"least_clearance_to_fetus_mm", least},
+                   // The relaxed path is about the shortest: a coiled cord loses length.
+                   {"volume_before_ml", cordBefore / 1000.0},
+                   {"volume_after_ml", levelSetVolume(*cord) / 1000.0}};
+    posedGrids[kCord] = cord;
+}
+
+void RepositionRun::assemble() {
     for (const auto& g : ufu) {
         const int id = tissueIdOf(*g);
         auto it = posedGrids.find(id);
         res.grids.push_back(it != posedGrids.end() ? openvdb::GridBase::Ptr(it->second) : g);
     }
     res.posedEnvelope = std::move(posed);
-    timing["total_seconds"] = secondsSince(tStart);
-    rep["timing"] = timing;
-    rep["pose"] = poseToJson(res.pose);
-    return res;
+}
+
+}  // namespace
+
+RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landmarks& landmarks,
+                                 const PoseRequest& request, const RepositionOptions& options,
+                                 openvdb::util::NullInterrupter* interrupter) {
+    const auto tStart = Clock::now();
+    if (!(options.clearanceMm >= 0)) throw InvalidInput("clearanceMm", "must be >= 0");
+    if (!(options.cavityVoxelMm > 0)) throw InvalidInput("cavityVoxelMm", "must be positive");
+    if (options.cordSegments < 4) throw InvalidInput("cordSegments", "must be at least 4");
+    const openvdb::FloatGrid::Ptr envelope = levelSetOf(ufu, kFetalBody);
+    if (!envelope)
+        throw InvalidInput("fetal_body", "the UFU has no fetal body level set (tissue 20)");
+    if (levelSetOf(ufu, kSecondFetus))
+        throw InvalidInput("fetal_body_2",
+                           "twins: femo pose poses a single fetus (tissue 20); "
+                           "the second fetus (40-48) is not supported");
+    RepositionRun run(ufu, landmarks, request, options, interrupter, envelope);
+    run.armatureAndWeights();
+    checkInterrupt(interrupter);
+    run.buildCavity();
+    checkInterrupt(interrupter);
+    run.choosePose();
+    checkInterrupt(interrupter);
+    run.skinAndFit();
+    checkInterrupt(interrupter);
+    run.checkEnvelope();
+    checkInterrupt(interrupter);
+    run.poseOrgans();
+    run.rebuildUfu();
+    run.assemble();
+    run.timing["total_seconds"] = secondsSince(tStart);
+    run.rep["timing"] = run.timing;
+    run.rep["pose"] = poseToJson(run.res.pose);
+    return std::move(run.res);
 }
 
 }  // namespace femo::fetus
