@@ -71,10 +71,9 @@ namespace {
 /// @brief Re-executes the program once with glibc's malloc on transparent huge pages
 /// (GLIBC_TUNABLES=glibc.malloc.hugetlb=1, glibc >= 2.35), unless the environment already
 /// sets that tunable or FEMO_NO_HUGEPAGES is set. Why: sparse grids, meshes and neighbour lists
-/// fault in hundreds of MB of fresh heap, and 2 MB pages cut those page faults about 500-fold
-/// (measured: the 13 UFU surfaces of a 30 WG phantom about 5 % faster, 9.5-10.0 -> 9.2-9.3 s,
-/// in alternating runs). A tunable is read only at process start, hence the exec; if it fails,
-/// femo goes on with 4 kB pages.
+/// fault in hundreds of MB of fresh heap, and 2 MB pages cut those page faults about 500-fold.
+/// A tunable is read only at process start, hence the exec; if it fails, femo goes on with
+/// 4 kB pages.
 void useHugePages(char** argv) {
     if (std::getenv("FEMO_NO_HUGEPAGES")) return;
     const char* current = std::getenv("GLIBC_TUNABLES");
@@ -108,8 +107,7 @@ int main(int argc, char** argv) {
     // A file-size limit (ulimit -f) must fail the write, which femo reports, not kill femo.
     std::signal(SIGXFSZ, SIG_IGN);
     // Sparse grids and neighbour lists are built and freed by the million: keep freed memory in
-    // the process instead of returning it to the kernel and faulting it in again (measured: the
-    // 13 UFU surfaces of a 30 WG phantom, 18.2 s -> 16.3 s, system time 3.3 s -> 1.9 s).
+    // the process instead of returning it to the kernel and faulting it in again.
     mallopt(M_MMAP_THRESHOLD, 32 << 20);
     mallopt(M_TRIM_THRESHOLD, 1 << 30);
     mallopt(M_TOP_PAD, 64 << 20);

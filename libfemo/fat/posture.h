@@ -56,15 +56,15 @@ struct PostureOptions {
     ///  - the stop on node motion: 0.25 mm (a tenth of the envelope's 2.5 mm voxel) instead of
     ///    0.05 mm, as the tail of a turn's equilibrium creeps at a few hundredths of a mm per step;
     ///  - 15 mm cells instead of 10: the turn moves a wall the insertion has already shaped, in
-    ///    one smooth bulge, and a third of the nodes factorise in a sixth of the time. On the
-    ///    30 WG model the two give the same margin (10.10 against 10.02 mm), fetus-to-skin change
-    ///    (-10.4 against -10.8 mm) and body volume (89.18 against 89.13 L); on 10 mm cells the
-    ///    standing twins crush an element beside the turning fundus (README, "The whole model").
+    ///    one smooth bulge, and a third of the nodes factorise far faster. On the 30 WG model the
+    ///    two give the same margin (10.10 against 10.02 mm), fetus-to-skin change (-10.4 against
+    ///    -10.8 mm) and body volume (89.18 against 89.13 L); on 10 mm cells the standing twins
+    ///    crush an element beside the turning fundus (README, "The whole model").
     body::InsertOptions insert = postureInsertDefaults();
     /// The standing settling of the fat layer (adipose material as femo fat). Its lattice is
     /// 10 mm: the settling is a load change on an already settled layer, and on the 30 WG model
     /// its largest envelope displacement differs by 1 % from the 8 mm lattice's (3.56 against
-    /// 3.59 mm; the mean 0.727 against 0.730 mm) at 45 % of the time (femo posture's report).
+    /// 3.59 mm; the mean 0.727 against 0.730 mm) and settles faster.
     FatOptions fat = postureFatDefaults();
     /// The posture the model is in (the fat's rest load), from its femo:posture.
     Posture from = Posture::Supine;
