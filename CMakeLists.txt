@@ -16,7 +16,7 @@ option(FEMO_BUILD_PEERS "Build the peer comparisons (CGAL) under bench/" OFF)
 # Unity builds: a stage's sources compiled as one unit. OpenVDB's and nlohmann-json's inline code
 # (the math maps' virtual functions, tree and accessor methods, json's serializer) is otherwise
 # optimised and emitted again in every unit: in the library's 92 objects, 12 of 18 MB of code were
-# such copies. One unit per stage halves the library's compile time (README, "Build time"). OFF
+# such copies. One unit per stage halves the library's compile time (docs/performance.md, "Build time and test time"). OFF
 # compiles each file on its own, for quick rebuilds of one file and for checking that every file
 # includes what it uses.
 option(FEMO_UNITY "Compile each stage's sources (and the command's) as one unit" ON)
@@ -25,10 +25,12 @@ set(FEMO_PCH_HEADER ${CMAKE_CURRENT_SOURCE_DIR}/cmake/femo_pch.h)
 set(FEMO_SANITIZE "" CACHE STRING
   "Sanitizers for every unit and link, e.g. address,undefined or thread (empty: none)")
 option(FEMO_BUILD_FUZZERS "Build the libFuzzer targets under fuzz/ (clang only)" OFF)
+set(FEMO_SANITIZE_OPT -O1 CACHE STRING
+  "Optimisation of a sanitizer build (-O1; -O0 compiles in less time, for the fuzz smoke run)")
 if(FEMO_SANITIZE)
   # -O1 and line tables only: readable stack traces, and a build that takes a fraction of -O3's
   # time with the instrumentation (the options come after the build type's -O3, so they win).
-  add_compile_options(-O1 -fsanitize=${FEMO_SANITIZE} -fno-omit-frame-pointer
+  add_compile_options(${FEMO_SANITIZE_OPT} -fsanitize=${FEMO_SANITIZE} -fno-omit-frame-pointer
                       $<IF:$<CXX_COMPILER_ID:Clang>,-gline-tables-only,-g1>)
   add_link_options(-fsanitize=${FEMO_SANITIZE})
   if(FEMO_SANITIZE MATCHES "thread")
@@ -50,7 +52,7 @@ if(FEMO_BUILD_FUZZERS)
   add_compile_options(-fsanitize=fuzzer-no-link)  # coverage for every unit, main() from the targets
 endif()
 # lld links the ~45 executables of a full build (tests, fuzz replays, the command) in a fraction
-# of ld.bfd's time (README, "Build time"); ld.bfd when the toolchain has no lld.
+# of ld.bfd's time (docs/performance.md, "Build time and test time"); ld.bfd when the toolchain has no lld.
 option(FEMO_LLD "Link with lld when the compiler accepts -fuse-ld=lld" ON)
 if(FEMO_LLD)
   include(CheckLinkerFlag)
@@ -62,6 +64,11 @@ endif()
 if(FEMO_PCH)
   add_compile_options(-Winvalid-pch)  # say so if a unit falls back to parsing the headers
 endif()
+# femo's own code (library, command, tests, benches, fuzz targets) compiles without a warning
+# under -Wall -Wextra; the third-party headers are system headers, whose warnings stay out. CI
+# makes a warning an error (.ci/run sets FEMO_WERROR for ./scripts/setup).
+option(FEMO_WERROR "Treat compiler warnings as errors" OFF)
+add_compile_options(-Wall -Wextra $<$<BOOL:${FEMO_WERROR}>:-Werror>)
 
 # Debian's OpenVDB ships its Find module outside CMake's default path.
 list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB)

@@ -1,4 +1,4 @@
-// The goals of the fat layer and the standing posture (README, "Fat layer and standing
+// The goals of the fat layer and the standing posture (docs/performance.md, "Fat layer and standing
 // posture"): on an inserted model (femo insert's model.vdb), the preset (default average):
 // stuffing + settling time, the worst dihedral angle, the fat volume against the preset's
 // sculpted target; then the standing rotation of 20 degrees: time, least wall margin, the

@@ -1,5 +1,5 @@
 // bench_pose SURFACES.vdb LANDMARKS.json
-// The goals of `femo pose` (README, "Fetal pose"), on a `femo mesh` surfaces.vdb and the
+// The goals of `femo pose` (docs/performance.md, "Fetal pose"), on a `femo mesh` surfaces.vdb and the
 // phantom's landmarks: the bone-heat weights of the fetal envelope (time, at the default 1 mm
 // solve voxel and on the full mesh), every preset under DQS and LBS (fetal volume change, organ
 // voxels crossing the posed envelope, inverted faces, self-intersections and their contact

@@ -1,5 +1,5 @@
 // The whole model's rasterization against a plain OpenVDB sparse labelling of the same level
-// sets, side by side in one run (README, "The whole model in one command").
+// sets, side by side in one run (docs/performance.md, "The whole model in one command").
 //
 //   bench_raster_whole MODEL.vdb [VOXEL_MM] [REPEATS]
 //     (MODEL.vdb: the model.vdb of `femo run`, of `femo insert`, fat or posture)

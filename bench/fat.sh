@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The goals of `femo fat` and `femo posture` (README, "Fat layer and standing posture"): the
+# The goals of `femo fat` and `femo posture` (docs/performance.md, "Fat layer and standing posture"): the
 # average preset on the default body with an inserted 30 WG UFU, then its standing posture.
 # Usage: bench/fat.sh [BUILD_DIR] [WORK_DIR]; prints one JSON line.
 set -euo pipefail

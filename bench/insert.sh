@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The goals of `femo insert` (README, "Insertion"): a 30 WG phantom UFU into the default body and
+# The goals of `femo insert` (docs/performance.md, "Insertion"): a 30 WG phantom UFU into the default body and
 # into the MakeHuman body (when ../shared/data/body has it), lattice cells of 20, 10 and 5 mm.
 # Usage: bench/insert.sh [BUILD_DIR] [WORK_DIR]; prints one JSON line per run.
 set -euo pipefail

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The goals of `femo run` (README, "The whole model in one command"): the default model from
+# The goals of `femo run` (docs/performance.md, "The whole model in one command"): the default model from
 # nothing to its exports, a second run with nothing changed, and a run where only the export
 # frequency changed. Usage: bench/pipeline.sh [BUILD_DIR] [WORK_DIR]; prints one JSON line.
 set -euo pipefail

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The goals of `femo pose` (README, "Fetal pose") on the 30 WG phantom's `femo mesh` output.
+# The goals of `femo pose` (docs/performance.md, "Fetal pose") on the 30 WG phantom's `femo mesh` output.
 # Usage: bench/pose.sh [BUILD_DIR] [WORK_DIR]; prints one JSON line.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"

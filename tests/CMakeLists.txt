@@ -2,7 +2,7 @@
 find_package(GTest REQUIRED)
 # The tests' own units at -O1 (after the build type's -O3, so it wins): their work runs in the
 # library, which keeps -O3, and -O1 compiles these template-heavy units in about half the time
-# (README, "Build time").
+# (docs/performance.md, "Build time and test time").
 add_compile_options(-O1)
 include(GoogleTest)
 
@@ -24,7 +24,7 @@ list(FILTER FEMO_TEST_SOURCES EXCLUDE REGEX "test_support\\.cpp$")  # the helper
 femo_filter_sources(FEMO_TEST_SOURCES)
 # With FEMO_UNITY the test files share one executable, compiled six files per unit: each
 # file's GoogleTest, OpenVDB and json code is then optimised once per unit rather than once per
-# file, and one link replaces 33 (README, "Build time"). The CTest names are the same either way.
+# file, and one link replaces 33 (docs/performance.md, "Build time and test time"). The CTest names are the same either way.
 if(FEMO_UNITY)
   set(FEMO_TEST_TARGETS femo_tests)
   add_executable(femo_tests ${FEMO_TEST_SOURCES})

@@ -1,4 +1,4 @@
-// Determinism (issue 15): the same inputs and options give the same bytes with one worker thread
+// Determinism: the same inputs and options give the same bytes with one worker thread
 // and with two (`femo --threads`), for every step of the method: phantom, mesh, rasterize and
 // export as commands, and body, pose, insert, fat, posture and the assembled model through one
 // pipeline. Reports are compared without their timings and memory figures, everything else
@@ -152,7 +152,9 @@ TEST(Determinism, EveryPipelineStepGivesTheSameBytesWithOneAndTwoThreads) {
     std::ofstream(pipeline) << json{
         {"femo_pipeline", 1},
         {"name", "determinism"},
-        {"inputs", {{"phantom", {{"ga", 30}, {"seed", 3}}}}},
+        // The youngest MRI phantom with a 1 mm truth: every step runs, on the least data.
+        {"inputs",
+         {{"phantom", {{"ga", 24}, {"seed", 3}, {"truth-voxel", 1.0}, {"truth-max-voxel", 1.0}}}}},
         {"body", {{"voxel", 4.0}}},
         {"steps",
          {{{"step", "mesh"}, {"labels", "10-28"}, {"voxel", 2.0}},

@@ -330,7 +330,9 @@ TEST(TetFem, HangingBarMatchesTheAnalyticDeflection) {
     EXPECT_NEAR(sum / n, expected, 0.02 * expected);
     // Fixed nodes do not move; without any fixed node the system is refused.
     for (std::size_t i = 0; i < x.size(); ++i)
-        if (fixed[i]) EXPECT_EQ(x[i], s.mesh.points[i]);
+        if (fixed[i]) {
+            EXPECT_EQ(x[i], s.mesh.points[i]);
+        }
     EXPECT_THROW(sim::settleUnderLoad(s.mesh, std::vector<std::uint8_t>(fixed.size(), 1),
                                       Vec3d(0, 0, -9810.0), o),
                  InvalidInput);
@@ -359,8 +361,10 @@ TEST(FatRegions, LandmarksSplitTheBody) {
 TEST(FatCli, LayersTheDefaultBodyAndRefusesBadInput) {
     test::ScratchDir dir("fat-cli");
     const std::string body = dir.file("body"), out = dir.file("fat");
-    ASSERT_EQ(test::runFemo("-q body --out " + body).status, 0);
-    auto r = test::runFemo("-q fat " + body + " --preset average --out " + out);
+    // A 4 mm body level set and a 10 mm stuffing lattice keep the command's run short; the
+    // layer's accuracy is tested on the library above.
+    ASSERT_EQ(test::runFemo("-q body --voxel 4 --out " + body).status, 0);
+    auto r = test::runFemo("-q fat " + body + " --preset average --lattice 10 --out " + out);
     ASSERT_EQ(r.status, 0) << r.err;
     for (const char* f : {"model.vdb", "envelope.ply", "fat.vtu", "report.json"})
         EXPECT_TRUE(std::filesystem::exists(out + "/" + f)) << f;

@@ -123,10 +123,11 @@ TEST(Armature, BonesFollowTheLandmarksAndTheHierarchy) {
     for (int j = 0; j < kBoneCount; ++j) {
         // Each bone pivots where its parent ends or starts (the joint it shares).
         const int p = kBones[j].parent;
-        if (p >= 0)
+        if (p >= 0) {
             EXPECT_TRUE((a.bones[j].joint - a.bones[p].end).norm() < 1e-12 ||
                         (a.bones[j].joint - a.bones[p].joint).norm() < 1e-12)
                 << kBones[j].name;
+        }
         EXPECT_NEAR(a.bones[j].frame.determinant(), 1.0, 1e-12);
         EXPECT_NEAR(
             (a.bones[j].frame.transpose() * a.bones[j].frame - Eigen::Matrix3d::Identity()).norm(),
@@ -437,7 +438,7 @@ TEST(Gltf, TheFileValidatesAndRoundTripsAPose) {
 
 /// A UFU around the stick fetus: an ellipsoidal cavity (fluid), a wall shell, a placenta at the
 /// fundus, a cord from it to the fetal belly, disjoint; stamped as `femo mesh` stamps its grids.
-openvdb::GridPtrVec stickUfu(const io::Landmarks& lm, double semiZ = 150) {
+openvdb::GridPtrVec stickUfu(const io::Landmarks& lm, double semiZ = 150, double voxel = 1.0) {
     const TissueTable& table = TissueTable::builtin();
     const auto stamp = [&](openvdb::FloatGrid::Ptr g, int id) {
         g->setName(table.nameOf(id));
@@ -453,7 +454,7 @@ openvdb::GridPtrVec stickUfu(const io::Landmarks& lm, double semiZ = 150) {
     const Vec3d site = centre + Vec3d(70, 0, 0.75 * semiZ);
     const shape::ShapePtr placenta = shape::intersect({shape::sphere(site, 35), cavity});
     const shape::ShapePtr cord = shape::capsule(site, lm.at("t10") + Vec3d(0, -18, -15), 4);
-    const double v = 1.0;
+    const double v = voxel;
     openvdb::GridPtrVec out;
     out.push_back(stamp(
         shape::levelSetOfShape(*shape::subtract(shape::offset(cavity, 8), {cavity}), v, 3.f), 10));
@@ -473,13 +474,15 @@ openvdb::GridPtrVec stickUfu(const io::Landmarks& lm, double semiZ = 150) {
     return out;
 }
 
+/// The command's tests read the stick UFU at 2 mm voxels: the command's work is the library's,
+/// tested at 1 mm above, and every run costs an eighth as much.
 struct UfuFiles {
     test::ScratchDir dir{"pose_ufu"};
     std::string vdb, landmarks;
     UfuFiles() {
         vdb = dir.file("surfaces.vdb");
         landmarks = dir.file("landmarks.json");
-        io::writeVdb(vdb, stickUfu(stickLandmarks()));
+        io::writeVdb(vdb, stickUfu(stickLandmarks(), 150, 2.0));
         io::writeLandmarks(landmarks, stickLandmarks());
     }
 };

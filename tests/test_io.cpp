@@ -1,4 +1,4 @@
-// Foundation tests (issue 2): transforms, label images, meshes, landmarks, .vdb files,
+// Foundation tests: transforms, label images, meshes, landmarks, .vdb files,
 // level sets of labels, inspect/slice and the one-line errors.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -164,7 +164,7 @@ TEST(TissueTable, BuiltinHasDesignIds) {
     EXPECT_EQ(t.byId(1)->name, "maternal_body");
     EXPECT_EQ(t.byId(45)->name, "fetus2_lungs");
     EXPECT_FALSE(t.byId(12)->standIn.empty());  // amniotic fluid has a documented stand-in
-    // Priority rule of issue 5: organs > fetal body > fluid/cord > placenta > wall > fat > body.
+    // The priority rule: organs > fetal body > fluid/cord > placenta > wall > fat > body.
     EXPECT_GT(t.priorityOf(21), t.priorityOf(20));
     EXPECT_GT(t.priorityOf(20), t.priorityOf(12));
     EXPECT_GT(t.priorityOf(13), t.priorityOf(11));

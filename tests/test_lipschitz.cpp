@@ -1,4 +1,4 @@
-// The Lipschitz bounds of the implicit shapes (issue 15). The phantom's and the body's samplers
+// The Lipschitz bounds of the implicit shapes. The phantom's and the body's samplers
 // skip a whole block when |distance(centre)| > L * radius, which is sound only if no shape's
 // value changes faster than its declared L. Measured here on dense grids that reach far outside
 // each shape (where first-order distance estimates such as the superquadric's are least exact),
@@ -93,7 +93,7 @@ TEST(ShapeLipschitz, NoShapeChangesFasterThanItsDeclaredBound) {
         const double measured = measuredLipschitz(*shape, farRegion(*shape), 48);
         RecordProperty(name, std::to_string(measured));
         std::printf("lipschitz %-28s measured %.4f declared %.1f\n", name.c_str(), measured,
-                    shape->lipschitz());                        // the README's figures
+                    shape->lipschitz());                        // docs/performance.md's figures
         EXPECT_LE(measured, shape->lipschitz() * (1.0 + 1e-4))  // finite-difference rounding
             << name << ": measured " << measured << ", declared " << shape->lipschitz();
         // Exact distances are 1-Lipschitz and attain it (a distance grows at unit rate).

@@ -81,7 +81,9 @@ TEST_P(MriBiometry, WithinChartBandsAndLandmarksInside) {
         const Vec3d p =
             bb.min() + Vec3d((i * 37 % 101) / 100.0, (i * 53 % 97) / 96.0, (i * 71 % 89) / 88.0) *
                            bb.extents();
-        if (body->shape->distance(p) < 0.0) EXPECT_LT(wall->shape->distance(p), 0.0);
+        if (body->shape->distance(p) < 0.0) {
+            EXPECT_LT(wall->shape->distance(p), 0.0);
+        }
     }
 }
 

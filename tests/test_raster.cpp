@@ -424,8 +424,9 @@ TEST(Raster, ModelFromGridsAndMeshFolder) {
     const std::string bad = dir.file("bad");
     std::filesystem::create_directories(bad);
     io::writeMesh(bad + "/placenta.ply", open);
-    EXPECT_THAT([&] { raster::loadModel(bad, TissueTable::builtin(), lo); },
-                throwsAbout(bad + "/placenta.ply", "mesh is not closed (3 boundary edges"));
+    EXPECT_THAT(
+        [&] { raster::loadModel(bad, TissueTable::builtin(), lo); },
+        throwsAbout<TopologyError>(bad + "/placenta.ply", "mesh is not closed (3 boundary edges"));
     EXPECT_THAT([&] { raster::loadModel(dir.file("meshes/none.vdb"), TissueTable::builtin(), lo); },
                 throwsAbout<IoError>(dir.file("meshes/none.vdb"), "no such file"));
 }

@@ -1,4 +1,4 @@
-// Reliability (issue 15). The defects found by trying femo as a new user: files cut short are
+// Reliability: files cut short are
 // refused (not read as zeros), third-party messages do not reach the terminal, a mistyped
 // command is named. The resource limits: headers claiming absurd sizes are refused before
 // anything is allocated. Crash safety: a killed or failed write leaves no file under the final

@@ -623,8 +623,11 @@ TEST(Sim, IterativeSolversReachTheDirectEquilibrium) {
         for (std::size_t n = 0; n < xd.size(); ++n) diff = std::max(diff, (xd[n] - xi[n]).length());
         EXPECT_LT(diff, 1e-4) << int(kind);
         EXPECT_GT(ri.linearIterations, 0);
-        if (kind == LinearSolverKind::MultigridCG) EXPECT_EQ(ri.factorisations, 0);
-        if (kind == LinearSolverKind::CholmodCG) EXPECT_LT(ri.factorisations, rd.factorisations);
+        if (kind == LinearSolverKind::MultigridCG) {
+            EXPECT_EQ(ri.factorisations, 0);
+        } else {
+            EXPECT_LT(ri.factorisations, rd.factorisations);
+        }
     }
 }
 

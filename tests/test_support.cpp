@@ -47,7 +47,12 @@ static std::string slurp(const std::string& path) {
 RunResult runFemo(const std::string& args) {
     ScratchDir capture("run");
     const std::string out = capture.file("out"), err = capture.file("err");
-    const std::string cmd = std::string(FEMO_EXE) + " --quiet " + args + " >" + out + " 2>" + err;
+    // Appended piece by piece: GCC 12's -Warray-bounds misreads the inlined copies of a chain of
+    // operator+ on a literal (GCC bug 105651).
+    std::string cmd = FEMO_EXE;
+    for (const std::string& part :
+         {std::string(" --quiet "), args, std::string(" >"), out, std::string(" 2>"), err})
+        cmd.append(part);
     RunResult r;
     const int raw = std::system(cmd.c_str());
     r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : 128 + WTERMSIG(raw);

@@ -414,8 +414,12 @@ TEST(Reconstruct, BadInputIsReportedNotCrashed) {
             EXPECT_FALSE(s.error.empty());
             EXPECT_FALSE(s.levelSet);
         }
-        if (s.label == 21) EXPECT_NE(s.error.find("single-voxel"), std::string::npos) << s.error;
-        if (s.label == 22) EXPECT_NE(s.error.find("k + 1"), std::string::npos) << s.error;
+        if (s.label == 21) {
+            EXPECT_NE(s.error.find("single-voxel"), std::string::npos) << s.error;
+        }
+        if (s.label == 22) {
+            EXPECT_NE(s.error.find("k + 1"), std::string::npos) << s.error;
+        }
     }
     surface::ReconstructOptions big;
     big.neighbours = 100000;

@@ -180,9 +180,10 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "femo: error: %s\n",
                      file.empty() ? e.reason().c_str() : (file + ": " + e.reason()).c_str());
         return dynamic_cast<const femo::ParameterError*>(&e) ? 2 : 1;
-    } catch (const femo::UsageError& e) {
-        std::fprintf(stderr, "femo: error: %s\n", e.what());
-        return 2;
+    } catch (const femo::Interrupted& e) {
+        // The shell's status of a command stopped by SIGINT: 128 + 2.
+        std::fprintf(stderr, "femo: %s\n", e.what());
+        return 130;
     } catch (const femo::Error& e) {
         std::fprintf(stderr, "femo: error: %s\n", e.what());
         return 1;

@@ -21,20 +21,20 @@ struct RenderArgs {
 };
 
 void run(const CLI::App* cmd, RenderArgs a) {
-    if (io::extensionOf(a.out) != ".png") throw UsageError(a.out, "must end in .png");
+    if (io::extensionOf(a.out) != ".png") throw ParameterError(a.out, "must end in .png");
     try {
         a.options.cut = io::parseRenderCut(a.cut);
     } catch (const InvalidInput& e) {
-        throw UsageError(flagName(cmd, e.file()), e.reason());
+        throw ParameterError(flagName(cmd, e.file()), e.reason());
     }
     if (a.view != "coronal" && a.view != "sagittal" && a.view != "axial") {
         try {
             io::parseRenderView(a.view);
         } catch (const InvalidInput&) {
-            throw UsageError("--view",
-                             "must be front, back, left, right, side, coronal, "
-                             "sagittal or axial, not '" +
-                                 a.view + "'");
+            throw ParameterError("--view",
+                                 "must be front, back, left, right, side, coronal, "
+                                 "sagittal or axial, not '" +
+                                     a.view + "'");
         }
     }
     io::requireFile(a.model);

@@ -47,13 +47,13 @@ class SolverError : public Error {
 class TopologyError : public Error {
     using Error::Error;
 };
-/// Bad command-line usage (exit status 2).
-class UsageError : public Error {
-    using Error::Error;
-};
-/// The user interrupted a long operation.
-class Interrupted : public Error {
-    using Error::Error;
+/// @brief The user interrupted a long operation (Ctrl-C). Not an Error: code that recovers
+/// from a bad file with `catch (const Error&)` must not swallow an interruption.
+class Interrupted : public std::runtime_error {
+  public:
+    /// @param where what was running (a step's folder, or empty)
+    explicit Interrupted(const std::string& where = "", const std::string& reason = "interrupted")
+        : std::runtime_error(where.empty() ? reason : where + ": " + reason) {}
 };
 
 }  // namespace femo

@@ -10,9 +10,9 @@
 /// (10 %) of its vertices: the spine, which is then skinned with weights by its distance to
 /// each bone (inverse fourth power, Shepard 1968) so that it bends with the trunk. Why not
 /// blend the compact organs: two bones' motions differ by millimetres across a heart-sized
-/// organ, and a blend spreads that over it (measured: the heart 19 -> 29 ml under the extended
-/// preset, 19 -> 24 ml with the skin weights of its nearest envelope vertices, which a fused
-/// chin and arms also drag along). Where the skinned envelope folds away from a rigid organ,
+/// organ, and a blend spreads that over it and changes its volume (the skin weights of its
+/// nearest envelope vertices also carry a fused chin's and arms' motion into it). Where the
+/// skinned envelope folds away from a rigid organ,
 /// the organ is clipped to it (reported).
 ///
 /// Cavity. The amniotic cavity is the uterine wall's interior minus the placenta, i.e. the union

@@ -72,8 +72,9 @@ Vec3d placentaDirection(PlacentaSite s) {
 }
 
 Mat3d presentationRotation(Presentation p) {
-    Vec3d xf, yf, zf;
+    // Cephalic unless another presentation is named (the switch covers every enumerator).
     const double c = std::cos(M_PI / 6.0), s = std::sin(M_PI / 6.0);
+    Vec3d zf(0, 0, -1), yf(c, -s, 0);
     switch (p) {
         case Presentation::Cephalic:  // vertex down, back to the mother's left-anterior (LOA)
             zf = Vec3d(0, 0, -1);
@@ -88,8 +89,7 @@ Mat3d presentationRotation(Presentation p) {
             yf = Vec3d(0, -1, 0);
             break;
     }
-    xf = yf.cross(zf);
-    return matrixFromColumns(xf, yf, zf);
+    return matrixFromColumns(yf.cross(zf), yf, zf);
 }
 
 void addTissue(Phantom& ph, const TissueTable& table, int id, ShapePtr shape) {

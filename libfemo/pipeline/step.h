@@ -67,7 +67,11 @@ class Step {
   protected:
     Step() = default;
     Param& param(std::string key, ParamTarget target, std::string help) {
-        params_.push_back(Param{std::move(key), target, std::move(help)});
+        Param p;
+        p.key = std::move(key);
+        p.target = target;
+        p.help = std::move(help);
+        params_.push_back(std::move(p));
         return params_.back();
     }
 

@@ -122,11 +122,11 @@ Model modelFromMeshFolder(const std::string& dir, const TissueTable& table,
         auto mesh = std::make_shared<TriangleMesh>(io::readMesh(path));
         const MeshReport report = analyzeMesh(*mesh);
         if (!report.closed) {
-            throw InvalidInput(path,
-                               "mesh is not closed (" + std::to_string(report.boundaryEdges) +
-                                   " boundary edges, " + std::to_string(report.nonManifoldEdges) +
-                                   " non-manifold, " + std::to_string(report.inconsistentEdges) +
-                                   " inconsistently oriented)");
+            throw TopologyError(path,
+                                "mesh is not closed (" + std::to_string(report.boundaryEdges) +
+                                    " boundary edges, " + std::to_string(report.nonManifoldEdges) +
+                                    " non-manifold, " + std::to_string(report.inconsistentEdges) +
+                                    " inconsistently oriented)");
         }
         auto ls = levelSetFromMesh(*mesh, voxel, options.halfWidthVoxels);
         ls->setName(tissue->name);

@@ -62,7 +62,7 @@ Model modelFromGrids(const openvdb::GridPtrVec& grids, const TissueTable& table,
 /// @brief Tissues of a folder of closed meshes <tissue>.ply (.obj, .stl), each turned into a
 /// level set (femo::levelSetFromMesh). Files whose name is not a tissue are skipped with a
 /// warning.
-/// @throw femo::InvalidInput if a mesh is not closed
+/// @throw femo::TopologyError if a mesh is not closed
 Model modelFromMeshFolder(const std::string& dir, const TissueTable& table,
                           const ModelLoadOptions& options = {},
                           std::vector<std::string>* warnings = nullptr);

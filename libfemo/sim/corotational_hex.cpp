@@ -506,8 +506,8 @@ void CorotationalSolver::factorise(const Eigen::SparseMatrix<double>& A, StepRep
             f.ldlt.analyzePattern(A);
         } else {
             useSerialBlas();
-            // METIS nested dissection: on the body lattices it factorises ~10 % faster than
-            // CHOLMOD's default choice (AMD first); measured in bench_insert.
+            // METIS nested dissection: less fill on the body lattices than CHOLMOD's default
+            // choice (AMD first).
             auto& cc = f.cholmod.cholmod();
             cc.nmethods = 1;
             cc.method[0].ordering = CHOLMOD_METIS;

@@ -288,9 +288,9 @@ std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::u
                         trial[i][a] = x[i][a] + step * dx[d];
             if (minJacobianAt(trial) > o.minJacobian) break;
             if (half == 8)
-                throw SolverError("fat settling",
-                                  "every step inverts an element (the load is "
-                                  "too large for the layer's stiffness)");
+                throw TopologyError("fat settling",
+                                    "every step inverts an element (the load is "
+                                    "too large for the layer's stiffness)");
             step *= 0.5;
             ++rep.lineSearchHalvings;
         }

@@ -72,7 +72,8 @@ struct TetFemReport {
 /// @return the equilibrium positions, one per node
 /// @throw femo::InvalidInput for options out of range, a size mismatch, an inverted rest
 /// element or no free node; femo::SolverError from a factorisation or solve (nothing fixed:
-/// singular), or if a step cannot avoid inverting an element; femo::Interrupted
+/// singular); femo::TopologyError if a step cannot avoid inverting an element (as the hex
+/// solver's inverted element); femo::Interrupted
 std::vector<openvdb::Vec3d> settleUnderLoad(const TetMesh& mesh,
                                             const std::vector<std::uint8_t>& fixed,
                                             const openvdb::Vec3d& gravityMmS2,

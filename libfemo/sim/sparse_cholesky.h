@@ -14,9 +14,8 @@ namespace femo::sim {
 /// @brief Runs the BLAS under CHOLMOD's supernodal factorisation on one thread (OpenBLAS,
 /// looked up at run time: it is loaded only through CHOLMOD; other BLAS are left as they are).
 /// Threaded OpenBLAS factorises dense fronts in blocks that depend on its thread count, so the
-/// same system gave solutions differing in the last digits with 1 and 2 threads; serial BLAS
-/// makes every FEM result independent of the thread count (measured cost on the 30 WG
-/// insertion: about 1 s of 25, README). Called by every CHOLMOD factorisation in femo; idempotent.
+/// last digits of a solution would depend on it; serial BLAS makes every FEM result independent
+/// of the thread count. Called by every CHOLMOD factorisation in femo; idempotent.
 void useSerialBlas();
 
 /// @brief Factorise once, solve many times. Every factorisation and solve is checked.

@@ -46,7 +46,7 @@ struct PssParameters {
     double support = 10.0;  ///< Wendland support h, mm (> 0)
     /// lambda: 0 = simple PSS, 1 = Hermite PSS, in between interpolates; 0.5 cancels their
     /// opposite curvature biases (see above) and gives the lowest RMS distance on the analytic
-    /// shapes of bench_surface (see README).
+    /// shapes of bench_surface (see docs/performance.md).
     double hermite = 0.5;
     int maxSteps = 5;       ///< projection iterations (>= 1)
     float epsilon = 1e-3f;  ///< projection stops when |f| is below this, mm

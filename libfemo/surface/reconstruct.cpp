@@ -324,7 +324,6 @@ std::map<int, int> nestingParents(const openvdb::Int32Grid& labels, const Tissue
             const std::int64_t denom = total[u] - own;
             if (denom <= 0) continue;
             int best = 0;
-            double bestFrac = 0.0;
             for (int t : present) {
                 if (t == u || du.count(t) || table.priorityOf(t) >= table.priorityOf(u)) continue;
                 std::set<int> group = descendants(t);
@@ -339,10 +338,8 @@ std::map<int, int> nestingParents(const openvdb::Int32Grid& labels, const Tissue
                 // an outer label's group holds the inner ones, so "most faces" would pick the
                 // outermost.
                 const double frac = double(faces) / double(denom);
-                if (frac >= 0.5 && (best == 0 || table.priorityOf(t) > table.priorityOf(best))) {
-                    bestFrac = frac;
+                if (frac >= 0.5 && (best == 0 || table.priorityOf(t) > table.priorityOf(best)))
                     best = t;
-                }
             }
             if (best != 0) next[u] = best;
         }
