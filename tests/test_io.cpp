@@ -843,3 +843,16 @@ TEST(Cli, InspectVdbJsonHasGridsAndLabelVolumes) {
     const auto text = runFemo("inspect " + dir.file("l.vdb"));
     EXPECT_NE(text.out.find("fetal_body"), std::string::npos);
 }
+    // With --help too, and after a global flag's value: the word is named, not the help shown.
+    for (const char* args :
+         {"nosuchcommand --help", "--threads 2 nosuchcommand", "-q nosuchcommand -h"}) {
+        r = runFemo(args);
+        EXPECT_EQ(r.status, 2) << args;
+        EXPECT_EQ(r.out, "") << args;
+        EXPECT_EQ(
+            r.err.rfind("femo: error: nosuchcommand: unknown command (commands: inspect, ", 0), 0u)
+            << args << ": " << r.err;
+    }
+    r = runFemo("inspect --help");  // a known command's help is still help
+    EXPECT_EQ(r.status, 0) << r.err;
+    EXPECT_NE(r.out.find("inspect"), std::string::npos) << r.out;

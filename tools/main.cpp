@@ -100,6 +100,32 @@ void limitThreads(int n) {
     control = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
                                                     static_cast<std::size_t>(n));
 }
+
+/// @brief When no command was recognised: the first word of @a argv that is neither a global
+/// flag nor a global flag's value (a mistyped command), or empty.
+std::string unknownCommand(const CLI::App& app, int argc, char** argv) {
+    if (!app.get_subcommands().empty()) return {};
+    for (int i = 1; i < argc; ++i) {
+        const std::string arg = argv[i];
+        if (arg == "--tissues" || arg == "--threads") {
+            ++i;
+            continue;
+        }
+        if (arg.empty() || arg[0] == '-') continue;
+        return arg;
+    }
+    return {};
+}
+
+/// @brief Say that @a name is not a command and list the commands; @return the exit status, 2.
+int reportUnknownCommand(const std::string& name) {
+    std::string names;
+    for (const auto& entry : femo::tools::commandRegistry())
+        names += (names.empty() ? "" : ", ") + entry.name;
+    std::fprintf(stderr, "femo: error: %s: unknown command (commands: %s)\n", name.c_str(),
+                 names.c_str());
+    return 2;
+}
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -134,30 +160,21 @@ int main(int argc, char** argv) {
     try {
         app.parse(argc, argv);
     } catch (const CLI::CallForHelp& e) {
+        // `femo nosuch --help`: CLI11 answers the help before it objects to the word.
+        const std::string unknown = unknownCommand(app, argc, argv);
+        if (!unknown.empty()) return reportUnknownCommand(unknown);
         return app.exit(e);
     } catch (const CLI::CallForAllHelp& e) {
+        const std::string unknown = unknownCommand(app, argc, argv);
+        if (!unknown.empty()) return reportUnknownCommand(unknown);
         return app.exit(e);
     } catch (const CLI::CallForVersion& e) {
         return app.exit(e);
     } catch (const CLI::ParseError& e) {
         // A mistyped command: say so and list the commands (CLI11 says "A subcommand is
         // required" or "The following arguments were not expected").
-        if (app.get_subcommands().empty()) {
-            for (int i = 1; i < argc; ++i) {
-                const std::string arg = argv[i];
-                if (arg == "--tissues") {
-                    ++i;
-                    continue;
-                }
-                if (arg.empty() || arg[0] == '-') continue;
-                std::string names;
-                for (const auto& entry : registry)
-                    names += (names.empty() ? "" : ", ") + entry.name;
-                std::fprintf(stderr, "femo: error: %s: unknown command (commands: %s)\n",
-                             arg.c_str(), names.c_str());
-                return 2;
-            }
-        }
+        const std::string unknown = unknownCommand(app, argc, argv);
+        if (!unknown.empty()) return reportUnknownCommand(unknown);
         // Bad usage: one line and the usage of the (sub)command, exit 2.
         std::fprintf(stderr, "femo: error: %s\n", e.what());
         const CLI::App* failing = &app;
