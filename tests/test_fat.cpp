@@ -14,6 +14,7 @@
 #include "libfemo/core/error.h"
 #include "libfemo/core/mesh.h"
 #include "libfemo/core/metadata.h"
+#include "libfemo/core/wendland.h"
 #include "libfemo/fat/body_regions.h"
 #include "libfemo/fat/fat_layer.h"
 #include "libfemo/fat/posture.h"
@@ -80,12 +81,13 @@ fat::FatOptions unsettled() {
 }  // namespace
 
 TEST(Fat, WendlandProfileIsExact) {
-    EXPECT_DOUBLE_EQ(fat::wendland(0.0), 1.0);
-    EXPECT_DOUBLE_EQ(fat::wendland(0.5), std::pow(0.5, 4) * 3.0);
-    EXPECT_DOUBLE_EQ(fat::wendland(1.0), 0.0);
-    EXPECT_DOUBLE_EQ(fat::wendland(1.7), 0.0);
+    EXPECT_DOUBLE_EQ(femo::wendlandC2(0.0), 1.0);
+    EXPECT_DOUBLE_EQ(femo::wendlandC2(0.5), std::pow(0.5, 4) * 3.0);
+    EXPECT_DOUBLE_EQ(femo::wendlandC2(1.0), 0.0);
+    EXPECT_DOUBLE_EQ(femo::wendlandC2(1.7), 0.0);
     // Monotone decreasing on [0, 1].
-    for (double t = 0.0; t < 1.0; t += 0.05) EXPECT_GT(fat::wendland(t), fat::wendland(t + 0.05));
+    for (double t = 0.0; t < 1.0; t += 0.05)
+        EXPECT_GT(femo::wendlandC2(t), femo::wendlandC2(t + 0.05));
 }
 
 TEST(Fat, StrokeDisplacesTheSurfaceByTheWendlandProfile) {
@@ -99,7 +101,7 @@ TEST(Fat, StrokeDisplacesTheSurfaceByTheWendlandProfile) {
         const Vec3d d(std::sin(th), 0.0, std::cos(th));
         // The vertex at polar angle th of the offset sphere moves radially by alpha w(chord / r).
         const double chord = 2.0 * Ro * std::sin(th / 2.0);
-        const double expected = Ro + alpha * fat::wendland(chord / r);
+        const double expected = Ro + alpha * femo::wendlandC2(chord / r);
         EXPECT_NEAR(radiusAlong(*res.envelope, d), expected, 0.25) << deg << " deg";
     }
 }

@@ -367,7 +367,31 @@ TEST(PoseFile, EulerAndAxisAngleAgreeAndBadKeysAreNamed) {
     } catch (const IoError& e) {
         EXPECT_NE(e.reason().find("bones.tail"), std::string::npos) << e.reason();
     }
-    EXPECT_THROW(poseFromJson(nlohmann::json::parse(R"({"bone": {}})"), "p"), IoError);
+    // An unknown key is named with the keys the object may hold (io::requireKnownKeys).
+    try {
+        poseFromJson(nlohmann::json::parse(R"({"bone": {}})"), "p");
+        FAIL();
+    } catch (const InvalidInput& e) {
+        EXPECT_EQ(e.reason(),
+                  "unknown key 'bone' (keys: presentation, bones, root, notes, source, "
+                  "convention)");
+    }
+    try {
+        poseFromJson(nlohmann::json::parse(R"({"root": {"euler_xyz_deg": [0, 0, 0], "shift": 1}})"),
+                     "p");
+        FAIL();
+    } catch (const InvalidInput& e) {
+        EXPECT_EQ(e.reason(),
+                  "root: unknown key 'shift' (keys: euler_xyz_deg, axis_angle_deg, "
+                  "translation_mm)");
+    }
+    // A point that is not three finite numbers is a malformed file (io::vec3FromJson).
+    try {
+        poseFromJson(nlohmann::json::parse(R"({"root": {"translation_mm": [0, "1", 0]}})"), "p");
+        FAIL();
+    } catch (const IoError& e) {
+        EXPECT_EQ(e.reason(), "root.translation_mm: must be an array of 3 finite numbers");
+    }
     EXPECT_THROW(poseFromJson(nlohmann::json::parse(R"({"presentation": "sideways"})"), "p"),
                  IoError);
     for (const auto& name : presetNames()) EXPECT_NO_THROW(readPreset(name)) << name;

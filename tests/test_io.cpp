@@ -516,7 +516,7 @@ TEST(Landmarks, FemoJsonAndSlicerMarkups) {
     writeText(dir.file("nonnum.json"), R"({"landmarks": {"a": [1, "x", 3]}})");
     EXPECT_THAT([&] { femo::io::readLandmarks(dir.file("nonnum.json")); },
                 throwsAbout<femo::IoError>(dir.file("nonnum.json"),
-                                           "landmark 'a' is not three numbers [x, y, z]"));
+                                           "landmark 'a': must be an array of 3 finite numbers"));
 }
 
 TEST(Vdb, SeveralGridsWithMetadataListedByVdbPrint) {

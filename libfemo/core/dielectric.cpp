@@ -13,22 +13,11 @@
 #include <sstream>
 
 #include "libfemo/core/error.h"
+#include "text.h"
 
 namespace femo {
 
 namespace {
-
-std::string lower(std::string s) {
-    for (auto& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-    return s;
-}
-
-std::string trim(const std::string& s) {
-    const auto b = s.find_first_not_of(" \t\r\n");
-    if (b == std::string::npos) return {};
-    const auto e = s.find_last_not_of(" \t\r\n");
-    return s.substr(b, e - b + 1);
-}
 
 std::vector<std::string> splitTabs(const std::string& line) {
     std::vector<std::string> out;

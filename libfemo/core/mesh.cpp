@@ -103,6 +103,12 @@ MeshReport analyzeMesh(const TriangleMesh& mesh) {
     return r;
 }
 
+std::vector<openvdb::Vec3d> toVec3d(const std::vector<openvdb::Vec3s>& points) {
+    std::vector<openvdb::Vec3d> out(points.size());
+    for (std::size_t i = 0; i < points.size(); ++i) out[i] = openvdb::Vec3d(points[i]);
+    return out;
+}
+
 TriangleMesh meshFromLevelSet(const openvdb::FloatGrid& grid, double isovalue) {
     std::vector<openvdb::Vec3s> points;
     std::vector<openvdb::Vec3I> triangles;

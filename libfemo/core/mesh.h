@@ -37,6 +37,10 @@ struct MeshReport {
     int genus() const { return closed && components == 1 ? (2 - eulerCharacteristic) / 2 : -1; }
 };
 
+/// @brief @a points in double precision (a mesh's vertices for the double-precision geometry of
+/// the later stages).
+std::vector<openvdb::Vec3d> toVec3d(const std::vector<openvdb::Vec3s>& points);
+
 /// @brief Topology, area and enclosed volume of @a mesh.
 MeshReport analyzeMesh(const TriangleMesh& mesh);
 

@@ -585,8 +585,7 @@ namespace {
 class ClosestPointSearch {
   public:
     explicit ClosestPointSearch(const TriangleMesh& m)
-        : mesh_(m), verts_(m.points.size()), faces_(m.points.size()) {
-        for (std::size_t i = 0; i < verts_.size(); ++i) verts_[i] = Vec3d(m.points[i]);
+        : mesh_(m), verts_(toVec3d(m.points)), faces_(m.points.size()) {
         for (std::size_t f = 0; f < m.triangles.size(); ++f)
             for (int k = 0; k < 3; ++k) faces_[m.triangles[f][k]].push_back(std::uint32_t(f));
         if (!verts_.empty()) index_.emplace(verts_);

@@ -15,10 +15,12 @@
 
 #include "libfemo/body/insertion.h"
 #include "libfemo/core/error.h"
+#include "libfemo/core/mesh.h"
 #include "libfemo/core/mesh_quality.h"
 #include "libfemo/core/metadata.h"
 #include "libfemo/core/progress.h"
 #include "libfemo/core/tissue.h"
+#include "libfemo/core/wendland.h"
 #include "libfemo/fat/body_regions.h"
 
 namespace femo::fat {
@@ -44,12 +46,6 @@ namespace {
 double sampleAt(const openvdb::FloatGrid::ConstAccessor& acc, const openvdb::math::Transform& x,
                 const Vec3d& p) {
     return double(openvdb::tools::BoxSampler::sample(acc, x.worldToIndex(p)));
-}
-
-std::vector<Vec3d> toVec3d(const std::vector<openvdb::Vec3s>& p) {
-    std::vector<Vec3d> out(p.size());
-    for (std::size_t i = 0; i < p.size(); ++i) out[i] = Vec3d(p[i]);
-    return out;
 }
 
 /// The surface {phi = iso} of a wide-band distance field, for resolving stroke centres (one
@@ -326,7 +322,7 @@ FatResult buildFatLayer(const openvdb::FloatGrid& body, const io::Landmarks& lan
         double d = 0.0;
         for (std::size_t s = 0; s < strokeCentres.size(); ++s) {
             const auto& st = strokes.strokes[s];
-            d += st.alphaMm * wendland((q - strokeCentres[s]).length() / st.radiusMm);
+            d += st.alphaMm * wendlandC2((q - strokeCentres[s]).length() / st.radiusMm);
         }
         return d;
     };

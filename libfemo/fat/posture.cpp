@@ -7,6 +7,7 @@
 #include <cmath>
 
 #include "libfemo/core/error.h"
+#include "libfemo/core/mesh.h"
 #include "libfemo/core/mesh_quality.h"
 #include "libfemo/core/metadata.h"
 #include "libfemo/core/progress.h"
@@ -38,8 +39,7 @@ Eigen::Matrix3d rotationBetween(const openvdb::math::Transform& before,
 
 /// The least distance from the vertices of @a skin to the surface of @a fetus (mm).
 double leastDistance(const TriangleMesh& skin, const TriangleMesh& fetus) {
-    std::vector<Vec3d> pts(skin.points.size());
-    for (std::size_t i = 0; i < pts.size(); ++i) pts[i] = Vec3d(skin.points[i]);
+    const std::vector<Vec3d> pts = toVec3d(skin.points);
     return pts.empty() ? 0.0 : leastDistanceToMesh(pts, fetus);
 }
 

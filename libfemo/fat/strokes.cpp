@@ -10,13 +10,6 @@
 
 namespace femo::fat {
 
-double wendland(double t) {
-    if (!(t < 1.0)) return 0.0;
-    t = std::max(t, 0.0);
-    const double u = 1.0 - t;
-    return u * u * u * u * (4.0 * t + 1.0);
-}
-
 std::string Centre::describe() const {
     if (point) return "point";
     return "landmark " + landmark;
@@ -36,8 +29,7 @@ double number(const nlohmann::json& j, const std::string& file, const std::strin
 }
 
 openvdb::Vec3d vec3(const nlohmann::json& j, const std::string& file, const std::string& key) {
-    if (!j.is_array() || j.size() != 3) bad(file, key, "must be an array of 3 numbers");
-    return {number(j[0], file, key), number(j[1], file, key), number(j[2], file, key)};
+    return io::vec3FromJson(j, file, key);
 }
 
 /// The centre keys of a stroke or anchor object (the others are the caller's).
@@ -64,21 +56,13 @@ Centre centreOf(const nlohmann::json& j, const std::string& file, const std::str
     return c;
 }
 
-void checkKeys(const nlohmann::json& j, const std::vector<std::string>& allowed,
-               const std::string& file, const std::string& where) {
-    if (!j.is_object()) bad(file, where, "must be an object");
-    for (const auto& [key, value] : j.items())
-        if (std::find(allowed.begin(), allowed.end(), key) == allowed.end())
-            bad(file, where.empty() ? key : where + "." + key, "unknown key");
-}
-
 }  // namespace
 
 StrokeSet strokesFromJson(const nlohmann::json& j, const std::string& file) {
-    checkKeys(j,
-              {"name", "description", "base_thickness_mm", "aims_mm", "sources", "strokes",
-               "anchors", "note"},
-              file, "");
+    io::requireKnownKeys(j,
+                         {"name", "description", "base_thickness_mm", "aims_mm", "sources",
+                          "strokes", "anchors", "note"},
+                         file, "");
     StrokeSet s;
     if (j.contains("name")) {
         if (!j["name"].is_string()) bad(file, "name", "must be a string");
@@ -102,7 +86,7 @@ StrokeSet strokesFromJson(const nlohmann::json& j, const std::string& file) {
             const std::string where = "strokes[" + std::to_string(i) + "]";
             auto keys = centreKeys;
             keys.insert(keys.end(), {"radius_mm", "alpha_mm", "note"});
-            checkKeys(e, keys, file, where);
+            io::requireKnownKeys(e, keys, file, where);
             Stroke st;
             st.centre = centreOf(e, file, where);
             if (!e.contains("radius_mm")) bad(file, where + ".radius_mm", "is required");
@@ -120,7 +104,7 @@ StrokeSet strokesFromJson(const nlohmann::json& j, const std::string& file) {
             const std::string where = "anchors[" + std::to_string(i) + "]";
             auto keys = centreKeys;
             keys.insert(keys.end(), {"radius_mm", "note"});
-            checkKeys(e, keys, file, where);
+            io::requireKnownKeys(e, keys, file, where);
             Anchor a;
             a.centre = centreOf(e, file, where);
             if (!e.contains("radius_mm")) bad(file, where + ".radius_mm", "is required");

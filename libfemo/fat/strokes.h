@@ -27,11 +27,6 @@
 
 namespace femo::fat {
 
-/// Wendland's C2 function w(t) = (1 - t)^4 (4 t + 1) on [0, 1), 0 beyond (Wendland, "Piecewise
-/// polynomial, positive definite and compactly supported radial functions of minimal degree",
-/// Adv. Comput. Math. 4, 1995): w(0) = 1, w(1) = w'(0) = w'(1) = 0.
-double wendland(double t);
-
 /// Where a stroke or anchor sits.
 struct Centre {
     std::optional<openvdb::Vec3d> point;   ///< a world point, or

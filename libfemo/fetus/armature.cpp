@@ -52,14 +52,8 @@ std::array<JointLimit, kBoneCount> readJointLimits(const std::string& path) {
     if (!doc.is_object() || !doc.contains("bones") || !doc["bones"].is_object())
         throw IoError(file, "joint limits need a \"bones\" object");
     const auto vec3 = [&](const nlohmann::json& v, const std::string& what) {
-        if (!v.is_array() || v.size() != 3)
-            throw IoError(file, what + " must be an array of 3 angles in degrees");
-        Eigen::Vector3d out;
-        for (int k = 0; k < 3; ++k) {
-            if (!v[k].is_number()) throw IoError(file, what + " must hold numbers");
-            out[k] = v[k].get<double>();
-        }
-        return out;
+        const openvdb::Vec3d deg = io::vec3FromJson(v, file, what);
+        return Eigen::Vector3d(deg[0], deg[1], deg[2]);
     };
     for (const auto& [name, entry] : doc["bones"].items()) {
         int j = -1;
@@ -70,9 +64,7 @@ std::array<JointLimit, kBoneCount> readJointLimits(const std::string& path) {
         }
         if (!entry.is_object() || !entry.contains("min") || !entry.contains("max"))
             throw IoError(file, "bones." + name + " needs \"min\" and \"max\"");
-        for (const auto& [key, value] : entry.items())
-            if (key != "min" && key != "max" && key != "reference")
-                throw IoError(file, "bones." + name + ": unknown key \"" + key + "\"");
+        io::requireKnownKeys(entry, {"min", "max", "reference"}, file, "bones." + name);
         JointLimit& l = limits[j];
         l.minDeg = vec3(entry["min"], "bones." + name + ".min");
         l.maxDeg = vec3(entry["max"], "bones." + name + ".max");

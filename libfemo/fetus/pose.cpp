@@ -15,14 +15,8 @@ namespace femo::fetus {
 namespace {
 
 Eigen::Vector3d vec3(const nlohmann::json& v, const std::string& file, const std::string& key) {
-    if (!v.is_array() || v.size() != 3) throw IoError(file, key + " must be an array of 3 numbers");
-    Eigen::Vector3d out;
-    for (int k = 0; k < 3; ++k) {
-        if (!v[k].is_number()) throw IoError(file, key + " must hold numbers");
-        out[k] = v[k].get<double>();
-        if (!std::isfinite(out[k])) throw IoError(file, key + " must be finite");
-    }
-    return out;
+    const openvdb::Vec3d p = io::vec3FromJson(v, file, key);
+    return {p[0], p[1], p[2]};
 }
 
 /// A rotation given as {"euler_xyz_deg": [...]} or {"axis_angle_deg": {"axis", "angle"}};
@@ -30,6 +24,9 @@ Eigen::Vector3d vec3(const nlohmann::json& v, const std::string& file, const std
 Eigen::Matrix3d rotationFromJson(const nlohmann::json& v, const std::string& file,
                                  const std::string& key, const std::set<std::string>& other) {
     if (!v.is_object()) throw IoError(file, key + " must be an object");
+    std::vector<std::string> keys{"euler_xyz_deg", "axis_angle_deg"};
+    keys.insert(keys.end(), other.begin(), other.end());
+    io::requireKnownKeys(v, keys, file, key);
     int given = 0;
     Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
     for (const auto& [k, value] : v.items()) {
@@ -40,17 +37,13 @@ Eigen::Matrix3d rotationFromJson(const nlohmann::json& v, const std::string& fil
             const std::string kk = key + ".axis_angle_deg";
             if (!value.is_object() || !value.contains("axis") || !value.contains("angle"))
                 throw IoError(file, kk + " needs \"axis\" and \"angle\"");
-            for (const auto& [k2, unused] : value.items())
-                if (k2 != "axis" && k2 != "angle")
-                    throw IoError(file, kk + ": unknown key \"" + k2 + "\"");
+            io::requireKnownKeys(value, {"axis", "angle"}, file, kk);
             const Eigen::Vector3d axis = vec3(value["axis"], file, kk + ".axis");
             if (!value["angle"].is_number()) throw IoError(file, kk + ".angle must be a number");
             if (axis.norm() < 1e-9) throw IoError(file, kk + ".axis must not be zero");
             R = Eigen::AngleAxisd(value["angle"].get<double>() * M_PI / 180.0, axis.normalized())
                     .toRotationMatrix();
             ++given;
-        } else if (!other.count(k)) {
-            throw IoError(file, key + ": unknown key \"" + k + "\"");
         }
     }
     if (given > 1) throw IoError(file, key + ": give euler_xyz_deg or axis_angle_deg, not both");
@@ -67,6 +60,8 @@ const std::map<std::string, Presentation> kPresentations = {
 
 PoseSpec poseFromJson(const nlohmann::json& doc, const std::string& name) {
     if (!doc.is_object()) throw IoError(name, "a pose file is a JSON object");
+    io::requireKnownKeys(doc, {"presentation", "bones", "root", "notes", "source", "convention"},
+                         name, "");
     PoseSpec spec;
     spec.name = name;
     for (const auto& [key, value] : doc.items()) {
@@ -96,10 +91,6 @@ PoseSpec poseFromJson(const nlohmann::json& doc, const std::string& name) {
             spec.rootRotation = rotationFromJson(value, name, "root", {"translation_mm"});
             if (value.contains("translation_mm"))
                 spec.rootTranslationMm = vec3(value["translation_mm"], name, "root.translation_mm");
-        } else if (key != "notes" && key != "source" && key != "convention") {
-            throw IoError(name, "unknown key \"" + key +
-                                    "\" (pose files hold presentation, "
-                                    "bones, root, notes)");
         }
     }
     return spec;
@@ -199,8 +190,7 @@ namespace {
 std::vector<IkTarget> ikTargetsFromJson(const nlohmann::json& doc, const std::string& path) {
     if (!doc.is_object() || !doc.contains("targets") || !doc["targets"].is_object())
         throw IoError(path, "IK targets need a \"targets\" object {effector: [x, y, z]}");
-    for (const auto& [key, unused] : doc.items())
-        if (key != "targets" && key != "notes") throw IoError(path, "unknown key \"" + key + "\"");
+    io::requireKnownKeys(doc, {"targets", "notes"}, path, "");
     std::vector<IkTarget> out;
     for (const auto& [name, value] : doc["targets"].items()) {
         try {

@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "libfemo/core/error.h"
+#include "libfemo/core/text.h"
 
 namespace femo::io {
 namespace fs = std::filesystem;
@@ -113,9 +114,7 @@ void makeDirectories(const std::string& dir) {
 }
 
 std::string extensionOf(const std::string& path) {
-    std::string name = fs::path(path).filename().string();
-    std::transform(name.begin(), name.end(), name.begin(),
-                   [](unsigned char c) { return std::tolower(c); });
+    const std::string name = lower(fs::path(path).filename().string());
     for (const char* two : {".nii.gz", ".seg.nrrd", ".mrk.json", ".tar.gz"}) {
         const std::string s(two);
         if (name.size() > s.size() && name.compare(name.size() - s.size(), s.size(), s) == 0)

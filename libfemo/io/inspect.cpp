@@ -19,9 +19,6 @@ namespace {
 
 using nlohmann::json;
 
-json vec(const openvdb::Vec3d& v) {
-    return json::array({v[0], v[1], v[2]});
-}
 json coord(const openvdb::Coord& c) {
     return json::array({c.x(), c.y(), c.z()});
 }
@@ -31,8 +28,8 @@ json geometryJson(const ImageGeometry& g) {
     for (int r = 0; r < 3; ++r)
         d.push_back(json::array({g.direction(r, 0), g.direction(r, 1), g.direction(r, 2)}));
     return {{"dimensions", coord(g.size)},
-            {"spacing", vec(g.spacing)},
-            {"origin", vec(g.origin)},
+            {"spacing", vec3Json(g.spacing)},
+            {"origin", vec3Json(g.origin)},
             {"direction", d}};
 }
 
@@ -67,7 +64,7 @@ json metadataJson(const openvdb::MetaMap& meta) {
         else if (auto v3 = dynamic_cast<const openvdb::Vec3IMetadata*>(v.get()))
             m[it->first] = json::array({v3->value()[0], v3->value()[1], v3->value()[2]});
         else if (auto v3d = dynamic_cast<const openvdb::Vec3DMetadata*>(v.get()))
-            m[it->first] = vec(v3d->value());
+            m[it->first] = vec3Json(v3d->value());
         else
             m[it->first] = v->str();
     }
@@ -79,7 +76,7 @@ json gridJson(const openvdb::GridBase& grid, const TissueTable& tissues) {
     g["name"] = grid.getName();
     g["type"] = grid.valueType();
     g["class"] = openvdb::GridBase::gridClassToString(grid.getGridClass());
-    g["voxel_size"] = vec(grid.voxelSize());
+    g["voxel_size"] = vec3Json(grid.voxelSize());
     const openvdb::CoordBBox box = grid.evalActiveVoxelBoundingBox();
     try {
         g["transform"] = geometryJson(geometryFromTransform(
@@ -87,7 +84,7 @@ json gridJson(const openvdb::GridBase& grid, const TissueTable& tissues) {
         g["transform"].erase("dimensions");
         g["transform"].erase("origin");
         g["transform"]["index_origin_world"] =
-            vec(grid.constTransform().indexToWorld(openvdb::Vec3d(0.0)));
+            vec3Json(grid.constTransform().indexToWorld(openvdb::Vec3d(0.0)));
     } catch (const Error&) {
         g["transform"] = grid.constTransform().baseMap()->str();
     }
@@ -95,7 +92,7 @@ json gridJson(const openvdb::GridBase& grid, const TissueTable& tissues) {
     if (!box.empty()) {
         g["index_bounds"] = {{"min", coord(box.min())}, {"max", coord(box.max())}};
         const openvdb::BBoxd world = worldBounds(grid.constTransform(), box);
-        g["world_bounds"] = {{"min", vec(world.min())}, {"max", vec(world.max())}};
+        g["world_bounds"] = {{"min", vec3Json(world.min())}, {"max", vec3Json(world.max())}};
     }
     g["active_voxels"] = grid.activeVoxelCount();
     g["memory_bytes"] = grid.memUsage();
@@ -149,8 +146,8 @@ json inspectMesh(const std::string& path, const Frame& frame) {
     r["vertices"] = m.vertices;
     r["faces"] = m.faces;
     r["edges"] = m.edges;
-    r["bounds"] = {{"min", vec(m.bounds.min())}, {"max", vec(m.bounds.max())}};
-    r["size_mm"] = vec(m.bounds.extents());
+    r["bounds"] = {{"min", vec3Json(m.bounds.min())}, {"max", vec3Json(m.bounds.max())}};
+    r["size_mm"] = vec3Json(m.bounds.extents());
     r["closed"] = m.closed;
     r["boundary_edges"] = m.boundaryEdges;
     r["non_manifold_edges"] = m.nonManifoldEdges;

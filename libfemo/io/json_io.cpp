@@ -1,5 +1,8 @@
 #include "json_io.h"
 
+#include <algorithm>
+#include <cmath>
+
 #include "atomic_file.h"
 #include "libfemo/core/error.h"
 
@@ -28,6 +31,35 @@ void throwMalformedJson(const std::string& path, const nlohmann::json::exception
 
 void writeJson(const std::string& path, const nlohmann::json& value) {
     writeFileAtomic(path, value.dump(2) + "\n");
+}
+
+nlohmann::json vec3Json(const openvdb::Vec3d& v) {
+    return nlohmann::json::array({v[0], v[1], v[2]});
+}
+
+openvdb::Vec3d vec3FromJson(const nlohmann::json& value, const std::string& file,
+                            const std::string& key) {
+    const auto bad = [&] { throw IoError(file, key + ": must be an array of 3 finite numbers"); };
+    if (!value.is_array() || value.size() != 3) bad();
+    openvdb::Vec3d v;
+    for (int k = 0; k < 3; ++k) {
+        if (!value[k].is_number()) bad();
+        v[k] = value[k].get<double>();
+        if (!std::isfinite(v[k])) bad();
+    }
+    return v;
+}
+
+void requireKnownKeys(const nlohmann::json& object, const std::vector<std::string>& allowed,
+                      const std::string& file, const std::string& where) {
+    const std::string at = where.empty() ? "" : where + ": ";
+    if (!object.is_object()) throw InvalidInput(file, at + "must be an object");
+    for (const auto& item : object.items()) {
+        if (std::find(allowed.begin(), allowed.end(), item.key()) != allowed.end()) continue;
+        std::string keys;
+        for (const auto& k : allowed) keys += (keys.empty() ? "" : ", ") + k;
+        throw InvalidInput(file, at + "unknown key '" + item.key() + "' (keys: " + keys + ")");
+    }
 }
 
 }  // namespace femo::io

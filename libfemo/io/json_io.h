@@ -3,8 +3,11 @@
 /// atomically.
 #pragma once
 
+#include <openvdb/openvdb.h>
+
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 namespace femo::io {
 
@@ -30,6 +33,22 @@ auto readJsonWith(const std::string& path, Reader&& read) {
         throwMalformedJson(path, e);
     }
 }
+
+/// @brief The JSON form of a point or vector: [x, y, z].
+nlohmann::json vec3Json(const openvdb::Vec3d& v);
+
+/// @brief The point or vector [x, y, z] that @a value holds: three finite numbers.
+/// @param file, key name the value in the error
+/// @throw femo::IoError(file, "<key>: must be an array of 3 finite numbers"), a malformed file
+openvdb::Vec3d vec3FromJson(const nlohmann::json& value, const std::string& file,
+                            const std::string& key);
+
+/// @brief Require that @a object is a JSON object whose every key is in @a allowed.
+/// @param where the object's place in the file ("inputs", "bones.arm_l"), empty at its top
+/// @throw femo::InvalidInput(file, "<where>: unknown key 'k' (keys: a, b, c)"), or
+///        "<where>: must be an object"
+void requireKnownKeys(const nlohmann::json& object, const std::vector<std::string>& allowed,
+                      const std::string& file, const std::string& where);
 
 /// @brief Write @a value, pretty-printed, atomically.
 void writeJson(const std::string& path, const nlohmann::json& value);

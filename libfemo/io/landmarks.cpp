@@ -12,15 +12,7 @@ namespace {
 
 openvdb::Vec3d parsePoint(const std::string& path, const std::string& name,
                           const nlohmann::json& v) {
-    if (!v.is_array() || v.size() != 3 || !v[0].is_number() || !v[1].is_number() ||
-        !v[2].is_number()) {
-        throw IoError(path, "landmark '" + name + "' is not three numbers [x, y, z]");
-    }
-    openvdb::Vec3d p(v[0].get<double>(), v[1].get<double>(), v[2].get<double>());
-    if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2])) {
-        throw IoError(path, "landmark '" + name + "' has a non-finite coordinate");
-    }
-    return p;
+    return vec3FromJson(v, path, "landmark '" + name + "'");
 }
 
 /// 3D Slicer markups: {"markups": [{"type": "Fiducial", "coordinateSystem": "LPS"|"RAS",
@@ -123,12 +115,7 @@ Landmarks modelLandmarks(const openvdb::MetaMap& meta, const std::string& name) 
     if (!j.is_object())
         throw IoError(name, std::string(kMaternalLandmarksKey) + " is not an object");
     for (const auto& [key, v] : j.items()) {
-        if (!v.is_array() || v.size() != 3 || !v[0].is_number() || !v[1].is_number() ||
-            !v[2].is_number())
-            throw IoError(name,
-                          std::string(kMaternalLandmarksKey) + ": " + key + " is not 3 numbers");
-        out.points[key] =
-            openvdb::Vec3d(v[0].get<double>(), v[1].get<double>(), v[2].get<double>());
+        out.points[key] = vec3FromJson(v, name, std::string(kMaternalLandmarksKey) + "." + key);
     }
     return out;
 }

@@ -12,6 +12,7 @@
 #include "libfemo/core/error.h"
 #include "libfemo/core/limits.h"
 #include "libfemo/core/metadata.h"
+#include "libfemo/core/text.h"
 
 namespace femo::io {
 namespace {
@@ -513,8 +514,7 @@ Frame Frame::fromJson(const nlohmann::json& j) {
 }
 
 Frame Frame::parse(const std::string& spec) {
-    std::string s = spec;
-    std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
+    const std::string s = lower(spec);
     if (s.empty() || s == "lps") return fromJson(nlohmann::json::object());
     if (s == "ras")
         return fromJson({{"units", "mm"}, {"left", "-x"}, {"anterior", "+y"}, {"up", "+z"}});

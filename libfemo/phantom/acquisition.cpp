@@ -2,6 +2,7 @@
 // image geometry of the label map.
 #include <cmath>
 
+#include "libfemo/io/json_io.h"
 #include "libfemo/phantom/phantom_build.h"
 
 namespace femo::phantom::detail {
@@ -51,12 +52,12 @@ json geometryJson(const ImageGeometry& geo) {
     const Coord& size = geo.size;
     const Mat3d& dir = geo.direction;
     return {{"size", {size[0], size[1], size[2]}},
-            {"spacing_mm", vecJson(geo.spacing)},
-            {"origin_mm", vecJson(geo.origin)},
+            {"spacing_mm", io::vec3Json(geo.spacing)},
+            {"origin_mm", io::vec3Json(geo.origin)},
             {"direction",
-             {vecJson(Vec3d(dir(0, 0), dir(1, 0), dir(2, 0))),
-              vecJson(Vec3d(dir(0, 1), dir(1, 1), dir(2, 1))),
-              vecJson(Vec3d(dir(0, 2), dir(1, 2), dir(2, 2)))}},
+             {io::vec3Json(Vec3d(dir(0, 0), dir(1, 0), dir(2, 0))),
+              io::vec3Json(Vec3d(dir(0, 1), dir(1, 1), dir(2, 1))),
+              io::vec3Json(Vec3d(dir(0, 2), dir(1, 2), dir(2, 2)))}},
             {"frame", "LPS mm; direction lists the image axes (ITK direction columns)"}};
 }
 

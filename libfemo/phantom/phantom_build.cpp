@@ -21,10 +21,6 @@ json chartJson(double value, const growth::ChartValue& c, const char* source) {
                 {"chart_p95", c.p95}, {"within_p5_p95", c.contains(value)}, {"source", source}};
 }
 
-json vecJson(const Vec3d& v) {
-    return json::array({v[0], v[1], v[2]});
-}
-
 std::vector<Vec3d> surfacePoints(const Shape& shape, double h) {
     std::vector<Vec3d> pts;
     const BBoxd b = shape.bounds();

@@ -41,9 +41,6 @@ double atZ(const growth::ChartValue& chart, double z);
 /// percentiles, whether the value is within them, and the chart's @a source.
 json chartJson(double value, const growth::ChartValue& chart, const char* source);
 
-/// A vector as a JSON array [x, y, z].
-json vecJson(const Vec3d& v);
-
 /// @brief Points on the zero set of @a shape about @a h apart: the grid points of spacing
 /// @a h within h/2 of the surface, each moved onto it by up to three Newton steps along the
 /// central-difference gradient (for containment fits).

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <string>
 
+#include "libfemo/io/json_io.h"
 #include "libfemo/phantom/fetus_shape.h"
 #include "libfemo/phantom/phantom_build.h"
 #include "libfemo/shape/measure.h"
@@ -477,11 +478,11 @@ BBoxd buildMriUnit(const PhantomOptions& o, const TissueTable& table, const Mate
     const double fundus = uterusCentre[2] + rayToSurface(*outer, uterusCentre, Vec3d(0, 0, 1),
                                                          4.0 * ellSemi.length());
     rep["uterus"] = {
-        {"ellipsoid_semi_axes_mm", vecJson(ellSemi)},
+        {"ellipsoid_semi_axes_mm", io::vec3Json(ellSemi)},
         {"fluid_margin_mm", cavityModel.fluidMargin()},
         {"blend_mm", cavityModel.blend()},
         {"wall_thickness_mm", wall},
-        {"centre_mm", vecJson(uterusCentre)},
+        {"centre_mm", io::vec3Json(uterusCentre)},
         {"anteversion_deg", 12.0},
         {"cavity_volume_ml", cavMl},
         {"cavity_target_ml", cavTarget},

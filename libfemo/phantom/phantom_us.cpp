@@ -4,6 +4,7 @@
 #include <cmath>
 #include <string>
 
+#include "libfemo/io/json_io.h"
 #include "libfemo/phantom/fetus_shape.h"
 #include "libfemo/phantom/phantom_build.h"
 #include "libfemo/shape/measure.h"
@@ -228,14 +229,14 @@ BBoxd buildUsUnit(const PhantomOptions& o, const TissueTable& table, ZScoreDraws
     const double msdMeas = 2.0 * (sacSemi[0] + sacSemi[1] + sacSemi[2]) / 3.0;
     rep["gestational_sac"] = {
         {"mean_sac_diameter_mm", chartJson(msdMeas, cMsd, "GA(days) = MSD + 30")},
-        {"semi_axes_mm", vecJson(sacSemi)},
+        {"semi_axes_mm", io::vec3Json(sacSemi)},
         {"amnion_radius_mm", rA},
         {"yolk_sac_diameter_mm", chartJson(ys, cYs, "Lindsay et al. 1992")},
         {"trophoblast_mm", tTr},
         {"decidua_mm", tDec},
         {"myometrium_mm", wall},
         {"placenta_thickness_mm", plThick}};
-    rep["uterus"] = {{"centre_mm", vecJson(uterusCentre)}, {"anteversion_deg", 25.0}};
+    rep["uterus"] = {{"centre_mm", io::vec3Json(uterusCentre)}, {"anteversion_deg", 25.0}};
 
     // ---- field of view: the sac with the decidua and half the myometrium -------------------
     const BBoxd sb = sac->bounds();

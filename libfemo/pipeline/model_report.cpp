@@ -31,16 +31,11 @@ double chartPercentile(double value, double p5, double median, double p95) {
 
 namespace {
 
-nlohmann::json point(const openvdb::Vec3d& p) {
-    return {p.x(), p.y(), p.z()};
-}
-
 /// The least distance from the surface of @a region to the mesh @a skin, and where.
 nlohmann::json leastSkinDistance(const openvdb::FloatGrid& region, const TriangleMesh& skin) {
     const TriangleMesh m = meshFromLevelSet(region);
     if (m.points.empty() || skin.points.empty()) return nullptr;
-    std::vector<openvdb::Vec3d> pts(m.points.size());
-    for (std::size_t i = 0; i < pts.size(); ++i) pts[i] = openvdb::Vec3d(m.points[i]);
+    const std::vector<openvdb::Vec3d> pts = toVec3d(m.points);
     const std::vector<openvdb::Vec3d> onSkin = closestPointsOnMesh(pts, skin);
     std::size_t best = 0;
     double d = std::numeric_limits<double>::infinity();
@@ -51,7 +46,9 @@ nlohmann::json leastSkinDistance(const openvdb::FloatGrid& region, const Triangl
             best = i;
         }
     }
-    return {{"mm", d}, {"skin_point", point(onSkin[best])}, {"tissue_point", point(pts[best])}};
+    return {{"mm", d},
+            {"skin_point", io::vec3Json(onSkin[best])},
+            {"tissue_point", io::vec3Json(pts[best])}};
 }
 
 /// The phantom's biometry with each chart measure's percentile.

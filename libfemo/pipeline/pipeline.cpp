@@ -166,9 +166,6 @@ std::string where(const Pipeline& p, std::size_t index, const std::string& name)
     return p.path + ": steps[" + std::to_string(index) + "] (" + name + ")";
 }
 
-const std::set<std::string> kTopKeys{"femo_pipeline", "name", "description",
-                                     "inputs",        "body", "steps"};
-
 /// Make a relative path of an input absolute against @a base, and require that it exists.
 void resolveInputs(const Step& step, nlohmann::json& options, const fs::path& base,
                    const std::string& at) {
@@ -191,11 +188,8 @@ void resolveInputs(const Step& step, nlohmann::json& options, const fs::path& ba
 namespace {
 Pipeline pipelineFromJson(const nlohmann::json& j, const std::string& path) {
     if (!j.is_object()) throw InvalidInput(path, "a pipeline is a JSON object");
-    for (const auto& [k, v] : j.items())
-        if (!kTopKeys.count(k))
-            throw InvalidInput(path, "unknown key '" + k +
-                                         "' (keys: femo_pipeline, name, description, inputs, "
-                                         "body, steps)");
+    io::requireKnownKeys(j, {"femo_pipeline", "name", "description", "inputs", "body", "steps"},
+                         path, "");
     Pipeline p;
     p.path = path;
     const fs::path base = fs::absolute(path).parent_path();
@@ -215,11 +209,7 @@ Pipeline pipelineFromJson(const nlohmann::json& j, const std::string& path) {
                            "inputs: give {\"phantom\": {...}} or {\"labels\": FILE, "
                            "\"landmarks\": FILE}");
     const nlohmann::json& in = j["inputs"];
-    for (const auto& [k, v] : in.items())
-        if (k != "phantom" && k != "labels" && k != "landmarks")
-            throw InvalidInput(path, "inputs: unknown key '" + k +
-                                         "' (keys: phantom, labels, "
-                                         "landmarks)");
+    io::requireKnownKeys(in, {"phantom", "labels", "landmarks"}, path, "inputs");
     if (in.contains("phantom") == in.contains("labels"))
         throw InvalidInput(path, "inputs: give a phantom or a label map (labels), one of them");
     if (in.contains("phantom")) {

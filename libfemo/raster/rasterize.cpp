@@ -44,6 +44,8 @@
 #include "libfemo/core/labels.h"
 #include "libfemo/core/metadata.h"
 #include "libfemo/core/progress.h"
+#include "libfemo/core/text.h"
+#include "libfemo/io/json_io.h"
 
 namespace femo::raster {
 
@@ -994,10 +996,6 @@ void Rasterizer::thinPass() {
     }
 }
 
-nlohmann::json vec(const Vec3d& v) {
-    return nlohmann::json::array({v.x(), v.y(), v.z()});
-}
-
 }  // namespace
 
 ImageGeometry rasterGeometry(const Model& model, const RasterOptions& options,
@@ -1071,8 +1069,8 @@ RasterResult rasterize(const Model& model, const RasterOptions& options,
 
 nlohmann::json RasterResult::toJson() const {
     nlohmann::json j;
-    j["geometry"] = {{"origin_mm", vec(geometry.origin)},
-                     {"spacing_mm", vec(geometry.spacing)},
+    j["geometry"] = {{"origin_mm", io::vec3Json(geometry.origin)},
+                     {"spacing_mm", io::vec3Json(geometry.spacing)},
                      {"size", {geometry.size.x(), geometry.size.y(), geometry.size.z()}},
                      {"frame", "LPS"}};
     j["boundary_voxels"] = boundaryVoxels;
@@ -1098,10 +1096,11 @@ nlohmann::json RasterResult::toJson() const {
                             {"regions_total", t.regionCount},
                             {"regions", nlohmann::json::array()}};
         for (const auto& r : t.regions) {
-            e["regions"].push_back({{"centroid_mm", vec(r.centroidMm)},
-                                    {"bounds_mm", {vec(r.boundsMm.min()), vec(r.boundsMm.max())}},
-                                    {"voxels", r.voxels},
-                                    {"min_thickness_mm", r.minThicknessMm}});
+            e["regions"].push_back(
+                {{"centroid_mm", io::vec3Json(r.centroidMm)},
+                 {"bounds_mm", {io::vec3Json(r.boundsMm.min()), io::vec3Json(r.boundsMm.max())}},
+                 {"voxels", r.voxels},
+                 {"min_thickness_mm", r.minThicknessMm}});
         }
         j["thin_structures"].push_back(e);
     }

@@ -36,6 +36,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "libfemo/core/wendland.h"
 #include "libfemo/surface/normals.h"
 #include "libfemo/surface/sampling.h"
 
@@ -57,12 +58,10 @@ struct PssParameters {
     double normalCos = 0.5;
 };
 
-/// Wendland's C2 kernel (1 - t/h)^4 (4 t/h + 1) on [0, h), of the SQUARED distance.
+/// Wendland's C2 kernel (1 - t/h)^4 (4 t/h + 1) on [0, h) (core/wendland.h), of the SQUARED
+/// distance.
 inline double wendland(double squaredDistance, double h) {
-    const double t = std::sqrt(squaredDistance) / h;
-    if (t >= 1.0) return 0.0;
-    const double u = 1.0 - t;
-    return u * u * u * u * (4.0 * t + 1.0);
+    return wendlandC2(std::sqrt(squaredDistance) / h);
 }
 
 /// @brief The candidate samples of a block of queries, copied into float arrays (structure of
