@@ -261,16 +261,6 @@ class OrientedBox final : public Shape {
     Vec3d h_;
 };
 
-class HalfSpace final : public Shape {
-  public:
-    HalfSpace(const Vec3d& p, const Vec3d& n) : p_(p), n_(n.unitSafe()) {}
-    double distance(const Vec3d& p) const override { return (p - p_).dot(n_); }
-    BBoxd bounds() const override { return hugeBox(); }
-
-  private:
-    Vec3d p_, n_;
-};
-
 class Superquadric final : public Shape {
   public:
     Superquadric(const Vec3d& c, const Mat3d& r, const Vec3d& e, double e1, double e2)
@@ -571,9 +561,6 @@ ShapePtr ellipsoid(const Vec3d& c, const Mat3d& r, const Vec3d& semi) {
 }
 ShapePtr orientedBox(const Vec3d& c, const Mat3d& r, const Vec3d& half) {
     return std::make_shared<OrientedBox>(c, r, half);
-}
-ShapePtr halfSpace(const Vec3d& p, const Vec3d& n) {
-    return std::make_shared<HalfSpace>(p, n);
 }
 ShapePtr superquadric(const Vec3d& c, const Mat3d& r, const Vec3d& semi, double e1, double e2) {
     return std::make_shared<Superquadric>(c, r, semi, e1, e2);

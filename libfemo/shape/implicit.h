@@ -89,8 +89,6 @@ ShapePtr roundCone(const Vec3d& a, const Vec3d& b, double ra, double rb);
 ShapePtr ellipsoid(const Vec3d& centre, const Mat3d& rotation, const Vec3d& semi);
 /// Oriented box (exact distance), half sizes @a half along the columns of @a rotation.
 ShapePtr orientedBox(const Vec3d& centre, const Mat3d& rotation, const Vec3d& half);
-/// Half-space {x : dot(x - point, normal) < 0} (normal points outside).
-ShapePtr halfSpace(const Vec3d& point, const Vec3d& normal);
 /// Superquadric (superellipsoid) |x/a|^(2/e2) + |y/b|^(2/e2))^(e2/e1) + |z/c|^(2/e1) <= 1
 /// in its local frame (Barr 1981); near-exact distance (see the file comment).
 ShapePtr superquadric(const Vec3d& centre, const Mat3d& rotation, const Vec3d& semi, double e1,
