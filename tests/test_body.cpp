@@ -172,10 +172,8 @@ TEST(BodyCli, OutOfRangeMeasuresNameTheFlag) {
         const char* line;
     };
     const Case cases[] = {
-        {" body --height 100 --out ",
-         "femo: error: --height: must be between 1300.000000 and 2100.000000 mm\n"},
-        {" body --chest 2000 --out ",
-         "femo: error: --chest: must be between 650.000000 and 1500.000000 mm\n"},
+        {" body --height 100 --out ", "femo: error: --height: must be between 1300 and 2100 mm\n"},
+        {" body --chest 2000 --out ", "femo: error: --chest: must be between 650 and 1500 mm\n"},
         {" body --waist 1300 --hip 1000 --out ",
          "femo: error: --waist: waist girth far above the hip girth\n"},
         {" body --voxel 20 --out ", "femo: error: --voxel: must be 0.5-10 mm\n"},

@@ -786,10 +786,8 @@ TEST(Slice, LabelPngColoursAndLevelSetExrValues) {
     // The plane outside the grid: an error, no output.
     r = runFemo("slice " + dir.file("s.vdb") + " --axis axial --at 500 --out " + dir.file("x.png"));
     EXPECT_EQ(r.status, 1);
-    EXPECT_EQ(
-        r.err,
-        "femo: error: " + dir.file("s.vdb") +
-            ": plane z (superior) = 500.000000 mm misses the grid (-11.750000 to 11.750000 mm)\n");
+    EXPECT_EQ(r.err, "femo: error: " + dir.file("s.vdb") +
+                         ": plane z (superior) = 500 mm misses the grid (-11.75 to 11.75 mm)\n");
     EXPECT_FALSE(fs::exists(dir.file("x.png")));
     // A picture of another type is bad usage, refused before the slice is made.
     r = runFemo("slice " + dir.file("s.vdb") + " --out " + dir.file("x.jpg"));

@@ -153,9 +153,9 @@ TEST(Phantom, BadOptionsAreRejected) {
     auto build = [](const PhantomOptions& o) { return [o] { (void)buildPhantom(o, table()); }; };
     PhantomOptions o;
     o.gaWeeks = 45;
-    expectInvalidInput(build(o), "gaWeeks", "45.000000 weeks is outside the MRI range 24-40 weeks");
-    o.gaWeeks = 20;
-    expectInvalidInput(build(o), "gaWeeks", "outside the MRI range 24-40 weeks");
+    expectInvalidInput(build(o), "gaWeeks", "45 weeks is outside the MRI range 24-40 weeks");
+    o.gaWeeks = 20.5;
+    expectInvalidInput(build(o), "gaWeeks", "20.5 weeks is outside the MRI range 24-40 weeks");
     o.modality = Modality::Us;
     expectInvalidInput(build(o), "gaWeeks", "outside the ultrasound range 6-13 weeks");
     o = PhantomOptions();
@@ -255,10 +255,10 @@ TEST(PhantomCli, SameSeedSameBytesAndBadInputWritesNothing) {
     };
     const Bad bads[] = {
         {" phantom --ga 45 --out ",
-         "femo: error: --ga: gestational age 45.000000 weeks is outside the MRI range 24-40 "
+         "femo: error: --ga: gestational age 45 weeks is outside the MRI range 24-40 "
          "weeks\n"},
         {" phantom --ga 20 --modality us --out ",
-         "femo: error: --ga: gestational age 20.000000 weeks is outside the ultrasound range 6-13 "
+         "femo: error: --ga: gestational age 20 weeks is outside the ultrasound range 6-13 "
          "weeks\n"},
         {" phantom --ga 30 --presentation sideways --out ",
          "femo: error: --presentation: unknown presentation 'sideways' (expected cephalic, breech "

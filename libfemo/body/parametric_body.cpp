@@ -11,6 +11,7 @@
 #include "libfemo/body/body_mesh.h"
 #include "libfemo/core/error.h"
 #include "libfemo/core/progress.h"
+#include "libfemo/core/text.h"
 #include "libfemo/shape/level_set.h"
 #include "libfemo/shape/measure.h"
 
@@ -356,8 +357,8 @@ ParametricBody buildParametricBody(const BodyOptions& o,
                                    openvdb::util::NullInterrupter* interrupter) {
     auto check = [](double v, double lo, double hi, const char* what) {
         if (!(v >= lo && v <= hi)) {
-            throw InvalidInput(what, "must be between " + std::to_string(lo) + " and " +
-                                         std::to_string(hi) + " mm");
+            throw InvalidInput(
+                what, "must be between " + formatNumber(lo) + " and " + formatNumber(hi) + " mm");
         }
     };
     check(o.heightMm, 1300.0, 2100.0, "heightMm");

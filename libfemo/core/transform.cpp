@@ -6,6 +6,7 @@
 
 #include "error.h"
 #include "metadata.h"
+#include "text.h"
 
 namespace femo {
 
@@ -86,7 +87,7 @@ ImageGeometry geometryOfGrid(const openvdb::GridBase& grid) {
 
 openvdb::math::Transform::Ptr makeIsotropicTransform(double voxelMm) {
     if (!(voxelMm > 0.0) || !std::isfinite(voxelMm)) {
-        throw InvalidInput("", "voxel size must be positive, got " + std::to_string(voxelMm));
+        throw InvalidInput("", "voxel size must be positive, got " + formatNumber(voxelMm));
     }
     return openvdb::math::Transform::createLinearTransform(voxelMm);
 }

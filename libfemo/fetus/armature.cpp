@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "libfemo/core/error.h"
+#include "libfemo/core/text.h"
 #include "libfemo/core/tissue.h"
 #include "libfemo/io/json_io.h"
 
@@ -118,7 +119,7 @@ Armature buildArmature(const io::Landmarks& landmarks, const openvdb::FloatGrid*
         for (const auto& [name, q] : p) {
             const double phi = sampler.wsSample(openvdb::Vec3d(q[0], q[1], q[2]));
             if (phi > options.insideTolMm)
-                throw InvalidInput(name, "fetal landmark lies " + std::to_string(phi) +
+                throw InvalidInput(name, "fetal landmark lies " + formatNumber(phi) +
                                              " mm outside the fetal envelope");
         }
     }

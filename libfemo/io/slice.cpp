@@ -9,6 +9,7 @@
 #include "image_io.h"
 #include "libfemo/core/error.h"
 #include "libfemo/core/metadata.h"
+#include "libfemo/core/text.h"
 #include "libfemo/core/transform.h"
 #include "picture.h"
 #include "vdb_io.h"
@@ -60,9 +61,9 @@ Slice sample(const GridT& grid, SliceAxis axis, std::optional<double> atMm, Samp
     if (s.atMm < box.min()[v.normal] || s.atMm > box.max()[v.normal]) {
         const char* names[] = {"x (left)", "y (posterior)", "z (superior)"};
         throw InvalidInput(grid.getName(), "plane " + std::string(names[v.normal]) + " = " +
-                                               std::to_string(s.atMm) + " mm misses the grid (" +
-                                               std::to_string(box.min()[v.normal]) + " to " +
-                                               std::to_string(box.max()[v.normal]) + " mm)");
+                                               formatNumber(s.atMm) + " mm misses the grid (" +
+                                               formatNumber(box.min()[v.normal]) + " to " +
+                                               formatNumber(box.max()[v.normal]) + " mm)");
     }
     const double cExtent = box.max()[v.column] - box.min()[v.column];
     const double rExtent = box.max()[v.row] - box.min()[v.row];

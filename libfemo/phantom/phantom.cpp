@@ -7,6 +7,7 @@
 #include <string>
 
 #include "libfemo/core/error.h"
+#include "libfemo/core/text.h"
 #include "libfemo/phantom/phantom_build.h"
 
 namespace femo::phantom {
@@ -99,11 +100,11 @@ using nlohmann::json;
 void validate(const PhantomOptions& o) {
     if (!std::isfinite(o.gaWeeks)) throw InvalidInput("gaWeeks", "gestational age is not a number");
     if (o.modality == Modality::Mri && (o.gaWeeks < 24.0 || o.gaWeeks > 40.0)) {
-        throw InvalidInput("gaWeeks", "gestational age " + std::to_string(o.gaWeeks) +
+        throw InvalidInput("gaWeeks", "gestational age " + formatNumber(o.gaWeeks) +
                                           " weeks is outside the MRI range 24-40 weeks");
     }
     if (o.modality == Modality::Us && (o.gaWeeks < 6.0 || o.gaWeeks > 13.0)) {
-        throw InvalidInput("gaWeeks", "gestational age " + std::to_string(o.gaWeeks) +
+        throw InvalidInput("gaWeeks", "gestational age " + formatNumber(o.gaWeeks) +
                                           " weeks is outside the ultrasound range 6-13 weeks");
     }
     if (!(o.variation >= 0.0 && o.variation <= 2.0)) {

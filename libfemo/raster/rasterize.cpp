@@ -842,8 +842,8 @@ RasterResult Rasterizer::run() {
         s.fractionVolumeMl = options_.fractions ? fractionSum[u] * voxelMl : -1.0;
         s.levelSetVolumeMl = lsVolume[s.id];
         if (s.voxels == 0) {
-            result_.warnings.push_back("tissue " + s.name + " has no voxel at " +
-                                       std::to_string(v_) + " mm");
+            result_.warnings.push_back("tissue " + s.name + " has no voxel at " + formatNumber(v_) +
+                                       " mm");
         }
         result_.tissues.push_back(s);
     }

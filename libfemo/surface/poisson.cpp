@@ -13,6 +13,7 @@
 #include "libfemo/core/error.h"
 #include "libfemo/core/mesh.h"
 #include "libfemo/core/progress.h"
+#include "libfemo/core/text.h"
 #include "libfemo/core/transform.h"
 #include "libfemo/surface/normals.h"
 
@@ -149,7 +150,7 @@ openvdb::FloatGrid::Ptr screenedPoisson(const PointSamples& samples, const Poiss
     x = cg.solveWithGuess(b, x);
     if (cg.info() != Eigen::Success && !(cg.error() < 1e-3)) {
         throw SolverError("", "Poisson conjugate gradients did not converge (residual " +
-                                  std::to_string(cg.error()) + ")");
+                                  formatNumber(cg.error()) + ")");
     }
     if (stats) {
         stats->unknowns = n;

@@ -16,6 +16,7 @@
 #include "libfemo/core/labels.h"
 #include "libfemo/core/metadata.h"
 #include "libfemo/core/progress.h"
+#include "libfemo/core/text.h"
 #include "libfemo/core/transform.h"
 #include "libfemo/surface/components.h"
 #include "libfemo/surface/naive.h"
@@ -256,7 +257,7 @@ openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask,
             ratio = report.maskVolumeMl > 0 ? vol / report.maskVolumeMl : 0.0;
         }
         if (options.autoPoisson && (cs.activeVoxels == 0 || ratio < 0.7 || ratio > 1.4)) {
-            grid = poisson("PSS band has holes (volume ratio " + std::to_string(ratio) +
+            grid = poisson("PSS band has holes (volume ratio " + formatNumber(ratio) +
                            "), Poisson chosen");
         }
     }
