@@ -145,37 +145,66 @@ TEST(PipelineFile, BadFilesFailWithTheKeyNamed) {
     fails(R"({"inputs": {"phantom": {"ga": 30}}, "steps": [], "colour": 1})",
           "unknown key 'colour' (keys: femo_pipeline, name, description, inputs, body, steps)");
     fails("{" + phantom + R"(, "steps": [{"step": "mesh", "voxl": 1}]})",
-          "steps[2] (mesh): unknown key 'voxl' (keys: input, method, voxel, labels, k, support, "
+          "steps[0] (mesh): unknown key 'voxl' (keys: input, method, voxel, labels, k, support, "
           "hermite, no-outliers, no-smoothing, no-merge-faces, no-auto-poisson, no-clamp)");
     fails("{" + phantom + R"(, "steps": [{"step": "mesh", "voxel": "fine"}]})",
-          "steps[2] (mesh): voxel: expected a number, got string \"fine\"");
+          "steps[0] (mesh): voxel: expected a number, got string \"fine\"");
     fails("{" + phantom + R"(, "steps": [{"step": "rasterize", "voxel": 2}]})",
-          "steps[2] (rasterize): needs a mesh or insert step before it");
+          "steps[0] (rasterize): needs a mesh or insert step before it");
     fails(
         "{" + phantom + R"(, "steps": [{"step": "mesh"}, {"step": "export", "format": "nifti"}]})",
-        "steps[3] (export): needs a rasterize step before it");
+        "steps[1] (export): needs a rasterize step before it");
     fails("{" + phantom + R"(, "steps": [{"step": "mesh", "out": "x"}]})",
-          "steps[2] (mesh): out: set by femo run (DIR/steps/NN-mesh)");
+          "steps[0] (mesh): out: set by femo run (DIR/steps/NN-mesh)");
     fails("{" + phantom + R"(, "steps": [{"step": "smooth"}]})",
-          "steps[2] (smooth): femo has no step 'smooth' (steps: phantom, body, mesh, pose, "
+          "steps[0] (smooth): femo has no step 'smooth' (steps: phantom, body, mesh, pose, "
           "insert, fat, posture, rasterize, export)");
     fails(R"({"inputs": {"phantom": {"ga": "thirty"}}, "steps": []})",
-          "steps[0] (phantom): ga: expected a number, got string \"thirty\"");
+          "inputs.phantom: ga: expected a number, got string \"thirty\"");
     fails(R"({"inputs": {"labels": "seg.nii.gz", "landmarks": "seg.json"}, "steps": []})",
           "inputs: labels: input file " + dir.file("seg.nii.gz") + " does not exist");
     fails("{" + phantom +
               R"(, "body": {"from": "missing.ply", "landmarks": "lm.json"}, "steps": []})",
-          "steps[1] (body): from: input file " + dir.file("missing.ply") + " does not exist");
+          "body: from: input file " + dir.file("missing.ply") + " does not exist");
     fails(R"({"inputs": {}, "steps": []})",
           "inputs: give a phantom or a label map (labels), one of them");
+    // The index is the file's: the implicit phantom and body steps do not shift it.
+    fails("{" + phantom + R"(, "steps": [{"step": "mesh"}, {"step": "body"}]})",
+          "steps[1]: body is given under body, not as a step");
+    fails("{" + phantom + R"(, "steps": [{"step": "mesh"}, 3]})",
+          "steps[1]: each step is an object with \"step\": NAME");
     // The command: one line, exit 1, nothing written.
     writeText(p, "{" + phantom + R"(, "steps": [{"step": "mesh", "voxl": 1}]})");
     const auto r = runFemo("run " + p + " --out " + dir.file("out"));
     EXPECT_EQ(r.status, 1);
     EXPECT_THAT(r.err, ::testing::StartsWith("femo: error: " + p +
-                                             ": steps[2] (mesh): unknown key 'voxl'"));
+                                             ": steps[0] (mesh): unknown key 'voxl'"));
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
     EXPECT_FALSE(fs::exists(dir.file("out")));
+}
+
+// A run whose first step fails leaves no output folder; one that existed before stays.
+TEST(PipelineRun, AFailedFirstStepLeavesNothing) {
+    ScratchDir dir("pipeline_first_fails");
+    const std::string p = dir.file("p.json");
+    writeText(p, R"({"inputs": {"phantom": {"ga": 50}}, "steps": []})");
+    const std::string out = dir.file("new/out");
+    auto r = runFemo("run " + p + " --out " + out);
+    EXPECT_EQ(r.status, 1);
+    EXPECT_EQ(r.err, "femo: error: " + p +
+                         ": steps/01-phantom: ga: gestational age 50 weeks is outside the MRI "
+                         "range 24-40 weeks\n");
+    EXPECT_FALSE(fs::exists(dir.file("new"))) << "the run made new/ and must remove it";
+    fs::create_directories(out);
+    writeText(out + "/keep.txt", "mine");
+    r = runFemo("run " + p + " --out " + out);
+    EXPECT_EQ(r.status, 1);
+    EXPECT_TRUE(fs::exists(out + "/keep.txt"));
+    EXPECT_FALSE(fs::exists(out + "/steps"));
+    fs::remove(out + "/keep.txt");
+    r = runFemo("run " + p + " --out " + out);
+    EXPECT_EQ(r.status, 1);
+    EXPECT_TRUE(fs::is_directory(out)) << "an empty folder that was there before stays";
 }
 
 namespace {

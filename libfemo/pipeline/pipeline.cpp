@@ -162,8 +162,9 @@ std::string contentHash(const std::string& path) {
     return h.hex();
 }
 
-std::string where(const Pipeline& p, std::size_t index, const std::string& name) {
-    return p.path + ": steps[" + std::to_string(index) + "] (" + name + ")";
+/// The step @a spec of @a p as messages name it: the file, then where the file gives the step.
+std::string where(const Pipeline& p, const StepSpec& spec) {
+    return p.path + ": " + spec.origin;
 }
 
 /// Make a relative path of an input absolute against @a base, and require that it exists.
@@ -215,7 +216,7 @@ Pipeline pipelineFromJson(const nlohmann::json& j, const std::string& path) {
     if (in.contains("phantom")) {
         if (in.contains("landmarks"))
             throw InvalidInput(path, "inputs: landmarks come with a label map, not a phantom");
-        p.steps.push_back({"phantom", in["phantom"]});
+        p.steps.push_back({"phantom", in["phantom"], "inputs.phantom"});
     } else {
         nlohmann::json files = in;
         for (const char* k : {"labels", "landmarks"}) {
@@ -231,18 +232,20 @@ Pipeline pipelineFromJson(const nlohmann::json& j, const std::string& path) {
             (std::string(k) == "labels" ? p.labels : p.landmarks) = f.string();
         }
     }
-    p.steps.push_back({"body", j.value("body", nlohmann::json::object())});
+    p.steps.push_back({"body", j.value("body", nlohmann::json::object()), "body"});
     if (!j.contains("steps") || !j["steps"].is_array())
         throw InvalidInput(path, "steps: expected an array of steps");
-    for (const auto& s : j["steps"]) {
+    for (std::size_t i = 0; i < j["steps"].size(); ++i) {
+        const nlohmann::json& s = j["steps"][i];
+        const std::string at = "steps[" + std::to_string(i) + "]";
         if (!s.is_object() || !s.contains("step") || !s["step"].is_string())
-            throw InvalidInput(path, "steps: each step is an object with \"step\": NAME");
+            throw InvalidInput(path, at + ": each step is an object with \"step\": NAME");
         const std::string name = s["step"].get<std::string>();
         if (name == "phantom" || name == "body")
-            throw InvalidInput(path, "steps: " + name + " is given under " +
+            throw InvalidInput(path, at + ": " + name + " is given under " +
                                          (name == "phantom" ? "inputs" : "body") +
                                          ", not as a step");
-        p.steps.push_back({name, s});
+        p.steps.push_back({name, s, at + " (" + name + ")"});
     }
 
     // Every step known, its keys its parameters' with the right types, its inputs present, and
@@ -252,7 +255,7 @@ Pipeline pipelineFromJson(const nlohmann::json& j, const std::string& path) {
     state.landmarks = p.landmarks;
     for (std::size_t i = 0; i < p.steps.size(); ++i) {
         StepSpec& spec = p.steps[i];
-        const std::string at = where(p, i, spec.name);
+        const std::string at = where(p, spec);
         std::unique_ptr<Step> step;
         try {
             step = makeStep(spec.name);
@@ -349,6 +352,24 @@ std::string stepKey(const Step& step, const std::string& stepsDir,
     return h.hex();
 }
 
+/// @brief After the step writing into @a dir failed: remove what it wrote, except the last
+/// state of a model that did not converge (DIR/unconverged/, which its error names), then, if
+/// that leaves @a dir empty, it and every folder above it up to @a created (the highest folder
+/// the run made; empty: none) that is left empty. A failure on the first step thus leaves nothing;
+/// the steps done stay (a re-run resumes after them), and a folder that existed before the run is
+/// never removed.
+void removeFailedStep(const std::string& dir, const fs::path& created) {
+    std::error_code ec;
+    std::vector<fs::path> written;
+    for (const auto& e : fs::directory_iterator(dir, ec))
+        if (e.path().filename() != "unconverged") written.push_back(e.path());
+    for (const auto& f : written) fs::remove_all(f, ec);
+    if (!fs::is_empty(dir, ec) || !fs::remove(dir, ec) || created.empty()) return;
+    for (fs::path f = fs::path(dir).parent_path(); f != f.parent_path(); f = f.parent_path()) {
+        if (!fs::is_empty(f, ec) || !fs::remove(f, ec) || f == created) break;
+    }
+}
+
 /// Rethrow a step's error with the step named (InvalidInput's parameter as the file's key).
 [[noreturn]] void rethrowFromStep(const Step& step, const std::string& label) {
     try {
@@ -376,6 +397,13 @@ RunResult runPipeline(const Pipeline& pipeline, const RunOptions& options,
     if (options.out.empty()) throw ParameterError("out", "an output folder is required");
     const std::string out = fs::absolute(options.out).lexically_normal().string();
     io::requireWritableOutput(options.out, true);
+    // The highest folder of DIR/steps that does not exist yet: a failed run removes the folders
+    // it created, and never one that was there before.
+    std::error_code existsEc;
+    fs::path created;
+    for (fs::path f = out + "/steps"; !fs::exists(f, existsEc) && f != f.parent_path();
+         f = f.parent_path())
+        created = f;
     const std::string stepsDir = out + "/steps/";  // made by the first step that runs
     // --only: the step's index; the steps before it must be done.
     std::size_t only = pipeline.steps.size();
@@ -405,7 +433,7 @@ RunResult runPipeline(const Pipeline& pipeline, const RunOptions& options,
         const std::string dir = stepsDir + folder;
         std::unique_ptr<Step> step = makeStep(spec.name);
         wire(*step, state);
-        applyJson(step->params(), spec.options, where(pipeline, i, spec.name));
+        applyJson(step->params(), spec.options, where(pipeline, spec));
         setOutput(*step, dir);
         const std::string key = stepKey(*step, stepsDir, producedKeys, *context.tissues);
 
@@ -438,6 +466,7 @@ RunResult runPipeline(const Pipeline& pipeline, const RunOptions& options,
                 outcome = step->run(context);
             } catch (...) {
                 if (auto* bar = context.bar()) bar->end();
+                removeFailedStep(dir, created);
                 rethrowFromStep(*step, pipeline.path + ": steps/" + folder);
             }
             if (auto* bar = context.bar()) bar->end();

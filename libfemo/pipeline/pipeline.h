@@ -29,6 +29,9 @@ namespace femo::pipeline {
 struct StepSpec {
     std::string name;        ///< the step ("insert")
     nlohmann::json options;  ///< its keys, paths already resolved against the file's folder
+    /// Where the file gives it, as messages name it: "steps[0] (mesh)" for the first entry of
+    /// the file's steps array, "inputs.phantom" and "body" for the implicit first steps.
+    std::string origin;
 };
 
 /// A pipeline file, read and checked.
