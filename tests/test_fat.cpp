@@ -496,6 +496,16 @@ TEST(Posture, RefusesBadAnglesAndModelsWithoutFemoralHeads) {
         EXPECT_FALSE(std::filesystem::exists(dir.file("out")));
     }
 }
+    // Without -q too: the flag is refused before any progress line (and before the model is
+    // read: a missing model is not what is reported).
+    for (const std::string& model : {dir.file("model.vdb"), dir.file("missing.vdb")}) {
+        const auto run = test::runFemo("posture " + model + " --angle 80 --out " + dir.file("out"));
+        EXPECT_EQ(run.status, 1);
+        EXPECT_EQ(run.err,
+                  "femo: error: --angle: the standing rotation must be in [0, 50] "
+                  "degrees\n");
+        EXPECT_EQ(run.out, "");
+    }
 
 namespace {
 std::uint64_t gridHash(const openvdb::FloatGrid& g) {

@@ -45,6 +45,11 @@ double leastDistance(const TriangleMesh& skin, const TriangleMesh& fetus) {
 
 }  // namespace
 
+void validate(const PostureOptions& o) {
+    if (!(o.angleDeg >= 0.0 && o.angleDeg <= 50.0))
+        throw InvalidInput("angleDeg", "the standing rotation must be in [0, 50] degrees");
+}
+
 PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landmarks& lm,
                               const PostureOptions& o,
                               openvdb::util::NullInterrupter* interrupter) {
@@ -55,8 +60,7 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
         timing[name] = secondsSince(tPhase);
         tPhase = std::chrono::steady_clock::now();
     };
-    if (!(o.angleDeg >= 0.0 && o.angleDeg <= 50.0))
-        throw InvalidInput("angleDeg", "the standing rotation must be in [0, 50] degrees");
+    validate(o);
     for (const char* n : {"femoral_head_left", "femoral_head_right"})
         if (!lm.has(n))
             throw InvalidInput(o.modelName, std::string("no landmark ") + n +

@@ -86,6 +86,10 @@ struct PostureResult {
                             ///< muscle_pull_back, fat_settling, layers, measurements}, "seconds"}
 };
 
+/// @brief Check @a options before any work (standingPosture() calls it too).
+/// @throw femo::InvalidInput (file = "angleDeg") for an angle outside [0, 50]
+void validate(const PostureOptions& options);
+
 /// @brief The standing posture of a model (see the file comment).
 /// @param grids the model's level sets (model.vdb of femo insert or femo fat)
 /// @param landmarks its maternal landmarks (the femoral heads are required)

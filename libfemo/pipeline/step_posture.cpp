@@ -62,6 +62,7 @@ class PostureStep final : public Step {
     StepOutcome run(const StepContext& ctx) override {
         const auto t0 = std::chrono::steady_clock::now();
         fat::PostureOptions o = options_;
+        fat::validate(o);  // a bad flag is refused before the model is read or a bar is drawn
         std::string model = model_;
         if (std::filesystem::is_directory(model)) model += "/model.vdb";
         io::requireFile(model);
