@@ -21,6 +21,7 @@
 #include "libfemo/core/tissue.h"
 #include "libfemo/core/transform.h"
 #include "libfemo/io/atomic_file.h"
+#include "libfemo/io/export_support.h"
 #include "libfemo/io/image_io.h"
 #include "libfemo/io/inspect.h"
 #include "libfemo/io/json_io.h"
@@ -29,6 +30,7 @@
 #include "libfemo/io/picture.h"
 #include "libfemo/io/slice.h"
 #include "libfemo/io/vdb_io.h"
+#include "libfemo/phantom/phantom_build.h"
 #include "test_support.h"
 
 namespace fs = std::filesystem;
@@ -854,3 +856,36 @@ TEST(Cli, InspectVdbJsonHasGridsAndLabelVolumes) {
     r = runFemo("inspect --help");  // a known command's help is still help
     EXPECT_EQ(r.status, 0) << r.err;
     EXPECT_NE(r.out.find("inspect"), std::string::npos) << r.out;
+// Every "direction" femo writes lists the image axes: entry k is the world (LPS) direction of
+// index axis k, the step from voxel 0 to voxel e_k over its spacing (docs/design.md, File
+// conventions). The oblique geometry's matrix is not symmetric, so rows would differ.
+TEST(FileConventions, DirectionListsTheImageAxes) {
+    ScratchDir dir("direction");
+    const femo::ImageGeometry g = obliqueGeometry();
+    ASSERT_GT(std::abs(g.direction(0, 1) - g.direction(1, 0)), 0.1);
+    const auto xform = femo::makeTransform(g);
+    std::vector<openvdb::Vec3d> axes;
+    for (int k = 0; k < 3; ++k) {
+        openvdb::Vec3d step(0.0);
+        step[k] = 1.0;
+        axes.push_back((xform->indexToWorld(step) - xform->indexToWorld(openvdb::Vec3d(0.0))) /
+                       g.spacing[k]);
+    }
+    auto expectAxes = [&](const nlohmann::json& d, const std::string& what) {
+        ASSERT_EQ(d.size(), 3u) << what;
+        for (int k = 0; k < 3; ++k)
+            for (int c = 0; c < 3; ++c)
+                EXPECT_NEAR(d[k][c].get<double>(), axes[k][c], 1e-6) << what << " axis " << k;
+    };
+    femo::io::writeLabelImage(dir.file("l.nii.gz"), *boxLabels(g), g);
+    femo::io::writeVdb(dir.file("l.vdb"), {boxLabels(g)});
+    const auto image = runFemo("inspect " + dir.file("l.nii.gz") + " --json");
+    ASSERT_EQ(image.status, 0) << image.err;
+    expectAxes(nlohmann::json::parse(image.out)["direction"], "inspect image");
+    const auto vdb = runFemo("inspect " + dir.file("l.vdb") + " --json");
+    ASSERT_EQ(vdb.status, 0) << vdb.err;
+    expectAxes(nlohmann::json::parse(vdb.out)["grids"][0]["transform"]["direction"], "inspect vdb");
+    expectAxes(femo::phantom::detail::geometryJson(g)["direction"], "phantom.json");
+    expectAxes(femo::io::detail::geometryJson(g)["direction_columns"], "export report");
+}
+

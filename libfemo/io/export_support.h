@@ -105,7 +105,9 @@ struct LabelRemap {
 /// the outside (0) included, to @a outside.
 LabelRemap makeRemap(const std::vector<int>& ids, std::int32_t outside, std::int32_t firstIndex);
 
-/// The geometry block of reports and raw headers (dimensions, spacing, origin, direction).
+/// The geometry block of reports and raw headers (dimensions, spacing, origin, direction): its
+/// "direction_columns" lists the image axes i, j, k in LPS, as every femo "direction" does
+/// (docs/design.md, File conventions).
 nlohmann::json geometryJson(const ImageGeometry& geometry);
 
 /// The materials block of reports and raw headers: id, tissue, density and stand-in; eps_r,

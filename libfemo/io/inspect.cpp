@@ -23,10 +23,12 @@ json coord(const openvdb::Coord& c) {
     return json::array({c.x(), c.y(), c.z()});
 }
 
+/// "direction" lists the image axes i, j, k in LPS: the columns of ITK's direction matrix
+/// (docs/design.md, File conventions).
 json geometryJson(const ImageGeometry& g) {
     json d = json::array();
-    for (int r = 0; r < 3; ++r)
-        d.push_back(json::array({g.direction(r, 0), g.direction(r, 1), g.direction(r, 2)}));
+    for (int c = 0; c < 3; ++c)
+        d.push_back(json::array({g.direction(0, c), g.direction(1, c), g.direction(2, c)}));
     return {{"dimensions", coord(g.size)},
             {"spacing", vec3Json(g.spacing)},
             {"origin", vec3Json(g.origin)},
@@ -205,8 +207,8 @@ std::string formatInspection(const nlohmann::json& r) {
             out << "  voxel size (mm): " << v3(g["voxel_size"], 4) << "  map "
                 << g["transform"]["map"].get<std::string>() << "\n";
             if (g["transform"].contains("direction")) {
-                out << "  direction: " << v3(g["transform"]["direction"][0], 6) << " "
-                    << v3(g["transform"]["direction"][1], 6) << " "
+                out << "  direction (axes i, j, k): " << v3(g["transform"]["direction"][0], 6)
+                    << " " << v3(g["transform"]["direction"][1], 6) << " "
                     << v3(g["transform"]["direction"][2], 6) << "\n";
                 out << "  index (0,0,0) at world " << v3(g["transform"]["index_origin_world"])
                     << "\n";
@@ -232,8 +234,8 @@ std::string formatInspection(const nlohmann::json& r) {
             << r["component_type"].get<std::string>() << " x" << r["components"].get<int>() << "\n";
         out << "  spacing (mm): " << v3(r["spacing"], 4)
             << "\n  origin (mm): " << v3(r["origin"], 4) << "\n";
-        out << "  direction: " << v3(r["direction"][0], 6) << " " << v3(r["direction"][1], 6) << " "
-            << v3(r["direction"][2], 6) << "\n";
+        out << "  direction (axes i, j, k): " << v3(r["direction"][0], 6) << " "
+            << v3(r["direction"][1], 6) << " " << v3(r["direction"][2], 6) << "\n";
         if (r.contains("labels")) labels(r["labels"], "  ");
         if (r.contains("min"))
             out << "  range: " << std::setprecision(4) << r["min"].get<double>() << " .. "
