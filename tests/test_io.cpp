@@ -521,13 +521,41 @@ TEST(Landmarks, FemoJsonAndSlicerMarkups) {
                                            "landmark 'a': must be an array of 3 finite numbers"));
 }
 
-TEST(Vdb, SeveralGridsWithMetadataListedByVdbPrint) {
-    ScratchDir dir("vdb");
-    const femo::ImageGeometry g = obliqueGeometry();
-    auto labels = boxLabels(g);
+namespace {
+/// The label map of obliqueGeometry() and its level set of label 20, "fetal_body".
+openvdb::GridPtrVec labelsAndLevelSet() {
+    auto labels = boxLabels(obliqueGeometry());
     auto ls = femo::labelLevelSet(*labels, 20, 0.5);
     ls->setName("fetal_body");
     femo::stampTissueMetadata(*ls, 20, femo::TissueTable::builtin().priorityOf(20));
+    return {labels, ls};
+}
+}  // namespace
+
+// OpenVDB's own tool lists what femo wrote (the only part that needs vdb_print).
+TEST(Vdb, SeveralGridsWithMetadataListedByVdbPrint) {
+    if (std::system("command -v vdb_print >/dev/null 2>&1") != 0)
+        GTEST_SKIP() << "vdb_print (OpenVDB's command-line tools) is not on PATH: the listing "
+                        "by OpenVDB's own reader is not checked";
+    ScratchDir dir("vdb_print");
+    femo::io::writeVdb(dir.file("m.vdb"), labelsAndLevelSet());
+    const std::string out = dir.file("list.txt");
+    ASSERT_EQ(std::system(("vdb_print -l " + dir.file("m.vdb") + " > " + out + " 2>&1").c_str()),
+              0);
+    const std::string listing = femo::io::readFile(out);
+    EXPECT_NE(listing.find("labels"), std::string::npos) << listing;
+    EXPECT_NE(listing.find("fetal_body"), std::string::npos) << listing;
+    EXPECT_NE(listing.find("femo:tissue_id"), std::string::npos) << listing;
+}
+
+// Several grids with their metadata round-trip, the same grids give the same bytes, and a
+// truncated or lying .vdb is an error, not a crash (none of it needs vdb_print).
+TEST(Vdb, SeveralGridsWithMetadataRoundTripAndBadFilesFail) {
+    ScratchDir dir("vdb");
+    const femo::ImageGeometry g = obliqueGeometry();
+    const openvdb::GridPtrVec written = labelsAndLevelSet();
+    const auto labels = openvdb::gridPtrCast<openvdb::Int32Grid>(written[0]);
+    const auto ls = written[1];
     femo::io::writeVdb(dir.file("m.vdb"), {labels, ls});
     femo::io::writeVdb(dir.file("m2.vdb"), {labels, ls});
     EXPECT_EQ(femo::io::readFile(dir.file("m.vdb")),
@@ -545,15 +573,6 @@ TEST(Vdb, SeveralGridsWithMetadataListedByVdbPrint) {
     auto backLabels = femo::io::findGrid<openvdb::Int32Grid>(grids, "labels");
     ASSERT_TRUE(backLabels);
     expectSameLabels(*labels, *backLabels, g);
-    if (std::system("command -v vdb_print >/dev/null 2>&1") != 0)
-        GTEST_SKIP() << "vdb_print not installed";
-    const std::string out = dir.file("list.txt");
-    ASSERT_EQ(std::system(("vdb_print -l " + dir.file("m.vdb") + " > " + out + " 2>&1").c_str()),
-              0);
-    const std::string listing = femo::io::readFile(out);
-    EXPECT_NE(listing.find("labels"), std::string::npos) << listing;
-    EXPECT_NE(listing.find("fetal_body"), std::string::npos) << listing;
-    EXPECT_NE(listing.find("femo:tissue_id"), std::string::npos) << listing;
     // Truncated .vdb is an error, not a crash.
     const std::string bytes = femo::io::readFile(dir.file("m.vdb"));
     writeText(dir.file("t.vdb"), bytes.substr(0, bytes.size() / 3));
