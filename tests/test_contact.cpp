@@ -186,7 +186,6 @@ TEST(Contact, GradientMatchesFiniteDifferences) {
             // g_i points inward (moving the surface out reduces Y), zero away from the UFU
             EXPECT_LE(f.gradient[i].dot(s.n[i]), 0.0);
         }
-        EXPECT_NEAR(-radial, f.overlapAreaMm2, 1e-9 * f.overlapAreaMm2);
 
         const double yp = volumeOf(*ufu, *sphereLs(Vec3d(0.0), r2 + step, h), margin);
         const double ym = volumeOf(*ufu, *sphereLs(Vec3d(0.0), r2 - step, h), margin);
@@ -201,6 +200,9 @@ TEST(Contact, GradientMatchesFiniteDifferences) {
                   << 100.0 * std::abs(alongX - fdX) / -fdX << " %)\n";
         EXPECT_NEAR(radial, fdRadial, 0.03 * std::abs(fdRadial)) << "margin " << margin;
         EXPECT_NEAR(radial, -cap, 0.03 * cap) << "margin " << margin;
+        // The overlap area against the analytic cap (not against sum g.n, which is how
+        // contact.cpp builds g from it).
+        EXPECT_NEAR(f.overlapAreaMm2, cap, 0.03 * cap) << "margin " << margin;
         EXPECT_NEAR(alongX, fdX, 0.03 * std::abs(fdX)) << "margin " << margin;
     }
 }

@@ -37,6 +37,31 @@ TEST(Dielectric, MuscleAndFatAt900MHzMatchPublishedValues) {
     EXPECT_NEAR(fat.sigma, 0.051, 0.0005);
 }
 
+// The tests' own Cole-Cole sum (test_support.cpp) against the values IFAC-CNR publishes for
+// Gabriel's model (niremf.ifac.cnr.it/tissprop), and femo's table against it at both
+// frequencies the exports are tested at.
+TEST(Dielectric, IndependentColeColeSumMatchesPublishedValues) {
+    const struct {
+        const char* tissue;
+        double f, epsR, sigma;
+    } published[] = {{"Muscle", 900e6, 55.032, 0.94296},
+                     {"Fat (Not Infiltrated)", 900e6, 5.4620, 0.051044},
+                     {"Brain (Grey Matter)", 900e6, 52.725, 0.94229},
+                     {"Cerebro Spinal Fluid", 900e6, 68.638, 2.4126},
+                     {"Muscle", 2.45e9, 52.729, 1.7388},
+                     {"Fat (Not Infiltrated)", 2.45e9, 5.2801, 0.10452},
+                     {"Brain (Grey Matter)", 2.45e9, 48.911, 1.8078},
+                     {"Cerebro Spinal Fluid", 2.45e9, 66.243, 3.4578}};
+    for (const auto& p : published) {
+        const test::Gabriel g = test::gabriel1996(p.tissue, p.f);
+        EXPECT_NEAR(g.epsR, p.epsR, 1e-4 * p.epsR) << p.tissue << " at " << p.f;
+        EXPECT_NEAR(g.sigma, p.sigma, 1e-4 * p.sigma) << p.tissue << " at " << p.f;
+        const Dielectric d = at(row(p.tissue), p.f);
+        EXPECT_NEAR(d.epsR, g.epsR, 1e-9 * g.epsR) << p.tissue << " at " << p.f;
+        EXPECT_NEAR(d.sigma, g.sigma, 1e-9 * g.sigma) << p.tissue << " at " << p.f;
+    }
+}
+
 TEST(Dielectric, TableHasAllGabrielRowsWithUnitsConverted) {
     const auto& t = ColeColeTable::builtin();
     EXPECT_EQ(t.rows().size(), 44u);
@@ -100,19 +125,24 @@ TEST(Dielectric, MaterialsOfLabelsComeFromTheTable) {
     // At a frequency: each label's tissueProperties(), in the order of the ids.
     const auto at900 = materialsFor({21, 1}, 900e6, table);
     ASSERT_EQ(at900.size(), 2u);
+    const struct {
+        int id;
+        const char *name, *gabriel;
+    } expected[] = {{21, "fetal_brain", "Brain (Grey Matter)"}, {1, "maternal_body", "Muscle"}};
     for (int i = 0; i < 2; ++i) {
-        const auto p = tissueProperties(*table.byId(i == 0 ? 21 : 1), 900e6);
-        EXPECT_EQ(at900[i].id, p.id);
-        EXPECT_EQ(at900[i].name, p.name);
-        EXPECT_EQ(at900[i].model, p.model);
-        EXPECT_DOUBLE_EQ(at900[i].epsR, p.epsR);
-        EXPECT_DOUBLE_EQ(at900[i].sigma, p.sigma);
+        // Gabriel's model evaluated by the test's own Cole-Cole sum (test_support.cpp).
+        const test::Gabriel p = test::gabriel1996(expected[i].gabriel, 900e6);
+        EXPECT_EQ(at900[i].id, expected[i].id);
+        EXPECT_EQ(at900[i].name, expected[i].name);
+        EXPECT_EQ(at900[i].model, std::string("gabriel1996:") + expected[i].gabriel);
+        EXPECT_NEAR(at900[i].epsR, p.epsR, 1e-9 * p.epsR);
+        EXPECT_NEAR(at900[i].sigma, p.sigma, 1e-9 * p.sigma);
     }
     // Without: name, density and stand-in only; an id the table lacks is "unknown".
     const auto plain = materialsFor({1, 999}, 0.0, table);
     ASSERT_EQ(plain.size(), 2u);
     EXPECT_EQ(plain[0].name, "maternal_body");
-    EXPECT_DOUBLE_EQ(plain[0].densityKgM3, table.byId(1)->densityKgM3);
+    EXPECT_DOUBLE_EQ(plain[0].densityKgM3, test::itisDensityKgM3("Muscle"));
     EXPECT_EQ(plain[0].standIn, table.byId(1)->standIn);
     EXPECT_DOUBLE_EQ(plain[0].epsR, 1.0);
     EXPECT_EQ(plain[1].id, 999);
@@ -139,7 +169,9 @@ TEST(Dielectric, TissuePropertiesComeFromTheTable) {
     EXPECT_DOUBLE_EQ(air.sigma, 0.0);
     EXPECT_EQ(air.model, "constant");
     const auto amniotic = tissueProperties(*table.byId(12), 900e6);  // CSF stand-in
-    EXPECT_NEAR(amniotic.epsR, at(row("Cerebro Spinal Fluid"), 900e6).epsR, 1e-12);
+    EXPECT_NEAR(amniotic.epsR, test::gabriel1996("Cerebro Spinal Fluid", 900e6).epsR,
+                1e-9 * amniotic.epsR);
+    EXPECT_NEAR(amniotic.densityKgM3, test::itisDensityKgM3("Cerebrospinal Fluid"), 1e-9);
     Tissue bogus;
     bogus.name = "bogus";
     bogus.gabriel = "Unobtainium";

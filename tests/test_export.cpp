@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <sstream>
 
 #include "libfemo/core/dielectric.h"
@@ -55,6 +56,11 @@ openvdb::Int32Grid::Ptr labels(const ImageGeometry& g = geometry()) {
     grid->insertMeta(meta::kImageSize, openvdb::Vec3IMetadata(openvdb::Vec3i(NX, NY, NZ)));
     return grid;
 }
+
+// The Gabriel 1996 tissue of each id, as the built-in table assigns them (tissues.json): the
+// expected properties are computed from these in test_support.cpp, not by femo's exporters.
+const std::map<int, std::string> kGabrielOf{
+    {1, "Muscle"}, {2, "Fat (Not Infiltrated)"}, {21, "Brain (Grey Matter)"}};
 
 // Index of a label in ascending present ids [1, 2, 21].
 int rank(int id) {
@@ -205,7 +211,7 @@ TEST(Export, GprMaxLayoutAndMaterials) {
         double eps, sigma, mu, sigmaStar;
         std::string name;
         in >> eps >> sigma >> mu >> sigmaStar >> name;
-        const auto p = tissueProperties(*table.byId(ids[i]), 900e6);
+        const femo::test::Gabriel p = femo::test::gabriel1996(kGabrielOf.at(ids[i]), 900e6);
         EXPECT_EQ(name, table.byId(ids[i])->name);
         EXPECT_NEAR(eps, p.epsR, 1e-4 * p.epsR);
         EXPECT_NEAR(sigma, p.sigma, 1e-4 * p.sigma);
@@ -288,7 +294,6 @@ TEST(Export, OpenEmsDiscreteMaterialLayout) {
     const auto dbSize = readAttr<int>(ds.id, "DB_Size", H5T_NATIVE_INT, H5T_INTEGER, 4);
     ASSERT_EQ(dbSize.size(), 1u);
     EXPECT_EQ(dbSize[0], 4);  // outside + 3 tissues
-    const auto& table = TissueTable::builtin();
     const auto epsR = readAttr<float>(ds.id, "epsR", H5T_NATIVE_FLOAT, H5T_FLOAT, 4);
     const auto kappa = readAttr<float>(ds.id, "kappa", H5T_NATIVE_FLOAT, H5T_FLOAT, 4);
     const auto mueR = readAttr<float>(ds.id, "mueR", H5T_NATIVE_FLOAT, H5T_FLOAT, 4);
@@ -298,13 +303,14 @@ TEST(Export, OpenEmsDiscreteMaterialLayout) {
     EXPECT_FLOAT_EQ(epsR[0], 1.f);  // air background
     EXPECT_FLOAT_EQ(kappa[0], 0.f);
     const int ids[] = {1, 2, 21};
+    const char* itis[] = {"Muscle", "Fat", "Brain (Grey Matter)"};  // the densities' rows
     for (int i = 0; i < 3; ++i) {
-        const auto p = tissueProperties(*table.byId(ids[i]), 900e6);
+        const femo::test::Gabriel p = femo::test::gabriel1996(kGabrielOf.at(ids[i]), 900e6);
         EXPECT_NEAR(epsR[i + 1], p.epsR, 1e-4 * p.epsR);
         EXPECT_NEAR(kappa[i + 1], p.sigma, 1e-4 * p.sigma);
         EXPECT_FLOAT_EQ(mueR[i + 1], 1.f);
         EXPECT_FLOAT_EQ(sigma[i + 1], 0.f);
-        EXPECT_NEAR(density[i + 1], table.byId(ids[i])->densityKgM3, 1e-3);
+        EXPECT_NEAR(density[i + 1], femo::test::itisDensityKgM3(itis[i]), 1e-3);
     }
     // Cell edges in metres: Nx+1 values, voxel centres halfway.
     const auto g = geometry();
@@ -349,13 +355,13 @@ TEST(Export, MeepEpsilonGrid) {
     EXPECT_EQ(dims(ds.id), (std::vector<hsize_t>{NX, NY, NZ}));
     std::vector<double> eps(NX * NY * NZ);
     H5Dread(ds.id, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, eps.data());
-    const auto& table = TissueTable::builtin();
     for (int i = 0; i < NX; ++i)
         for (int j = 0; j < NY; ++j)
             for (int k = 0; k < NZ; ++k) {
                 const int id = labelAt(i, j, k);
-                const double expect = tissueProperties(*table.byId(id), 2.45e9).epsR;
-                ASSERT_NEAR(eps[(i * NY + j) * NZ + k], expect, 1e-9);
+                const double expect =
+                    id == 0 ? 1.0 : femo::test::gabriel1996(kGabrielOf.at(id), 2.45e9).epsR;
+                ASSERT_NEAR(eps[(i * NY + j) * NZ + k], expect, 1e-9 * expect) << id;
             }
 }
 

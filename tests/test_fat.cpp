@@ -142,10 +142,11 @@ TEST(Fat, UniformOffsetVolumeIsTheOffsetVolume) {
     // Area times thickness to first order.
     const double firstOrder = 4.0 * M_PI * kR * kR * t * 1e-3;
     EXPECT_NEAR(v["first_order_target"].get<double>(), firstOrder, 0.01 * firstOrder);
-    // The skin is the outer 1.5 mm, the fat the rest; together the layer.
+    // The skin is the outer 1.5 mm, the fat the rest: each the volume of its spherical shell.
     const double skin = 4.0 / 3.0 * M_PI * (std::pow(kR + t, 3) - std::pow(kR + t - 1.5, 3)) * 1e-3;
     EXPECT_NEAR(v["skin"].get<double>(), skin, 0.03 * skin);
-    EXPECT_NEAR(v["skin"].get<double>() + v["fat"].get<double>(), v["layer"].get<double>(), 1e-6);
+    const double fatShell = 4.0 / 3.0 * M_PI * (std::pow(kR + t - 1.5, 3) - std::pow(kR, 3)) * 1e-3;
+    EXPECT_NEAR(v["fat"].get<double>(), fatShell, 0.02 * fatShell);
     // The thickness everywhere is t.
     EXPECT_NEAR(res.report["thickness_mm"]["all"]["min"].get<double>(), t, 0.2);
     EXPECT_NEAR(res.report["thickness_mm"]["all"]["max"].get<double>(), t, 0.2);
@@ -495,7 +496,6 @@ TEST(Posture, RefusesBadAnglesAndModelsWithoutFemoralHeads) {
         EXPECT_EQ(std::count(run.err.begin(), run.err.end(), '\n'), 1) << run.err;
         EXPECT_FALSE(std::filesystem::exists(dir.file("out")));
     }
-}
     // Without -q too: the flag is refused before any progress line (and before the model is
     // read: a missing model is not what is reported).
     for (const std::string& model : {dir.file("model.vdb"), dir.file("missing.vdb")}) {
@@ -506,6 +506,7 @@ TEST(Posture, RefusesBadAnglesAndModelsWithoutFemoralHeads) {
                   "degrees\n");
         EXPECT_EQ(run.out, "");
     }
+}
 
 namespace {
 std::uint64_t gridHash(const openvdb::FloatGrid& g) {

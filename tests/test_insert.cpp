@@ -303,10 +303,9 @@ TEST(Insert, MaternalTissuesAreWarpedAndPushedAside) {
         if (*v == 5 && r.maternalLabels->tree().getValue(v.getCoord()) != 5)
             ADD_FAILURE() << "tissue 5 voxel lost at " << labels->indexToWorld(v.getCoord());
     EXPECT_DOUBLE_EQ(double(five) * 8.0 / 1000.0, t["5"]["volume_after_ml"].get<double>());
+    // The reported volumes against the voxels counted in the map itself (the report's
+    // after = warped - overwritten is its definition, not a check).
     EXPECT_DOUBLE_EQ(double(four) * 8.0 / 1000.0, t["4"]["volume_after_ml"].get<double>());
-    EXPECT_NEAR(
-        t["4"]["volume_warped_ml"].get<double>() - t["4"]["overwritten_by_ufu_ml"].get<double>(),
-        t["4"]["volume_after_ml"].get<double>(), 1e-9);
 }
 
 // Not converged within --max-steps: the best state under DIR/unconverged/ with its report, exit

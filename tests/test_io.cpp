@@ -783,27 +783,37 @@ TEST(Slice, LabelPngColoursAndLevelSetExrValues) {
     EXPECT_EQ(pixel(15, 12), t.colorOf(20));
     EXPECT_EQ(pixel(7, 6), t.colorOf(12));
     EXPECT_EQ(pixel(1, 1), (std::array<std::uint8_t, 3>{0, 0, 0}));
-    // A level set as EXR keeps signed distances: a sphere of radius 10 at the origin.
+    // A level set as EXR keeps signed distances: an off-centre sphere, radius 8 about (2, 0, 3),
+    // read back against the analytic distance |p - c| - 8 at each pixel's centre. The picture
+    // spans the active voxels (0.5 mm pixels): columns run along +x (the patient's left) from
+    // the minimum, rows down from the top (+z).
+    const openvdb::Vec3d centre(2.0, 0.0, 3.0);
+    auto ball = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(
+        8.f, openvdb::Vec3f(centre), 0.5f, 4.f);
+    ball->setName("ball");
+    femo::io::writeVdb(dir.file("b.vdb"), {ball});
+    r = runFemo("slice " + dir.file("b.vdb") + " --axis coronal --at 0 --out " + dir.file("b.exr"));
+    ASSERT_EQ(r.status, 0) << r.err;
+    const auto values = femo::io::readExr(dir.file("b.exr"), w, h);
+    const openvdb::CoordBBox active = ball->evalActiveVoxelBoundingBox();
+    const double xMin = (active.min().x() - 0.5) * 0.5, zMax = (active.max().z() + 0.5) * 0.5;
+    ASSERT_EQ(w, active.dim().x());
+    ASSERT_EQ(h, active.dim().z());
+    int checked = 0;
+    for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+            const openvdb::Vec3d p(xMin + (x + 0.5) * 0.5, 0.0, zMax - (y + 0.5) * 0.5);
+            const double d = (p - centre).length() - 8.0;
+            if (std::abs(d) > 1.5) continue;  // well inside the 2 mm band
+            ++checked;
+            ASSERT_NEAR(values[y * w + x], d, 0.02) << "pixel " << x << ", " << y;
+        }
+    EXPECT_GT(checked, 100);
     auto sphere = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(
         10.f, openvdb::Vec3f(0.f), 0.5f, 4.f);
     sphere->setName("ball");
     femo::io::writeVdb(dir.file("s.vdb"), {sphere});
-    r = runFemo("slice " + dir.file("s.vdb") + " --axis coronal --at 0 --out " + dir.file("s.exr"));
-    ASSERT_EQ(r.status, 0) << r.err;
-    const auto values = femo::io::readExr(dir.file("s.exr"), w, h);
     const auto s = femo::io::sliceGrid(*sphere, femo::io::SliceAxis::Coronal, 0.0, t);
-    ASSERT_EQ(w, s.width);
-    int checked = 0;
-    for (int y = 0; y < h; ++y)
-        for (int x = 0; x < w; ++x) {
-            // Pixel centre in world: columns run along +x from the bbox minimum, rows down from +z.
-            const double wx = -10.0 - 0.5 * 4 * 0.5 + 0.0;  // unused; verified through |phi| below
-            (void)wx;
-            const float v = values[y * w + x];
-            if (std::abs(v) < 1.5f) ++checked;  // near the circle of radius 10
-            ASSERT_EQ(v, s.values[y * w + x]);
-        }
-    EXPECT_GT(checked, 100);
     // The plane outside the grid: an error, no output.
     r = runFemo("slice " + dir.file("s.vdb") + " --axis axial --at 500 --out " + dir.file("x.png"));
     EXPECT_EQ(r.status, 1);
@@ -833,35 +843,6 @@ TEST(Cli, BadUsageExitsTwoWithUsageLine) {
     EXPECT_EQ(r.err.rfind("femo: error: nosuchcommand: unknown command (commands: inspect, ", 0),
               0u)
         << r.err;
-    r = runFemo("");
-    EXPECT_EQ(r.status, 2);
-    EXPECT_EQ(r.err.rfind("femo: error: A subcommand is required\nusage: femo ", 0), 0u) << r.err;
-    r = runFemo("slice x.nii --axis diagonal --out v.png");
-    EXPECT_EQ(r.status, 2);
-    EXPECT_EQ(r.err.rfind("femo: error: --axis: diagonal not in {coronal,sagittal,axial}\n", 0), 0u)
-        << r.err;
-}
-
-TEST(Cli, InspectVdbJsonHasGridsAndLabelVolumes) {
-    ScratchDir dir("inspect");
-    const femo::ImageGeometry g = obliqueGeometry();
-    femo::io::writeVdb(dir.file("l.vdb"), {boxLabels(g)});
-    const auto r = runFemo("inspect " + dir.file("l.vdb") + " --json");
-    ASSERT_EQ(r.status, 0) << r.err;
-    const auto j = nlohmann::json::parse(r.out);
-    ASSERT_EQ(j["grids"].size(), 1u);
-    const auto& grid = j["grids"][0];
-    EXPECT_EQ(grid["name"], "labels");
-    EXPECT_EQ(grid["type"], "int32");
-    EXPECT_NEAR(grid["voxel_size"][2].get<double>(), 4.0, 1e-9);
-    double fetal = 0;
-    for (const auto& l : grid["labels"])
-        if (l["label"] == 20) fetal = l["volume_ml"];
-    EXPECT_NEAR(fetal, 400 * 4.0 / 1000.0, 1e-9);
-    EXPECT_EQ(grid["metadata"]["units"], "mm");
-    const auto text = runFemo("inspect " + dir.file("l.vdb"));
-    EXPECT_NE(text.out.find("fetal_body"), std::string::npos);
-}
     // With --help too, and after a global flag's value: the word is named, not the help shown.
     for (const char* args :
          {"nosuchcommand --help", "--threads 2 nosuchcommand", "-q nosuchcommand -h"}) {
@@ -875,6 +856,15 @@ TEST(Cli, InspectVdbJsonHasGridsAndLabelVolumes) {
     r = runFemo("inspect --help");  // a known command's help is still help
     EXPECT_EQ(r.status, 0) << r.err;
     EXPECT_NE(r.out.find("inspect"), std::string::npos) << r.out;
+    r = runFemo("");
+    EXPECT_EQ(r.status, 2);
+    EXPECT_EQ(r.err.rfind("femo: error: A subcommand is required\nusage: femo ", 0), 0u) << r.err;
+    r = runFemo("slice x.nii --axis diagonal --out v.png");
+    EXPECT_EQ(r.status, 2);
+    EXPECT_EQ(r.err.rfind("femo: error: --axis: diagonal not in {coronal,sagittal,axial}\n", 0), 0u)
+        << r.err;
+}
+
 // Every "direction" femo writes lists the image axes: entry k is the world (LPS) direction of
 // index axis k, the step from voxel 0 to voxel e_k over its spacing (docs/design.md, File
 // conventions). The oblique geometry's matrix is not symmetric, so rows would differ.
@@ -908,3 +898,23 @@ TEST(FileConventions, DirectionListsTheImageAxes) {
     expectAxes(femo::io::detail::geometryJson(g)["direction_columns"], "export report");
 }
 
+TEST(Cli, InspectVdbJsonHasGridsAndLabelVolumes) {
+    ScratchDir dir("inspect");
+    const femo::ImageGeometry g = obliqueGeometry();
+    femo::io::writeVdb(dir.file("l.vdb"), {boxLabels(g)});
+    const auto r = runFemo("inspect " + dir.file("l.vdb") + " --json");
+    ASSERT_EQ(r.status, 0) << r.err;
+    const auto j = nlohmann::json::parse(r.out);
+    ASSERT_EQ(j["grids"].size(), 1u);
+    const auto& grid = j["grids"][0];
+    EXPECT_EQ(grid["name"], "labels");
+    EXPECT_EQ(grid["type"], "int32");
+    EXPECT_NEAR(grid["voxel_size"][2].get<double>(), 4.0, 1e-9);
+    double fetal = 0;
+    for (const auto& l : grid["labels"])
+        if (l["label"] == 20) fetal = l["volume_ml"];
+    EXPECT_NEAR(fetal, 400 * 4.0 / 1000.0, 1e-9);
+    EXPECT_EQ(grid["metadata"]["units"], "mm");
+    const auto text = runFemo("inspect " + dir.file("l.vdb"));
+    EXPECT_NE(text.out.find("fetal_body"), std::string::npos);
+}

@@ -2,6 +2,7 @@
 // growth.h), landmarks inside their structures.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -47,15 +48,35 @@ TEST_P(MriBiometry, WithinChartBandsAndLandmarksInside) {
     EXPECT_TRUE(withinP5P95(value("bpd_mm"), growth::biparietalDiameter(ga))) << "BPD";
     EXPECT_TRUE(withinP5P95(value("hc_mm"), growth::headCircumference(ga))) << "HC";
     EXPECT_TRUE(withinP5P95(value("ac_mm"), growth::abdominalCircumference(ga))) << "AC";
-    // FL: the hip-knee joint distance of the landmarks, less the epiphyses (thigh = 1.10 FL)
-    const double fl =
-        (ph.landmarks.at("femoral_head_l") - ph.landmarks.at("knee_l")).length() / 1.10;
-    EXPECT_NEAR(fl, value("fl_mm"), 1e-9);
+    const double fl = value("fl_mm"), efw = value("efw_g");
     EXPECT_TRUE(withinP5P95(fl, growth::femurLength(ga))) << "FL";
-    // EFW: Hadlock 1985 from HC, AC, FL against the Hadlock 1991 weight standard
-    const double efw = growth::hadlockEfw(value("hc_mm"), value("ac_mm"), fl);
-    EXPECT_NEAR(efw, value("efw_g"), 1e-6 * efw);
     EXPECT_TRUE(withinP5P95(efw, growth::fetalWeight(ga))) << "EFW";
+    // The same against published numbers typed in here, not growth.cpp's: Hadlock et al.,
+    // Radiology 1984;152:497-501, mean FL 46.4, 66.8, 75.7 mm at 25, 34, 39 weeks (its
+    // regression FL = -3.91 + 0.427 GA - 0.0034 GA^2 cm, evaluated by hand), with a 5th-95th
+    // band of +/- 4.5 mm (1.645 SD of the paper's +/- 2 SD age spread, 2.1-3.1 weeks, at the
+    // curve's slope); Hadlock et al., Radiology 1991;181:129-133, 50th-percentile weight 785,
+    // 2377, 3435 g, SD 12.7 % (5th-95th: +/- 21 %).
+    const struct {
+        double ga, flMm, efwG;
+    } published[] = {{25.0, 46.4, 785.0}, {34.0, 66.8, 2377.0}, {39.0, 75.7, 3435.0}};
+    const auto row = std::find_if(std::begin(published), std::end(published),
+                                  [&](const auto& r) { return r.ga == ga; });
+    ASSERT_NE(row, std::end(published)) << ga;
+    EXPECT_NEAR(fl, row->flMm, 4.5) << "FL against Hadlock 1984";
+    EXPECT_NEAR(efw, row->efwG, 0.21 * row->efwG) << "EFW against Hadlock 1991";
+    // EFW is Hadlock 1985's of the reported HC, AC and FL (Am J Obstet Gynecol 1985;151:333,
+    // cm): log10 EFW = 1.326 - 0.00326 AC FL + 0.0107 HC + 0.0438 AC + 0.158 FL.
+    const double hcCm = value("hc_mm") / 10, acCm = value("ac_mm") / 10, flCm = fl / 10;
+    EXPECT_NEAR(efw,
+                std::pow(10.0, 1.326 - 0.00326 * acCm * flCm + 0.0107 * hcCm + 0.0438 * acCm +
+                                   0.158 * flCm),
+                1e-6 * efw);
+    // FL is what the leg of the landmarks shows: the hip-knee distance is the femur and its
+    // epiphyses, 1.05-1.15 FL.
+    const double thigh = (ph.landmarks.at("femoral_head_l") - ph.landmarks.at("knee_l")).length();
+    EXPECT_GT(thigh / fl, 1.05);
+    EXPECT_LT(thigh / fl, 1.15);
     // fetal weight from the volume is consistent with Hadlock's EFW
     EXPECT_NEAR(b["fetal_mass_g"].get<double>() / efw, 1.0, 0.2);
     // amniotic fluid per sac (Brace & Wolf 1989)

@@ -41,6 +41,22 @@ std::string sharedData(const std::string& rel);
 /// empty if it lacks them.
 std::string systemPython();
 
+/// @brief Relative permittivity and conductivity (S/m) of Gabriel's parametric model of
+/// @a tissue at @a frequencyHz, computed here, independently of femo's dielectric code, from
+/// the parameters typed into test_support.cpp (Gabriel, Lau & Gabriel, Phys. Med. Biol. 41,
+/// 1996, 2271-2293, table 1, as IFAC-CNR tabulates them):
+/// eps* = eps_inf + sum_n d_eps_n / (1 + (j w tau_n)^(1 - alpha_n)) + sigma_i / (j w eps_0).
+/// Tissues: "Muscle", "Fat (Not Infiltrated)", "Brain (Grey Matter)", "Cerebro Spinal Fluid".
+struct Gabriel {
+    double epsR = 0.0, sigma = 0.0;
+};
+Gabriel gabriel1996(const std::string& tissue, double frequencyHz);
+
+/// @brief The density of @a tissue, kg/m^3, typed in from the IT'IS tissue property database
+/// v5.0 (Hasgall et al.): "Muscle" 1090.4, "Fat" 911, "Brain (Grey Matter)" 1044.5,
+/// "Cerebrospinal Fluid" 1007.
+double itisDensityKgM3(const std::string& tissue);
+
 /// @brief The InvalidInput @a f throws (its file() and reason() are what the tests check); a test
 /// failure if it throws nothing or something else.
 template <typename F>

@@ -76,6 +76,79 @@ ShapeRun runShape(const test::Shape& shape, const surface::ReconstructOptions& o
 using test::invalidInput;
 }  // namespace
 
+namespace {
+/// A closed mesh of the axis-aligned cube of half size @a h about the origin (12 triangles,
+/// outward).
+TriangleMesh cubeMesh(double h) {
+    TriangleMesh m;
+    for (int i = 0; i < 8; ++i)
+        m.points.emplace_back(float(i & 1 ? h : -h), float(i & 2 ? h : -h), float(i & 4 ? h : -h));
+    const int quads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4},
+                             {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
+    for (const auto& q : quads) {
+        m.triangles.emplace_back(q[0], q[1], q[2]);
+        m.triangles.emplace_back(q[0], q[2], q[3]);
+    }
+    return m;
+}
+
+/// A sphere of radius @a r: an octahedron subdivided @a levels times, vertices on the sphere.
+TriangleMesh sphereMesh(double r, int levels) {
+    TriangleMesh m;
+    for (int a = 0; a < 3; ++a)
+        for (double s : {1.0, -1.0}) {
+            openvdb::Vec3s p(0.f);
+            p[a] = float(s);
+            m.points.push_back(p);
+        }
+    // vertices: 0 +x, 1 -x, 2 +y, 3 -y, 4 +z, 5 -z
+    const int faces[8][3] = {{0, 2, 4}, {2, 1, 4}, {1, 3, 4}, {3, 0, 4},
+                             {2, 0, 5}, {1, 2, 5}, {3, 1, 5}, {0, 3, 5}};
+    for (const auto& f : faces) m.triangles.emplace_back(f[0], f[1], f[2]);
+    for (int l = 0; l < levels; ++l) m = subdivideMidpoint(m);
+    for (auto& p : m.points) p = openvdb::Vec3s(Vec3d(p).unit() * r);
+    return m;
+}
+}  // namespace
+
+// compareToTruth on analytic cases. Two cubes 0.4 mm apart, the truth's distance the Chebyshev
+// one (max |x_i| - h, exactly 0.4 everywhere on the outer cube), its normal the face's: every
+// figure is the offset, the normals agree. Two concentric spheres 0.5 mm apart (finely
+// triangulated, sag about 5 um): every figure is 0.5 mm within twice the sag.
+TEST(Metrics, CompareToTruthOfConcentricSurfacesIsTheirOffset) {
+    const double h = 10.0, offset = 0.4;
+    const auto chebyshev = [&](const Vec3d& p) {
+        return std::max({std::abs(p.x()), std::abs(p.y()), std::abs(p.z())}) - h;
+    };
+    const auto faceNormal = [](const Vec3d& p) {
+        int a = 0;
+        for (int k = 1; k < 3; ++k)
+            if (std::abs(p[k]) > std::abs(p[a])) a = k;
+        Vec3d n(0.0);
+        n[a] = p[a] > 0 ? 1.0 : -1.0;
+        return n;
+    };
+    const surface::SurfaceDistance c =
+        surface::compareToTruth(cubeMesh(h + offset), cubeMesh(h), chebyshev, faceNormal, 20000);
+    EXPECT_EQ(c.samples, 40000u);
+    for (double v : {c.mean, c.rms, c.p95, c.max, c.meanToTruth, c.meanToMesh})
+        EXPECT_NEAR(v, offset, 1e-5);
+    EXPECT_NEAR(c.normalMeanDeg, 0.0, 1e-6);
+
+    const double r = 20.0, dr = 0.5;
+    const auto sphereDistance = [&](const Vec3d& p) { return p.length() - r; };
+    const auto radial = [](const Vec3d& p) { return p.unit(); };
+    // The inner sphere is the truth, the outer the mesh; and the other way round.
+    for (const double sign : {1.0, -1.0}) {
+        const double meshR = r + sign * dr;
+        const surface::SurfaceDistance s = surface::compareToTruth(
+            sphereMesh(meshR, 6), sphereMesh(r, 6), sphereDistance, radial, 20000);
+        for (double v : {s.mean, s.rms, s.p95, s.max, s.meanToTruth, s.meanToMesh})
+            EXPECT_NEAR(v, dr, 0.02 * dr) << "mesh radius " << meshR;
+        EXPECT_LT(s.normalMeanDeg, 1.0);  // facets 1.4 degrees across
+    }
+}
+
 TEST(Wendland, KernelShape) {
     const double h = 4.0;
     EXPECT_DOUBLE_EQ(surface::wendland(0.0, h), 1.0);
