@@ -14,6 +14,7 @@
 #include "libfemo/core/error.h"
 #include "libfemo/core/mesh.h"
 #include "libfemo/core/metadata.h"
+#include "libfemo/core/wendland.h"
 #include "libfemo/fat/body_regions.h"
 #include "libfemo/fat/fat_layer.h"
 #include "libfemo/fat/posture.h"
@@ -80,12 +81,13 @@ fat::FatOptions unsettled() {
 }  // namespace
 
 TEST(Fat, WendlandProfileIsExact) {
-    EXPECT_DOUBLE_EQ(fat::wendland(0.0), 1.0);
-    EXPECT_DOUBLE_EQ(fat::wendland(0.5), std::pow(0.5, 4) * 3.0);
-    EXPECT_DOUBLE_EQ(fat::wendland(1.0), 0.0);
-    EXPECT_DOUBLE_EQ(fat::wendland(1.7), 0.0);
+    EXPECT_DOUBLE_EQ(femo::wendlandC2(0.0), 1.0);
+    EXPECT_DOUBLE_EQ(femo::wendlandC2(0.5), std::pow(0.5, 4) * 3.0);
+    EXPECT_DOUBLE_EQ(femo::wendlandC2(1.0), 0.0);
+    EXPECT_DOUBLE_EQ(femo::wendlandC2(1.7), 0.0);
     // Monotone decreasing on [0, 1].
-    for (double t = 0.0; t < 1.0; t += 0.05) EXPECT_GT(fat::wendland(t), fat::wendland(t + 0.05));
+    for (double t = 0.0; t < 1.0; t += 0.05)
+        EXPECT_GT(femo::wendlandC2(t), femo::wendlandC2(t + 0.05));
 }
 
 TEST(Fat, StrokeDisplacesTheSurfaceByTheWendlandProfile) {
@@ -99,7 +101,7 @@ TEST(Fat, StrokeDisplacesTheSurfaceByTheWendlandProfile) {
         const Vec3d d(std::sin(th), 0.0, std::cos(th));
         // The vertex at polar angle th of the offset sphere moves radially by alpha w(chord / r).
         const double chord = 2.0 * Ro * std::sin(th / 2.0);
-        const double expected = Ro + alpha * fat::wendland(chord / r);
+        const double expected = Ro + alpha * femo::wendlandC2(chord / r);
         EXPECT_NEAR(radiusAlong(*res.envelope, d), expected, 0.25) << deg << " deg";
     }
 }
@@ -140,10 +142,11 @@ TEST(Fat, UniformOffsetVolumeIsTheOffsetVolume) {
     // Area times thickness to first order.
     const double firstOrder = 4.0 * M_PI * kR * kR * t * 1e-3;
     EXPECT_NEAR(v["first_order_target"].get<double>(), firstOrder, 0.01 * firstOrder);
-    // The skin is the outer 1.5 mm, the fat the rest; together the layer.
+    // The skin is the outer 1.5 mm, the fat the rest: each the volume of its spherical shell.
     const double skin = 4.0 / 3.0 * M_PI * (std::pow(kR + t, 3) - std::pow(kR + t - 1.5, 3)) * 1e-3;
     EXPECT_NEAR(v["skin"].get<double>(), skin, 0.03 * skin);
-    EXPECT_NEAR(v["skin"].get<double>() + v["fat"].get<double>(), v["layer"].get<double>(), 1e-6);
+    const double fatShell = 4.0 / 3.0 * M_PI * (std::pow(kR + t - 1.5, 3) - std::pow(kR, 3)) * 1e-3;
+    EXPECT_NEAR(v["fat"].get<double>(), fatShell, 0.02 * fatShell);
     // The thickness everywhere is t.
     EXPECT_NEAR(res.report["thickness_mm"]["all"]["min"].get<double>(), t, 0.2);
     EXPECT_NEAR(res.report["thickness_mm"]["all"]["max"].get<double>(), t, 0.2);
@@ -496,6 +499,16 @@ TEST(Posture, RefusesBadAnglesAndModelsWithoutFemoralHeads) {
         EXPECT_EQ(run.err.rfind(lead, 0), 0u) << run.err;
         EXPECT_EQ(std::count(run.err.begin(), run.err.end(), '\n'), 1) << run.err;
         EXPECT_FALSE(std::filesystem::exists(dir.file("out")));
+    }
+    // Without -q too: the flag is refused before any progress line (and before the model is
+    // read: a missing model is not what is reported).
+    for (const std::string& model : {dir.file("model.vdb"), dir.file("missing.vdb")}) {
+        const auto run = test::runFemo("posture " + model + " --angle 80 --out " + dir.file("out"));
+        EXPECT_EQ(run.status, 1);
+        EXPECT_EQ(run.err,
+                  "femo: error: --angle: the standing rotation must be in [0, 50] "
+                  "degrees\n");
+        EXPECT_EQ(run.out, "");
     }
 }
 

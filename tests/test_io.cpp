@@ -21,6 +21,7 @@
 #include "libfemo/core/tissue.h"
 #include "libfemo/core/transform.h"
 #include "libfemo/io/atomic_file.h"
+#include "libfemo/io/export_support.h"
 #include "libfemo/io/image_io.h"
 #include "libfemo/io/inspect.h"
 #include "libfemo/io/json_io.h"
@@ -29,6 +30,7 @@
 #include "libfemo/io/picture.h"
 #include "libfemo/io/slice.h"
 #include "libfemo/io/vdb_io.h"
+#include "libfemo/phantom/phantom_build.h"
 #include "test_support.h"
 
 namespace fs = std::filesystem;
@@ -516,16 +518,44 @@ TEST(Landmarks, FemoJsonAndSlicerMarkups) {
     writeText(dir.file("nonnum.json"), R"({"landmarks": {"a": [1, "x", 3]}})");
     EXPECT_THAT([&] { femo::io::readLandmarks(dir.file("nonnum.json")); },
                 throwsAbout<femo::IoError>(dir.file("nonnum.json"),
-                                           "landmark 'a' is not three numbers [x, y, z]"));
+                                           "landmark 'a': must be an array of 3 finite numbers"));
 }
 
-TEST(Vdb, SeveralGridsWithMetadataListedByVdbPrint) {
-    ScratchDir dir("vdb");
-    const femo::ImageGeometry g = obliqueGeometry();
-    auto labels = boxLabels(g);
+namespace {
+/// The label map of obliqueGeometry() and its level set of label 20, "fetal_body".
+openvdb::GridPtrVec labelsAndLevelSet() {
+    auto labels = boxLabels(obliqueGeometry());
     auto ls = femo::labelLevelSet(*labels, 20, 0.5);
     ls->setName("fetal_body");
     femo::stampTissueMetadata(*ls, 20, femo::TissueTable::builtin().priorityOf(20));
+    return {labels, ls};
+}
+}  // namespace
+
+// OpenVDB's own tool lists what femo wrote (the only part that needs vdb_print).
+TEST(Vdb, SeveralGridsWithMetadataListedByVdbPrint) {
+    if (std::system("command -v vdb_print >/dev/null 2>&1") != 0)
+        GTEST_SKIP() << "vdb_print (OpenVDB's command-line tools) is not on PATH: the listing "
+                        "by OpenVDB's own reader is not checked";
+    ScratchDir dir("vdb_print");
+    femo::io::writeVdb(dir.file("m.vdb"), labelsAndLevelSet());
+    const std::string out = dir.file("list.txt");
+    ASSERT_EQ(std::system(("vdb_print -l " + dir.file("m.vdb") + " > " + out + " 2>&1").c_str()),
+              0);
+    const std::string listing = femo::io::readFile(out);
+    EXPECT_NE(listing.find("labels"), std::string::npos) << listing;
+    EXPECT_NE(listing.find("fetal_body"), std::string::npos) << listing;
+    EXPECT_NE(listing.find("femo:tissue_id"), std::string::npos) << listing;
+}
+
+// Several grids with their metadata round-trip, the same grids give the same bytes, and a
+// truncated or lying .vdb is an error, not a crash (none of it needs vdb_print).
+TEST(Vdb, SeveralGridsWithMetadataRoundTripAndBadFilesFail) {
+    ScratchDir dir("vdb");
+    const femo::ImageGeometry g = obliqueGeometry();
+    const openvdb::GridPtrVec written = labelsAndLevelSet();
+    const auto labels = openvdb::gridPtrCast<openvdb::Int32Grid>(written[0]);
+    const auto ls = written[1];
     femo::io::writeVdb(dir.file("m.vdb"), {labels, ls});
     femo::io::writeVdb(dir.file("m2.vdb"), {labels, ls});
     EXPECT_EQ(femo::io::readFile(dir.file("m.vdb")),
@@ -543,15 +573,6 @@ TEST(Vdb, SeveralGridsWithMetadataListedByVdbPrint) {
     auto backLabels = femo::io::findGrid<openvdb::Int32Grid>(grids, "labels");
     ASSERT_TRUE(backLabels);
     expectSameLabels(*labels, *backLabels, g);
-    if (std::system("command -v vdb_print >/dev/null 2>&1") != 0)
-        GTEST_SKIP() << "vdb_print not installed";
-    const std::string out = dir.file("list.txt");
-    ASSERT_EQ(std::system(("vdb_print -l " + dir.file("m.vdb") + " > " + out + " 2>&1").c_str()),
-              0);
-    const std::string listing = femo::io::readFile(out);
-    EXPECT_NE(listing.find("labels"), std::string::npos) << listing;
-    EXPECT_NE(listing.find("fetal_body"), std::string::npos) << listing;
-    EXPECT_NE(listing.find("femo:tissue_id"), std::string::npos) << listing;
     // Truncated .vdb is an error, not a crash.
     const std::string bytes = femo::io::readFile(dir.file("m.vdb"));
     writeText(dir.file("t.vdb"), bytes.substr(0, bytes.size() / 3));
@@ -762,34 +783,42 @@ TEST(Slice, LabelPngColoursAndLevelSetExrValues) {
     EXPECT_EQ(pixel(15, 12), t.colorOf(20));
     EXPECT_EQ(pixel(7, 6), t.colorOf(12));
     EXPECT_EQ(pixel(1, 1), (std::array<std::uint8_t, 3>{0, 0, 0}));
-    // A level set as EXR keeps signed distances: a sphere of radius 10 at the origin.
+    // A level set as EXR keeps signed distances: an off-centre sphere, radius 8 about (2, 0, 3),
+    // read back against the analytic distance |p - c| - 8 at each pixel's centre. The picture
+    // spans the active voxels (0.5 mm pixels): columns run along +x (the patient's left) from
+    // the minimum, rows down from the top (+z).
+    const openvdb::Vec3d centre(2.0, 0.0, 3.0);
+    auto ball = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(
+        8.f, openvdb::Vec3f(centre), 0.5f, 4.f);
+    ball->setName("ball");
+    femo::io::writeVdb(dir.file("b.vdb"), {ball});
+    r = runFemo("slice " + dir.file("b.vdb") + " --axis coronal --at 0 --out " + dir.file("b.exr"));
+    ASSERT_EQ(r.status, 0) << r.err;
+    const auto values = femo::io::readExr(dir.file("b.exr"), w, h);
+    const openvdb::CoordBBox active = ball->evalActiveVoxelBoundingBox();
+    const double xMin = (active.min().x() - 0.5) * 0.5, zMax = (active.max().z() + 0.5) * 0.5;
+    ASSERT_EQ(w, active.dim().x());
+    ASSERT_EQ(h, active.dim().z());
+    int checked = 0;
+    for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+            const openvdb::Vec3d p(xMin + (x + 0.5) * 0.5, 0.0, zMax - (y + 0.5) * 0.5);
+            const double d = (p - centre).length() - 8.0;
+            if (std::abs(d) > 1.5) continue;  // well inside the 2 mm band
+            ++checked;
+            ASSERT_NEAR(values[y * w + x], d, 0.02) << "pixel " << x << ", " << y;
+        }
+    EXPECT_GT(checked, 100);
     auto sphere = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(
         10.f, openvdb::Vec3f(0.f), 0.5f, 4.f);
     sphere->setName("ball");
     femo::io::writeVdb(dir.file("s.vdb"), {sphere});
-    r = runFemo("slice " + dir.file("s.vdb") + " --axis coronal --at 0 --out " + dir.file("s.exr"));
-    ASSERT_EQ(r.status, 0) << r.err;
-    const auto values = femo::io::readExr(dir.file("s.exr"), w, h);
     const auto s = femo::io::sliceGrid(*sphere, femo::io::SliceAxis::Coronal, 0.0, t);
-    ASSERT_EQ(w, s.width);
-    int checked = 0;
-    for (int y = 0; y < h; ++y)
-        for (int x = 0; x < w; ++x) {
-            // Pixel centre in world: columns run along +x from the bbox minimum, rows down from +z.
-            const double wx = -10.0 - 0.5 * 4 * 0.5 + 0.0;  // unused; verified through |phi| below
-            (void)wx;
-            const float v = values[y * w + x];
-            if (std::abs(v) < 1.5f) ++checked;  // near the circle of radius 10
-            ASSERT_EQ(v, s.values[y * w + x]);
-        }
-    EXPECT_GT(checked, 100);
     // The plane outside the grid: an error, no output.
     r = runFemo("slice " + dir.file("s.vdb") + " --axis axial --at 500 --out " + dir.file("x.png"));
     EXPECT_EQ(r.status, 1);
-    EXPECT_EQ(
-        r.err,
-        "femo: error: " + dir.file("s.vdb") +
-            ": plane z (superior) = 500.000000 mm misses the grid (-11.750000 to 11.750000 mm)\n");
+    EXPECT_EQ(r.err, "femo: error: " + dir.file("s.vdb") +
+                         ": plane z (superior) = 500 mm misses the grid (-11.75 to 11.75 mm)\n");
     EXPECT_FALSE(fs::exists(dir.file("x.png")));
     // A picture of another type is bad usage, refused before the slice is made.
     r = runFemo("slice " + dir.file("s.vdb") + " --out " + dir.file("x.jpg"));
@@ -814,6 +843,19 @@ TEST(Cli, BadUsageExitsTwoWithUsageLine) {
     EXPECT_EQ(r.err.rfind("femo: error: nosuchcommand: unknown command (commands: inspect, ", 0),
               0u)
         << r.err;
+    // With --help too, and after a global flag's value: the word is named, not the help shown.
+    for (const char* args :
+         {"nosuchcommand --help", "--threads 2 nosuchcommand", "-q nosuchcommand -h"}) {
+        r = runFemo(args);
+        EXPECT_EQ(r.status, 2) << args;
+        EXPECT_EQ(r.out, "") << args;
+        EXPECT_EQ(
+            r.err.rfind("femo: error: nosuchcommand: unknown command (commands: inspect, ", 0), 0u)
+            << args << ": " << r.err;
+    }
+    r = runFemo("inspect --help");  // a known command's help is still help
+    EXPECT_EQ(r.status, 0) << r.err;
+    EXPECT_NE(r.out.find("inspect"), std::string::npos) << r.out;
     r = runFemo("");
     EXPECT_EQ(r.status, 2);
     EXPECT_EQ(r.err.rfind("femo: error: A subcommand is required\nusage: femo ", 0), 0u) << r.err;
@@ -821,6 +863,39 @@ TEST(Cli, BadUsageExitsTwoWithUsageLine) {
     EXPECT_EQ(r.status, 2);
     EXPECT_EQ(r.err.rfind("femo: error: --axis: diagonal not in {coronal,sagittal,axial}\n", 0), 0u)
         << r.err;
+}
+
+// Every "direction" femo writes lists the image axes: entry k is the world (LPS) direction of
+// index axis k, the step from voxel 0 to voxel e_k over its spacing (docs/design.md, File
+// conventions). The oblique geometry's matrix is not symmetric, so rows would differ.
+TEST(FileConventions, DirectionListsTheImageAxes) {
+    ScratchDir dir("direction");
+    const femo::ImageGeometry g = obliqueGeometry();
+    ASSERT_GT(std::abs(g.direction(0, 1) - g.direction(1, 0)), 0.1);
+    const auto xform = femo::makeTransform(g);
+    std::vector<openvdb::Vec3d> axes;
+    for (int k = 0; k < 3; ++k) {
+        openvdb::Vec3d step(0.0);
+        step[k] = 1.0;
+        axes.push_back((xform->indexToWorld(step) - xform->indexToWorld(openvdb::Vec3d(0.0))) /
+                       g.spacing[k]);
+    }
+    auto expectAxes = [&](const nlohmann::json& d, const std::string& what) {
+        ASSERT_EQ(d.size(), 3u) << what;
+        for (int k = 0; k < 3; ++k)
+            for (int c = 0; c < 3; ++c)
+                EXPECT_NEAR(d[k][c].get<double>(), axes[k][c], 1e-6) << what << " axis " << k;
+    };
+    femo::io::writeLabelImage(dir.file("l.nii.gz"), *boxLabels(g), g);
+    femo::io::writeVdb(dir.file("l.vdb"), {boxLabels(g)});
+    const auto image = runFemo("inspect " + dir.file("l.nii.gz") + " --json");
+    ASSERT_EQ(image.status, 0) << image.err;
+    expectAxes(nlohmann::json::parse(image.out)["direction"], "inspect image");
+    const auto vdb = runFemo("inspect " + dir.file("l.vdb") + " --json");
+    ASSERT_EQ(vdb.status, 0) << vdb.err;
+    expectAxes(nlohmann::json::parse(vdb.out)["grids"][0]["transform"]["direction"], "inspect vdb");
+    expectAxes(femo::phantom::detail::geometryJson(g)["direction"], "phantom.json");
+    expectAxes(femo::io::detail::geometryJson(g)["direction_columns"], "export report");
 }
 
 TEST(Cli, InspectVdbJsonHasGridsAndLabelVolumes) {

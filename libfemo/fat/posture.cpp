@@ -7,6 +7,7 @@
 #include <cmath>
 
 #include "libfemo/core/error.h"
+#include "libfemo/core/mesh.h"
 #include "libfemo/core/mesh_quality.h"
 #include "libfemo/core/metadata.h"
 #include "libfemo/core/progress.h"
@@ -38,12 +39,16 @@ Eigen::Matrix3d rotationBetween(const openvdb::math::Transform& before,
 
 /// The least distance from the vertices of @a skin to the surface of @a fetus (mm).
 double leastDistance(const TriangleMesh& skin, const TriangleMesh& fetus) {
-    std::vector<Vec3d> pts(skin.points.size());
-    for (std::size_t i = 0; i < pts.size(); ++i) pts[i] = Vec3d(skin.points[i]);
+    const std::vector<Vec3d> pts = toVec3d(skin.points);
     return pts.empty() ? 0.0 : leastDistanceToMesh(pts, fetus);
 }
 
 }  // namespace
+
+void validate(const PostureOptions& o) {
+    if (!(o.angleDeg >= 0.0 && o.angleDeg <= 50.0))
+        throw InvalidInput("angleDeg", "the standing rotation must be in [0, 50] degrees");
+}
 
 PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landmarks& lm,
                               const PostureOptions& o,
@@ -55,8 +60,7 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
         timing[name] = secondsSince(tPhase);
         tPhase = std::chrono::steady_clock::now();
     };
-    if (!(o.angleDeg >= 0.0 && o.angleDeg <= 50.0))
-        throw InvalidInput("angleDeg", "the standing rotation must be in [0, 50] degrees");
+    validate(o);
     for (const char* n : {"femoral_head_left", "femoral_head_right"})
         if (!lm.has(n))
             throw InvalidInput(o.modelName, std::string("no landmark ") + n +

@@ -19,20 +19,19 @@ namespace {
 
 using nlohmann::json;
 
-json vec(const openvdb::Vec3d& v) {
-    return json::array({v[0], v[1], v[2]});
-}
 json coord(const openvdb::Coord& c) {
     return json::array({c.x(), c.y(), c.z()});
 }
 
+/// "direction" lists the image axes i, j, k in LPS: the columns of ITK's direction matrix
+/// (docs/design.md, File conventions).
 json geometryJson(const ImageGeometry& g) {
     json d = json::array();
-    for (int r = 0; r < 3; ++r)
-        d.push_back(json::array({g.direction(r, 0), g.direction(r, 1), g.direction(r, 2)}));
+    for (int c = 0; c < 3; ++c)
+        d.push_back(json::array({g.direction(0, c), g.direction(1, c), g.direction(2, c)}));
     return {{"dimensions", coord(g.size)},
-            {"spacing", vec(g.spacing)},
-            {"origin", vec(g.origin)},
+            {"spacing", vec3Json(g.spacing)},
+            {"origin", vec3Json(g.origin)},
             {"direction", d}};
 }
 
@@ -67,7 +66,7 @@ json metadataJson(const openvdb::MetaMap& meta) {
         else if (auto v3 = dynamic_cast<const openvdb::Vec3IMetadata*>(v.get()))
             m[it->first] = json::array({v3->value()[0], v3->value()[1], v3->value()[2]});
         else if (auto v3d = dynamic_cast<const openvdb::Vec3DMetadata*>(v.get()))
-            m[it->first] = vec(v3d->value());
+            m[it->first] = vec3Json(v3d->value());
         else
             m[it->first] = v->str();
     }
@@ -79,7 +78,7 @@ json gridJson(const openvdb::GridBase& grid, const TissueTable& tissues) {
     g["name"] = grid.getName();
     g["type"] = grid.valueType();
     g["class"] = openvdb::GridBase::gridClassToString(grid.getGridClass());
-    g["voxel_size"] = vec(grid.voxelSize());
+    g["voxel_size"] = vec3Json(grid.voxelSize());
     const openvdb::CoordBBox box = grid.evalActiveVoxelBoundingBox();
     try {
         g["transform"] = geometryJson(geometryFromTransform(
@@ -87,7 +86,7 @@ json gridJson(const openvdb::GridBase& grid, const TissueTable& tissues) {
         g["transform"].erase("dimensions");
         g["transform"].erase("origin");
         g["transform"]["index_origin_world"] =
-            vec(grid.constTransform().indexToWorld(openvdb::Vec3d(0.0)));
+            vec3Json(grid.constTransform().indexToWorld(openvdb::Vec3d(0.0)));
     } catch (const Error&) {
         g["transform"] = grid.constTransform().baseMap()->str();
     }
@@ -95,7 +94,7 @@ json gridJson(const openvdb::GridBase& grid, const TissueTable& tissues) {
     if (!box.empty()) {
         g["index_bounds"] = {{"min", coord(box.min())}, {"max", coord(box.max())}};
         const openvdb::BBoxd world = worldBounds(grid.constTransform(), box);
-        g["world_bounds"] = {{"min", vec(world.min())}, {"max", vec(world.max())}};
+        g["world_bounds"] = {{"min", vec3Json(world.min())}, {"max", vec3Json(world.max())}};
     }
     g["active_voxels"] = grid.activeVoxelCount();
     g["memory_bytes"] = grid.memUsage();
@@ -149,8 +148,8 @@ json inspectMesh(const std::string& path, const Frame& frame) {
     r["vertices"] = m.vertices;
     r["faces"] = m.faces;
     r["edges"] = m.edges;
-    r["bounds"] = {{"min", vec(m.bounds.min())}, {"max", vec(m.bounds.max())}};
-    r["size_mm"] = vec(m.bounds.extents());
+    r["bounds"] = {{"min", vec3Json(m.bounds.min())}, {"max", vec3Json(m.bounds.max())}};
+    r["size_mm"] = vec3Json(m.bounds.extents());
     r["closed"] = m.closed;
     r["boundary_edges"] = m.boundaryEdges;
     r["non_manifold_edges"] = m.nonManifoldEdges;
@@ -208,8 +207,8 @@ std::string formatInspection(const nlohmann::json& r) {
             out << "  voxel size (mm): " << v3(g["voxel_size"], 4) << "  map "
                 << g["transform"]["map"].get<std::string>() << "\n";
             if (g["transform"].contains("direction")) {
-                out << "  direction: " << v3(g["transform"]["direction"][0], 6) << " "
-                    << v3(g["transform"]["direction"][1], 6) << " "
+                out << "  direction (axes i, j, k): " << v3(g["transform"]["direction"][0], 6)
+                    << " " << v3(g["transform"]["direction"][1], 6) << " "
                     << v3(g["transform"]["direction"][2], 6) << "\n";
                 out << "  index (0,0,0) at world " << v3(g["transform"]["index_origin_world"])
                     << "\n";
@@ -235,8 +234,8 @@ std::string formatInspection(const nlohmann::json& r) {
             << r["component_type"].get<std::string>() << " x" << r["components"].get<int>() << "\n";
         out << "  spacing (mm): " << v3(r["spacing"], 4)
             << "\n  origin (mm): " << v3(r["origin"], 4) << "\n";
-        out << "  direction: " << v3(r["direction"][0], 6) << " " << v3(r["direction"][1], 6) << " "
-            << v3(r["direction"][2], 6) << "\n";
+        out << "  direction (axes i, j, k): " << v3(r["direction"][0], 6) << " "
+            << v3(r["direction"][1], 6) << " " << v3(r["direction"][2], 6) << "\n";
         if (r.contains("labels")) labels(r["labels"], "  ");
         if (r.contains("min"))
             out << "  range: " << std::setprecision(4) << r["min"].get<double>() << " .. "
