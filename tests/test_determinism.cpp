@@ -152,15 +152,14 @@ TEST(Determinism, EveryPipelineStepGivesTheSameBytesWithOneAndTwoThreads) {
     std::ofstream(pipeline) << json{
         {"femo_pipeline", 1},
         {"name", "determinism"},
-        // The youngest MRI phantom with a 1 mm truth: every step runs, on the least data.
-        {"inputs",
-         {{"phantom", {{"ga", 24}, {"seed", 3}, {"truth-voxel", 1.0}, {"truth-max-voxel", 1.0}}}}},
+        // The youngest MRI phantom: every step runs, on the least data.
+        {"inputs", {{"phantom", {{"ga", 24}, {"seed", 3}}}}},
         {"body", {{"voxel", 4.0}}},
         {"steps",
          {{{"step", "mesh"}, {"labels", "10-28"}, {"voxel", 2.0}},
           {{"step", "pose"}, {"preset", "flexed"}, {"allow-outside", true}},
           {{"step", "insert"}, {"cell", 20.0}},
-          {{"step", "fat"}, {"preset", "average"}},
+          {{"step", "fat"}, {"preset", "average"}, {"lattice", 10.0}},
           {{"step", "posture"}, {"angle", 10.0}, {"cell", 20.0}},
           {{"step", "rasterize"}, {"voxel", 4.0}},
           {{"step", "export"},

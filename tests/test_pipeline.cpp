@@ -214,9 +214,7 @@ namespace {
 std::string coarsePipeline(double exportFrequency) {
     return json{{"femo_pipeline", 1},
                 {"name", "coarse test model"},
-                {"inputs",
-                 {{"phantom",
-                   {{"ga", 24}, {"seed", 3}, {"truth-voxel", 1.0}, {"truth-max-voxel", 1.0}}}}},
+                {"inputs", {{"phantom", {{"ga", 24}, {"seed", 3}}}}},
                 {"body", {{"voxel", 4.0}}},
                 {"steps",
                  {{{"step", "mesh"}, {"labels", "10-28"}, {"voxel", 2.0}},
