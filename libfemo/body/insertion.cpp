@@ -21,11 +21,13 @@
 #include <sstream>
 
 #include "libfemo/core/error.h"
+#include "libfemo/core/mesh.h"
 #include "libfemo/core/mesh_quality.h"
 #include "libfemo/core/metadata.h"
 #include "libfemo/core/progress.h"
 #include "libfemo/core/tissue.h"
 #include "libfemo/core/transform.h"
+#include "libfemo/io/json_io.h"
 #include "libfemo/shape/level_set.h"
 #include "libfemo/sim/contact.h"
 #include "libfemo/sim/corotational_hex.h"
@@ -75,10 +77,6 @@ void checkOptions(const InsertOptions& o) {
             "must not be zero");
 }
 
-nlohmann::json vec(const Vec3d& p) {
-    return {p[0], p[1], p[2]};
-}
-
 /// World box of a grid's active voxel centres.
 openvdb::BBoxd activeWorldBounds(const openvdb::GridBase& g) {
     return worldBounds(g.transform(), g.evalActiveVoxelBoundingBox(), 0.0);
@@ -98,12 +96,6 @@ const char* solverName(sim::LinearSolverKind k) {
             return "multigrid";
     }
     return "?";
-}
-
-std::vector<Vec3d> toVec3d(const std::vector<openvdb::Vec3s>& p) {
-    std::vector<Vec3d> out(p.size());
-    for (std::size_t i = 0; i < p.size(); ++i) out[i] = Vec3d(p[i]);
-    return out;
 }
 
 /// The grid @a g (shallow copy, tree shared) with its transform scaled by @a s about @a c:
@@ -664,7 +656,7 @@ void InsertionRun::reportSetup() {
                                 {"contact_voxel_mm", cv},
                                 {"newton_iterations", o.newtonIterations},
                                 {"linear_solver", solverName(o.linearSolver)}};
-    res.report["trunk_region"] = {{"min", vec(rmin)}, {"max", vec(rmax)}};
+    res.report["trunk_region"] = {{"min", io::vec3Json(rmin)}, {"max", io::vec3Json(rmax)}};
     res.report["lattice"] = {{"elements", lattice.elementCount()},
                              {"nodes", lattice.nodeCount()},
                              {"fixed_face_nodes", faceNodes},
@@ -672,7 +664,7 @@ void InsertionRun::reportSetup() {
                              {"stiff_elements", stiff},
                              {"embedded_vertices", inside.size() - embedding.outside},
                              {"vertices_in_no_element", embedding.outside}};
-    res.report["ufu_centre"] = vec(centre);
+    res.report["ufu_centre"] = io::vec3Json(centre);
 }
 
 void InsertionRun::chooseStartScale() {
@@ -995,8 +987,8 @@ void InsertionRun::measurements(const MaternalTissues* maternal) {
          {{ufuPose.rotation(0, 0), ufuPose.rotation(0, 1), ufuPose.rotation(0, 2)},
           {ufuPose.rotation(1, 0), ufuPose.rotation(1, 1), ufuPose.rotation(1, 2)},
           {ufuPose.rotation(2, 0), ufuPose.rotation(2, 1), ufuPose.rotation(2, 2)}}},
-        {"translation_mm", vec(ufuPose.translation)},
-        {"centre_motion_mm", vec(ufuPose.apply(centre) - centre)}};
+        {"translation_mm", io::vec3Json(ufuPose.translation)},
+        {"centre_motion_mm", io::vec3Json(ufuPose.apply(centre) - centre)}};
     res.report["deformed"] = res.deformed;
     res.report["note"] = note;
     res.report["iterations"] = iterationRows(res.iterations);
@@ -1004,7 +996,7 @@ void InsertionRun::measurements(const MaternalTissues* maternal) {
     res.report["final_y_mm3"] = finalY;
     res.report["final_y_exact_mm3"] = finalExactY;
     res.report["least_wall_margin_mm"] = least;
-    res.report["least_wall_margin_at"] = vec(leastAt);
+    res.report["least_wall_margin_at"] = io::vec3Json(leastAt);
     res.report["body_volume_ml"] = {{"before", before.volumeMm3 / 1000.0},
                                     {"after", after.volumeMm3 / 1000.0}};
     res.report["outside_region_max_displacement_mm"] = outsideMove;

@@ -21,6 +21,7 @@
 #include "libfemo/core/mesh_quality.h"
 #include "libfemo/core/metadata.h"
 #include "libfemo/core/progress.h"
+#include "libfemo/core/text.h"
 #include "libfemo/shape/implicit.h"
 #include "libfemo/shape/level_set.h"
 
@@ -503,9 +504,9 @@ void RepositionRun::choosePose() {
     if (options.strict && !clamped.empty()) {
         const auto& c = clamped.front();
         throw InvalidInput(c.bone, "the pose exceeds the joint limits (requested [" +
-                                       std::to_string(c.requestedDeg[0]) + ", " +
-                                       std::to_string(c.requestedDeg[1]) + ", " +
-                                       std::to_string(c.requestedDeg[2]) +
+                                       formatNumber(c.requestedDeg[0]) + ", " +
+                                       formatNumber(c.requestedDeg[1]) + ", " +
+                                       formatNumber(c.requestedDeg[2]) +
                                        "] deg); without --strict it is clamped");
     }
     if (request.spec.absoluteRoot) {
@@ -565,8 +566,8 @@ void RepositionRun::skinAndFit() {
         throw InvalidInput(request.spec.name.empty() ? "pose" : request.spec.name,
                            "the posed fetus does not fit in the amniotic cavity (least "
                            "clearance " +
-                               std::to_string(finalClearance) + " mm, needs " +
-                               std::to_string(wanted) + " mm); --allow-outside keeps it");
+                               formatNumber(finalClearance) + " mm, needs " + formatNumber(wanted) +
+                               " mm); --allow-outside keeps it");
     timing["skin_fit_seconds"] = secondsSince(t0);
     res.pose = pose;
     res.bones = G;

@@ -18,6 +18,7 @@
 
 #include "libfemo/core/error.h"
 #include "libfemo/core/progress.h"
+#include "libfemo/core/text.h"
 
 namespace femo::sim {
 
@@ -95,15 +96,15 @@ struct Resolved {
 Resolved resolve(const FloatGrid& ufu, const ContactOptions& o) {
     if (!(o.marginMm >= 0.0) || !std::isfinite(o.marginMm)) {
         throw InvalidInput("contact",
-                           "marginMm must be >= 0 (got " + std::to_string(o.marginMm) + ")");
+                           "marginMm must be >= 0 (got " + formatNumber(o.marginMm) + ")");
     }
     if (!(o.sampleVoxelMm >= 0.0) || !std::isfinite(o.sampleVoxelMm)) {
         throw InvalidInput(
-            "contact", "sampleVoxelMm must be >= 0 (got " + std::to_string(o.sampleVoxelMm) + ")");
+            "contact", "sampleVoxelMm must be >= 0 (got " + formatNumber(o.sampleVoxelMm) + ")");
     }
     if (!(o.heavisideWidthVoxels > 0.0) || !std::isfinite(o.heavisideWidthVoxels)) {
         throw InvalidInput("contact", "heavisideWidthVoxels must be > 0 (got " +
-                                          std::to_string(o.heavisideWidthVoxels) + ")");
+                                          formatNumber(o.heavisideWidthVoxels) + ")");
     }
     Resolved r;
     const double dx = ufu.voxelSize()[0];

@@ -19,6 +19,7 @@
 
 #include "libfemo/core/error.h"
 #include "libfemo/core/progress.h"
+#include "libfemo/core/text.h"
 #include "libfemo/sim/krylov.h"
 #include "libfemo/sim/polar_decomposition.h"
 #include "libfemo/sim/sparse_cholesky.h"  // useSerialBlas
@@ -87,10 +88,10 @@ HexStiffness hexStiffness(const std::array<openvdb::Vec3d, 8>& corners, double y
                           double poisson) {
     if (!(youngKPa > 0.0) || !std::isfinite(youngKPa))
         throw InvalidInput(
-            "", "Young's modulus must be positive (got " + std::to_string(youngKPa) + " kPa)");
+            "", "Young's modulus must be positive (got " + formatNumber(youngKPa) + " kPa)");
     if (!(poisson > -1.0 && poisson < 0.5))
         throw InvalidInput(
-            "", "Poisson ratio must be in (-1, 0.5) (got " + std::to_string(poisson) + ")");
+            "", "Poisson ratio must be in (-1, 0.5) (got " + formatNumber(poisson) + ")");
     // Isotropic elasticity in Voigt form, engineering shear strains (Hughes 2.7):
     // sigma = D eps, eps = (exx, eyy, ezz, gxy, gyz, gzx).
     const double lambda = youngKPa * poisson / ((1 + poisson) * (1 - 2 * poisson));
@@ -251,11 +252,6 @@ void CorotationalSolver::setPositions(const std::vector<openvdb::Vec3d>& positio
     tangentFresh_ = false;
 }
 
-void CorotationalSolver::setVelocities(const std::vector<openvdb::Vec3d>& velocities) {
-    requireNodeVectors("setVelocities", velocities, v_.size());
-    v_ = velocities;
-}
-
 void CorotationalSolver::setStiffnessScales(std::vector<double> scales) {
     if (scales.size() != scale_.size())
         throw InvalidInput("", "setStiffnessScales: " + std::to_string(scales.size()) +
@@ -267,16 +263,6 @@ void CorotationalSolver::setStiffnessScales(std::vector<double> scales) {
     if (factor_) factor_->valid = false;  // the values changed, not the pattern
     evaluated_.reset();
     tangentFresh_ = false;
-}
-
-void CorotationalSolver::fixNode(std::size_t n, std::uint8_t mask) {
-    if (n >= x_.size())
-        throw InvalidInput("", "node " + std::to_string(n) + " is not in the lattice");
-    const std::uint8_t old = lattice_.fixedMask(n);
-    for (int k = 0; k < 3; ++k)
-        if ((mask >> k & 1) && !(old >> k & 1)) target_[n][k] = x_[n][k];
-    lattice_.setFixed(n, std::uint8_t(old | mask));
-    if (lattice_.fixedMask(n) != old) pattern_.reset();
 }
 
 void CorotationalSolver::prescribe(std::size_t n, const openvdb::Vec3d& position,
@@ -588,7 +574,7 @@ Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
                     throw SolverError("",
                                       "conjugate gradients on a fresh factor did not "
                                       "converge (residual " +
-                                          std::to_string(cg.relativeResidual) + ")");
+                                          formatNumber(cg.relativeResidual) + ")");
             }
             report.linearResidual = std::max(report.linearResidual, cg.relativeResidual);
             break;
@@ -620,7 +606,7 @@ Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
             if (!cg.converged)
                 throw SolverError("", "multigrid conjugate gradients did not converge in " +
                                           std::to_string(cg.iterations) + " iterations (residual " +
-                                          std::to_string(cg.relativeResidual) + ")");
+                                          formatNumber(cg.relativeResidual) + ")");
             report.linearResidual = std::max(report.linearResidual, cg.relativeResidual);
             break;
         }
@@ -636,7 +622,7 @@ Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
             if (cg.info() != Eigen::Success)
                 throw SolverError("", "conjugate gradients did not converge in " +
                                           std::to_string(cg.iterations()) +
-                                          " iterations (residual " + std::to_string(cg.error()) +
+                                          " iterations (residual " + formatNumber(cg.error()) +
                                           ")");
             factorised = true;
             break;
@@ -924,7 +910,7 @@ std::vector<openvdb::Vec3d> solveQuasiStatic(const HexLattice& lattice,
     if (!r.converged)
         throw SolverError("", "quasi-static Newton iterations did not converge in " +
                                   std::to_string(r.iterations) + " iterations (residual " +
-                                  std::to_string(r.residualNorm) + " mN)");
+                                  formatNumber(r.residualNorm) + " mN)");
     return solver.positions();
 }
 

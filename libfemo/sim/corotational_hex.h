@@ -126,7 +126,7 @@ struct StepReport {
 /// velocities), the per-element stiffness scales, the constraints and the cached symbolic
 /// factorisation of the system's sparsity pattern.
 ///
-/// Fixed nodes come from the lattice's fixed masks (fixNode() changes them here); fixed
+/// Fixed nodes come from the lattice's fixed masks (prescribe() adds to them here); fixed
 /// components stay at their target position, which is the position they had when fixed, or
 /// the one given to prescribe().
 class CorotationalSolver {
@@ -150,17 +150,12 @@ class CorotationalSolver {
     /// @brief Replace the state (e.g. a rigidly moved lattice); fixed targets are unchanged.
     /// @throw femo::InvalidInput on a size mismatch or a non-finite value
     void setPositions(const std::vector<openvdb::Vec3d>& positions);
-    void setVelocities(const std::vector<openvdb::Vec3d>& velocities);
 
     /// @brief Young's modulus scale of every element (1 = options.youngKPa; a "stiff region"
     /// takes a large scale).
     /// @throw femo::InvalidInput on a size mismatch or a scale that is not positive
     void setStiffnessScales(std::vector<double> scales);
-    const std::vector<double>& stiffnessScales() const { return scale_; }
 
-    /// @brief Fix the components @a mask (FixedAxes) of node @a n at its current position.
-    /// @throw femo::InvalidInput for a node out of range
-    void fixNode(std::size_t n, std::uint8_t mask = kFixAll);
     /// @brief Dirichlet motion: the components @a mask (FixedAxes) of node @a n become fixed and
     /// move to those of @a position during the next step (and stay there).
     /// @throw femo::InvalidInput for a node out of range or a non-finite position

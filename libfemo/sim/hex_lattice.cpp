@@ -12,6 +12,7 @@
 
 #include "libfemo/core/error.h"
 #include "libfemo/core/progress.h"
+#include "libfemo/core/text.h"
 #include "libfemo/sim/vtu.h"
 
 namespace femo::sim {
@@ -74,7 +75,7 @@ HexLattice HexLattice::build(const openvdb::BBoxd& region, double cellMm,
                              openvdb::util::NullInterrupter* interrupter) {
     if (!(cellMm > 0.0) || !std::isfinite(cellMm))
         throw InvalidInput(
-            "", "lattice cell size must be positive (got " + std::to_string(cellMm) + " mm)");
+            "", "lattice cell size must be positive (got " + formatNumber(cellMm) + " mm)");
     const openvdb::Vec3d extent = region.max() - region.min();
     if (!(extent[0] > 0.0 && extent[1] > 0.0 && extent[2] > 0.0))
         throw InvalidInput("", "lattice region is empty");

@@ -35,8 +35,8 @@ struct MultigridOptions {
     int maxLevels = 8;         ///< levels including the finest (>= 2)
     long coarsestDofs = 3000;  ///< stop coarsening once a level has at most this many dofs
     /// Smoothing steps (polynomial degree) before and after the coarse correction: 2 costs the
-    /// fewest matrix products per digit on the body lattices (bench/insert.sh: degree 3 needs
-    /// 8 CG iterations at 7 products, degree 2 11 at 5, degree 1 20 at 3, for 1e-6).
+    /// fewest matrix products per digit on the body lattices (the 30 WG insertion at 10 mm: degree
+    /// 3 needs 8 CG iterations at 7 products, degree 2 11 at 5, degree 1 20 at 3, for 1e-6).
     int chebyshevDegree = 2;
     double smoothingRange = 20.0;  ///< lambda_max / lambda_min of the smoothed interval
     int powerIterations = 12;      ///< estimate of lambda_max(D^-1 A) on a new level (3 after)
@@ -65,7 +65,9 @@ class LatticeMultigrid {
     /// only the finest level's smoother follows @a A)
     void setOperator(const Eigen::SparseMatrix<double>& A, bool coarse = true);
 
-    /// @brief One V-cycle from zero, z ~ A^-1 r (needs setOperator()).
+    /// @brief One V-cycle from zero, z ~ A^-1 r (needs setOperator()). The cycle works in the
+    /// levels' own scratch vectors: one call at a time per hierarchy (each call is parallel).
+    /// @throw femo::SolverError before setOperator()
     void apply(const Eigen::VectorXd& r, Eigen::VectorXd& z) const;
 
     /// Levels, finest first.
