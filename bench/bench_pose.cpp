@@ -1,6 +1,6 @@
 // bench_pose SURFACES.vdb LANDMARKS.json
-// The goals of `femo pose` (docs/performance.md, "Fetal pose"), on a `femo mesh` surfaces.vdb and the
-// phantom's landmarks: the bone-heat weights of the fetal envelope (time, at the default 1 mm
+// The goals of `femo pose` (docs/performance.md, "Fetal pose"), on a `femo mesh` surfaces.vdb and
+// the phantom's landmarks: the bone-heat weights of the fetal envelope (time, at the default 1 mm
 // solve voxel and on the full mesh), every preset under DQS and LBS (fetal volume change, organ
 // voxels crossing the posed envelope, inverted faces, self-intersections and their contact
 // area, whether it fits in the cavity) and IK residuals for reachable targets. One JSON object.

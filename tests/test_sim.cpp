@@ -37,6 +37,21 @@ HexLattice block(int nx, int ny, int nz, double h, const Vec3d& origin = Vec3d(0
         region, [](const openvdb::BBoxd&) { return true; }, h);
 }
 
+/// A cantilever of nx x ny x nz 10 mm cells held at x = 0, a load @a fz (mN, along z) on every
+/// node of its free end.
+struct Cantilever {
+    HexLattice L;
+    std::vector<Vec3d> f;
+};
+Cantilever cantilever(int nx, int ny, int nz, double fz) {
+    Cantilever c{block(nx, ny, nz, 10.0), {}};
+    c.L.fixWhere([](const Vec3d& p) { return p[0] < 1e-9; });
+    c.f.assign(c.L.nodeCount(), Vec3d(0.0));
+    for (std::size_t n = 0; n < c.L.nodeCount(); ++n)
+        if (c.L.restPositions()[n][0] > 10.0 * nx - 1.0) c.f[n] = Vec3d(0.0, 0.0, fz);
+    return c;
+}
+
 /// Rotation matrix of @a degrees about @a axis (Rodrigues).
 Eigen::Matrix3d rotation(const Vec3d& axis, double degrees) {
     const Vec3d u = axis.unit();
@@ -597,11 +612,7 @@ TEST(Sim, MultigridSolvesABodySizedColumnUnderItsWeight) {
 // The iterative solvers reach the direct solver's equilibrium on a large deformation (the issue
 // asks 0.1 mm; they agree to the tolerances' order).
 TEST(Sim, IterativeSolversReachTheDirectEquilibrium) {
-    HexLattice L = block(12, 4, 4, 10.0);
-    L.fixWhere([](const Vec3d& p) { return p[0] < 1e-9; });
-    std::vector<Vec3d> f(L.nodeCount(), Vec3d(0.0));
-    for (std::size_t n = 0; n < L.nodeCount(); ++n)
-        if (L.restPositions()[n][0] > 119.0) f[n] = Vec3d(0.0, 0.0, -2.0);
+    const auto [L, f] = cantilever(12, 4, 4, -2.0);
     CorotationalOptions direct;
     direct.linearSolver = LinearSolverKind::Cholmod;
     direct.maxIterations = 60;
@@ -808,11 +819,7 @@ TEST(Krylov, BlockJacobiIsExactOnABlockDiagonalMatrix) {
 // The chord method (factorisation reused) and the line search reach the same equilibrium as
 // full Newton, and linearResponse() solves the tangent system of the current state.
 TEST(Sim, ChordMethodAndLinearResponseAgreeWithFullNewton) {
-    HexLattice L = block(6, 3, 3, 10.0);
-    L.fixWhere([](const Vec3d& p) { return p[0] < 1e-9; });
-    std::vector<Vec3d> f(L.nodeCount(), Vec3d(0.0));
-    for (std::size_t n = 0; n < L.nodeCount(); ++n)
-        if (L.restPositions()[n][0] > 59.0) f[n] = Vec3d(0.0, 0.0, -6.0);  // tip ~10 mm
+    const auto [L, f] = cantilever(6, 3, 3, -6.0);  // tip ~10 mm
     CorotationalOptions full;
     full.linearSolver = LinearSolverKind::Cholmod;
     full.maxIterations = 60;
@@ -860,11 +867,7 @@ TEST(Sim, ChordMethodAndLinearResponseAgreeWithFullNewton) {
 // is the state a fresh evaluation gives: the same sequence with the cache dropped before every
 // call (setPositions to the same positions) gives bit-identical positions.
 TEST(Sim, KeptEvaluationGivesTheSameStepsAsAFreshOne) {
-    HexLattice L = block(6, 3, 3, 10.0);
-    L.fixWhere([](const Vec3d& p) { return p[0] < 1e-9; });
-    std::vector<Vec3d> f(L.nodeCount(), Vec3d(0.0));
-    for (std::size_t n = 0; n < L.nodeCount(); ++n)
-        if (L.restPositions()[n][0] > 59.0) f[n] = Vec3d(0.0, 0.0, -2.0);
+    const auto [L, f] = cantilever(6, 3, 3, -2.0);
     CorotationalOptions o;
     o.linearSolver = LinearSolverKind::Cholmod;
     o.maxIterations = 2;

@@ -59,7 +59,8 @@ struct PostureOptions {
     ///    one smooth bulge, and a third of the nodes factorise far faster. On the 30 WG model the
     ///    two give the same margin (10.10 against 10.02 mm), fetus-to-skin change (-10.4 against
     ///    -10.8 mm) and body volume (89.18 against 89.13 L); on 10 mm cells the standing twins
-    ///    crush an element beside the turning fundus (docs/performance.md, "The whole model in one command").
+    ///    crush an element beside the turning fundus (docs/performance.md, "The whole model in one
+    ///    command").
     body::InsertOptions insert = postureInsertDefaults();
     /// The standing settling of the fat layer (adipose material as femo fat). Its lattice is
     /// 10 mm: the settling is a load change on an already settled layer, and on the 30 WG model

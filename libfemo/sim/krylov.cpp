@@ -13,19 +13,6 @@ double deterministicDot(const Eigen::VectorXd& u, const Eigen::VectorXd& v) {
                             [&](std::size_t i) { return u[Eigen::Index(i)] * v[Eigen::Index(i)]; });
 }
 
-void symmetricMultiply(const Eigen::SparseMatrix<double>& A, const Eigen::VectorXd& x,
-                       Eigen::VectorXd& y) {
-    y.resize(A.rows());
-    const int* outer = A.outerIndexPtr();
-    const int* inner = A.innerIndexPtr();
-    const double* values = A.valuePtr();
-    tbb::parallel_for(Eigen::Index(0), A.cols(), [&](Eigen::Index c) {
-        double sum = 0.0;
-        for (int k = outer[c]; k < outer[c + 1]; ++k) sum += values[k] * x[inner[k]];
-        y[c] = sum;
-    });
-}
-
 CgReport conjugateGradient(const Eigen::SparseMatrix<double>& A, const Eigen::VectorXd& b,
                            const Preconditioner& precondition, double tolerance, int maxIterations,
                            Eigen::VectorXd& x, const char* what) {

@@ -39,9 +39,25 @@ double deterministicSum(std::size_t n, const Term& term) {
 /// u . v by deterministicSum.
 double deterministicDot(const Eigen::VectorXd& u, const Eigen::VectorXd& v);
 
-/// @brief y = A x for a symmetric @a A stored whole (column-major), one row per task.
-void symmetricMultiply(const Eigen::SparseMatrix<double>& A, const Eigen::VectorXd& x,
-                       Eigen::VectorXd& y);
+/// @brief y = M x for a compressed-row matrix given by its arrays (@a rows rows; row r holds
+/// values[k] at columns inner[k], k in [outer[r], outer[r + 1])), one row per task, sums in
+/// double whatever the values' type.
+template <typename Value>
+void multiplyRows(const int* outer, const int* inner, const Value* values, Eigen::Index rows,
+                  const Eigen::VectorXd& x, Eigen::VectorXd& y) {
+    y.resize(rows);
+    tbb::parallel_for(Eigen::Index(0), rows, [&](Eigen::Index r) {
+        double sum = 0.0;
+        for (int k = outer[r]; k < outer[r + 1]; ++k) sum += double(values[k]) * x[inner[k]];
+        y[r] = sum;
+    });
+}
+
+/// @brief y = A x for a symmetric @a A stored whole (column-major: column c is row c).
+inline void symmetricMultiply(const Eigen::SparseMatrix<double>& A, const Eigen::VectorXd& x,
+                              Eigen::VectorXd& y) {
+    multiplyRows(A.outerIndexPtr(), A.innerIndexPtr(), A.valuePtr(), A.cols(), x, y);
+}
 
 /// z = M^-1 r: a preconditioner's action.
 using Preconditioner = std::function<void(const Eigen::VectorXd& r, Eigen::VectorXd& z)>;

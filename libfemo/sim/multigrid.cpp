@@ -1,6 +1,5 @@
 #include "libfemo/sim/multigrid.h"
 
-#include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
 #include <Eigen/Cholesky>
@@ -29,17 +28,9 @@ std::uint64_t coordKey(const openvdb::Coord& c) {
            std::uint64_t(c[2] + kBias);
 }
 
-/// y = M x for a row-major sparse matrix, one row per task.
+/// y = M x for a row-major sparse matrix.
 void rowMultiply(const RowMatrix& M, const Eigen::VectorXd& x, Eigen::VectorXd& y) {
-    y.resize(M.rows());
-    const int* outer = M.outerIndexPtr();
-    const int* inner = M.innerIndexPtr();
-    const double* values = M.valuePtr();
-    tbb::parallel_for(Eigen::Index(0), M.rows(), [&](Eigen::Index r) {
-        double sum = 0.0;
-        for (int k = outer[r]; k < outer[r + 1]; ++k) sum += values[k] * x[inner[k]];
-        y[r] = sum;
-    });
+    multiplyRows(M.outerIndexPtr(), M.innerIndexPtr(), M.valuePtr(), M.rows(), x, y);
 }
 
 }  // namespace
@@ -74,19 +65,7 @@ struct LatticeMultigrid::Level {
 };
 
 void LatticeMultigrid::Level::multiplySingle(const Eigen::VectorXd& x, Eigen::VectorXd& y) const {
-    y.resize(unknowns);
-    const int* outer = A->outerIndexPtr();
-    const int* inner = A->innerIndexPtr();
-    const float* values = valuesSingle.data();
-    tbb::parallel_for(tbb::blocked_range<Eigen::Index>(0, unknowns, 256),
-                      [&](const tbb::blocked_range<Eigen::Index>& range) {
-                          for (Eigen::Index c = range.begin(); c != range.end(); ++c) {
-                              double sum = 0.0;
-                              for (int k = outer[c]; k < outer[c + 1]; ++k)
-                                  sum += double(values[k]) * x[inner[k]];
-                              y[c] = sum;
-                          }
-                      });
+    multiplyRows(A->outerIndexPtr(), A->innerIndexPtr(), valuesSingle.data(), unknowns, x, y);
 }
 
 void LatticeMultigrid::Level::precondition(const Eigen::VectorXd& r, Eigen::VectorXd& z) const {

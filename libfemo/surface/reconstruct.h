@@ -46,7 +46,8 @@ struct ReconstructOptions {
                                   ///< spacing and minSupportFactor x smallest spacing
     /// h = supportFactor x largest label-map spacing when h = 0: 7 mm at 1 x 1 x 4 mm, so that
     /// each kernel reaches about two slices; the best trade-off between the analytic shapes and
-    /// the phantom's small organs in bench_surface / bench_surface_phantom (see docs/performance.md).
+    /// the phantom's small organs in bench_surface / bench_surface_phantom (see
+    /// docs/performance.md).
     float supportFactor = 1.75f;
     /// h is at least minSupportFactor x the smallest spacing: on an isotropic (US) map 1.75
     /// spacings hold too few samples for a stable fit (see docs/performance.md).
