@@ -816,6 +816,48 @@ TEST(Krylov, BlockJacobiIsExactOnABlockDiagonalMatrix) {
     EXPECT_LT((Ax - b).norm(), 1e-12 * b.norm());
 }
 
+// The node-block product gives the bytes of the compressed-row one, also when the rows of a block
+// have different columns (a node with a held component) and for blocks of one to three rows.
+TEST(Krylov, BlockRowProductMatchesTheCompressedRowProduct) {
+    std::mt19937 rng(11);
+    std::uniform_real_distribution<double> unit(-1.0, 1.0);
+    std::vector<std::int32_t> blockStart{0};
+    while (blockStart.back() < 200) blockStart.push_back(blockStart.back() + 1 + int(rng() % 3));
+    const int n = blockStart.back();
+    std::vector<Eigen::Triplet<double>> t;
+    for (int i = 0; i < n; ++i) {
+        t.emplace_back(i, i, 4.0 + unit(rng));
+        for (int j = i + 1; j < n; ++j)
+            if (rng() % 17 == 0) {
+                const double v = unit(rng);
+                t.emplace_back(i, j, v);
+                t.emplace_back(j, i, v);
+            }
+    }
+    Eigen::SparseMatrix<double> A(n, n);
+    A.setFromTriplets(t.begin(), t.end());
+    Eigen::VectorXd x(n);
+    for (int i = 0; i < n; ++i) x[i] = unit(rng);
+    Eigen::VectorXd expected, got;
+    symmetricMultiply(A, x, expected);
+    BlockRowMatrix<double> blocks;
+    blocks.assign(A, blockStart, "test");
+    blocks.multiply(x, got);
+    ASSERT_EQ(got.size(), n);
+    for (int i = 0; i < n; ++i) EXPECT_EQ(got[i], expected[i]) << "row " << i;
+    // Single precision: the products of the rounded values, summed in double.
+    std::vector<float> single(std::size_t(A.nonZeros()));
+    for (std::size_t k = 0; k < single.size(); ++k) single[k] = float(A.valuePtr()[k]);
+    multiplyRows(A.outerIndexPtr(), A.innerIndexPtr(), single.data(), n, x, expected);
+    BlockRowMatrix<float> singleBlocks;
+    singleBlocks.assign(A, blockStart, "test");
+    singleBlocks.multiply(x, got);
+    for (int i = 0; i < n; ++i) EXPECT_EQ(got[i], expected[i]) << "row " << i;
+    // Blocks that do not cover the rows are refused.
+    std::vector<std::int32_t> short_(blockStart.begin(), blockStart.end() - 1);
+    EXPECT_THROW(blocks.assign(A, short_, "test"), femo::SolverError);
+}
+
 // The chord method (factorisation reused) and the line search reach the same equilibrium as
 // full Newton, and linearResponse() solves the tangent system of the current state.
 TEST(Sim, ChordMethodAndLinearResponseAgreeWithFullNewton) {
@@ -1003,4 +1045,47 @@ TEST(Sim, PullBackOfASphereUnderAnAffineMapIsTheEllipsoid) {
             diff = std::max(diff, double(std::abs(*v - inc.grid()->tree().getValue(v.getCoord()))));
     EXPECT_LT(diff, 1e-4);
     EXPECT_EQ(inc.update(moved).movedElements, 0u);  // nothing moved since
+}
+
+// A motion of part of the lattice, there and part of the way back: the incremental level set
+// (which clears and refills the elements it mapped before from their kept images) agrees with
+// the one-shot pull-back of each state.
+TEST(Sim, IncrementalPullBackOfALocalMotionMatchesTheOneShot) {
+    const double r = 30.0;
+    auto sphere = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(
+        float(r), openvdb::Vec3f(0.0f), 1.0f, 3.0f);
+    const HexLattice L = HexLattice::fromLevelSet(*sphere, 8.0);
+    // A smooth outward bulge of the x > 0 side, zero (and so no motion) for x <= 0.
+    const auto bulge = [&](double amount) {
+        std::vector<Vec3d> p(L.nodeCount());
+        for (std::size_t n = 0; n < L.nodeCount(); ++n) {
+            const Vec3d X = L.restPositions()[n];
+            const double w = X[0] > 0.0 ? amount * X[0] / (r + 10.0) : 0.0;
+            p[n] = X + Vec3d(w * 6.0, w * 0.1 * X[1], 0.0);
+        }
+        return p;
+    };
+    PullBackOptions po;
+    po.movedToleranceMm = 0.0;  // every moved element is remapped: the states are exact
+    PulledBackLevelSet inc(sphere, L, po);
+    for (const double amount : {0.5, 1.0, 0.7}) {
+        const auto positions = bulge(amount);
+        const PullBackReport rep = inc.update(positions);
+        EXPECT_GT(rep.movedElements, 0u);
+        EXPECT_LT(rep.movedElements, L.elementCount());  // a local motion
+        const auto oneShot = pullBackLevelSet(*sphere, L, positions, po);
+        double diff = 0.0;
+        std::size_t compared = 0;
+        // Within a voxel of the surface: at the band's outer rim, a rest voxel outside every
+        // cell that an image covered before a contraction is kept by the one-shot and cleared
+        // by the incremental pull-back.
+        for (auto v = oneShot->cbeginValueOn(); v; ++v)
+            if (std::abs(*v) < 1.0f) {
+                diff = std::max(diff,
+                                double(std::abs(*v - inc.grid()->tree().getValue(v.getCoord()))));
+                ++compared;
+            }
+        EXPECT_GT(compared, 10000u);
+        EXPECT_LT(diff, 1e-4) << "bulge " << amount;
+    }
 }

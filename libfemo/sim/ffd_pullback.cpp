@@ -55,11 +55,7 @@ bool TrilinearMap::invert(const openvdb::Vec3d& p, openvdb::Vec3d& xi, int itera
 namespace {
 
 template <typename GridT>
-struct Write {
-    openvdb::Coord ijk;
-    typename GridT::ValueType value;
-    bool active;
-};
+using Write = detail::VoxelWrite<typename GridT::ValueType>;
 
 /// Index box of the voxels whose centres may lie in the world box @a w.
 openvdb::CoordBBox indexBox(const openvdb::math::Transform& xf, const openvdb::BBoxd& w) {
@@ -117,12 +113,21 @@ void remap(GridT& out, const HexLattice& lattice, const std::vector<std::int32_t
            typename GridT::ValueType cleared, const SamplerFactory& makeSampler,
            PullBackReport& rep, openvdb::util::NullInterrupter* interrupter,
            const std::vector<std::uint8_t>* deep = nullptr,
-           typename GridT::ValueType deepValue = {}) {
+           typename GridT::ValueType deepValue = {},
+           std::vector<std::vector<Write<GridT>>>* images = nullptr) {
     const openvdb::math::Transform& xf = out.transform();
     const std::size_t nc = changed.size();
     std::vector<std::vector<openvdb::Coord>> clears(nc);
     std::vector<std::vector<Write<GridT>>> fills(nc + halo.size());
     std::vector<openvdb::CoordBBox> deepBoxes(nc + halo.size());
+    const auto elementOf = [&](std::size_t m) {
+        return std::size_t(m < nc ? changed[m] : halo[m - nc]);
+    };
+    // The image an element was last mapped to, when @a images keeps it: the voxels of its old
+    // image without Newton iterations, and a halo element's fill as it was.
+    const auto cachedImage = [&](std::size_t e) -> const std::vector<Write<GridT>>* {
+        return images && !(*images)[e].empty() ? &(*images)[e] : nullptr;
+    };
     tbb::parallel_for(
         tbb::blocked_range<std::size_t>(0, nc + halo.size(), 16),
         [&](const tbb::blocked_range<std::size_t>& r) {
@@ -130,14 +135,16 @@ void remap(GridT& out, const HexLattice& lattice, const std::vector<std::int32_t
             for (std::size_t m = r.begin(); m != r.end(); ++m) {
                 if (interrupter && interrupter->wasInterrupted()) return;
                 const bool isChanged = m < nc;
-                const std::size_t e = std::size_t(isChanged ? changed[m] : halo[m - nc]);
+                const std::size_t e = elementOf(m);
                 if (deep && (*deep)[e]) {
                     openvdb::BBoxd box;
                     for (const auto& c : isChanged ? newCorners(e) : oldCorners(e)) box.expand(c);
                     deepBoxes[m] = indexBox(xf, box);
                     continue;
                 }
-                if (isChanged)
+                const bool cached = cachedImage(e) != nullptr;
+                if (!isChanged && cached) continue;  // refilled from its kept image
+                if (isChanged && !cached)
                     forEachVoxelIn(xf, oldCorners(e), options.newtonIterations,
                                    [&](const openvdb::Coord& ijk, const openvdb::Vec3d&) {
                                        clears[m].push_back(ijk);
@@ -156,12 +163,18 @@ void remap(GridT& out, const HexLattice& lattice, const std::vector<std::int32_t
     auto acc = out.getAccessor();
     openvdb::BoolGrid clearedMask(false);
     auto cacc = clearedMask.getAccessor();
-    for (const auto& list : clears) {
-        rep.voxelsCleared += list.size();
-        for (const auto& c : list) {
-            acc.setValueOff(c, cleared);
-            if (deep) cacc.setValueOn(c, true);
+    const auto clear = [&](const openvdb::Coord& c) {
+        acc.setValueOff(c, cleared);
+        if (deep) cacc.setValueOn(c, true);
+    };
+    for (std::size_t m = 0; m < nc; ++m) {
+        if (const auto* image = cachedImage(elementOf(m))) {
+            rep.voxelsCleared += image->size();
+            for (const auto& w : *image) clear(w.ijk);
+            continue;
         }
+        rep.voxelsCleared += clears[m].size();
+        for (const auto& c : clears[m]) clear(c);
     }
     if (deep)
         for (std::size_t m = 0; m < nc; ++m) rep.deepElements += (*deep)[std::size_t(changed[m])];
@@ -171,7 +184,9 @@ void remap(GridT& out, const HexLattice& lattice, const std::vector<std::int32_t
             for (auto it = box.begin(); it; ++it)
                 if (cacc.isValueOn(*it)) acc.setValueOff(*it, deepValue);
         }
-    for (const auto& list : fills) {
+    for (std::size_t m = 0; m < fills.size(); ++m) {
+        const auto* image = m < nc ? nullptr : cachedImage(elementOf(m));
+        const auto& list = image ? *image : fills[m];
         rep.voxelsWritten += list.size();
         for (const auto& w : list) {
             if (w.active)
@@ -180,6 +195,10 @@ void remap(GridT& out, const HexLattice& lattice, const std::vector<std::int32_t
                 acc.setValueOff(w.ijk, w.value);
         }
     }
+    if (images)
+        for (std::size_t m = 0; m < fills.size(); ++m)
+            if (m < nc || (*images)[elementOf(m)].empty())
+                (*images)[elementOf(m)] = std::move(fills[m]);
     out.tree().prune();
 }
 
@@ -294,6 +313,7 @@ PulledBackLevelSet::PulledBackLevelSet(openvdb::FloatGrid::ConstPtr rest, const 
         for (const std::int32_t n : lattice.element(e))
             incElem_[std::size_t(fill[std::size_t(n)]++)] = std::int32_t(e);
     corners_.resize(lattice.elementCount());
+    images_.resize(lattice.elementCount());
     for (std::size_t e = 0; e < lattice.elementCount(); ++e)
         corners_[e] = cornersOf(lattice, e, lattice.restPositions());
     // Deep elements: no active rest voxel within a voxel of the rest cell, and inside. Each
@@ -354,7 +374,7 @@ PullBackReport PulledBackLevelSet::update(const std::vector<openvdb::Vec3d>& pos
     const auto newCorners = [&](std::size_t e) { return cornersOf(lattice, e, positions); };
     auto next = grid_->deepCopy();  // the current grid stays valid if this is interrupted
     remap(*next, lattice, changed, halo, oldCorners, newCorners, options_, rest_->background(),
-          levelSetSampler(*rest_), rep, interrupter, &deep_, -rest_->background());
+          levelSetSampler(*rest_), rep, interrupter, &deep_, -rest_->background(), &images_);
     for (const std::int32_t e : changed)
         corners_[std::size_t(e)] = cornersOf(lattice, std::size_t(e), positions);
     grid_ = next;

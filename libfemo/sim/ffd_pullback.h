@@ -65,6 +65,16 @@ openvdb::Int32Grid::Ptr pullBackLabels(const openvdb::Int32Grid& rest, const Hex
                                        PullBackReport* report = nullptr,
                                        openvdb::util::NullInterrupter* interrupter = nullptr);
 
+namespace detail {
+/// One voxel written by a pull-back: its value and whether it is active.
+template <typename Value>
+struct VoxelWrite {
+    openvdb::Coord ijk;
+    Value value;
+    bool active;
+};
+}  // namespace detail
+
 /// @brief The pulled-back level set kept up to date over many lattice states: update() re-maps
 /// only the elements with a corner farther than options.movedToleranceMm from where it was when
 /// the element was last mapped (its old image cleared, its new image filled), so that a step
@@ -91,6 +101,9 @@ class PulledBackLevelSet {
     std::vector<std::array<openvdb::Vec3d, 8>> corners_;  ///< per element, as last mapped
     std::vector<std::int32_t> incStart_, incElem_;        ///< node -> elements (CSR)
     std::vector<std::uint8_t> deep_;  ///< elements wholly inside the rest band (not remapped)
+    /// Per element, the voxels of its last image (empty until first mapped): the next update
+    /// clears them, or refills them for a halo element, without inverting the map again.
+    std::vector<std::vector<detail::VoxelWrite<float>>> images_;
 };
 
 /// @brief The trilinear map of one deformed hexahedron (node a at the natural corner

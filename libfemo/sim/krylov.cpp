@@ -1,7 +1,10 @@
 #include "libfemo/sim/krylov.h"
 
+#include <tbb/blocked_range.h>
+
 #include <Eigen/Cholesky>
 #include <cmath>
+#include <limits>
 #include <string>
 
 #include "libfemo/core/error.h"
@@ -125,5 +128,109 @@ void BlockJacobi::apply(const Eigen::VectorXd& r, Eigen::VectorXd& z) const {
         for (int j = 0; j < size; ++j) z[first + j] = w[j];
     });
 }
+
+template <typename Value>
+void BlockRowMatrix<Value>::assign(const Eigen::SparseMatrix<double>& A,
+                                   const std::vector<std::int32_t>& blockStart, const char* what) {
+    const std::size_t blocks = blockStart.empty() ? 0 : blockStart.size() - 1;
+    bool ordered = !blockStart.empty() && blockStart.front() == 0 &&
+                   blockStart.back() == std::int32_t(A.rows()) && A.rows() == A.cols();
+    for (std::size_t b = 0; ordered && b < blocks; ++b) {
+        const int size = blockStart[b + 1] - blockStart[b];
+        ordered = size >= 1 && size <= 3;
+    }
+    if (!ordered)
+        throw SolverError(what, "node blocks that do not cover the matrix's rows in order");
+    rows_ = A.rows();
+    blockStart_ = blockStart;
+    const int* outer = A.outerIndexPtr();
+    const int* inner = A.innerIndexPtr();
+    const double* value = A.valuePtr();
+    // The union of a block's (sorted) columns, walked in increasing order; visit(column, row
+    // of the block or -1 with no entry, the entry's position) for each (column, row).
+    const auto merge = [&](std::size_t b, const auto& visit) {
+        const int first = blockStart_[b], size = blockStart_[b + 1] - first;
+        int at[3] = {0, 0, 0}, end[3] = {0, 0, 0};
+        for (int i = 0; i < size; ++i) {
+            at[i] = outer[first + i];
+            end[i] = outer[first + i + 1];
+        }
+        for (;;) {
+            int column = std::numeric_limits<int>::max();
+            for (int i = 0; i < size; ++i)
+                if (at[i] < end[i]) column = std::min(column, inner[at[i]]);
+            if (column == std::numeric_limits<int>::max()) return;
+            visit(column);
+            for (int i = 0; i < size; ++i)
+                if (at[i] < end[i] && inner[at[i]] == column) ++at[i];
+        }
+    };
+    columnStart_.assign(blocks + 1, 0);
+    tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
+        std::int64_t count = 0;
+        merge(b, [&](int) { ++count; });
+        columnStart_[b + 1] = count;
+    });
+    valueStart_.assign(blocks + 1, 0);
+    for (std::size_t b = 0; b < blocks; ++b) {
+        const std::int64_t count = columnStart_[b + 1];
+        columnStart_[b + 1] = columnStart_[b] + count;
+        valueStart_[b + 1] = valueStart_[b] + (blockStart_[b + 1] - blockStart_[b]) * count;
+    }
+    columns_.resize(std::size_t(columnStart_[blocks]));
+    values_.resize(std::size_t(valueStart_[blocks]));
+    tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
+        const int first = blockStart_[b], size = blockStart_[b + 1] - first;
+        int at[3] = {0, 0, 0};
+        for (int i = 0; i < size; ++i) at[i] = outer[first + i];
+        std::int64_t j = 0;
+        merge(b, [&](int column) {
+            columns_[std::size_t(columnStart_[b] + j)] = column;
+            Value* v = &values_[std::size_t(valueStart_[b] + size * j)];
+            for (int i = 0; i < size; ++i) {
+                const bool has = at[i] < outer[first + i + 1] && inner[at[i]] == column;
+                v[i] = has ? Value(value[at[i]++]) : Value(0);
+            }
+            ++j;
+        });
+    });
+}
+
+template <typename Value>
+void BlockRowMatrix<Value>::multiply(const Eigen::VectorXd& x, Eigen::VectorXd& y) const {
+    y.resize(rows_);
+    const std::size_t blocks = blockStart_.empty() ? 0 : blockStart_.size() - 1;
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks, 64),
+                      [&](const tbb::blocked_range<std::size_t>& range) {
+                          for (std::size_t b = range.begin(); b < range.end(); ++b) {
+                              const int first = blockStart_[b], size = blockStart_[b + 1] - first;
+                              const std::int32_t* column = &columns_[std::size_t(columnStart_[b])];
+                              const Value* v = &values_[std::size_t(valueStart_[b])];
+                              const std::int64_t n = columnStart_[b + 1] - columnStart_[b];
+                              if (size == 3) {
+                                  double s0 = 0.0, s1 = 0.0, s2 = 0.0;
+                                  for (std::int64_t j = 0; j < n; ++j, v += 3) {
+                                      const double xj = x[column[j]];
+                                      s0 += double(v[0]) * xj;
+                                      s1 += double(v[1]) * xj;
+                                      s2 += double(v[2]) * xj;
+                                  }
+                                  y[first] = s0;
+                                  y[first + 1] = s1;
+                                  y[first + 2] = s2;
+                                  continue;
+                              }
+                              double s[3] = {0.0, 0.0, 0.0};
+                              for (std::int64_t j = 0; j < n; ++j, v += size) {
+                                  const double xj = x[column[j]];
+                                  for (int i = 0; i < size; ++i) s[i] += double(v[i]) * xj;
+                              }
+                              for (int i = 0; i < size; ++i) y[first + i] = s[i];
+                          }
+                      });
+}
+
+template class BlockRowMatrix<float>;
+template class BlockRowMatrix<double>;
 
 }  // namespace femo::sim

@@ -59,6 +59,36 @@ inline void symmetricMultiply(const Eigen::SparseMatrix<double>& A, const Eigen:
     multiplyRows(A.outerIndexPtr(), A.innerIndexPtr(), A.valuePtr(), A.cols(), x, y);
 }
 
+/// @brief A symmetric matrix (stored whole) with its rows grouped in node blocks of one to three
+/// rows, each block storing the union of its rows' columns once and its values interleaved
+/// (column j of the block's rows side by side). y = M x then reads each column index and x entry
+/// once for the block's rows and keeps one independent sum per row: an FEM tangent's rows of one
+/// node share their columns, so this streams about a third of the indices of a compressed-row
+/// product and hides the latency of the sums. Each row's sum runs over its columns in increasing
+/// order, with zeros where a row lacks a column of the union: the same bytes as multiplyRows().
+template <typename Value>
+class BlockRowMatrix {
+  public:
+    BlockRowMatrix() = default;
+    /// @brief Rebuild from @a A (column-major, both triangles, so column c is row c); block b
+    /// holds rows [blockStart[b], blockStart[b + 1]), at most three, consecutive and covering
+    /// every row. Reuses the storage of an earlier build.
+    /// @throw femo::SolverError naming @a what when the blocks do not cover A's rows in order
+    void assign(const Eigen::SparseMatrix<double>& A, const std::vector<std::int32_t>& blockStart,
+                const char* what);
+    /// y = M x, sums in double whatever the values' type.
+    void multiply(const Eigen::VectorXd& x, Eigen::VectorXd& y) const;
+    Eigen::Index rows() const { return rows_; }
+
+  private:
+    Eigen::Index rows_ = 0;
+    std::vector<std::int32_t> blockStart_;
+    std::vector<std::int64_t> columnStart_;  ///< block b's columns: [start[b], start[b + 1])
+    std::vector<std::int32_t> columns_;
+    std::vector<std::int64_t> valueStart_;  ///< block b's values: rows x columns from here
+    std::vector<Value> values_;
+};
+
 /// z = M^-1 r: a preconditioner's action.
 using Preconditioner = std::function<void(const Eigen::VectorXd& r, Eigen::VectorXd& z)>;
 

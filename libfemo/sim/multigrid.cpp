@@ -49,12 +49,13 @@ struct LatticeMultigrid::Level {
     Eigen::VectorXd eigenvector;                     ///< last power iterate (warm start)
     double lambdaMax = 0.0;
     std::unique_ptr<SparseCholesky> factor;  ///< coarsest level only
-    /// A's values in single precision, for the smoother's products: they only shape the
-    /// preconditioner (CG's own products use A), and halve the memory traffic of the values.
-    std::vector<float> valuesSingle;
+    /// A in single precision and node blocks, for the smoother's products: its values only
+    /// shape the preconditioner (CG's own products use A), and half-size values and shared
+    /// column indices cut the memory traffic of a product by about a half.
+    BlockRowMatrix<float> single;
     mutable Eigen::VectorXd r, z, d, Ax, rc, xc, correction;  ///< scratch of cycle()
 
-    /// y = A x with valuesSingle (sums in double).
+    /// y = A x with the single-precision copy (sums in double).
     void multiplySingle(const Eigen::VectorXd& x, Eigen::VectorXd& y) const;
 
     void estimateLambda(int iterations);
@@ -65,7 +66,7 @@ struct LatticeMultigrid::Level {
 };
 
 void LatticeMultigrid::Level::multiplySingle(const Eigen::VectorXd& x, Eigen::VectorXd& y) const {
-    multiplyRows(A->outerIndexPtr(), A->innerIndexPtr(), valuesSingle.data(), unknowns, x, y);
+    single.multiply(x, y);
 }
 
 void LatticeMultigrid::Level::precondition(const Eigen::VectorXd& r, Eigen::VectorXd& z) const {
@@ -256,10 +257,7 @@ void LatticeMultigrid::setOperator(const Eigen::SparseMatrix<double>& A, bool co
             level.factor = std::make_unique<SparseCholesky>();
             level.factor->factorize(shifted, kWhat);
         } else {
-            level.valuesSingle.resize(std::size_t(level.A->nonZeros()));
-            const double* values = level.A->valuePtr();
-            tbb::parallel_for(std::size_t(0), level.valuesSingle.size(),
-                              [&](std::size_t k) { level.valuesSingle[k] = float(values[k]); });
+            level.single.assign(*level.A, level.blockStart, kWhat);
             level.jacobi = BlockJacobi(*level.A, level.blockStart, kWhat);
             level.estimateLambda(level.lambdaMax > 0.0 ? 3 : options_.powerIterations);
         }
