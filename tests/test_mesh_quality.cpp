@@ -4,6 +4,8 @@
 // pair loop, closed and deliberately broken meshes, the face mask, thread-count independence,
 // and bend angles against values computed analytically from the tessellation.
 #include <gtest/gtest.h>
+#include <openvdb/math/Proximity.h>
+#include <openvdb/tools/LevelSetSphere.h>
 #include <tbb/global_control.h>
 
 #include <algorithm>
@@ -18,6 +20,7 @@
 
 #include "libfemo/core/error.h"
 #include "libfemo/core/mesh_quality.h"
+#include "libfemo/core/moved_mesh_level_set.h"
 
 using femo::BendReport;
 using femo::SelfIntersectionReport;
@@ -675,4 +678,86 @@ TEST(LeastDistance, EqualsTheLeastOfEveryPointsDistance) {
     EXPECT_EQ(femo::leastDistanceToMesh({}, sphere), std::numeric_limits<double>::infinity());
     EXPECT_EQ(femo::leastDistanceToMesh({Vec3d(0.0)}, TriangleMesh{}),
               std::numeric_limits<double>::infinity());
+}
+
+// A sphere with one side pushed out by up to 6 mm (and its band moved past its old one): the
+// level set recomputed near the moved faces holds the exact distances to the moved mesh (brute
+// force over every face), the band of a full conversion, and its signs everywhere, inside tiles
+// included.
+TEST(MovedMeshLevelSet, MatchesTheMovedMeshsExactDistancesAndAFullConversion) {
+    const double voxel = 1.0, r = 30.0;
+    const auto sphere = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(
+        float(r), openvdb::Vec3f(0.0f), float(voxel), 3.0f);
+    const femo::TriangleMesh before = femo::meshFromLevelSet(*sphere);
+    femo::TriangleMesh after = before;
+    for (auto& p : after.points)
+        if (p.x() > 10.0f) {
+            const float t = (p.x() - 10.0f) / float(r - 10.0);
+            p *= 1.0f + 0.2f * t * t;  // radially out, 6 mm at the pole, C1 at x = 10
+        }
+    const auto rest = femo::levelSetFromMesh(before, voxel, 3.0f);
+    femo::MovedMeshLevelSetReport rep;
+    const auto moved = femo::levelSetOfMovedMesh(*rest, before, after, {}, &rep);
+    const auto full = femo::levelSetFromMesh(after, voxel, 3.0f);
+    EXPECT_FALSE(rep.wholeMesh);
+    EXPECT_GT(rep.movedFaces, 0u);
+    EXPECT_LT(rep.movedFaces, after.triangles.size() / 2);
+    EXPECT_LT(rep.recomputedFaces, after.triangles.size());
+    // Every 20th recomputed voxel against the distance to the nearest of all faces.
+    const auto macc = moved->getConstAccessor();
+    const auto racc = rest->getConstAccessor();
+    double worstExact = 0.0;
+    std::size_t checked = 0, seen = 0;
+    for (auto v = moved->cbeginValueOn(); v; ++v) {
+        if (*v == racc.getValue(v.getCoord()) || seen++ % 20 != 0) continue;
+        const openvdb::Vec3d p = moved->indexToWorld(v.getCoord());
+        double best = std::numeric_limits<double>::infinity();
+        for (const auto& t : after.triangles) {
+            openvdb::Vec3d uvw;
+            const openvdb::Vec3d c = openvdb::math::closestPointOnTriangleToPoint(
+                openvdb::Vec3d(after.points[t[0]]), openvdb::Vec3d(after.points[t[1]]),
+                openvdb::Vec3d(after.points[t[2]]), p, uvw);
+            best = std::min(best, (p - c).length());
+        }
+        worstExact = std::max(worstExact, std::abs(std::abs(double(*v)) - best));
+        ++checked;
+    }
+    EXPECT_GT(checked, 300u);
+    EXPECT_LT(worstExact, 1e-4);
+    // The full conversion's band: the same voxels, values within a tenth of a voxel (OpenVDB
+    // renormalises near the surface and takes a neighbour's nearest face at the band's rim).
+    double worst = 0.0;
+    std::size_t common = 0, onlyOne = 0;
+    for (auto v = full->cbeginValueOn(); v; ++v) {
+        float m = 0.0f;
+        if (!macc.probeValue(v.getCoord(), m)) {
+            ++onlyOne;
+            continue;
+        }
+        ++common;
+        worst = std::max(worst, double(std::abs(m - *v)));
+    }
+    EXPECT_GT(common, 30000u);
+    EXPECT_LT(double(onlyOne), 0.002 * double(common));
+    EXPECT_LT(worst, 0.1 * voxel);
+    // Signs on a lattice through the whole volume, band and tiles: the moved sphere's.
+    const auto facc = full->getConstAccessor();
+    std::size_t wrong = 0, tested = 0;
+    for (int i = -45; i <= 45; ++i)
+        for (int j = -40; j <= 40; j += 2)
+            for (int k = -40; k <= 40; k += 2) {
+                const openvdb::Coord c(i, j, k);
+                const float f = facc.getValue(c);
+                if (std::abs(f) < 0.5f) continue;  // on the surface either sign is right
+                wrong += (f < 0.0f) != (macc.getValue(c) < 0.0f);
+                ++tested;
+            }
+    EXPECT_GT(tested, 100000u);
+    EXPECT_EQ(wrong, 0u);
+    // Unmoved: a copy. Other faces: refused.
+    EXPECT_EQ(femo::levelSetOfMovedMesh(*rest, before, before)->activeVoxelCount(),
+              rest->activeVoxelCount());
+    femo::TriangleMesh fewer = before;
+    fewer.triangles.pop_back();
+    EXPECT_THROW(femo::levelSetOfMovedMesh(*rest, before, fewer), femo::InvalidInput);
 }

@@ -24,6 +24,7 @@
 #include "libfemo/core/mesh.h"
 #include "libfemo/core/mesh_quality.h"
 #include "libfemo/core/metadata.h"
+#include "libfemo/core/moved_mesh_level_set.h"
 #include "libfemo/core/progress.h"
 #include "libfemo/core/tissue.h"
 #include "libfemo/core/transform.h"
@@ -925,8 +926,10 @@ void InsertionRun::outputs() {
         for (auto& g : res.ufuGrids) applyRigid(*g, ufuPose);
     posedUfu = scaledAbout(*contactUfu, centre, 1.0, turnedBy(o, turn, ufuPose));
     res.mesh = current;
+    // The deformed mesh's level set, recomputed near the faces that moved (the FFD moves the
+    // trunk region's only); the rest keeps the rest level set's values.
     res.levelSet =
-        res.deformed ? levelSetFromMesh(current, o.levelSetVoxelMm, 3.0f) : restBody->deepCopy();
+        res.deformed ? levelSetOfMovedMesh(*restBody, mesh, current) : restBody->deepCopy();
     res.levelSet->setName("body");
     stampTissueMetadata(*res.levelSet, tissue::kMaternalBody,
                         TissueTable::builtin().priorityOf(tissue::kMaternalBody));
