@@ -348,6 +348,11 @@ struct InsertionRun {
     ContactAtScale contactOfIteration();
     /// Y and g at the scale @a scale, and the penetration of the vertices pts.
     ContactAtScale contactAt(double scale);
+    /// The world box in which the contact at @a scale reads the body level set: the posed UFU
+    /// scaled about its centre, widened by the margin and the samplers' reach.
+    openvdb::BBoxd contactRegion(double scale) const;
+    /// Bring the pulled-back level set to the lattice's state within pulledRegion.
+    void updatePulled();
     /// The pressure increment dp of the load -g, capped so that no node moves more than
     /// maxStepMm; sets the per-vertex and per-node unit loads.
     double pressureIncrement(const ContactAtScale& e, std::vector<Vec3d>& unitLoad,
@@ -412,6 +417,8 @@ struct InsertionRun {
     // The growth loop's own state.
     std::optional<sim::CorotationalSolver> solver;
     std::optional<sim::PulledBackLevelSet> pulled;
+    openvdb::BBoxd pulledRegion;   // where `pulled` follows the lattice (the contact's reach)
+    double pullBackSeconds = 0.0;  // since the last iteration's report
     std::vector<Vec3d> nodeForce;
     std::vector<Vec3d> vertexForce;  // accumulated f_i, mN
     std::array<Vec3d, 3> tether;     // the springs' anchors
@@ -773,6 +780,8 @@ void InsertionRun::startGrowth() {
     sim::PullBackOptions po;
     po.movedToleranceMm = 0.05 * o.levelSetVoxelMm;  // each image within 1/20 voxel
     pulled.emplace(restBody, lattice, po);
+    pulledRegion = contactRegion(1.0);
+    pulledRegion.expand(o.cellMm);
     nodeForce.assign(lattice.nodeCount(), Vec3d(0.0));
     vertexForce.assign(inside.size(), Vec3d(0.0));
     tether = {fl, fr, disc};
@@ -832,6 +841,11 @@ ContactAtScale InsertionRun::contactAt(double scale) {
     sim::ContactOptions co;
     co.marginMm = simMargin / scale;
     const auto scaled = scaledAbout(*contactUfu, centre, scale, turnedBy(o, turn, ufuPose));
+    if (pulled && !pulledRegion.isInside(contactRegion(scale))) {
+        pulledRegion.expand(contactRegion(scale));
+        pulledRegion.expand(o.cellMm);
+        updatePulled();
+    }
     e.c = sim::contactForces(*scaled, *body, pts, normals, areas, co, &bar);
     const openvdb::FloatGrid::ConstAccessor acc = scaled->getConstAccessor();
     openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> phiU(
@@ -911,10 +925,29 @@ void InsertionRun::followLattice(InsertIteration& it) {
     for (std::size_t j = 0; j < inside.size(); ++j)
         current.points[inside[j]] = openvdb::Vec3s(moved[j]);
     for (const auto i : inside) currentPoints[i] = Vec3d(current.points[i]);
+    updatePulled();
+    it.pullBackSeconds = pullBackSeconds;
+    pullBackSeconds = 0.0;
+}
+
+openvdb::BBoxd InsertionRun::contactRegion(double scale) const {
+    const shape::Rigid pose = turnedBy(o, turn, ufuPose);
+    openvdb::BBoxd box;  // the posed box's corners hold the posed box
+    for (int k = 0; k < 8; ++k) {
+        const Vec3d corner(k & 1 ? ufuBox.max()[0] : ufuBox.min()[0],
+                           k & 2 ? ufuBox.max()[1] : ufuBox.min()[1],
+                           k & 4 ? ufuBox.max()[2] : ufuBox.min()[2]);
+        box.expand(pose.apply(centre + scale * (corner - centre)));
+    }
+    box.expand(simMargin + 2.0 * restBody->voxelSize()[0] + scale * contactUfu->voxelSize()[0]);
+    return box;
+}
+
+void InsertionRun::updatePulled() {
     const auto tp = Clock::now();
-    pulled->update(nodes, &bar);
+    pulled->update(nodes, &bar, &pulledRegion);
     body = pulled->grid();
-    it.pullBackSeconds = secondsSince(tp);
+    pullBackSeconds += secondsSince(tp);
 }
 
 void InsertionRun::outputs() {

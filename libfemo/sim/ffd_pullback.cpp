@@ -341,16 +341,27 @@ PulledBackLevelSet::PulledBackLevelSet(openvdb::FloatGrid::ConstPtr rest, const 
 }
 
 PullBackReport PulledBackLevelSet::update(const std::vector<openvdb::Vec3d>& positions,
-                                          openvdb::util::NullInterrupter* interrupter) {
+                                          openvdb::util::NullInterrupter* interrupter,
+                                          const openvdb::BBoxd* within) {
     requirePositions(*lattice_, positions);
     const HexLattice& lattice = *lattice_;
+    // Only an image that reaches the box can change a voxel inside it.
+    const auto reaches = [&](std::size_t e) {
+        if (!within) return true;
+        openvdb::BBoxd box;
+        for (int a = 0; a < 8; ++a) {
+            box.expand(corners_[e][std::size_t(a)]);
+            box.expand(positions[std::size_t(lattice.element(e)[std::size_t(a)])]);
+        }
+        return box.hasOverlap(*within);
+    };
     std::vector<std::int32_t> changed;
     for (std::size_t e = 0; e < lattice.elementCount(); ++e)
         for (int a = 0; a < 8; ++a)
             if ((positions[std::size_t(lattice.element(e)[std::size_t(a)])] -
                  corners_[e][std::size_t(a)])
                     .length() > options_.movedToleranceMm) {
-                changed.push_back(std::int32_t(e));
+                if (reaches(e)) changed.push_back(std::int32_t(e));
                 break;
             }
     // The halo: unchanged elements sharing a node with a changed one.

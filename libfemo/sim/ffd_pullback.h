@@ -85,11 +85,15 @@ class PulledBackLevelSet {
     /// @throw femo::InvalidInput if @a rest is not a level set
     PulledBackLevelSet(openvdb::FloatGrid::ConstPtr rest, const HexLattice& lattice,
                        const PullBackOptions& options = {});
-    /// @brief Bring the grid to the lattice state @a positions.
+    /// @brief Bring the grid to the lattice state @a positions; with @a within, only where it
+    /// is read: the elements whose old and new images both lie outside that world box wait (their
+    /// voxels, all outside it, keep the state they were last mapped to) until an update whose box
+    /// reaches them. Inside the box the grid is then what a full update gives.
     /// @throw femo::InvalidInput for positions of the wrong size; femo::Interrupted (the grid is
     /// then unchanged)
     PullBackReport update(const std::vector<openvdb::Vec3d>& positions,
-                          openvdb::util::NullInterrupter* interrupter = nullptr);
+                          openvdb::util::NullInterrupter* interrupter = nullptr,
+                          const openvdb::BBoxd* within = nullptr);
     /// The level set of the last state.
     openvdb::FloatGrid::Ptr grid() const { return grid_; }
 
