@@ -56,7 +56,7 @@ struct PostureOptions {
     ///  - the stop on node motion: 0.25 mm (a tenth of the envelope's 2.5 mm voxel) instead of
     ///    0.05 mm, as the tail of a turn's equilibrium creeps at a few hundredths of a mm per step;
     ///  - 15 mm cells instead of 10: the turn moves a wall the insertion has already shaped, in
-    ///    one smooth bulge, and a third of the nodes factorise far faster. On the 30 WG model the
+    ///    one smooth bulge, with a third of the nodes. On the 30 WG model the
     ///    two give the same margin (10.10 against 10.02 mm), fetus-to-skin change (-10.4 against
     ///    -10.8 mm) and body volume (89.18 against 89.13 L); on 10 mm cells the standing twins
     ///    crush an element beside the turning fundus (docs/performance.md, "The whole model in one
