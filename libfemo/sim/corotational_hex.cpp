@@ -10,10 +10,11 @@
 #include <Eigen/SVD>
 #include <Eigen/SparseCholesky>
 #include <algorithm>
-#include <bit>
 #include <chrono>
 #include <cmath>
+#include <exception>
 #include <limits>
+#include <optional>
 #include <sstream>
 #include <string>
 
@@ -21,6 +22,7 @@
 #include "libfemo/core/progress.h"
 #include "libfemo/core/text.h"
 #include "libfemo/sim/krylov.h"
+#include "libfemo/sim/newton.h"
 #include "libfemo/sim/polar_decomposition.h"
 #include "libfemo/sim/sparse_cholesky.h"  // useSerialBlas
 
@@ -122,17 +124,6 @@ HexStiffness hexStiffness(const std::array<openvdb::Vec3d, 8>& corners, double y
     return 0.5 * (K + K.transpose());  // exact symmetry
 }
 
-/// The free-dof sparsity pattern: one column per free dof, node-major; the columns of a node's
-/// free components have the same rows (the free dofs of its neighbours, ascending).
-struct CorotationalSolver::Pattern {
-    std::vector<std::int32_t> freeIndex;  ///< per dof (3 n + axis): its column, or -1 if held
-    std::vector<std::int64_t> base;       ///< per node: offset of its first column's values
-    std::vector<std::int32_t> rows;       ///< per node: entries per column
-    Eigen::SparseMatrix<double> A;        ///< the pattern (values rewritten by assemble)
-    Eigen::Index nFree = 0;
-    std::vector<std::uint8_t> fixed;  ///< the fixed masks it was built for
-};
-
 /// The factorisation of the free-dof system (one of the two direct solvers).
 struct CorotationalSolver::Factor {
     Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower> ldlt;
@@ -195,41 +186,7 @@ CorotationalSolver::CorotationalSolver(HexLattice lattice, const CorotationalOpt
     for (const auto& el : lattice_.elements())
         for (const std::int32_t n : el) mass_[std::size_t(n)] += nodeShare;
 
-    // Node -> incident elements (CSR), neighbour lists and the neighbour slot of each local node.
-    incStart_.assign(nn + 1, 0);
-    for (const auto& el : lattice_.elements())
-        for (const std::int32_t n : el) ++incStart_[std::size_t(n) + 1];
-    for (std::size_t n = 0; n < nn; ++n) incStart_[n + 1] += incStart_[n];
-    incElem_.resize(std::size_t(incStart_[nn]));
-    incLocal_.resize(incElem_.size());
-    {
-        std::vector<std::int32_t> fill(incStart_.begin(), incStart_.end() - 1);
-        for (std::size_t e = 0; e < ne; ++e)
-            for (int a = 0; a < 8; ++a) {
-                const std::size_t n = std::size_t(lattice_.element(e)[a]);
-                incElem_[std::size_t(fill[n])] = std::int32_t(e);
-                incLocal_[std::size_t(fill[n]++)] = std::uint8_t(a);
-            }
-    }
-    nbrStart_.assign(nn + 1, 0);
-    incSlot_.resize(8 * incElem_.size());
-    std::vector<std::int32_t> list;
-    for (std::size_t n = 0; n < nn; ++n) {
-        list.clear();
-        for (std::int32_t i = incStart_[n]; i < incStart_[n + 1]; ++i)
-            for (const std::int32_t m : lattice_.element(std::size_t(incElem_[std::size_t(i)])))
-                list.push_back(m);
-        std::sort(list.begin(), list.end());
-        list.erase(std::unique(list.begin(), list.end()), list.end());
-        for (std::int32_t i = incStart_[n]; i < incStart_[n + 1]; ++i) {
-            const auto& el = lattice_.element(std::size_t(incElem_[std::size_t(i)]));
-            for (int b = 0; b < 8; ++b)
-                incSlot_[8 * std::size_t(i) + std::size_t(b)] =
-                    std::uint8_t(std::lower_bound(list.begin(), list.end(), el[b]) - list.begin());
-        }
-        nbr_.insert(nbr_.end(), list.begin(), list.end());
-        nbrStart_[n + 1] = std::int32_t(nbr_.size());
-    }
+    adjacency_ = NodeAdjacency(lattice_.elements(), nn);
 }
 
 namespace {
@@ -284,53 +241,11 @@ std::vector<openvdb::Vec3d> CorotationalSolver::gravity(const openvdb::Vec3d& g)
     return f;
 }
 
-std::unique_ptr<CorotationalSolver::Pattern> CorotationalSolver::makePattern(
+std::unique_ptr<SparsePattern> CorotationalSolver::makePattern(
     const std::vector<std::uint8_t>& fixed) const {
-    auto p = std::make_unique<Pattern>();
-    p->fixed = fixed;
-    const std::size_t nn = x_.size();
-    p->freeIndex.assign(3 * nn, -1);
-    std::int64_t nFree = 0;
-    for (std::size_t n = 0; n < nn; ++n)
-        for (int k = 0; k < 3; ++k)
-            if (!(fixed[n] >> k & 1)) p->freeIndex[3 * n + std::size_t(k)] = std::int32_t(nFree++);
-    if (nFree == 0) throw InvalidInput("", "every node is fixed: nothing to solve");
-    p->base.assign(nn, 0);
-    p->rows.assign(nn, 0);
-    std::int64_t nnz = 0;
-    for (std::size_t n = 0; n < nn; ++n) {
-        std::int32_t rows = 0;
-        for (std::int32_t k = nbrStart_[n]; k < nbrStart_[n + 1]; ++k)
-            rows += 3 - std::popcount(unsigned(fixed[std::size_t(nbr_[std::size_t(k)])]));
-        p->rows[n] = rows;
-        p->base[n] = nnz;
-        nnz += std::int64_t(rows) * (3 - std::popcount(unsigned(fixed[n])));
-    }
-    if (nnz >= std::numeric_limits<int>::max())
-        throw InvalidInput("", "lattice too large for a 32-bit sparse matrix");
-    p->nFree = Eigen::Index(nFree);
-    p->A.resize(p->nFree, p->nFree);
-    p->A.resizeNonZeros(Eigen::Index(nnz));
-    int* outer = p->A.outerIndexPtr();
-    int* inner = p->A.innerIndexPtr();
-    for (std::size_t n = 0; n < nn; ++n) {
-        int jj = 0;
-        for (int j = 0; j < 3; ++j) {
-            const std::int32_t c = p->freeIndex[3 * n + std::size_t(j)];
-            if (c < 0) continue;
-            std::int64_t at = p->base[n] + std::int64_t(jj++) * p->rows[n];
-            outer[c] = int(at);
-            for (std::int32_t k = nbrStart_[n]; k < nbrStart_[n + 1]; ++k)
-                for (int i = 0; i < 3; ++i) {
-                    const std::int32_t r =
-                        p->freeIndex[3 * std::size_t(nbr_[std::size_t(k)]) + std::size_t(i)];
-                    if (r >= 0) inner[at++] = r;
-                }
-        }
-    }
-    outer[p->nFree] = int(nnz);
-    std::fill(p->A.valuePtr(), p->A.valuePtr() + nnz, 0.0);
-    return p;
+    DofMap dofs(fixed);
+    if (dofs.freeCount() == 0) throw InvalidInput("", "every node is fixed: nothing to solve");
+    return std::make_unique<SparsePattern>(adjacency_, std::move(dofs));
 }
 
 void CorotationalSolver::evaluate(const std::vector<openvdb::Vec3d>& x,
@@ -421,59 +336,21 @@ bool CorotationalSolver::holdsFactor() const {
            factor_->valid;
 }
 
-void CorotationalSolver::assemble(const Pattern& p, const Workspace& w, double cM, double cK,
-                                  const std::vector<double>& known, Eigen::SparseMatrix<double>& A,
-                                  Eigen::VectorXd& coupling) const {
-    // One parallel task per node writes the columns of that node's free components (their rows
-    // are fixed by the pattern), so no two tasks touch the same value.
-    const std::size_t nn = x_.size();
+void CorotationalSolver::assemble(SparsePattern& p, const Workspace& w, double cM, double cK,
+                                  const std::vector<double>* known,
+                                  Eigen::VectorXd* coupling) const {
     ++assemblies_;
-    coupling.setZero(p.nFree);
-    double* values = A.valuePtr();
-    tbb::parallel_for(
-        tbb::blocked_range<std::size_t>(0, nn, 128), [&](const tbb::blocked_range<std::size_t>& r) {
-            Mat3 G[27];
-            for (std::size_t n = r.begin(); n != r.end(); ++n) {
-                const std::int32_t nb0 = nbrStart_[n], nbCount = nbrStart_[n + 1] - nb0;
-                for (int k = 0; k < nbCount; ++k) G[k].setZero();
-                // G_m = A_{m n} = sum_e s_e R_e K_{b a} R_e^T, b = m's local index, a = n's.
-                for (std::int32_t i = incStart_[n]; i < incStart_[n + 1]; ++i) {
-                    const std::size_t e = std::size_t(incElem_[std::size_t(i)]);
-                    const int a = incLocal_[std::size_t(i)];
-                    const Mat3& R = w.R[e];
-                    const double s = cK * scale_[e];
-                    for (int b = 0; b < 8; ++b)
-                        G[incSlot_[8 * std::size_t(i) + std::size_t(b)]].noalias() +=
-                            s * (R * k0_.block<3, 3>(3 * b, 3 * a) * R.transpose());
-                }
-                if (cM != 0.0) {
-                    const int self =
-                        int(std::lower_bound(nbr_.begin() + nb0, nbr_.begin() + nb0 + nbCount,
-                                             std::int32_t(n)) -
-                            (nbr_.begin() + nb0));
-                    G[self].diagonal().array() += cM * mass_[n];
-                }
-                int jj = 0;
-                for (int j = 0; j < 3; ++j) {
-                    const std::int32_t c = p.freeIndex[3 * n + std::size_t(j)];
-                    if (c < 0) continue;
-                    std::int64_t at = p.base[n] + std::int64_t(jj++) * p.rows[n];
-                    double couple = 0.0;
-                    for (int k = 0; k < nbCount; ++k) {
-                        const std::size_t m = std::size_t(nbr_[std::size_t(nb0 + k)]);
-                        const std::uint8_t fixedM = p.fixed[m];
-                        for (int i = 0; i < 3; ++i) {
-                            if (fixedM >> i & 1)
-                                couple +=
-                                    G[k](i, j) * known[3 * m + std::size_t(i)];  // A_{(n,j),(m,i)}
-                            else
-                                values[at++] = G[k](i, j);
-                        }
-                    }
-                    coupling[c] = couple;
-                }
-            }
-        });
+    // A_{m n} = sum_e s_e R_e K_{b a} R_e^T, b = m's local index, a = n's.
+    p.assemble(
+        adjacency_,
+        [&](std::size_t e, int b, int a, Mat3& G) {
+            const Mat3& R = w.R[e];
+            G.noalias() += cK * scale_[e] * (R * k0_.block<3, 3>(3 * b, 3 * a) * R.transpose());
+        },
+        [&](std::size_t n, Mat3& G) {
+            if (cM != 0.0) G.diagonal().array() += cM * mass_[n];
+        },
+        known, coupling);
 }
 
 bool CorotationalSolver::iterative() const {
@@ -584,7 +461,7 @@ Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
             Factor& f = *factor_;
             if (!f.multigrid)
                 f.multigrid = std::make_unique<LatticeMultigrid>(
-                    lattice_, pattern_->freeIndex, pattern_->nFree, options_.multigrid);
+                    lattice_, pattern_->dofs().indices(), pattern_->size(), options_.multigrid);
             // The coarse levels are rebuilt only when CG needs more iterations than it did on
             // a fresh hierarchy (MultigridOptions::refreshExtraIterations); the finest
             // smoother follows every tangent.
@@ -636,23 +513,21 @@ Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
 
 namespace {
 /// Internal forces gathered per node from the element forces (or R K R^T v when @a kv).
-void gatherNodes(const std::vector<std::int32_t>& incStart,
-                 const std::vector<std::int32_t>& incElem,
-                 const std::vector<std::uint8_t>& incLocal,
-                 const std::vector<double>& elementValues, std::vector<openvdb::Vec3d>& out) {
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, out.size(), 512),
-                      [&](const tbb::blocked_range<std::size_t>& r) {
-                          for (std::size_t n = r.begin(); n != r.end(); ++n) {
-                              openvdb::Vec3d s(0.0);
-                              for (std::int32_t i = incStart[n]; i < incStart[n + 1]; ++i) {
-                                  const double* f =
-                                      &elementValues[24 * std::size_t(incElem[std::size_t(i)]) +
-                                                     3 * std::size_t(incLocal[std::size_t(i)])];
-                                  s += openvdb::Vec3d(f[0], f[1], f[2]);
-                              }
-                              out[n] = s;
-                          }
-                      });
+void gatherNodes(const NodeAdjacency& adj, const std::vector<double>& elementValues,
+                 std::vector<openvdb::Vec3d>& out) {
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, out.size(), 512),
+        [&](const tbb::blocked_range<std::size_t>& r) {
+            for (std::size_t n = r.begin(); n != r.end(); ++n) {
+                openvdb::Vec3d s(0.0);
+                for (std::int32_t i = adj.incidenceBegin(n); i < adj.incidenceEnd(n); ++i) {
+                    const double* f =
+                        &elementValues[24 * adj.element(i) + 3 * std::size_t(adj.local(i))];
+                    s += openvdb::Vec3d(f[0], f[1], f[2]);
+                }
+                out[n] = s;
+            }
+        });
 }
 }  // namespace
 
@@ -663,35 +538,25 @@ std::vector<openvdb::Vec3d> CorotationalSolver::linearResponse(
         pattern_ = makePattern(lattice_.fixedMasks());
         factor_.reset();
     }
-    Pattern& p = *pattern_;
+    SparsePattern& p = *pattern_;
     Workspace w;
     if (!takeEvaluation(w)) evaluate(x_, nullptr, w);  // throws on an inverted element
     const bool refactor = options_.chordContraction == 0.0;
     if (refactor || iterative() || !holdsFactor()) {
-        Eigen::VectorXd coupling;
-        const std::vector<double> known(3 * x_.size(), 0.0);
-        assemble(p, w, 0.0, 1.0, known, p.A, coupling);
+        assemble(p, w, 0.0, 1.0, nullptr, nullptr);
         tangentFresh_ = true;  // the next step's first iteration is at these positions
     }
     keepEvaluation(std::move(w));
-    Eigen::VectorXd b(p.nFree);
-    for (std::size_t n = 0; n < x_.size(); ++n)
-        for (int k = 0; k < 3; ++k) {
-            const std::int32_t c = p.freeIndex[3 * n + std::size_t(k)];
-            if (c >= 0) b[c] = forces[n][k];
-        }
+    Eigen::VectorXd b;
+    p.dofs().gather(forces, b);
     StepReport report;
     // The response to a load much like the last one starts from the last response.
     if (!factor_) factor_ = std::make_unique<Factor>();
     const Eigen::VectorXd u =
-        solve(p.A, b, refactor, options_.linearTolerance, report, &factor_->lastResponse);
+        solve(p.matrix(), b, refactor, options_.linearTolerance, report, &factor_->lastResponse);
     factor_->lastResponse = u;
     std::vector<openvdb::Vec3d> out(x_.size(), openvdb::Vec3d(0.0));
-    for (std::size_t n = 0; n < x_.size(); ++n)
-        for (int k = 0; k < 3; ++k) {
-            const std::int32_t c = p.freeIndex[3 * n + std::size_t(k)];
-            if (c >= 0) out[n][k] = u[c];
-        }
+    p.dofs().scatter(u, out);
     return out;
 }
 
@@ -699,7 +564,7 @@ std::vector<openvdb::Vec3d> CorotationalSolver::internalForces() const {
     Workspace w;
     evaluate(x_, nullptr, w);
     std::vector<openvdb::Vec3d> f(x_.size());
-    gatherNodes(incStart_, incElem_, incLocal_, w.f, f);
+    gatherNodes(adjacency_, w.f, f);
     return f;
 }
 
@@ -708,10 +573,8 @@ Eigen::SparseMatrix<double> CorotationalSolver::stiffnessMatrix() const {
     evaluate(x_, nullptr, w);
     // Every dof free: the same assembly on a pattern with no fixed component.
     const auto p = makePattern(std::vector<std::uint8_t>(x_.size(), 0));
-    Eigen::VectorXd coupling;
-    const std::vector<double> known(3 * x_.size(), 0.0);
-    assemble(*p, w, 0.0, 1.0, known, p->A, coupling);
-    return p->A;
+    assemble(*p, w, 0.0, 1.0, nullptr, nullptr);
+    return p->matrix();
 }
 
 StepReport CorotationalSolver::step(const std::vector<openvdb::Vec3d>& externalForces,
@@ -745,23 +608,24 @@ StepReport CorotationalSolver::stepImpl(const std::vector<openvdb::Vec3d>& fext,
     }
     const bool tangentWasFresh = tangentFresh_;
     tangentFresh_ = false;
-    Pattern& p = *pattern_;
+    SparsePattern& p = *pattern_;
+    const DofMap& dofs = p.dofs();
     const std::size_t nn = x_.size();
     const double dt = options_.timeStep;
     StepReport report;
     Workspace w;
     std::vector<openvdb::Vec3d> fint(nn), kv(nn);
     std::vector<double> known(3 * nn, 0.0);
-    Eigen::VectorXd r(p.nFree), coupling;
+    Eigen::VectorXd r(p.size()), coupling;
     const auto xStart = x_;
 
     // Free-dof residual f_ext + f_int (+ extra) into r; returns its norm.
     const auto residual = [&](const std::vector<openvdb::Vec3d>* extra, double extraScale) {
-        gatherNodes(incStart_, incElem_, incLocal_, w.f, fint);
-        if (extra) gatherNodes(incStart_, incElem_, incLocal_, w.kv, kv);
+        gatherNodes(adjacency_, w.f, fint);
+        if (extra) gatherNodes(adjacency_, w.kv, kv);
         for (std::size_t n = 0; n < nn; ++n)
             for (int k = 0; k < 3; ++k) {
-                const std::int32_t c = p.freeIndex[3 * n + std::size_t(k)];
+                const std::int32_t c = dofs.index(n, k);
                 if (c < 0) continue;
                 double val = fext[n][k] + fint[n][k];
                 if (extra) val += extraScale * kv[n][k];
@@ -769,20 +633,12 @@ StepReport CorotationalSolver::stepImpl(const std::vector<openvdb::Vec3d>& fext,
             }
         return r.norm();
     };
-    const auto freeNorm = [&](const std::vector<openvdb::Vec3d>& a) {
-        double s = 0.0;
-        for (std::size_t n = 0; n < nn; ++n)
-            for (int k = 0; k < 3; ++k)
-                if (p.freeIndex[3 * n + std::size_t(k)] >= 0) s += a[n][k] * a[n][k];
-        return std::sqrt(s);
-    };
-
     if (options_.method == Integration::QuasiStatic) {
-        double fRef = freeNorm(fext), rnPrev = 0.0;
+        double fRef = dofs.freeNorm(fext), rnPrev = 0.0;
         // w holds the state at x_ when `fresh`: from linearResponse() or the last step at the
         // same positions, or from the line search's accepted trial.
         bool fresh = takeEvaluation(w);
-        // p.A already holds the tangent at x_ when linearResponse() assembled it there.
+        // p's matrix already holds the tangent at x_ when linearResponse() assembled it there.
         bool tangentHeld = fresh && tangentWasFresh;
         for (;;) {
             checkInterrupt(interrupter);
@@ -792,14 +648,14 @@ StepReport CorotationalSolver::stepImpl(const std::vector<openvdb::Vec3d>& fext,
             bool moving = false;
             for (std::size_t n = 0; n < nn; ++n)
                 for (int k = 0; k < 3; ++k) {
-                    const bool held = p.freeIndex[3 * n + std::size_t(k)] < 0;
+                    const bool held = dofs.index(n, k) < 0;
                     known[3 * n + std::size_t(k)] = held ? target_[n][k] - x_[n][k] : 0.0;
                     moving |= held && known[3 * n + std::size_t(k)] != 0.0;
                 }
             fRef = std::max(fRef, rn);
             report.residualNorm = rn;
             report.minJacobian = w.minDet;
-            if (!moving && rn <= options_.tolerance * fRef) break;
+            if (!moving && newtonConverged(rn, fRef, options_.tolerance)) break;
             if (report.iterations == options_.maxIterations) {
                 report.converged = false;
                 break;
@@ -812,50 +668,48 @@ StepReport CorotationalSolver::stepImpl(const std::vector<openvdb::Vec3d>& fext,
                 (report.iterations > 0 && rn > options_.chordContraction * rnPrev);
             rnPrev = rn;
             if (!moving && tangentHeld)
-                coupling.setZero(p.nFree);
+                coupling.setZero(p.size());
             else if (refactor || moving || iterative() || !holdsFactor())
-                assemble(p, w, 0.0, 1.0, known, p.A, coupling);
+                assemble(p, w, 0.0, 1.0, &known, &coupling);
             else
-                coupling.setZero(p.nFree);
+                coupling.setZero(p.size());
             tangentHeld = false;
             const Eigen::VectorXd b = r - coupling;
             fRef = std::max(fRef, b.norm());
-            // Inexact Newton (Eisenstat & Walker, SIAM J. Sci. Comput. 17, 1996): a correction
-            // solved only as far as the Newton stop needs; ConjugateGradient keeps its own
-            // fixed tolerance.
+            // Inexact Newton: a correction solved only as far as the Newton stop needs;
+            // ConjugateGradient keeps its own fixed tolerance.
             const double forcing =
                 options_.linearSolver == LinearSolverKind::CholmodCG ||
                         options_.linearSolver == LinearSolverKind::MultigridCG
-                    ? std::clamp(0.5 * options_.tolerance * fRef / std::max(rn, 1e-300),
-                                 options_.linearTolerance, 0.1)
+                    ? inexactNewtonForcing(options_.tolerance, fRef, rn, options_.linearTolerance)
                     : options_.linearTolerance;
-            const Eigen::VectorXd dx = solve(p.A, b, refactor, forcing, report);
+            const Eigen::VectorXd dx = solve(p.matrix(), b, refactor, forcing, report);
             // Backtracking line search on |r| (Nocedal & Wright, "Numerical Optimization",
             // sec. 3.1): the step is halved while it inverts an element or increases the
             // residual, which the neglected derivative of R can make a full step do at large
             // rotations. Not with prescribed motion, whose first step may raise |r|.
             const std::vector<openvdb::Vec3d> xOld = x_;
-            double alpha = 1.0;
-            for (int halvings = 0;; ++halvings) {
-                for (std::size_t n = 0; n < nn; ++n)
-                    for (int k = 0; k < 3; ++k) {
-                        const std::int32_t c = p.freeIndex[3 * n + std::size_t(k)];
-                        x_[n][k] = c >= 0 ? xOld[n][k] + alpha * dx[c] : target_[n][k];
-                    }
-                if (!options_.lineSearch || moving) break;
-                bool accept = false;
-                try {
-                    evaluate(x_, nullptr, w);
-                    accept = residual(nullptr, 0.0) <= rn;
-                } catch (const TopologyError&) {
-                    if (halvings == kMaxHalvings) throw;
-                }
-                if (accept || halvings == kMaxHalvings) {
-                    fresh = true;  // evaluated at the accepted x_
-                    break;
-                }
-                alpha *= 0.5;
-                ++report.lineSearchHalvings;
+            if (!options_.lineSearch || moving) {
+                dofs.advance(xOld, 1.0, dx, target_, x_);
+            } else {
+                // The last halving's step is taken even if it raises |r|; if it inverts an
+                // element, that element's TopologyError is the step's.
+                std::exception_ptr inverted;
+                const LineSearchResult search = backtrack(
+                    [&](double alpha) -> std::optional<double> {
+                        dofs.advance(xOld, alpha, dx, target_, x_);
+                        try {
+                            evaluate(x_, nullptr, w);
+                        } catch (const TopologyError&) {
+                            inverted = std::current_exception();
+                            return std::nullopt;
+                        }
+                        return residual(nullptr, 0.0);
+                    },
+                    rn, LineSearchOptions{kMaxHalvings, true});
+                report.lineSearchHalvings += search.halvings;
+                if (!search.admissible) std::rethrow_exception(inverted);
+                fresh = true;  // evaluated at the accepted x_
             }
             ++report.iterations;
         }
@@ -871,18 +725,19 @@ StepReport CorotationalSolver::stepImpl(const std::vector<openvdb::Vec3d>& fext,
         residual(&v_, -(beta + dt));
         for (std::size_t n = 0; n < nn; ++n)
             for (int k = 0; k < 3; ++k) {
-                const std::int32_t c = p.freeIndex[3 * n + std::size_t(k)];
+                const std::int32_t c = dofs.index(n, k);
                 if (c >= 0)
                     r[c] = dt * (r[c] - alpha * mass_[n] * v_[n][k]);
                 else
                     known[3 * n + std::size_t(k)] = (target_[n][k] - x_[n][k]) / dt - v_[n][k];
             }
-        assemble(p, w, 1.0 + dt * alpha, dt * beta + dt * dt, known, p.A, coupling);
-        const Eigen::VectorXd dv = solve(p.A, r - coupling, true, options_.linearTolerance, report);
+        assemble(p, w, 1.0 + dt * alpha, dt * beta + dt * dt, &known, &coupling);
+        const Eigen::VectorXd dv =
+            solve(p.matrix(), r - coupling, true, options_.linearTolerance, report);
         report.iterations = 1;
         for (std::size_t n = 0; n < nn; ++n)
             for (int k = 0; k < 3; ++k) {
-                const std::int32_t c = p.freeIndex[3 * n + std::size_t(k)];
+                const std::int32_t c = dofs.index(n, k);
                 v_[n][k] += c >= 0 ? dv[c] : known[3 * n + std::size_t(k)];
                 x_[n][k] = c >= 0 ? x_[n][k] + dt * v_[n][k] : target_[n][k];
             }

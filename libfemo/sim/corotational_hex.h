@@ -28,6 +28,7 @@
 #include <memory>
 #include <vector>
 
+#include "libfemo/sim/fem_assembly.h"
 #include "libfemo/sim/hex_lattice.h"
 #include "libfemo/sim/multigrid.h"
 
@@ -195,10 +196,10 @@ class CorotationalSolver {
     std::vector<openvdb::Vec3d> gravity(const openvdb::Vec3d& g) const;
 
   private:
-    struct Pattern;
     struct Workspace;
     struct Factor;
-    std::unique_ptr<Pattern> makePattern(const std::vector<std::uint8_t>& fixed) const;
+    /// @throw femo::InvalidInput when @a fixed holds every component
+    std::unique_ptr<SparsePattern> makePattern(const std::vector<std::uint8_t>& fixed) const;
     void evaluate(const std::vector<openvdb::Vec3d>& x, const std::vector<openvdb::Vec3d>* v,
                   Workspace& w) const;
     /// Moves the kept evaluation into @a w if it was made at the current positions.
@@ -207,9 +208,10 @@ class CorotationalSolver {
     void keepEvaluation(Workspace&& w);
     /// A direct solver's factorisation is held (reusable under the chord method).
     bool holdsFactor() const;
-    void assemble(const Pattern& p, const Workspace& w, double cM, double cK,
-                  const std::vector<double>& known, Eigen::SparseMatrix<double>& A,
-                  Eigen::VectorXd& coupling) const;
+    /// cM M + cK K_t into @a p's values; with @a known (per dof, the fixed components' known
+    /// increments) their coupling into @a coupling (see SparsePattern::assemble).
+    void assemble(SparsePattern& p, const Workspace& w, double cM, double cK,
+                  const std::vector<double>* known, Eigen::VectorXd* coupling) const;
     Eigen::VectorXd solve(const Eigen::SparseMatrix<double>& A, const Eigen::VectorXd& b,
                           bool refactor, double tolerance, StepReport& report,
                           const Eigen::VectorXd* guess = nullptr);
@@ -226,10 +228,8 @@ class CorotationalSolver {
     std::array<std::array<openvdb::Vec3d, 8>, 9> grad_{};  ///< dN_a/dX at 8 Gauss points + centre
     std::vector<double> scale_, mass_;
     std::vector<openvdb::Vec3d> x_, v_, target_;
-    // Node -> incident (element, local index) and neighbour lists, CSR.
-    std::vector<std::int32_t> incStart_, incElem_, nbrStart_, nbr_;
-    std::vector<std::uint8_t> incLocal_, incSlot_;  ///< incSlot_[8 i + b]: neighbour slot of b
-    std::unique_ptr<Pattern> pattern_;      ///< free-dof pattern, rebuilt on constraint change
+    NodeAdjacency adjacency_;
+    std::unique_ptr<SparsePattern> pattern_;  ///< free-dof pattern, rebuilt on constraint change
     std::unique_ptr<Factor> factor_;        ///< the factorisation (LDLT or CHOLMOD) of the pattern
     mutable std::uint64_t assemblies_ = 0;  ///< tangents assembled (the multigrid follows them)
     bool tangentFresh_ = false;  ///< pattern_->A is the tangent at the kept evaluation's positions

@@ -12,7 +12,9 @@
 
 #include "libfemo/core/error.h"
 #include "libfemo/core/progress.h"
+#include "libfemo/sim/fem_assembly.h"
 #include "libfemo/sim/krylov.h"
+#include "libfemo/sim/newton.h"
 #include "libfemo/sim/polar_decomposition.h"
 #include "libfemo/sim/sparse_cholesky.h"
 
@@ -111,80 +113,28 @@ std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::u
         if (badRest[e])
             throw InvalidInput("mesh", "element " + std::to_string(e) + " is inverted at rest");
 
-    // Node -> incident (element, local index), and sorted neighbour lists (self included).
-    std::vector<std::int32_t> incStart(nn + 1, 0), incElem(4 * ne);
-    std::vector<std::uint8_t> incLocal(4 * ne);
-    for (const auto& t : mesh.tets)
-        for (const auto v : t) ++incStart[std::size_t(v) + 1];
-    for (std::size_t i = 0; i < nn; ++i) incStart[i + 1] += incStart[i];
+    // Free dofs in node order (a fixed node holds all three components); lumped masses; the
+    // load; the tangent's pattern.
+    const NodeAdjacency adj(mesh.tets, nn);
+    std::vector<std::uint8_t> masks(nn);
+    for (std::size_t i = 0; i < nn; ++i) masks[i] = fixed[i] ? std::uint8_t(7) : std::uint8_t(0);
+    DofMap freeDofs(std::move(masks));
+    if (freeDofs.freeCount() == 0)
+        throw InvalidInput("fixed", "every node is fixed: nothing can settle");
+    SparsePattern pattern(adj, std::move(freeDofs));
+    const DofMap& dofs = pattern.dofs();
+    std::vector<Vec3d> load(nn);
     {
-        std::vector<std::int32_t> fill(incStart.begin(), incStart.end() - 1);
+        std::vector<double> mass(nn, 0.0);
+        const double rho = o.densityKgM3 * 1e-9;  // kg/mm^3
         for (std::size_t e = 0; e < ne; ++e)
-            for (int a = 0; a < 4; ++a) {
-                const auto v = std::size_t(mesh.tets[e][a]);
-                incElem[std::size_t(fill[v])] = std::int32_t(e);
-                incLocal[std::size_t(fill[v]++)] = std::uint8_t(a);
-            }
+            for (const auto v : mesh.tets[e]) mass[std::size_t(v)] += 0.25 * rho * el[e].volume;
+        for (std::size_t i = 0; i < nn; ++i) load[i] = mass[i] * g;
     }
-    std::vector<std::vector<std::int32_t>> nbr(nn);
-    tbb::parallel_for(std::size_t(0), nn, [&](std::size_t i) {
-        auto& n = nbr[i];
-        for (auto k = incStart[i]; k < incStart[i + 1]; ++k)
-            for (const auto v : mesh.tets[std::size_t(incElem[std::size_t(k)])]) n.push_back(v);
-        std::sort(n.begin(), n.end());
-        n.erase(std::unique(n.begin(), n.end()), n.end());
-    });
-
-    // Free dofs in node order; lumped masses; the load.
-    std::vector<std::int32_t> dof(3 * nn, -1);
-    std::int32_t nFree = 0;
-    std::size_t freeNodes = 0;
-    for (std::size_t i = 0; i < nn; ++i)
-        if (!fixed[i]) {
-            ++freeNodes;
-            for (int a = 0; a < 3; ++a) dof[3 * i + std::size_t(a)] = nFree++;
-        }
-    if (nFree == 0) throw InvalidInput("fixed", "every node is fixed: nothing can settle");
-    std::vector<double> mass(nn, 0.0);
-    const double rho = o.densityKgM3 * 1e-9;  // kg/mm^3
-    for (std::size_t e = 0; e < ne; ++e)
-        for (const auto v : mesh.tets[e]) mass[std::size_t(v)] += 0.25 * rho * el[e].volume;
-    Eigen::VectorXd fext(nFree);
-    for (std::size_t i = 0; i < nn; ++i)
-        for (int a = 0; a < 3; ++a)
-            if (const auto d = dof[3 * i + std::size_t(a)]; d >= 0) fext[d] = mass[i] * g[a];
+    Eigen::VectorXd fext;
+    dofs.gather(load, fext);
     const double fextNorm = fext.norm();
-
-    // The pattern of the free-dof matrix, column-major: column (j, beta), rows (i, alpha) over
-    // the free components of j's neighbours i.
-    Eigen::SparseMatrix<double> A(nFree, nFree);
-    {
-        std::vector<Eigen::Index> colStart(std::size_t(nFree) + 1, 0);
-        for (std::size_t j = 0; j < nn; ++j)
-            for (int b = 0; b < 3; ++b) {
-                const auto c = dof[3 * j + std::size_t(b)];
-                if (c < 0) continue;
-                Eigen::Index count = 0;
-                for (const auto i : nbr[j])
-                    for (int a = 0; a < 3; ++a)
-                        count += dof[3 * std::size_t(i) + std::size_t(a)] >= 0;
-                colStart[std::size_t(c) + 1] = count;
-            }
-        for (std::size_t c = 0; c < std::size_t(nFree); ++c) colStart[c + 1] += colStart[c];
-        A.resizeNonZeros(colStart.back());
-        std::copy(colStart.begin(), colStart.end(), A.outerIndexPtr());
-        tbb::parallel_for(std::size_t(0), nn, [&](std::size_t j) {
-            for (int b = 0; b < 3; ++b) {
-                const auto c = dof[3 * j + std::size_t(b)];
-                if (c < 0) continue;
-                Eigen::Index k = A.outerIndexPtr()[c];
-                for (const auto i : nbr[j])
-                    for (int a = 0; a < 3; ++a)
-                        if (const auto r = dof[3 * std::size_t(i) + std::size_t(a)]; r >= 0)
-                            A.innerIndexPtr()[k++] = r;
-            }
-        });
-    }
+    Eigen::SparseMatrix<double>& A = pattern.matrix();
 
     std::vector<Vec3d> x = mesh.points;
     std::vector<Matrix3d> R(ne, Matrix3d::Identity());
@@ -207,9 +157,9 @@ std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::u
         tbb::parallel_for(std::size_t(0), nn, [&](std::size_t i) {
             if (fixed[i]) return;
             Vector3d f = Vector3d::Zero();
-            for (auto k = incStart[i]; k < incStart[i + 1]; ++k) {
-                const auto e = std::size_t(incElem[std::size_t(k)]);
-                const int a = incLocal[std::size_t(k)];
+            for (auto k = adj.incidenceBegin(i); k < adj.incidenceEnd(i); ++k) {
+                const std::size_t e = adj.element(k);
+                const int a = adj.local(k);
                 const auto& t = mesh.tets[e];
                 for (int b = 0; b < 4; ++b) {
                     const auto v = std::size_t(t[b]);
@@ -217,47 +167,29 @@ std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::u
                     f -= R[e] * (stiffnessBlock(el[e], a, b, lambda, mu) * u);
                 }
             }
-            for (int a = 0; a < 3; ++a) r[dof[3 * i + std::size_t(a)]] += f[a];
+            for (int a = 0; a < 3; ++a) r[dofs.index(i, a)] += f[a];
         });
         return r;
     };
-    // The tangent sum_e R K R^T into A's values, column by column (no two threads share one).
+    // The tangent sum_e R K R^T into A's values.
     const auto assemble = [&]() {
-        std::fill(A.valuePtr(), A.valuePtr() + A.nonZeros(), 0.0);
-        tbb::parallel_for(std::size_t(0), nn, [&](std::size_t j) {
-            if (fixed[j]) return;
-            for (auto k = incStart[j]; k < incStart[j + 1]; ++k) {
-                const auto e = std::size_t(incElem[std::size_t(k)]);
-                const int b = incLocal[std::size_t(k)];
-                const auto& t = mesh.tets[e];
-                for (int a = 0; a < 4; ++a) {
-                    const auto i = std::size_t(t[a]);
-                    if (fixed[i]) continue;
-                    const Matrix3d K =
-                        R[e] * stiffnessBlock(el[e], a, b, lambda, mu) * R[e].transpose();
-                    for (int beta = 0; beta < 3; ++beta) {
-                        const auto c = dof[3 * j + std::size_t(beta)];
-                        const Eigen::Index begin = A.outerIndexPtr()[c],
-                                           end = A.outerIndexPtr()[c + 1];
-                        const Eigen::Index row0 = dof[3 * i];
-                        const auto* pos = std::lower_bound(A.innerIndexPtr() + begin,
-                                                           A.innerIndexPtr() + end, row0);
-                        for (int alpha = 0; alpha < 3; ++alpha)
-                            A.valuePtr()[(pos - A.innerIndexPtr()) + alpha] += K(alpha, beta);
-                    }
-                }
-            }
-        });
+        pattern.assemble(
+            adj,
+            [&](std::size_t e, int b, int a, Matrix3d& G) {
+                G += Matrix3d(R[e] * stiffnessBlock(el[e], b, a, lambda, mu) * R[e].transpose());
+            },
+            [](std::size_t, Matrix3d&) {}, nullptr, nullptr);
     };
 
     TetFemReport rep;
-    rep.freeNodes = freeNodes;
+    rep.freeNodes = dofs.freeNodeCount();
     SparseCholesky chol;
     Eigen::VectorXd r = residual(x);
     double rNorm = r.norm();
+    std::vector<Vec3d> trial(x);
     for (int it = 0; it < o.maxIterations; ++it) {
         checkInterrupt(interrupter);
-        if (fextNorm == 0.0 || rNorm <= o.tolerance * fextNorm) {
+        if (newtonConverged(rNorm, fextNorm, o.tolerance)) {
             rep.converged = true;
             break;
         }
@@ -269,37 +201,34 @@ std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::u
             ++rep.factorisations;
             dx = chol.solve(r);
         } else {
-            // Inexact Newton: the linear solve only as accurate as this step needs to reach
-            // the stop (Eisenstat & Walker, SIAM J. Sci. Comput. 17, 1996, take the forcing term
-            // from the residual history; the target here is the stop itself).
             const double eta =
-                std::clamp(0.5 * o.tolerance * fextNorm / rNorm, o.linearTolerance, 0.1);
+                inexactNewtonForcing(o.tolerance, fextNorm, rNorm, o.linearTolerance);
             int cg = 0;
             dx = blockJacobiCg(A, r, eta, o.linearMaxIterations, &cg);
             rep.linearIterations += cg;
         }
         ++rep.iterations;
-        double step = 1.0;
-        std::vector<Vec3d> trial(x);
-        for (int half = 0;; ++half) {
-            for (std::size_t i = 0; i < nn; ++i)
-                for (int a = 0; a < 3; ++a)
-                    if (const auto d = dof[3 * i + std::size_t(a)]; d >= 0)
-                        trial[i][a] = x[i][a] + step * dx[d];
-            if (minJacobianAt(trial) > o.minJacobian) break;
-            if (half == 8)
-                throw TopologyError("fat settling",
-                                    "every step inverts an element (the load is "
-                                    "too large for the layer's stiffness)");
-            step *= 0.5;
-            ++rep.lineSearchHalvings;
-        }
+        // Halve the step while it inverts an element (the hex solver's line search without its
+        // test on the residual norm).
+        LineSearchOptions search;
+        search.requireDecrease = false;
+        const LineSearchResult step = backtrack(
+            [&](double alpha) -> std::optional<double> {
+                dofs.advance(x, alpha, dx, x, trial);
+                if (minJacobianAt(trial) > o.minJacobian) return 0.0;
+                return std::nullopt;
+            },
+            0.0, search);
+        rep.lineSearchHalvings += step.halvings;
+        if (!step.admissible)
+            throw TopologyError("fat settling",
+                                "every step inverts an element (the load is "
+                                "too large for the layer's stiffness)");
         x.swap(trial);
         r = residual(x);
         rNorm = r.norm();
     }
-    if (!rep.converged && (fextNorm == 0.0 || rNorm <= o.tolerance * fextNorm))
-        rep.converged = true;
+    if (!rep.converged && newtonConverged(rNorm, fextNorm, o.tolerance)) rep.converged = true;
     rep.residualRatio = fextNorm > 0.0 ? rNorm / fextNorm : 0.0;
     double sum = 0.0, vRest = 0.0, vNow = 0.0;
     for (std::size_t i = 0; i < nn; ++i) {
@@ -307,7 +236,7 @@ std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::u
         rep.maxDisplacementMm = std::max(rep.maxDisplacementMm, d);
         if (!fixed[i]) sum += d;
     }
-    rep.meanDisplacementMm = sum / double(freeNodes);
+    rep.meanDisplacementMm = sum / double(rep.freeNodes);
     for (std::size_t e = 0; e < ne; ++e) {
         const auto& t = mesh.tets[e];
         vRest += el[e].volume;
