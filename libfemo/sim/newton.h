@@ -23,7 +23,8 @@ inline bool newtonConverged(double residual, double reference, double tolerance)
 /// to [@a floor, 0.1]. Eisenstat & Walker (SIAM J. Sci. Comput. 17, 1996) take the forcing term
 /// from the residual history; the target here is the stop itself, and 0.1 keeps a step a Newton
 /// step (Dembo, Eisenstat & Steihaug, SIAM J. Numer. Anal. 19, 1982: eta < 1 converges).
-/// @param tolerance, reference as newtonConverged()
+/// @param tolerance the relative tolerance of the Newton stop
+/// @param reference the force of the Newton stop (newtonConverged())
 /// @param residual |r| at the current iterate (a zero one is taken as 1e-300)
 /// @param floor the tightest tolerance asked for
 double inexactNewtonForcing(double tolerance, double reference, double residual, double floor);
@@ -54,6 +55,7 @@ struct LineSearchResult {
 /// state is the last trial's.
 /// @param merit the merit at x (alpha = 0)
 /// @param options as LineSearchOptions
+/// @throw what @a trial throws
 LineSearchResult backtrack(const std::function<std::optional<double>(double alpha)>& trial,
                            double merit, const LineSearchOptions& options = {});
 
