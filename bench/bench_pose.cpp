@@ -40,7 +40,7 @@ int main(int argc, char** argv) {
         openvdb::FloatGrid::Ptr body;
         for (const auto& g : ufu)
             if (tissueIdOf(*g) == 20) body = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
-        if (!body) throw InvalidInput(argv[1], "no fetal body");
+        if (!body) throw InvalidInput(Subject::file(argv[1]), "no fetal body");
         nlohmann::json out;
         const TriangleMesh mesh = meshFromLevelSet(*body);
         const Armature arm = buildArmature(lm, body.get(), readJointLimits());

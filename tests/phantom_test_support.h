@@ -41,15 +41,15 @@ inline ::testing::AssertionResult withinP5P95(double value,
            << chart.p95 << "] (median " << chart.median << ")";
 }
 
-/// @brief That @a call throws femo::InvalidInput naming @a parameter (its file()) with a reason
-/// containing @a reasonPart.
+/// @brief That @a call throws femo::InvalidInput naming @a parameter (a Subject::parameter) with a
+/// reason containing @a reasonPart.
 inline void expectInvalidInput(const std::function<void()>& call, const std::string& parameter,
                                const std::string& reasonPart) {
     try {
         call();
         ADD_FAILURE() << "no InvalidInput for " << parameter;
     } catch (const InvalidInput& e) {
-        EXPECT_EQ(e.file(), parameter) << e.what();
+        EXPECT_EQ(e.subject(), femo::Subject::parameter(parameter)) << e.what();
         EXPECT_NE(e.reason().find(reasonPart), std::string::npos)
             << "reason '" << e.reason() << "' lacks '" << reasonPart << "'";
     }

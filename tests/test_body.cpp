@@ -38,16 +38,16 @@ TEST(BodyMesh, WindingNumberAndChecks) {
     lm.points["femoral_head_left"] = openvdb::Vec3d(1, 0, 0);
     lm.points["femoral_head_right"] = openvdb::Vec3d(-1, 0, 0);
     lm.points["l3_l4_disc"] = openvdb::Vec3d(0, 0, 5);
-    EXPECT_NO_THROW(body::checkBody(c, lm, "cube"));
+    EXPECT_NO_THROW(body::checkBody(c, lm, Subject::object("cube")));
     lm.points["l3_l4_disc"] = openvdb::Vec3d(0, 0, 15);
-    EXPECT_THROW(body::checkBody(c, lm, "cube"), InvalidInput);
+    EXPECT_THROW(body::checkBody(c, lm, Subject::object("cube")), InvalidInput);
     lm.points["l3_l4_disc"] = openvdb::Vec3d(0, 0, 5);
     TriangleMesh flipped = c;
     flipOrientation(flipped);
-    EXPECT_THROW(body::checkBody(flipped, lm, "cube"), TopologyError);
+    EXPECT_THROW(body::checkBody(flipped, lm, Subject::object("cube")), TopologyError);
     TriangleMesh open = c;
     open.triangles.pop_back();
-    EXPECT_THROW(body::checkBody(open, lm, "cube"), TopologyError);
+    EXPECT_THROW(body::checkBody(open, lm, Subject::object("cube")), TopologyError);
 }
 
 TEST(ParametricBody, ClosedRequestedHeightSeparatedLimbs) {
@@ -64,7 +64,7 @@ TEST(ParametricBody, ClosedRequestedHeightSeparatedLimbs) {
         const double height = r.bounds.max()[2] - r.bounds.min()[2];
         EXPECT_NEAR(height, h, 0.01 * h);
         EXPECT_NEAR(r.bounds.min()[2], 0.0, 1e-3);
-        EXPECT_NO_THROW(body::checkBody(b.mesh, b.landmarks, "body"));
+        EXPECT_NO_THROW(body::checkBody(b.mesh, b.landmarks, Subject::object("body")));
         // plausible adult volume (50-90 L) and girths near the requested ones
         EXPECT_GT(r.volumeMm3 / 1e6, 40.0);
         EXPECT_LT(r.volumeMm3 / 1e6, 95.0);

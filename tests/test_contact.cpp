@@ -259,7 +259,7 @@ TEST(Contact, RejectsGridsThatAreNotIsotropicLevelSets) {
             call();
             ADD_FAILURE() << "no InvalidInput (" << part << ")";
         } catch (const InvalidInput& e) {
-            EXPECT_EQ(e.file(), who) << e.what();
+            EXPECT_EQ(e.subject().name, who) << e.what();
             EXPECT_NE(e.reason().find(part), std::string::npos) << e.what();
         }
     };
@@ -284,7 +284,7 @@ TEST(Contact, RejectsGridsThatAreNotIsotropicLevelSets) {
 
     ContactOptions negative;
     negative.marginMm = -1.0;
-    expectReason([&] { intersectionVolume(*ufu, *body, negative); }, "contact", "marginMm");
+    expectReason([&] { intersectionVolume(*ufu, *body, negative); }, "marginMm", "must be >= 0");
     const Samples s = fibonacciSphere(Vec3d(0.0), 30.0, 10);
     std::vector<double> shortAreas(s.a.begin(), s.a.end() - 1);
     expectReason([&] { contactForces(*ufu, *body, s.p, s.n, shortAreas); }, "contact",

@@ -114,7 +114,7 @@ TEST(Dielectric, FrequencyOutsideValidityRangeIsRefused) {
     // The error names the parameter it is given.
     EXPECT_THAT([] { checkFrequency(5.0, "frequencyHz"); },
                 testing::Throws<InvalidInput>(testing::AllOf(
-                    testing::Property(&Error::file, "frequencyHz"),
+                    testing::Property(&Error::subject, Subject::parameter("frequencyHz")),
                     testing::Property(&Error::reason,
                                       "frequency 5 Hz is outside the validity range of the "
                                       "Gabriel 1996 model (10 Hz - 100 GHz)"))));

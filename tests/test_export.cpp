@@ -101,7 +101,7 @@ std::vector<T> readAttr(hid_t obj, const char* name, hid_t memType, H5T_class_t 
 template <typename E = InvalidInput>
 auto throwsAbout(const std::string& file, const std::string& text) {
     return testing::Throws<E>(
-        testing::AllOf(testing::Property(&Error::file, file),
+        testing::AllOf(testing::Property(&Error::subject, testing::Field(&Subject::name, file)),
                        testing::Property(&Error::reason, testing::HasSubstr(text))));
 }
 

@@ -151,7 +151,7 @@ TEST(Armature, BadLandmarksAreErrors) {
         buildArmature(lm, stick().levelSet.get(), readJointLimits());
         FAIL() << "a landmark outside the envelope was accepted";
     } catch (const InvalidInput& e) {
-        EXPECT_EQ(e.file(), "knee_r");
+        EXPECT_EQ(e.subject(), Subject::object("knee_r"));
     }
 }
 

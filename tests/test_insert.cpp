@@ -196,7 +196,7 @@ TEST(Insert, TooLargeUfuIsAClearError) {
         body::insertUfu(c.body, c.bodyLm, c.ufu, &c.ufuLm, o);
         FAIL() << "no error";
     } catch (const InvalidInput& e) {
-        EXPECT_EQ(e.file(), "big.vdb");
+        EXPECT_EQ(e.subject(), Subject::file("big.vdb"));
         EXPECT_NE(e.reason().find("the UFU cannot fit"), std::string::npos) << e.reason();
     }
 }
@@ -209,7 +209,7 @@ TEST(Insert, BadOptionsNameTheParameter) {
         body::insertUfu(c.body, c.bodyLm, c.ufu, &c.ufuLm, o);
         FAIL() << "no error";
     } catch (const InvalidInput& e) {
-        EXPECT_EQ(e.file(), "cellMm");
+        EXPECT_EQ(e.subject(), Subject::parameter("cellMm"));
     }
 }
 

@@ -42,9 +42,9 @@ namespace {
 /// Matches a call that throws an @a E about @a file whose reason contains @a text.
 template <typename E = femo::InvalidInput>
 auto throwsAbout(const std::string& file, const std::string& text) {
-    return testing::Throws<E>(
-        testing::AllOf(testing::Property(&femo::Error::file, file),
-                       testing::Property(&femo::Error::reason, testing::HasSubstr(text))));
+    return testing::Throws<E>(testing::AllOf(
+        testing::Property(&femo::Error::subject, testing::Field(&femo::Subject::name, file)),
+        testing::Property(&femo::Error::reason, testing::HasSubstr(text))));
 }
 
 /// A 1 x 1 x 4 mm geometry, oblique (rotated 20 degrees about an axis that is not a basis axis).
@@ -418,9 +418,9 @@ TEST(Mesh, FrameConversionToLps) {
     EXPECT_TRUE(mirror.mirrors());
     EXPECT_GT(femo::analyzeMesh(femo::io::readMesh(dir.file("c.ply"), mirror)).volumeMm3, 0.0);
     EXPECT_THAT([] { femo::io::Frame::parse("units=furlong"); },
-                throwsAbout("", "frame: unknown units 'furlong' (mm, cm, dm, m, in)"));
+                throwsAbout("frame", "unknown units 'furlong' (mm, cm, dm, m, in)"));
     EXPECT_THAT([] { femo::io::Frame::parse("left=+x,up=+x,anterior=+z"); },
-                throwsAbout("", "frame: left, anterior and up must be three different axes"));
+                throwsAbout("frame", "left, anterior and up must be three different axes"));
 }
 
 TEST(Mesh, MakeHumanBodyInItsDeclaredFrame) {
@@ -512,7 +512,7 @@ TEST(Landmarks, FemoJsonAndSlicerMarkups) {
         femo::io::readLandmarks(dir.file("bad.json"));
         FAIL() << "bad JSON accepted";
     } catch (const femo::IoError& e) {
-        EXPECT_EQ(e.file(), dir.file("bad.json"));
+        EXPECT_EQ(e.subject(), Subject::file(dir.file("bad.json")));
         EXPECT_EQ(e.reason().rfind("bad JSON", 0), 0u) << e.reason();
     }
     writeText(dir.file("nonnum.json"), R"({"landmarks": {"a": [1, "x", 3]}})");

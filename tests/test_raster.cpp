@@ -32,7 +32,7 @@ namespace {
 template <typename E = InvalidInput>
 auto throwsAbout(const std::string& file, const std::string& text) {
     return testing::Throws<E>(
-        testing::AllOf(testing::Property(&Error::file, file),
+        testing::AllOf(testing::Property(&Error::subject, testing::Field(&Subject::name, file)),
                        testing::Property(&Error::reason, testing::HasSubstr(text))));
 }
 

@@ -241,18 +241,18 @@ TEST(Registration, BadInputsSayWhatIsWrong) {
         io::Landmarks missing = good;
         missing.points.erase(kD);
         InvalidInput e = invalidInput([&] { body::registerLandmarks(missing, good, o); });
-        EXPECT_EQ(e.file(), "images/landmarks.json");
+        EXPECT_EQ(e.subject(), Subject::file("images/landmarks.json"));
         EXPECT_NE(e.reason().find("'l3_l4_disc' is missing"), std::string::npos) << e.reason();
         missing = good;
         missing.points.erase(kR);
         e = invalidInput([&] { body::registerLandmarks(good, missing, o); });
-        EXPECT_EQ(e.file(), "body/landmarks.json");
+        EXPECT_EQ(e.subject(), Subject::file("body/landmarks.json"));
         EXPECT_NE(e.reason().find("'femoral_head_right' is missing"), std::string::npos);
         // a landmark clicked twice
         io::Landmarks dup = good;
         dup.points[kD] = good.at(kL) + Vec3d(0.3, 0.4, 0.0);
         e = invalidInput([&] { body::registerLandmarks(good, dup, o); });
-        EXPECT_EQ(e.file(), "body/landmarks.json");
+        EXPECT_EQ(e.subject(), Subject::file("body/landmarks.json"));
         EXPECT_NE(e.reason().find("'femoral_head_left' and 'l3_l4_disc' are 0.5 mm apart"),
                   std::string::npos)
             << e.reason();
@@ -261,7 +261,7 @@ TEST(Registration, BadInputsSayWhatIsWrong) {
         io::Landmarks line = good;
         line.points[kD] = Vec3d(30, 0.5, 0);
         e = invalidInput([&] { body::registerLandmarks(line, good, o); });
-        EXPECT_EQ(e.file(), "images/landmarks.json");
+        EXPECT_EQ(e.subject(), Subject::file("images/landmarks.json"));
         EXPECT_NE(e.reason().find("collinear: triangle area 42.5 mm^2 < minTriangleAreaMm2 100"),
                   std::string::npos)
             << e.reason();
@@ -270,7 +270,7 @@ TEST(Registration, BadInputsSayWhatIsWrong) {
         wide.points[kL] *= 1.3;
         wide.points[kR] *= 1.3;
         e = invalidInput([&] { body::registerLandmarks(good, wide, o); });
-        EXPECT_EQ(e.file(), "images/landmarks.json");
+        EXPECT_EQ(e.subject(), Subject::file("images/landmarks.json"));
         EXPECT_NE(e.reason().find("differ too much for a rigid fit"), std::string::npos);
         EXPECT_NE(e.reason().find("femoral_head_"), std::string::npos) << e.reason();
         EXPECT_NE(e.reason().find("25.5 mm off"), std::string::npos) << e.reason();
@@ -281,12 +281,12 @@ TEST(Registration, BadInputsSayWhatIsWrong) {
         EXPECT_GT(reg.maxResidualMm, 15.0);
         // options out of range name the option
         o.maxResidualMm = -1.0;
-        EXPECT_EQ(invalidInput([&] { body::registerLandmarks(good, good, o); }).file(),
-                  "maxResidualMm");
+        EXPECT_EQ(invalidInput([&] { body::registerLandmarks(good, good, o); }).subject(),
+                  Subject::parameter("maxResidualMm"));
         o.maxResidualMm = 15.0;
         o.minTriangleAreaMm2 = std::nan("");
-        EXPECT_EQ(invalidInput([&] { body::registerLandmarks(good, good, o); }).file(),
-                  "minTriangleAreaMm2");
+        EXPECT_EQ(invalidInput([&] { body::registerLandmarks(good, good, o); }).subject(),
+                  Subject::parameter("minTriangleAreaMm2"));
         // with the collinearity check off, an exactly degenerate triangle is a SolverError
         o.minTriangleAreaMm2 = 0.0;
         line.points[kD] = Vec3d(30, 0, 0);
@@ -295,9 +295,10 @@ TEST(Registration, BadInputsSayWhatIsWrong) {
     // the default names
     io::Landmarks missing = good;
     missing.points.erase(kL);
-    EXPECT_EQ(invalidInput([&] { body::registerLandmarks(missing, good); }).file(), "ufuLandmarks");
-    EXPECT_EQ(invalidInput([&] { body::registerLandmarks(good, missing); }).file(),
-              "bodyLandmarks");
+    EXPECT_EQ(invalidInput([&] { body::registerLandmarks(missing, good); }).subject(),
+              Subject::file("ufuLandmarks"));
+    EXPECT_EQ(invalidInput([&] { body::registerLandmarks(good, missing); }).subject(),
+              Subject::file("bodyLandmarks"));
 }
 
 TEST(Registration, TransformLandmarksKeepsNamesAndDistances) {
@@ -388,6 +389,6 @@ TEST(Registration, DefaultPelvicPlacement) {
     io::Landmarks missing = bod;
     missing.points.erase(kD);
     const InvalidInput e = invalidInput([&] { body::defaultPelvicPlacement(missing, centroid); });
-    EXPECT_EQ(e.file(), "bodyLandmarks");
+    EXPECT_EQ(e.subject(), Subject::file("bodyLandmarks"));
     EXPECT_NE(e.reason().find("l3_l4_disc"), std::string::npos);
 }

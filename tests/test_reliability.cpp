@@ -98,7 +98,7 @@ TEST(Reliability, AnUncompressedMetaImageAndItsDetachedDataAreChecked) {
         io::readLabelImage(mhd);
         FAIL() << "a short raw file was read";
     } catch (const IoError& e) {
-        EXPECT_EQ(e.file(), dir.file("img.raw"));
+        EXPECT_EQ(e.subject(), Subject::file(dir.file("img.raw")));
         EXPECT_NE(e.reason().find("990 of 1000"), std::string::npos) << e.reason();
     }
     {
@@ -179,7 +179,7 @@ TEST(ResourceLimits, AnImageHeaderClaimingTooManyVoxelsIsRefusedBeforeReading) {
         io::readLabelImage(path);
         FAIL() << "the header was trusted";
     } catch (const InvalidInput& e) {
-        EXPECT_EQ(e.file(), path);
+        EXPECT_EQ(e.subject(), Subject::file(path));
         EXPECT_NE(e.reason().find("claims 27000000000000 voxels"), std::string::npos) << e.reason();
         EXPECT_NE(e.reason().find("FEMO_MAX_VOXELS"), std::string::npos) << e.reason();
     }

@@ -6,9 +6,18 @@
 #include <gtest/gtest.h>
 
 #include <exception>
+#include <ostream>
 #include <string>
 
 #include "libfemo/core/error.h"
+
+namespace femo {
+/// GoogleTest's printer for a Subject: its kind and name, e.g. `parameter "gaWeeks"`.
+inline void PrintTo(const Subject& subject, std::ostream* os) {
+    static const char* const kinds[] = {"none", "file", "parameter", "object"};
+    *os << kinds[static_cast<int>(subject.kind)] << " \"" << subject.name << '"';
+}
+}  // namespace femo
 
 namespace femo::test {
 
@@ -57,8 +66,8 @@ Gabriel gabriel1996(const std::string& tissue, double frequencyHz);
 /// "Cerebrospinal Fluid" 1007.
 double itisDensityKgM3(const std::string& tissue);
 
-/// @brief The InvalidInput @a f throws (its file() and reason() are what the tests check); a test
-/// failure if it throws nothing or something else.
+/// @brief The InvalidInput @a f throws (its subject() and reason() are what the tests check); a
+/// test failure if it throws nothing or something else.
 template <typename F>
 InvalidInput invalidInput(F&& f) {
     try {
@@ -67,10 +76,10 @@ InvalidInput invalidInput(F&& f) {
         return e;
     } catch (const std::exception& e) {
         ADD_FAILURE() << "not an InvalidInput: " << e.what();
-        return InvalidInput("", "");
+        return InvalidInput(Subject::none(), "");
     }
     ADD_FAILURE() << "nothing thrown";
-    return InvalidInput("", "");
+    return InvalidInput(Subject::none(), "");
 }
 
 }  // namespace femo::test

@@ -229,7 +229,7 @@ TEST(Normals, PcaNormalsPointOutward) {
               std::string::npos)
         << tooMany.reason();
     const InvalidInput tooFew = invalidInput([&] { surface::estimateNormals(s, 2); });
-    EXPECT_EQ(tooFew.file(), "k");
+    EXPECT_EQ(tooFew.subject(), Subject::parameter("k"));
     EXPECT_EQ(tooFew.reason(), "must be at least 3");
 }
 
@@ -497,7 +497,7 @@ TEST(Reconstruct, BadInputIsReportedNotCrashed) {
     surface::ReconstructOptions big;
     big.neighbours = 100000;
     const InvalidInput k = invalidInput([&] { surface::reconstruct(*labels, 20, big); });
-    EXPECT_EQ(k.file(), "neighbours");
+    EXPECT_EQ(k.subject(), Subject::parameter("neighbours"));
     EXPECT_EQ(k.reason(), "must lie in 3-1000 (the method uses 50-120)");
 }
 
@@ -524,7 +524,7 @@ TEST(Reconstruct, BadOptionsNameTheirField) {
         c.spoil(o);
         const InvalidInput t = invalidInput(
             [&] { surface::reconstructLabels(*labels, {20}, TissueTable::builtin(), o); });
-        EXPECT_EQ(t.file(), c.file);
+        EXPECT_EQ(t.subject(), Subject::parameter(c.file));
         EXPECT_EQ(t.reason(), c.reason) << c.file;
     }
     // The level set and the PSS name theirs.
@@ -534,16 +534,16 @@ TEST(Reconstruct, BadOptionsNameTheirField) {
     surface::PssLevelSetOptions lo;
     lo.voxelMm = 0.0;
     const InvalidInput voxel = invalidInput([&] { surface::pssLevelSet(pss, s.points, lo); });
-    EXPECT_EQ(voxel.file(), "voxelMm");
+    EXPECT_EQ(voxel.subject(), Subject::parameter("voxelMm"));
     EXPECT_EQ(voxel.reason(), "must be positive");
     surface::PoissonOptions po;
     po.voxelMm = -1.0;
     const InvalidInput poisson = invalidInput([&] { surface::screenedPoisson(s, po); });
-    EXPECT_EQ(poisson.file(), "voxelMm");
+    EXPECT_EQ(poisson.subject(), Subject::parameter("voxelMm"));
     EXPECT_EQ(poisson.reason(), "must be positive");
     p.hermite = -0.1;
     const InvalidInput lambda = invalidInput([&] { surface::PointSetSurface bad(s, p); });
-    EXPECT_EQ(lambda.file(), "hermite");
+    EXPECT_EQ(lambda.subject(), Subject::parameter("hermite"));
     EXPECT_EQ(lambda.reason(), "must lie in [0, 1]");
 }
 

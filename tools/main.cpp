@@ -189,13 +189,14 @@ int main(int argc, char** argv) {
                      failing != &app ? (failing->get_name() + " ").c_str() : "");
         return 2;
     } catch (const femo::InvalidInput& e) {
-        // Named under the flag of the parameter it names (or its file). A parameter given
-        // wrongly in form (ParameterError) is bad usage, exit status 2.
+        // A parameter is named by the flag the user typed; a file or an object as it is. A
+        // parameter given wrongly in form (ParameterError) is bad usage, exit status 2.
         const CLI::App* ran = &app;
         for (auto* sub : app.get_subcommands()) ran = sub;
-        const std::string file = flagName(ran, e.file());
+        const femo::Subject& subject = e.subject();
+        const std::string name = subject.isParameter() ? flagName(ran, subject.name) : subject.name;
         std::fprintf(stderr, "femo: error: %s\n",
-                     file.empty() ? e.reason().c_str() : (file + ": " + e.reason()).c_str());
+                     name.empty() ? e.reason().c_str() : (name + ": " + e.reason()).c_str());
         return dynamic_cast<const femo::ParameterError*>(&e) ? 2 : 1;
     } catch (const femo::Interrupted& e) {
         // The shell's status of a command stopped by SIGINT: 128 + 2.

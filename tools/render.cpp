@@ -21,17 +21,18 @@ struct RenderArgs {
 };
 
 void run(const CLI::App* cmd, RenderArgs a) {
-    if (io::extensionOf(a.out) != ".png") throw ParameterError(a.out, "must end in .png");
+    if (io::extensionOf(a.out) != ".png")
+        throw ParameterError(Subject::file(a.out), "must end in .png");
     try {
         a.options.cut = io::parseRenderCut(a.cut);
     } catch (const InvalidInput& e) {
-        throw ParameterError(flagName(cmd, e.file()), e.reason());
+        throw ParameterError(Subject::parameter(flagName(cmd, e.subject().name)), e.reason());
     }
     if (a.view != "coronal" && a.view != "sagittal" && a.view != "axial") {
         try {
             io::parseRenderView(a.view);
         } catch (const InvalidInput&) {
-            throw ParameterError("--view",
+            throw ParameterError(Subject::parameter("--view"),
                                  "must be front, back, left, right, side, coronal, "
                                  "sagittal or axial, not '" +
                                      a.view + "'");

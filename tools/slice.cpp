@@ -33,7 +33,7 @@ void setupSlice(CLI::App& parent) {
         try {
             io::checkSlicePath(args->out);
         } catch (const InvalidInput& e) {
-            throw ParameterError(e.file(), e.reason());  // --out of another type: bad usage
+            throw ParameterError(e.subject(), e.reason());  // --out of another type: bad usage
         }
         const io::Slice s =
             io::sliceFile(args->file, axis, args->at, activeTissueTable(), args->grid);

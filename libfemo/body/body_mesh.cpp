@@ -39,29 +39,29 @@ double windingNumber(const TriangleMesh& mesh, const Vec3d& p) {
     return total / (4.0 * M_PI);
 }
 
-void checkBody(const TriangleMesh& mesh, const io::Landmarks& landmarks, const std::string& what) {
+void checkBody(const TriangleMesh& mesh, const io::Landmarks& landmarks, const Subject& subject) {
     const MeshReport r = analyzeMesh(mesh);
-    if (r.faces == 0) throw TopologyError(what, "mesh has no faces");
+    if (r.faces == 0) throw TopologyError(subject, "mesh has no faces");
     if (r.boundaryEdges > 0) {
         throw TopologyError(
-            what, "mesh is open (" + std::to_string(r.boundaryEdges) + " boundary edges)");
+            subject, "mesh is open (" + std::to_string(r.boundaryEdges) + " boundary edges)");
     }
     if (r.nonManifoldEdges > 0) {
         throw TopologyError(
-            what, "mesh is not manifold (" + std::to_string(r.nonManifoldEdges) + " edges)");
+            subject, "mesh is not manifold (" + std::to_string(r.nonManifoldEdges) + " edges)");
     }
     if (r.inconsistentEdges > 0) {
-        throw TopologyError(what, "mesh orientation is inconsistent (" +
-                                      std::to_string(r.inconsistentEdges) + " edges)");
+        throw TopologyError(subject, "mesh orientation is inconsistent (" +
+                                         std::to_string(r.inconsistentEdges) + " edges)");
     }
-    if (r.volumeMm3 <= 0.0) throw TopologyError(what, "mesh is inside-out (faces wind inward)");
+    if (r.volumeMm3 <= 0.0) throw TopologyError(subject, "mesh is inside-out (faces wind inward)");
     for (const char* n : io::kMaternalLandmarks) {
         if (!landmarks.has(n))
-            throw InvalidInput(what, std::string("landmark ") + n + " is missing");
+            throw InvalidInput(subject, std::string("landmark ") + n + " is missing");
     }
     for (const auto& [name, p] : landmarks.points) {
         if (windingNumber(mesh, p) < 0.5) {
-            throw InvalidInput(what, "landmark " + name + " lies outside the body");
+            throw InvalidInput(subject, "landmark " + name + " lies outside the body");
         }
     }
 }
@@ -76,7 +76,7 @@ BodyMesh loadBodyMesh(const std::string& meshPath, const io::Frame& frame,
         b.landmarks = j.contains("frame") ? io::readLandmarks(landmarksPath)
                                           : io::readLandmarks(landmarksPath, &frame);
     }
-    checkBody(b.mesh, b.landmarks, meshPath);
+    checkBody(b.mesh, b.landmarks, Subject::file(meshPath));
     return b;
 }
 

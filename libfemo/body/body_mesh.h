@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "libfemo/core/error.h"
 #include "libfemo/core/mesh.h"
 #include "libfemo/io/landmarks.h"
 #include "libfemo/io/mesh_io.h"
@@ -35,8 +36,8 @@ BodyMesh loadBodyMesh(const std::string& meshPath, const io::Frame& frame,
                       const std::string& landmarksPath);
 
 /// @brief Check @a mesh (closed, outward) and that every landmark is inside it.
-/// @param what name used in error messages (the file)
-void checkBody(const TriangleMesh& mesh, const io::Landmarks& landmarks, const std::string& what);
+/// @param subject what the errors name: the mesh file, or the object the mesh was made for
+void checkBody(const TriangleMesh& mesh, const io::Landmarks& landmarks, const Subject& subject);
 
 /// @brief Height, volume, girths (chest 0.72 H, waist 0.62 H, hip 0.50 H, thigh 0.43 H above
 /// the soles), bounds and topology of a body mesh, for body.json.

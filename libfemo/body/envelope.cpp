@@ -29,7 +29,7 @@ void finish(Envelope& e, const nlohmann::json& source, double voxelMm) {
 
 Envelope parametricEnvelope(const BodyOptions& o, openvdb::util::NullInterrupter* interrupter) {
     ParametricBody b = buildParametricBody(o, interrupter);
-    checkBody(b.mesh, b.landmarks, "parametric body");
+    checkBody(b.mesh, b.landmarks, Subject::object("parametric body"));
     Envelope e;
     e.mesh = std::move(b.mesh);
     e.landmarks = b.landmarks;

@@ -40,7 +40,7 @@ using Clock = std::chrono::steady_clock;
 using openvdb::Vec3d;
 
 void require(bool ok, const std::string& name, const std::string& reason) {
-    if (!ok) throw InvalidInput(name, reason);
+    if (!ok) throw InvalidInput(Subject::parameter(name), reason);
 }
 
 void checkOptions(const InsertOptions& o) {
@@ -155,7 +155,8 @@ Eigen::Matrix<double, 6, 1> tetheredMotion(const std::array<Vec3d, 3>& p, const 
     b << force[0], force[1], force[2], torque[0], torque[1], torque[2];
     const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> lu(A);
     if (!lu.isInvertible())
-        throw SolverError("tether", "the landmark springs do not hold the UFU (collinear?)");
+        throw SolverError(Subject::object("tether"),
+                          "the landmark springs do not hold the UFU (collinear?)");
     return lu.solve(b);
 }
 
@@ -439,7 +440,8 @@ InsertionRun::InsertionRun(const TriangleMesh& inputMesh, const io::Landmarks& b
       before(analyzeMesh(inputMesh)),
       bar(interrupter) {
     if (!before.closed || before.volumeMm3 <= 0.0)
-        throw TopologyError(o.registration.bodyName, "the body mesh is not closed and outward");
+        throw TopologyError(Subject::file(o.registration.bodyName),
+                            "the body mesh is not closed and outward");
 }
 
 void InsertionRun::lap(const char* phase) {
@@ -469,7 +471,8 @@ void InsertionRun::registerUfu(const openvdb::GridPtrVec& ufuGrids,
         if (tissueIdOf(*f) == tissue::kUterineWall) wall = f;
     }
     if (levelSets.empty())
-        throw InvalidInput(o.ufuName, "no level set (FloatGrid of class level set) in the UFU");
+        throw InvalidInput(Subject::file(o.ufuName),
+                           "no level set (FloatGrid of class level set) in the UFU");
     res.report["dropped_grids"] = dropped;
     // 2. The outer surface: the uterine wall united with the images' maternal organs (tissue ids
     // below 10, e.g. the bladder), which the wall does not enclose; every id from 10 up is
@@ -562,7 +565,7 @@ void InsertionRun::checkCanFit(bool registered) const {
         msg << std::fixed << "without UFU landmarks the UFU is placed at the default pelvic "
             << "position (first trimester) and must lie inside the body with the " << o.marginMm
             << " mm margin, but " << y1 << " mm^3 of it does not: give --ufu-landmarks";
-        throw InvalidInput(o.ufuName, msg.str());
+        throw InvalidInput(Subject::file(o.ufuName), msg.str());
     }
     // A UFU whose dilated outer surface crosses a fixed face (lateral or top) cannot be held.
     if (y1 > o.yToleranceMm3) {
@@ -577,7 +580,7 @@ void InsertionRun::checkCanFit(bool registered) const {
                 << u.min()[2] - m << ", " << u.max()[2] + m << "] mm, beyond the trunk region x ["
                 << rmin[0] << ", " << rmax[0] << "], z [" << rmin[2] << ", " << rmax[2]
                 << "] mm whose faces are held fixed";
-            throw InvalidInput(o.ufuName, msg.str());
+            throw InvalidInput(Subject::file(o.ufuName), msg.str());
         }
     }
 }
@@ -605,7 +608,8 @@ void InsertionRun::buildLattice() {
                                {"midpoint_subdivisions", refinements},
                                {"faces", mesh.triangles.size()}};
     lattice = sim::HexLattice::fromLevelSet(*restBody, region, o.cellMm, interrupter);
-    if (lattice.empty()) throw InvalidInput(o.registration.bodyName, "no body in the trunk region");
+    if (lattice.empty())
+        throw InvalidInput(Subject::file(o.registration.bodyName), "no body in the trunk region");
     const double tol = 1e-6 * o.cellMm;
     faceNodes = lattice.fixWhere([&](const Vec3d& p) {
         return std::abs(p[0] - rmin[0]) < tol || std::abs(p[0] - rmax[0]) < tol ||
@@ -879,7 +883,7 @@ sim::StepReport InsertionRun::solveStep(double& dp, const std::vector<Vec3d>& lo
             return step;
         } catch (const TopologyError& e) {
             if (attempt == 4 || dp == 0.0)
-                throw InvalidInput(o.ufuName, "the UFU cannot fit: " + e.reason());
+                throw InvalidInput(Subject::file(o.ufuName), "the UFU cannot fit: " + e.reason());
             dp *= 0.5;
         }
     }

@@ -357,8 +357,8 @@ ParametricBody buildParametricBody(const BodyOptions& o,
                                    openvdb::util::NullInterrupter* interrupter) {
     auto check = [](double v, double lo, double hi, const char* what) {
         if (!(v >= lo && v <= hi)) {
-            throw InvalidInput(
-                what, "must be between " + formatNumber(lo) + " and " + formatNumber(hi) + " mm");
+            throw InvalidInput(Subject::parameter(what), "must be between " + formatNumber(lo) +
+                                                             " and " + formatNumber(hi) + " mm");
         }
     };
     check(o.heightMm, 1300.0, 2100.0, "heightMm");
@@ -367,11 +367,12 @@ ParametricBody buildParametricBody(const BodyOptions& o,
     check(o.hipGirthMm, 700.0, 1600.0, "hipGirthMm");
     check(o.thighGirthMm, 400.0, 900.0, "thighGirthMm");
     if (o.waistGirthMm > o.hipGirthMm * 1.1)
-        throw InvalidInput("waistGirthMm", "waist girth far above the hip girth");
+        throw InvalidInput(Subject::parameter("waistGirthMm"),
+                           "waist girth far above the hip girth");
     if (!(o.voxelMm >= 0.5 && o.voxelMm <= 10.0))
-        throw InvalidInput("voxelMm", "must be 0.5-10 mm");
+        throw InvalidInput(Subject::parameter("voxelMm"), "must be 0.5-10 mm");
     if (o.legGapMm < 3.0 * o.voxelMm) {
-        throw InvalidInput("legGapMm",
+        throw InvalidInput(Subject::parameter("legGapMm"),
                            "the leg gap must be at least 3 voxels for the legs to stay separate");
     }
     ParametricBody out;

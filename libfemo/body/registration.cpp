@@ -32,26 +32,28 @@ std::array<Vec3d, 3> maternalPoints(const io::Landmarks& lm, const std::string& 
     for (int i = 0; i < 3; ++i) {
         const char* name = io::kMaternalLandmarks[i];
         if (!lm.has(name))
-            throw InvalidInput(what, std::string("maternal landmark '") + name +
-                                         "' is missing (registration needs femoral_head_left, "
-                                         "femoral_head_right and l3_l4_disc)");
+            throw InvalidInput(Subject::file(what),
+                               std::string("maternal landmark '") + name +
+                                   "' is missing (registration needs femoral_head_left, "
+                                   "femoral_head_right and l3_l4_disc)");
         p[i] = lm.at(name);
     }
     for (int i = 0; i < 3; ++i) {
         for (int j = i + 1; j < 3; ++j) {
             const double d = (p[i] - p[j]).length();
             if (d < kMinSeparationMm)
-                throw InvalidInput(what, std::string("landmarks '") + io::kMaternalLandmarks[i] +
-                                             "' and '" + io::kMaternalLandmarks[j] + "' are " +
-                                             mm(d) + " mm apart: duplicated (at least " +
-                                             mm(kMinSeparationMm) + " mm expected)");
+                throw InvalidInput(Subject::file(what),
+                                   std::string("landmarks '") + io::kMaternalLandmarks[i] +
+                                       "' and '" + io::kMaternalLandmarks[j] + "' are " + mm(d) +
+                                       " mm apart: duplicated (at least " + mm(kMinSeparationMm) +
+                                       " mm expected)");
         }
     }
     const double area = 0.5 * (p[0] - p[1]).cross(p[2] - p[1]).length();
     if (area < minArea)
-        throw InvalidInput(what, "the three maternal landmarks are collinear: triangle area " +
-                                     mm(area) + " mm^2 < minTriangleAreaMm2 " + mm(minArea) +
-                                     " mm^2");
+        throw InvalidInput(Subject::file(what),
+                           "the three maternal landmarks are collinear: triangle area " + mm(area) +
+                               " mm^2 < minTriangleAreaMm2 " + mm(minArea) + " mm^2");
     return p;
 }
 
@@ -87,7 +89,7 @@ Mat3d methodRotation(const std::array<Vec3d, 3>& u, const std::array<Vec3d, 3>& 
     pb -= ab * pb.dot(ab);
     const double tiny = 1e-9 * (b[0] - b[1]).length();
     if (pu.length() <= tiny || pb.length() <= tiny)
-        throw SolverError(what,
+        throw SolverError(Subject::file(what),
                           "the L3/L4 point lies on the femoral-head axis: the rotation "
                           "about the axis is undetermined");
     const double phi = std::atan2(ab.dot(pu.cross(pb)), pu.dot(pb));
@@ -111,7 +113,7 @@ Mat3d kabschRotation(const std::array<Vec3d, 3>& u, const std::array<Vec3d, 3>& 
     const Eigen::Vector3d s = svd.singularValues();  // decreasing
     // JacobiSVD reports no failure; check what it returned instead
     if (!s.allFinite() || !(s(1) > 1e-12 * s(0)))
-        throw SolverError(what,
+        throw SolverError(Subject::file(what),
                           "least-squares registration: the landmark configuration is "
                           "degenerate (singular values " +
                               mm(s(0)) + ", " + mm(s(1)) + ", " + mm(s(2)) + ")");
@@ -127,9 +129,10 @@ Mat3d kabschRotation(const std::array<Vec3d, 3>& u, const std::array<Vec3d, 3>& 
 
 void checkOptions(const RegistrationOptions& o) {
     if (!(o.maxResidualMm > 0.0) || !std::isfinite(o.maxResidualMm))
-        throw InvalidInput("maxResidualMm", "must be a positive number of mm");
+        throw InvalidInput(Subject::parameter("maxResidualMm"), "must be a positive number of mm");
     if (!(o.minTriangleAreaMm2 >= 0.0) || !std::isfinite(o.minTriangleAreaMm2))
-        throw InvalidInput("minTriangleAreaMm2", "must be a non-negative number of mm^2");
+        throw InvalidInput(Subject::parameter("minTriangleAreaMm2"),
+                           "must be a non-negative number of mm^2");
 }
 
 }  // namespace
@@ -190,11 +193,12 @@ Registration registerLandmarks(const io::Landmarks& ufu, const io::Landmarks& bo
     }
     r.rmsMm = std::sqrt(sum2 / 3.0);
     if (r.maxResidualMm > o.maxResidualMm)
-        throw InvalidInput(
-            o.ufuName, "the mother's pelvis in the images and the body's (" + o.bodyName +
-                           ") differ too much for a rigid fit: landmark '" + worst + "' is " +
-                           mm(r.maxResidualMm) + " mm off after registration (" + r.method +
-                           "), above the tolerance maxResidualMm " + mm(o.maxResidualMm) + " mm");
+        throw InvalidInput(Subject::file(o.ufuName),
+                           "the mother's pelvis in the images and the body's (" + o.bodyName +
+                               ") differ too much for a rigid fit: landmark '" + worst + "' is " +
+                               mm(r.maxResidualMm) + " mm off after registration (" + r.method +
+                               "), above the tolerance maxResidualMm " + mm(o.maxResidualMm) +
+                               " mm");
     return r;
 }
 

@@ -66,11 +66,11 @@ struct Registration {
 /// @brief Rigid map taking the UFU's maternal landmarks onto the body's.
 /// @param ufu the maternal landmarks in the UFU images' coordinates (LPS mm)
 /// @param body the body's maternal landmarks (LPS mm)
-/// @throw femo::InvalidInput (file = options.ufuName or options.bodyName) if a maternal landmark
-/// is missing, two landmarks of a set are closer than 1 mm, a set's triangle is smaller than
-/// options.minTriangleAreaMm2 (collinear), or a residual exceeds options.maxResidualMm (the
-/// reason names the landmark, its residual and the tolerance); femo::InvalidInput (file = the
-/// option's name) if an option is out of range
+/// @throw femo::InvalidInput (subject: the file options.ufuName or options.bodyName) if a maternal
+/// landmark is missing, two landmarks of a set are closer than 1 mm, a set's triangle is smaller
+/// than options.minTriangleAreaMm2 (collinear), or a residual exceeds options.maxResidualMm (the
+/// reason names the landmark, its residual and the tolerance); femo::InvalidInput (a
+/// Subject::parameter: the option's name) if an option is out of range
 /// @throw femo::SolverError if the configuration is degenerate for the estimator (reachable only
 /// with minTriangleAreaMm2 = 0)
 Registration registerLandmarks(const io::Landmarks& ufu, const io::Landmarks& body,
@@ -84,7 +84,8 @@ shape::Mat3d minimalRotation(const shape::Vec3d& from, const shape::Vec3d& to);
 /// @brief The pelvic frame of three maternal landmarks: column 0 = the femoral-head axis
 /// (right -> left), column 2 = the direction from the femoral-head midpoint to l3_l4_disc made
 /// perpendicular to it (superior), column 1 = column 2 x column 0 (posterior). A proper rotation.
-/// @throw femo::InvalidInput (file = @a what) if a landmark is missing or the three are collinear
+/// @throw femo::InvalidInput (subject: the file @a what) if a landmark is missing or the three are
+/// collinear
 shape::Mat3d pelvicFrame(const io::Landmarks& landmarks, const std::string& what = "landmarks");
 
 /// @brief Every point of @a landmarks mapped by @a rigid.
@@ -124,8 +125,8 @@ struct PelvicPlacementOptions {
 /// for the phantom's landmarks), which the posture step's rotation about the femoral-head axis
 /// is there to adjust. Placing T(body) moves the result by T (the placement is equivariant).
 /// @param ufuCentroid the UFU's centroid in its image coordinates, mm
-/// @throw femo::InvalidInput (file = "bodyLandmarks") if a body landmark is missing or the three
-/// are collinear
+/// @throw femo::InvalidInput (subject: the file options.bodyName, "bodyLandmarks" by default) if a
+/// body landmark is missing or the three are collinear
 shape::Rigid defaultPelvicPlacement(const io::Landmarks& body, const openvdb::Vec3d& ufuCentroid,
                                     const PelvicPlacementOptions& options = {});
 

@@ -35,7 +35,7 @@ double tauUnit(const std::string& column, const std::string& path) {
     if (u == "us") return 1e-6;
     if (u == "ns") return 1e-9;
     if (u == "ps") return 1e-12;
-    throw IoError(path, "unknown time unit in column '" + column + "'");
+    throw IoError(Subject::file(path), "unknown time unit in column '" + column + "'");
 }
 
 }  // namespace
@@ -45,7 +45,7 @@ void checkFrequency(double frequencyHz, const std::string& parameter) {
         std::ostringstream s;
         s << "frequency " << frequencyHz
           << " Hz is outside the validity range of the Gabriel 1996 model (10 Hz - 100 GHz)";
-        throw InvalidInput(parameter, s.str());
+        throw InvalidInput(Subject::parameter(parameter), s.str());
     }
 }
 
@@ -72,16 +72,16 @@ Dielectric dielectricFromPermittivity(std::complex<double> eps, double frequency
 
 ColeColeTable ColeColeTable::load(const std::string& path) {
     std::ifstream in(path);
-    if (!in) throw IoError(path, "no such file");
+    if (!in) throw IoError(Subject::file(path), "no such file");
     std::string line;
-    if (!std::getline(in, line)) throw IoError(path, "empty Cole-Cole table");
+    if (!std::getline(in, line)) throw IoError(Subject::file(path), "empty Cole-Cole table");
     const auto header = splitTabs(line);
     // Column positions by name so a reordered table still reads correctly.
     auto column = [&](const std::string& name) -> std::size_t {
         for (std::size_t i = 0; i < header.size(); ++i) {
             if (header[i] == name || header[i].rfind(name + "_", 0) == 0) return i;
         }
-        throw IoError(path, "missing column '" + name + "'");
+        throw IoError(Subject::file(path), "missing column '" + name + "'");
     };
     const std::size_t cTissue = column("tissue"), cInf = column("eps_inf"),
                       cSigma = column("sigma_ionic");
@@ -101,9 +101,9 @@ ColeColeTable ColeColeTable::load(const std::string& path) {
         if (trim(line).empty() || line[0] == '#') continue;
         const auto cells = splitTabs(line);
         if (cells.size() < header.size()) {
-            throw IoError(path, "line " + std::to_string(lineNo) + ": " +
-                                    std::to_string(cells.size()) + " cells, expected " +
-                                    std::to_string(header.size()));
+            throw IoError(Subject::file(path),
+                          "line " + std::to_string(lineNo) + ": " + std::to_string(cells.size()) +
+                              " cells, expected " + std::to_string(header.size()));
         }
         auto num = [&](std::size_t c) {
             try {
@@ -112,8 +112,9 @@ ColeColeTable ColeColeTable::load(const std::string& path) {
                 if (used != cells[c].size() || !std::isfinite(v)) throw std::invalid_argument("");
                 return v;
             } catch (const std::exception&) {
-                throw IoError(path, "line " + std::to_string(lineNo) + ": '" + cells[c] +
-                                        "' is not a number (column " + header[c] + ")");
+                throw IoError(Subject::file(path), "line " + std::to_string(lineNo) + ": '" +
+                                                       cells[c] + "' is not a number (column " +
+                                                       header[c] + ")");
             }
         };
         ColeCole row;
@@ -127,7 +128,7 @@ ColeColeTable ColeColeTable::load(const std::string& path) {
         }
         table.rows_.push_back(std::move(row));
     }
-    if (table.rows_.empty()) throw IoError(path, "no rows in Cole-Cole table");
+    if (table.rows_.empty()) throw IoError(Subject::file(path), "no rows in Cole-Cole table");
     return table;
 }
 
@@ -160,8 +161,8 @@ TissueProperties tissueProperties(const Tissue& tissue, double frequencyHz,
     }
     const ColeCole* row = table.find(tissue.gabriel);
     if (!row) {
-        throw InvalidInput(
-            tissue.name, "Gabriel 1996 row '" + tissue.gabriel + "' is not in the Cole-Cole table");
+        throw InvalidInput(Subject::object(tissue.name), "Gabriel 1996 row '" + tissue.gabriel +
+                                                             "' is not in the Cole-Cole table");
     }
     const auto d = dielectricFromPermittivity(row->permittivity(frequencyHz), frequencyHz);
     p.epsR = d.epsR;
@@ -177,8 +178,9 @@ std::vector<TissueProperties> materialsFor(const std::vector<int>& ids, double f
         const Tissue* t = table.byId(id);
         if (!t) {
             if (frequencyHz > 0.0) {
-                throw InvalidInput("", "label " + std::to_string(id) +
-                                           " is not in the tissue table: no dielectric properties");
+                throw InvalidInput(Subject::none(),
+                                   "label " + std::to_string(id) +
+                                       " is not in the tissue table: no dielectric properties");
             }
             TissueProperties p;
             p.id = id;
@@ -221,11 +223,13 @@ Eigen::VectorXd solvePassive(const Eigen::MatrixXd& A, const Eigen::VectorXd& b,
     for (std::size_t i = 0; i < passive.size(); ++i) Ap.col(i) = A.col(passive[i]);
     Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(Ap);
     if (qr.info() != Eigen::Success || qr.rank() < Ap.cols()) {
-        throw SolverError("debye fit", "rank-deficient least-squares system (poles coincide)");
+        throw SolverError(Subject::object("debye fit"),
+                          "rank-deficient least-squares system (poles coincide)");
     }
     Eigen::VectorXd s = qr.solve(b);
     if (!s.allFinite())
-        throw SolverError("debye fit", "least-squares solve gave non-finite values");
+        throw SolverError(Subject::object("debye fit"),
+                          "least-squares solve gave non-finite values");
     return s;
 }
 
@@ -304,7 +308,7 @@ struct FitProblem {
         Eigen::VectorXd norms = A.colwise().norm().transpose();
         for (int c = 0; c < 5; ++c) {
             if (!(norms[c] > 0.0) || !std::isfinite(norms[c])) {
-                throw SolverError("debye fit", "degenerate fit column");
+                throw SolverError(Subject::object("debye fit"), "degenerate fit column");
             }
             A.col(c) /= norms[c];
         }
@@ -321,9 +325,10 @@ DebyeFit fitDebye(const ColeCole& model, const DebyeFitOptions& options) {
     checkFrequency(options.minHz);
     checkFrequency(options.maxHz);
     if (!(options.maxHz > options.minHz)) {
-        throw InvalidInput("", "Debye fit band is empty (min >= max)");
+        throw InvalidInput(Subject::none(), "Debye fit band is empty (min >= max)");
     }
-    if (options.samples < 8) throw InvalidInput("", "Debye fit needs at least 8 samples");
+    if (options.samples < 8)
+        throw InvalidInput(Subject::none(), "Debye fit needs at least 8 samples");
 
     FitProblem problem;
     const double l0 = std::log10(options.minHz), l1 = std::log10(options.maxHz);

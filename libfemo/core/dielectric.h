@@ -49,7 +49,8 @@ struct Dielectric {
 Dielectric dielectricFromPermittivity(std::complex<double> eps, double frequencyHz);
 
 /// @brief Throw femo::InvalidInput unless @a frequencyHz is within 10 Hz - 100 GHz.
-/// @param parameter what the frequency is (e.g. "frequencyHz"), the error's file(); may be empty
+/// @param parameter what the frequency is (e.g. "frequencyHz"), the error's Subject::parameter; may
+/// be empty
 void checkFrequency(double frequencyHz, const std::string& parameter = "");
 
 /// The Gabriel 1996 parameter table.

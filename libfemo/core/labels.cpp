@@ -77,7 +77,7 @@ openvdb::FloatGrid::Ptr labelLevelSet(const openvdb::Int32Grid& labels, int labe
                                       openvdb::util::NullInterrupter* interrupter) {
     auto mask = labelMask(labels, label);
     if (mask->activeVoxelCount() == 0) {
-        throw InvalidInput("", "label " + std::to_string(label) + " is absent");
+        throw InvalidInput(Subject::none(), "label " + std::to_string(label) + " is absent");
     }
     const auto& xf = labels.transform();
     if (voxelMm <= 0.0) {

@@ -15,7 +15,8 @@ std::uint64_t fromEnvironment(const char* name, std::uint64_t fallback) {
     char* end = nullptr;
     const unsigned long long value = std::strtoull(text, &end, 10);
     if (*end != '\0' || value == 0 || text[0] == '-')
-        throw InvalidInput(name, "'" + std::string(text) + "' is not a positive integer");
+        throw InvalidInput(Subject::parameter(name),
+                           "'" + std::string(text) + "' is not a positive integer");
     return value;
 }
 
@@ -49,9 +50,9 @@ namespace {
 void checkClaim(const std::string& file, std::uint64_t count, std::uint64_t limit,
                 const std::string& what, const char* unit, const char* variable) {
     if (count > limit)
-        throw InvalidInput(file, what + " claims " + std::to_string(count) + unit +
-                                     ", more than the limit of " + std::to_string(limit) + " (" +
-                                     variable + ")");
+        throw InvalidInput(Subject::file(file), what + " claims " + std::to_string(count) + unit +
+                                                    ", more than the limit of " +
+                                                    std::to_string(limit) + " (" + variable + ")");
 }
 }  // namespace
 

@@ -24,8 +24,8 @@ struct ResourceLimits {
 
 /// @brief The limits in force: the defaults, overridden by FEMO_MAX_VOXELS and
 /// FEMO_MAX_MESH_ELEMENTS (positive integers) when set, or by setResourceLimits().
-/// @throw femo::InvalidInput (file = the variable's name) for a variable that is not a positive
-/// integer
+/// @throw femo::InvalidInput (a Subject::parameter: the variable's name) for a variable that is not
+/// a positive integer
 ResourceLimits resourceLimits();
 
 /// @brief Replace the limits in force (tests, the fuzz targets).

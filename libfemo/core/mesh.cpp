@@ -160,8 +160,8 @@ TriangleMesh subdivideMidpoint(const TriangleMesh& mesh) {
 
 openvdb::FloatGrid::Ptr levelSetFromMesh(const TriangleMesh& mesh, double voxelMm,
                                          float halfWidthVoxels) {
-    if (mesh.empty()) throw InvalidInput("", "mesh has no faces");
-    if (!(voxelMm > 0.0)) throw InvalidInput("", "voxel size must be positive");
+    if (mesh.empty()) throw InvalidInput(Subject::none(), "mesh has no faces");
+    if (!(voxelMm > 0.0)) throw InvalidInput(Subject::none(), "voxel size must be positive");
     return levelSetFromMesh(mesh, *openvdb::math::Transform::createLinearTransform(voxelMm),
                             halfWidthVoxels);
 }
@@ -169,7 +169,7 @@ openvdb::FloatGrid::Ptr levelSetFromMesh(const TriangleMesh& mesh, double voxelM
 openvdb::FloatGrid::Ptr levelSetFromMesh(const TriangleMesh& mesh,
                                          const openvdb::math::Transform& transform,
                                          float halfWidthVoxels) {
-    if (mesh.empty()) throw InvalidInput("", "mesh has no faces");
+    if (mesh.empty()) throw InvalidInput(Subject::none(), "mesh has no faces");
     const float hw = std::max(halfWidthVoxels, 3.0f);
     // meshToLevelSet takes world-space points and handles the sign by inside/outside flood fill.
     return openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(transform, mesh.points,

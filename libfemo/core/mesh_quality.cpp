@@ -31,16 +31,17 @@ void validate(const TriangleMesh& mesh, const std::vector<std::uint8_t>* faceMas
         const openvdb::Vec3I& t = mesh.triangles[f];
         for (int k = 0; k < 3; ++k) {
             if (t[k] >= n) {
-                throw InvalidInput("mesh", "triangle " + std::to_string(f) + " has vertex index " +
-                                               std::to_string(t[k]) + " but the mesh has " +
-                                               std::to_string(n) + " points");
+                throw InvalidInput(Subject::object("mesh"),
+                                   "triangle " + std::to_string(f) + " has vertex index " +
+                                       std::to_string(t[k]) + " but the mesh has " +
+                                       std::to_string(n) + " points");
             }
         }
     }
     if (faceMask != nullptr && faceMask->size() != mesh.triangles.size()) {
-        throw InvalidInput("mesh", "face mask has " + std::to_string(faceMask->size()) +
-                                       " entries for " + std::to_string(mesh.triangles.size()) +
-                                       " triangles");
+        throw InvalidInput(Subject::object("mesh"),
+                           "face mask has " + std::to_string(faceMask->size()) + " entries for " +
+                               std::to_string(mesh.triangles.size()) + " triangles");
     }
 }
 

@@ -30,7 +30,7 @@ std::string TissueTable::dataPreset(const std::string& folder, const std::string
     if (std::find(names.begin(), names.end(), name) == names.end()) {
         std::string list;
         for (const auto& n : names) list += (list.empty() ? "" : ", ") + n;
-        throw InvalidInput(name, "no such " + what + " (presets: " + list + ")");
+        throw InvalidInput(Subject::object(name), "no such " + what + " (presets: " + list + ")");
     }
     return dataFile(folder + "/" + name + ".json");
 }
@@ -44,24 +44,25 @@ std::string TissueTable::dataFile(const std::string& name) {
         const fs::path p = fs::path(root) / name;
         if (fs::is_regular_file(p)) return p.string();
     }
-    throw IoError(name, "femo data file not found (looked in $FEMO_DATA_DIR, " +
-                            std::string(FEMO_INSTALL_DATA_DIR) + ", " + FEMO_SOURCE_DATA_DIR + ")");
+    throw IoError(Subject::file(name), "femo data file not found (looked in $FEMO_DATA_DIR, " +
+                                           std::string(FEMO_INSTALL_DATA_DIR) + ", " +
+                                           FEMO_SOURCE_DATA_DIR + ")");
 }
 
 TissueTable TissueTable::load(const std::string& path) {
     std::ifstream in(path);
-    if (!in) throw IoError(path, "no such file");
+    if (!in) throw IoError(Subject::file(path), "no such file");
     nlohmann::json doc;
     try {
         doc = nlohmann::json::parse(in);
     } catch (const nlohmann::json::exception& e) {
-        throw IoError(path, std::string("bad JSON: ") + e.what());
+        throw IoError(Subject::file(path), std::string("bad JSON: ") + e.what());
     }
     TissueTable table;
     table.source_ = path;
     try {
         if (!doc.contains("tissues") || !doc["tissues"].is_array()) {
-            throw IoError(path, "not a tissue table: no \"tissues\" array");
+            throw IoError(Subject::file(path), "not a tissue table: no \"tissues\" array");
         }
         for (const auto& t : doc["tissues"]) {
             Tissue tissue;
@@ -72,7 +73,8 @@ TissueTable TissueTable::load(const std::string& path) {
             if (t.contains("color")) {
                 const auto& c = t["color"];
                 if (!c.is_array() || c.size() != 3)
-                    throw IoError(path, "color of " + tissue.name + " is not [r,g,b]");
+                    throw IoError(Subject::file(path),
+                                  "color of " + tissue.name + " is not [r,g,b]");
                 for (int k = 0; k < 3; ++k)
                     tissue.color[k] = static_cast<std::uint8_t>(c[k].get<int>());
             }
@@ -90,13 +92,14 @@ TissueTable TissueTable::load(const std::string& path) {
                 tissue.densitySource = t["density"].value("source", "");
             }
             if (table.byId(tissue.id))
-                throw IoError(path, "tissue id " + std::to_string(tissue.id) + " appears twice");
+                throw IoError(Subject::file(path),
+                              "tissue id " + std::to_string(tissue.id) + " appears twice");
             if (table.byName(tissue.name))
-                throw IoError(path, "tissue name " + tissue.name + " appears twice");
+                throw IoError(Subject::file(path), "tissue name " + tissue.name + " appears twice");
             table.tissues_.push_back(std::move(tissue));
         }
     } catch (const nlohmann::json::exception& e) {
-        throw IoError(path, std::string("bad tissue table: ") + e.what());
+        throw IoError(Subject::file(path), std::string("bad tissue table: ") + e.what());
     }
     return table;
 }

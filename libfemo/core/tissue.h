@@ -73,8 +73,8 @@ class TissueTable {
     /// in "fat_presets"), sorted. @a probe, a file known to be there, locates the folder.
     static std::vector<std::string> dataNames(const std::string& folder, const std::string& probe);
     /// @brief The shipped file @a folder/@a name.json.
-    /// @throw femo::InvalidInput (file = @a name) "no such <what> (presets: ...)" for a name
-    /// dataNames() does not list
+    /// @throw femo::InvalidInput (subject: the object @a name) "no such <what> (presets: ...)" for
+    /// a name dataNames() does not list
     static std::string dataPreset(const std::string& folder, const std::string& probe,
                                   const std::string& name, const std::string& what);
 

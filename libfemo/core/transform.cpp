@@ -27,11 +27,11 @@ openvdb::Vec3d ImageGeometry::worldToIndex(const openvdb::Vec3d& xyz) const {
 openvdb::math::Transform::Ptr makeTransform(const ImageGeometry& g) {
     for (int k = 0; k < 3; ++k) {
         if (!(g.spacing[k] > 0.0) || !std::isfinite(g.spacing[k])) {
-            throw InvalidInput("", "voxel spacing must be positive and finite");
+            throw InvalidInput(Subject::none(), "voxel spacing must be positive and finite");
         }
     }
     if (std::abs(g.direction.det()) < 1e-9)
-        throw InvalidInput("", "direction cosines are singular");
+        throw InvalidInput(Subject::none(), "direction cosines are singular");
     // Row-vector affine map (OpenVDB): world = index * M, so row k of M is the world vector of
     // index axis k: spacing_k times column k of ITK's direction matrix.
     openvdb::Mat4d m = openvdb::Mat4d::identity();
@@ -46,13 +46,14 @@ openvdb::math::Transform::Ptr makeTransform(const ImageGeometry& g) {
         return std::make_shared<openvdb::math::Transform>(map);
     } catch (const openvdb::ArithmeticError&) {
         // OpenVDB's own, stricter test (a nearly singular spacing-times-direction matrix).
-        throw InvalidInput("", "voxel axes are nearly singular (spacing times direction)");
+        throw InvalidInput(Subject::none(),
+                           "voxel axes are nearly singular (spacing times direction)");
     }
 }
 
 ImageGeometry geometryFromTransform(const openvdb::math::Transform& transform,
                                     const openvdb::Coord& size) {
-    if (!transform.isLinear()) throw InvalidInput("", "grid transform is not affine");
+    if (!transform.isLinear()) throw InvalidInput(Subject::none(), "grid transform is not affine");
     const openvdb::Mat4d m = transform.baseMap()->getAffineMap()->getMat4();
     ImageGeometry g;
     g.size = size;
@@ -87,7 +88,8 @@ ImageGeometry geometryOfGrid(const openvdb::GridBase& grid) {
 
 openvdb::math::Transform::Ptr makeIsotropicTransform(double voxelMm) {
     if (!(voxelMm > 0.0) || !std::isfinite(voxelMm)) {
-        throw InvalidInput("", "voxel size must be positive, got " + formatNumber(voxelMm));
+        throw InvalidInput(Subject::none(),
+                           "voxel size must be positive, got " + formatNumber(voxelMm));
     }
     return openvdb::math::Transform::createLinearTransform(voxelMm);
 }

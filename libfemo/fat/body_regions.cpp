@@ -10,9 +10,10 @@ namespace femo::fat {
 BodyFrame bodyFrame(const io::Landmarks& lm, double soleZ, double topZ, const std::string& name) {
     for (const char* n : {"femoral_head_left", "femoral_head_right", "l3_l4_disc"})
         if (!lm.has(n))
-            throw InvalidInput(name, std::string("no landmark ") + n +
-                                         " (the maternal landmarks: femoral heads, L3/L4 disc)");
-    if (!(topZ > soleZ)) throw InvalidInput(name, "the body has no height");
+            throw InvalidInput(Subject::file(name),
+                               std::string("no landmark ") + n +
+                                   " (the maternal landmarks: femoral heads, L3/L4 disc)");
+    if (!(topZ > soleZ)) throw InvalidInput(Subject::file(name), "the body has no height");
     BodyFrame f;
     f.femoralLeft = lm.points.at("femoral_head_left");
     f.femoralRight = lm.points.at("femoral_head_right");

@@ -37,7 +37,8 @@ struct BodyFrame {
 };
 
 /// @brief The frame of a body with the maternal landmarks and the z-range [@a soleZ, @a topZ].
-/// @throw femo::InvalidInput (file = @a name) if a landmark is missing or the range is empty
+/// @throw femo::InvalidInput (subject: the file @a name) if a landmark is missing or the range is
+/// empty
 BodyFrame bodyFrame(const io::Landmarks& landmarks, double soleZ, double topZ,
                     const std::string& name);
 

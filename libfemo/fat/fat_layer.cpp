@@ -15,6 +15,7 @@
 
 #include "libfemo/body/insertion.h"
 #include "libfemo/core/error.h"
+#include "libfemo/core/level_set_check.h"
 #include "libfemo/core/mesh.h"
 #include "libfemo/core/mesh_quality.h"
 #include "libfemo/core/metadata.h"
@@ -31,7 +32,8 @@ using Clock = std::chrono::steady_clock;
 Posture postureFromName(const std::string& name) {
     if (name == "supine") return Posture::Supine;
     if (name == "standing") return Posture::Standing;
-    throw InvalidInput("posture", "must be supine or standing, not '" + name + "'");
+    throw InvalidInput(Subject::parameter("posture"),
+                       "must be supine or standing, not '" + name + "'");
 }
 const char* postureName(Posture p) {
     return p == Posture::Supine ? "supine" : "standing";
@@ -68,8 +70,9 @@ Vec3d resolveCentre(const Centre& c, double radius, const io::Landmarks& lm, con
         if (!lm.has(c.landmark)) {
             std::string names;
             for (const auto& [n, q] : lm.points) names += (names.empty() ? "" : ", ") + n;
-            throw InvalidInput(file, what + ": no landmark '" + c.landmark +
-                                         "' in the model (landmarks: " + names + ")");
+            throw InvalidInput(Subject::file(file), what + ": no landmark '" + c.landmark +
+                                                        "' in the model (landmarks: " + names +
+                                                        ")");
         }
         p = lm.points.at(c.landmark) + c.offsetMm;
     }
@@ -93,17 +96,18 @@ Vec3d resolveCentre(const Centre& c, double radius, const io::Landmarks& lm, con
             prev = v;
         }
         if (!hit)
-            throw InvalidInput(
-                file, what + ": the ray from the " + c.describe() + " never leaves the body");
+            throw InvalidInput(Subject::file(file), what + ": the ray from the " + c.describe() +
+                                                        " never leaves the body");
         return *hit;
     }
     // Projected onto the surface (its mesh: exact beyond the distance field's band too).
     const Vec3d q = closestPointsOnMesh({p}, s.mesh).front();
     const double off = (q - p).length();
     if (off > radius)
-        throw InvalidInput(file, what + ": its centre is " + std::to_string(int(std::lround(off))) +
-                                     " mm off the body, more than its radius (" +
-                                     std::to_string(int(std::lround(radius))) + " mm)");
+        throw InvalidInput(Subject::file(file),
+                           what + ": its centre is " + std::to_string(int(std::lround(off))) +
+                               " mm off the body, more than its radius (" +
+                               std::to_string(int(std::lround(radius))) + " mm)");
     return q;
 }
 
@@ -141,7 +145,8 @@ LayerSettling settleLayer(const openvdb::FloatGrid& muscle, const openvdb::Float
     sim::StuffingResult stuffed = sim::isosurfaceStuffing(field, *region, o.stuffing, interrupter);
     out.tets = std::move(stuffed.mesh);
     if (out.tets.empty())
-        throw InvalidInput(o.modelName, "the fat layer is empty (zero thickness everywhere)");
+        throw InvalidInput(Subject::file(o.modelName),
+                           "the fat layer is empty (zero thickness everywhere)");
     // The paper's bounds for its safe parameters: 10.7 to 164.8 degrees (Labelle & Shewchuk
     // 2007, table 1).
     const sim::TetQuality q = sim::tetQuality(out.tets, 10.7, 164.8, 5.0);
@@ -218,7 +223,8 @@ LayerSettling settleLayer(const openvdb::FloatGrid& muscle, const openvdb::Float
 openvdb::FloatGrid::Ptr skinAndFat(const openvdb::FloatGrid& envelope,
                                    const openvdb::FloatGrid& muscle, double skinMm,
                                    openvdb::FloatGrid::Ptr& skin, openvdb::FloatGrid::Ptr& fat) {
-    if (!(skinMm > 0.0)) throw InvalidInput("skinMm", "the skin thickness must be positive");
+    if (!(skinMm > 0.0))
+        throw InvalidInput(Subject::parameter("skinMm"), "the skin thickness must be positive");
     // The envelope is the union of the outer surface's exact distance band (levelSetFromMesh)
     // with the muscle inside it, so its values there are distances to the skin surface and the
     // surface eroded by skinMm is the envelope's -skinMm isosurface: its values shifted by
@@ -259,12 +265,12 @@ FatResult buildFatLayer(const openvdb::FloatGrid& body, const io::Landmarks& lan
     nlohmann::json timing;
     const double base = o.baseThicknessMm.value_or(strokes.baseThicknessMm);
     if (!(base >= 0.0) || !std::isfinite(base))
-        throw InvalidInput("baseThicknessMm", "the base thickness must not be negative");
+        throw InvalidInput(Subject::parameter("baseThicknessMm"),
+                           "the base thickness must not be negative");
     if (!(o.skinMm > 0.0) || !std::isfinite(o.skinMm))
-        throw InvalidInput("skinMm", "the skin thickness must be positive");
-    if (o.voxelMm < 0.0) throw InvalidInput("voxelMm", "must not be negative");
-    if (body.getGridClass() != openvdb::GRID_LEVEL_SET || !body.hasUniformVoxels() || body.empty())
-        throw InvalidInput(o.modelName, "the body grid is not a level set with uniform voxels");
+        throw InvalidInput(Subject::parameter("skinMm"), "the skin thickness must be positive");
+    if (o.voxelMm < 0.0) throw InvalidInput(Subject::parameter("voxelMm"), "must not be negative");
+    requireLevelSet(body, Subject::file(o.modelName), {.nonEmpty = true});
     const std::string file = strokes.name.empty() ? "strokes" : strokes.name;
 
     FatResult res;
@@ -338,7 +344,8 @@ FatResult buildFatLayer(const openvdb::FloatGrid& body, const io::Landmarks& lan
             outer.points[i] = openvdb::Vec3s(pts[i] + d * normals[i]);
         });
         if (!anchorCentres.empty() && *std::max_element(mask.begin(), mask.end()) == 0.0)
-            throw InvalidInput(file, "anchors: they cover the whole body, no free region is left");
+            throw InvalidInput(Subject::file(file),
+                               "anchors: they cover the whole body, no free region is left");
     }
     const openvdb::FloatGrid::Ptr sculpted =
         unionWith(*levelSetFromMesh(outer, xform, 3.0f), *muscle);

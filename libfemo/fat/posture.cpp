@@ -47,7 +47,8 @@ double leastDistance(const TriangleMesh& skin, const TriangleMesh& fetus) {
 
 void validate(const PostureOptions& o) {
     if (!(o.angleDeg >= 0.0 && o.angleDeg <= 50.0))
-        throw InvalidInput("angleDeg", "the standing rotation must be in [0, 50] degrees");
+        throw InvalidInput(Subject::parameter("angleDeg"),
+                           "the standing rotation must be in [0, 50] degrees");
 }
 
 PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landmarks& lm,
@@ -63,9 +64,10 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
     validate(o);
     for (const char* n : {"femoral_head_left", "femoral_head_right"})
         if (!lm.has(n))
-            throw InvalidInput(o.modelName, std::string("no landmark ") + n +
-                                                ": the posture turns the UFU about the "
-                                                "femoral heads (give --landmarks)");
+            throw InvalidInput(Subject::file(o.modelName),
+                               std::string("no landmark ") + n +
+                                   ": the posture turns the UFU about the "
+                                   "femoral heads (give --landmarks)");
     // The body layers and the UFU.
     openvdb::FloatGrid::Ptr muscle, fatGrid, skinGrid;
     openvdb::GridPtrVec ufu;
@@ -82,8 +84,10 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
         else
             ufu.push_back(f);
     }
-    if (!muscle) throw InvalidInput(o.modelName, "no body level set (tissue 1) in the model");
-    if (ufu.empty()) throw InvalidInput(o.modelName, "no UFU level set in the model to turn");
+    if (!muscle)
+        throw InvalidInput(Subject::file(o.modelName), "no body level set (tissue 1) in the model");
+    if (ufu.empty())
+        throw InvalidInput(Subject::file(o.modelName), "no UFU level set in the model to turn");
     const bool layered = fatGrid && skinGrid;
     openvdb::FloatGrid::Ptr envelope = muscle->deepCopy();
     if (layered) {
@@ -106,7 +110,7 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
     res.insertion = body::insertUfu(envelopeBefore, lm, ufu, &lm, io, nullptr, interrupter);
     const body::InsertResult& r = res.insertion;
     if (!r.converged)
-        throw SolverError(o.modelName,
+        throw SolverError(Subject::file(o.modelName),
                           "the abdominal wall did not reach equilibrium under the "
                           "turned UFU in " +
                               std::to_string(io.maxSteps) + " iterations");

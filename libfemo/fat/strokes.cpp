@@ -18,7 +18,7 @@ std::string Centre::describe() const {
 namespace {
 
 [[noreturn]] void bad(const std::string& file, const std::string& key, const std::string& why) {
-    throw InvalidInput(file, key + ": " + why);
+    throw InvalidInput(Subject::file(file), key + ": " + why);
 }
 
 double number(const nlohmann::json& j, const std::string& file, const std::string& key) {

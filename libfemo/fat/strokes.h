@@ -63,9 +63,9 @@ struct StrokeSet {
 };
 
 /// @brief Parse a stroke file.
-/// @throw femo::IoError if unreadable or not JSON; femo::InvalidInput (file = @a path) naming
-/// the key for an unknown key, a wrong type, a radius that is not positive or a negative base
-/// thickness
+/// @throw femo::IoError if unreadable or not JSON; femo::InvalidInput (subject: the file @a path)
+/// naming the key for an unknown key, a wrong type, a radius that is not positive or a negative
+/// base thickness
 StrokeSet readStrokes(const std::string& path);
 /// @brief The same from parsed JSON; @a name is used in errors.
 StrokeSet strokesFromJson(const nlohmann::json& j, const std::string& name);
@@ -73,7 +73,8 @@ StrokeSet strokesFromJson(const nlohmann::json& j, const std::string& name);
 /// The shipped presets' names (libfemo/data/fat_presets/*.json), sorted.
 std::vector<std::string> fatPresetNames();
 /// @brief A shipped preset.
-/// @throw femo::InvalidInput (file = @a name) for an unknown preset, listing the presets
+/// @throw femo::InvalidInput (subject: the object @a name) for an unknown preset, listing the
+/// presets
 StrokeSet readFatPreset(const std::string& name);
 
 }  // namespace femo::fat

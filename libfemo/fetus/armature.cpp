@@ -42,7 +42,7 @@ int boneIndex(const std::string& name) {
         if (name == kBones[j].name) return j;
     std::string names;
     for (const auto& b : kBones) names += std::string(names.empty() ? "" : ", ") + b.name;
-    throw InvalidInput(name, "not a bone of the armature (bones: " + names + ")");
+    throw InvalidInput(Subject::object(name), "not a bone of the armature (bones: " + names + ")");
 }
 
 std::array<JointLimit, kBoneCount> readJointLimits(const std::string& path) {
@@ -51,7 +51,7 @@ std::array<JointLimit, kBoneCount> readJointLimits(const std::string& path) {
     std::array<JointLimit, kBoneCount> limits;
     std::array<bool, kBoneCount> seen{};
     if (!doc.is_object() || !doc.contains("bones") || !doc["bones"].is_object())
-        throw IoError(file, "joint limits need a \"bones\" object");
+        throw IoError(Subject::file(file), "joint limits need a \"bones\" object");
     const auto vec3 = [&](const nlohmann::json& v, const std::string& what) {
         const openvdb::Vec3d deg = io::vec3FromJson(v, file, what);
         return Eigen::Vector3d(deg[0], deg[1], deg[2]);
@@ -61,26 +61,30 @@ std::array<JointLimit, kBoneCount> readJointLimits(const std::string& path) {
         try {
             j = boneIndex(name);
         } catch (const InvalidInput& e) {
-            throw IoError(file, "bones." + name + ": " + e.reason());
+            throw IoError(Subject::file(file), "bones." + name + ": " + e.reason());
         }
         if (!entry.is_object() || !entry.contains("min") || !entry.contains("max"))
-            throw IoError(file, "bones." + name + " needs \"min\" and \"max\"");
+            throw IoError(Subject::file(file), "bones." + name + " needs \"min\" and \"max\"");
         io::requireKnownKeys(entry, {"min", "max", "reference"}, file, "bones." + name);
         JointLimit& l = limits[j];
         l.minDeg = vec3(entry["min"], "bones." + name + ".min");
         l.maxDeg = vec3(entry["max"], "bones." + name + ".max");
         const std::string ref = entry.value("reference", std::string("rest"));
         if (ref != "rest" && ref != "straight")
-            throw IoError(file, "bones." + name + ".reference must be \"rest\" or \"straight\"");
+            throw IoError(Subject::file(file),
+                          "bones." + name + ".reference must be \"rest\" or \"straight\"");
         l.fromStraight = ref == "straight";
         for (int k = 0; k < 3; ++k)
-            if (l.minDeg[k] > l.maxDeg[k]) throw IoError(file, "bones." + name + ": min above max");
+            if (l.minDeg[k] > l.maxDeg[k])
+                throw IoError(Subject::file(file), "bones." + name + ": min above max");
         if (l.minDeg[1] < -90 || l.maxDeg[1] > 90)
-            throw IoError(file, "bones." + name + ": the Y (middle Euler) angle lies in [-90, 90]");
+            throw IoError(Subject::file(file),
+                          "bones." + name + ": the Y (middle Euler) angle lies in [-90, 90]");
         seen[j] = true;
     }
     for (int j = 0; j < kBoneCount; ++j)
-        if (!seen[j]) throw IoError(file, std::string("no limits for bone ") + kBones[j].name);
+        if (!seen[j])
+            throw IoError(Subject::file(file), std::string("no limits for bone ") + kBones[j].name);
     return limits;
 }
 
@@ -108,7 +112,8 @@ Armature buildArmature(const io::Landmarks& landmarks, const openvdb::FloatGrid*
     std::map<std::string, Eigen::Vector3d> p;
     for (const char* name : io::kFetalLandmarks) {
         if (!landmarks.has(name))
-            throw InvalidInput(name, "fetal landmark missing (the armature needs all 22)");
+            throw InvalidInput(Subject::object(name),
+                               "fetal landmark missing (the armature needs all 22)");
         p[name] = toEigen(landmarks.at(name));
     }
     if (envelope) {
@@ -119,21 +124,23 @@ Armature buildArmature(const io::Landmarks& landmarks, const openvdb::FloatGrid*
         for (const auto& [name, q] : p) {
             const double phi = sampler.wsSample(openvdb::Vec3d(q[0], q[1], q[2]));
             if (phi > options.insideTolMm)
-                throw InvalidInput(name, "fetal landmark lies " + formatNumber(phi) +
-                                             " mm outside the fetal envelope");
+                throw InvalidInput(
+                    Subject::object(name),
+                    "fetal landmark lies " + formatNumber(phi) + " mm outside the fetal envelope");
         }
     }
     Armature a;
     a.limits = limits;
     const Eigen::Vector3d cr = p["c7"] - p["sacrum"];
     if (cr.norm() < options.minBoneMm)
-        throw InvalidInput("c7", "coincides with the sacrum: no cranial axis");
+        throw InvalidInput(Subject::object("c7"), "coincides with the sacrum: no cranial axis");
     a.cranial = cr.normalized();
     Eigen::Vector3d left =
         (p["humeral_head_l"] - p["humeral_head_r"]) + (p["femoral_head_l"] - p["femoral_head_r"]);
     left -= left.dot(a.cranial) * a.cranial;
     if (left.norm() < options.minBoneMm)
-        throw InvalidInput("humeral_head_l", "left and right landmarks coincide: no lateral axis");
+        throw InvalidInput(Subject::object("humeral_head_l"),
+                           "left and right landmarks coincide: no lateral axis");
     a.left = left.normalized();
     // Fetal frame x left, y dorsal, z cranial (LPS-like): ventral = -y = x cross z.
     a.ventral = a.left.cross(a.cranial).normalized();
@@ -142,9 +149,9 @@ Armature buildArmature(const io::Landmarks& landmarks, const openvdb::FloatGrid*
         b.joint = p[kBones[j].joint];
         b.end = p[kBones[j].end];
         if (b.length() < options.minBoneMm)
-            throw InvalidInput(kBones[j].end, std::string("bone ") + kBones[j].name +
-                                                  " has zero length (" + kBones[j].joint + " and " +
-                                                  kBones[j].end + " coincide)");
+            throw InvalidInput(Subject::object(kBones[j].end),
+                               std::string("bone ") + kBones[j].name + " has zero length (" +
+                                   kBones[j].joint + " and " + kBones[j].end + " coincide)");
         b.frame = restFrame((b.end - b.joint).normalized(), a.ventral, a.cranial);
     }
     return a;

@@ -10,6 +10,7 @@
 #include <numeric>
 
 #include "libfemo/core/error.h"
+#include "libfemo/core/level_set_check.h"
 #include "libfemo/core/point_index.h"
 #include "libfemo/core/progress.h"
 #include "libfemo/shape/level_set.h"
@@ -30,7 +31,7 @@ SkinWeights interpolateWeights(const std::vector<openvdb::Vec3s>& sourcePoints,
                                const std::vector<openvdb::Vec3s>& targets, const Armature& armature,
                                int neighbours, const std::array<bool, kBoneCount>* allowed) {
     if (sourcePoints.size() != source.size() || sourcePoints.empty())
-        throw InvalidInput("skin weights", "no source weights to interpolate");
+        throw InvalidInput(Subject::object("skin weights"), "no source weights to interpolate");
     const int k = std::clamp(neighbours, 1, 32);
     std::vector<openvdb::Vec3d> sites(sourcePoints.begin(), sourcePoints.end());
     const PointIndex index(sites);
@@ -154,8 +155,9 @@ std::vector<int> vertexComponents(const TriangleMesh& mesh, int* count) {
 SkinWeights boneHeatWeights(const TriangleMesh& mesh, const Armature& armature,
                             const openvdb::FloatGrid* levelSet, const BoneHeatOptions& options,
                             BoneHeatReport* report, openvdb::util::NullInterrupter* interrupter) {
-    if (mesh.empty()) throw InvalidInput("fetal envelope", "the mesh is empty");
-    if (!(options.solveVoxelMm >= 0)) throw InvalidInput("solveVoxelMm", "must be >= 0");
+    if (mesh.empty()) throw InvalidInput(Subject::object("fetal envelope"), "the mesh is empty");
+    if (!(options.solveVoxelMm >= 0))
+        throw InvalidInput(Subject::parameter("solveVoxelMm"), "must be >= 0");
     BoneHeatReport rep;
     SkinWeights out;
     if (levelSet && options.solveVoxelMm > levelSet->voxelSize()[0] * 1.01) {
@@ -165,7 +167,8 @@ SkinWeights boneHeatWeights(const TriangleMesh& mesh, const Armature& armature,
             shape::resampledLevelSet(*levelSet, options.solveVoxelMm);
         const TriangleMesh solveMesh = meshFromLevelSet(*coarse);
         rep.remeshSeconds = secondsSince(t0);
-        if (solveMesh.empty()) throw InvalidInput("fetal envelope", "empty at the solve voxel");
+        if (solveMesh.empty())
+            throw InvalidInput(Subject::object("fetal envelope"), "empty at the solve voxel");
         const SkinWeights coarseWeights =
             solveBoneHeat(solveMesh, armature, coarse.get(), options, rep, interrupter);
         t0 = Clock::now();
@@ -186,16 +189,16 @@ namespace {
 SkinWeights solveBoneHeat(const TriangleMesh& mesh, const Armature& armature,
                           const openvdb::FloatGrid* levelSet, const BoneHeatOptions& options,
                           BoneHeatReport& rep, openvdb::util::NullInterrupter* interrupter) {
-    if (mesh.empty()) throw InvalidInput("fetal envelope", "the mesh is empty");
+    if (mesh.empty()) throw InvalidInput(Subject::object("fetal envelope"), "the mesh is empty");
     if (options.visibility && !levelSet)
-        throw InvalidInput("levelSet", "the visibility test needs the mesh's level set");
-    if (levelSet && levelSet->getGridClass() != openvdb::GRID_LEVEL_SET)
-        throw InvalidInput("levelSet", "not a level set");
+        throw InvalidInput(Subject::object("levelSet"),
+                           "the visibility test needs the mesh's level set");
+    if (levelSet) requireLevelSet(*levelSet, Subject::object("fetal envelope"));
     if (options.maxInfluences < 1 || options.maxInfluences > SkinWeights::kMaxInfluences)
-        throw InvalidInput("maxInfluences", "must be 1 to 4");
-    if (!(options.heat > 0)) throw InvalidInput("heat", "must be positive");
+        throw InvalidInput(Subject::parameter("maxInfluences"), "must be 1 to 4");
+    if (!(options.heat > 0)) throw InvalidInput(Subject::parameter("heat"), "must be positive");
     if (!(options.pruneBelow >= 0 && options.pruneBelow < 0.5f))
-        throw InvalidInput("pruneBelow", "must lie in [0, 0.5)");
+        throw InvalidInput(Subject::parameter("pruneBelow"), "must lie in [0, 0.5)");
     const std::size_t n = mesh.points.size();
     rep.vertices = n;
     rep.solveVertices = n;

@@ -102,7 +102,7 @@ int addAccessor(tinygltf::Model& model, const std::vector<T>& data, int componen
 void writeRiggedGltf(const std::string& path, const TriangleMesh& mesh, const SkinWeights& weights,
                      const Armature& armature, const Pose& pose) {
     if (weights.size() != mesh.points.size())
-        throw InvalidInput(path, "the skin weights do not match the mesh");
+        throw InvalidInput(Subject::file(path), "the skin weights do not match the mesh");
     tinygltf::Model model;
     model.asset.version = "2.0";
     model.asset.generator = "femo pose";
@@ -200,7 +200,7 @@ void writeRiggedGltf(const std::string& path, const TriangleMesh& mesh, const Sk
     std::ostringstream out;
     tinygltf::TinyGLTF writer;
     if (!writer.WriteGltfSceneToStream(&model, out, true, false))
-        throw IoError(path, "glTF serialisation failed");
+        throw IoError(Subject::file(path), "glTF serialisation failed");
     io::writeFileAtomic(path, out.str());
 }
 
@@ -214,24 +214,26 @@ Pose readGltfPose(const std::string& path, const Armature& armature) {
                            : loader.LoadASCIIFromFile(&model, &err, &warn, path);
     if (!ok) {
         const auto nl = err.find('\n');
-        throw IoError(path, "not a readable glTF file: " +
-                                (err.empty() ? std::string("?") : err.substr(0, nl)));
+        throw IoError(
+            Subject::file(path),
+            "not a readable glTF file: " + (err.empty() ? std::string("?") : err.substr(0, nl)));
     }
-    if (model.skins.empty()) throw IoError(path, "the glTF file has no skin");
+    if (model.skins.empty()) throw IoError(Subject::file(path), "the glTF file has no skin");
     const tinygltf::Skin& skin = model.skins[0];
     // Node parents, then global transforms down the hierarchy.
     const std::size_t nn = model.nodes.size();
     std::vector<int> parent(nn, -1);
     for (std::size_t i = 0; i < nn; ++i)
         for (int c : model.nodes[i].children) {
-            if (c < 0 || std::size_t(c) >= nn) throw IoError(path, "a node child out of range");
+            if (c < 0 || std::size_t(c) >= nn)
+                throw IoError(Subject::file(path), "a node child out of range");
             parent[std::size_t(c)] = int(i);
         }
     std::vector<Eigen::Isometry3d> global(nn);
     std::vector<char> done(nn, 0);
     const std::function<const Eigen::Isometry3d&(int, int)> globalOf =
         [&](int i, int depth) -> const Eigen::Isometry3d& {
-        if (depth > int(nn)) throw IoError(path, "the node hierarchy has a cycle");
+        if (depth > int(nn)) throw IoError(Subject::file(path), "the node hierarchy has a cycle");
         if (!done[i]) {
             const Eigen::Isometry3d local = localOf(model.nodes[std::size_t(i)]);
             global[i] = parent[i] < 0 ? local : globalOf(parent[i], depth + 1) * local;
@@ -245,13 +247,13 @@ Pose readGltfPose(const std::string& path, const Armature& armature) {
         const tinygltf::Accessor& acc = model.accessors[std::size_t(skin.inverseBindMatrices)];
         if (acc.type != TINYGLTF_TYPE_MAT4 || acc.componentType != TINYGLTF_COMPONENT_TYPE_FLOAT ||
             acc.count < skin.joints.size() || acc.bufferView < 0)
-            throw IoError(path, "malformed inverse bind matrices");
+            throw IoError(Subject::file(path), "malformed inverse bind matrices");
         const tinygltf::BufferView& view = model.bufferViews[std::size_t(acc.bufferView)];
         const auto& data = model.buffers[std::size_t(view.buffer)].data;
         const std::size_t start = view.byteOffset + acc.byteOffset;
         const std::size_t stride = view.byteStride ? view.byteStride : 64;
         if (start + stride * (skin.joints.size() - 1) + 64 > data.size())
-            throw IoError(path, "inverse bind matrices beyond their buffer");
+            throw IoError(Subject::file(path), "inverse bind matrices beyond their buffer");
         for (std::size_t j = 0; j < skin.joints.size(); ++j) {
             float m[16];
             std::memcpy(m, data.data() + start + j * stride, sizeof(m));
@@ -267,7 +269,8 @@ Pose readGltfPose(const std::string& path, const Armature& armature) {
     int rootNode = -1;
     for (std::size_t s = 0; s < skin.joints.size(); ++s) {
         const int node = skin.joints[s];
-        if (node < 0 || std::size_t(node) >= nn) throw IoError(path, "a skin joint out of range");
+        if (node < 0 || std::size_t(node) >= nn)
+            throw IoError(Subject::file(path), "a skin joint out of range");
         int j;
         try {
             j = boneIndex(model.nodes[std::size_t(node)].name);
@@ -280,7 +283,8 @@ Pose readGltfPose(const std::string& path, const Armature& armature) {
     }
     for (int j = 0; j < kBoneCount; ++j)
         if (!found[j])
-            throw IoError(path, std::string("the skin has no joint named ") + kBones[j].name);
+            throw IoError(Subject::file(path),
+                          std::string("the skin has no joint named ") + kBones[j].name);
     // Back to femo's pose: the root node's motion, then each bone relative to its parent.
     Pose pose;
     pose.root = rootNode >= 0 ? fromGltf(globalOf(rootNode, 0)) : Eigen::Isometry3d::Identity();

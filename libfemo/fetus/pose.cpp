@@ -23,7 +23,7 @@ Eigen::Vector3d vec3(const nlohmann::json& v, const std::string& file, const std
 /// @a other lists the further keys the object may hold.
 Eigen::Matrix3d rotationFromJson(const nlohmann::json& v, const std::string& file,
                                  const std::string& key, const std::set<std::string>& other) {
-    if (!v.is_object()) throw IoError(file, key + " must be an object");
+    if (!v.is_object()) throw IoError(Subject::file(file), key + " must be an object");
     std::vector<std::string> keys{"euler_xyz_deg", "axis_angle_deg"};
     keys.insert(keys.end(), other.begin(), other.end());
     io::requireKnownKeys(v, keys, file, key);
@@ -36,17 +36,21 @@ Eigen::Matrix3d rotationFromJson(const nlohmann::json& v, const std::string& fil
         } else if (k == "axis_angle_deg") {
             const std::string kk = key + ".axis_angle_deg";
             if (!value.is_object() || !value.contains("axis") || !value.contains("angle"))
-                throw IoError(file, kk + " needs \"axis\" and \"angle\"");
+                throw IoError(Subject::file(file), kk + " needs \"axis\" and \"angle\"");
             io::requireKnownKeys(value, {"axis", "angle"}, file, kk);
             const Eigen::Vector3d axis = vec3(value["axis"], file, kk + ".axis");
-            if (!value["angle"].is_number()) throw IoError(file, kk + ".angle must be a number");
-            if (axis.norm() < 1e-9) throw IoError(file, kk + ".axis must not be zero");
+            if (!value["angle"].is_number())
+                throw IoError(Subject::file(file), kk + ".angle must be a number");
+            if (axis.norm() < 1e-9)
+                throw IoError(Subject::file(file), kk + ".axis must not be zero");
             R = Eigen::AngleAxisd(value["angle"].get<double>() * M_PI / 180.0, axis.normalized())
                     .toRotationMatrix();
             ++given;
         }
     }
-    if (given > 1) throw IoError(file, key + ": give euler_xyz_deg or axis_angle_deg, not both");
+    if (given > 1)
+        throw IoError(Subject::file(file),
+                      key + ": give euler_xyz_deg or axis_angle_deg, not both");
     return R;
 }
 
@@ -59,7 +63,7 @@ const std::map<std::string, Presentation> kPresentations = {
 }  // namespace
 
 PoseSpec poseFromJson(const nlohmann::json& doc, const std::string& name) {
-    if (!doc.is_object()) throw IoError(name, "a pose file is a JSON object");
+    if (!doc.is_object()) throw IoError(Subject::file(name), "a pose file is a JSON object");
     io::requireKnownKeys(doc, {"presentation", "bones", "root", "notes", "source", "convention"},
                          name, "");
     PoseSpec spec;
@@ -67,16 +71,17 @@ PoseSpec poseFromJson(const nlohmann::json& doc, const std::string& name) {
     for (const auto& [key, value] : doc.items()) {
         if (key == "presentation") {
             if (!value.is_string() || !kPresentations.count(value.get<std::string>()))
-                throw IoError(name, "presentation must be keep, cephalic, breech or transverse");
+                throw IoError(Subject::file(name),
+                              "presentation must be keep, cephalic, breech or transverse");
             spec.presentation = kPresentations.at(value.get<std::string>());
         } else if (key == "bones") {
-            if (!value.is_object()) throw IoError(name, "bones must be an object");
+            if (!value.is_object()) throw IoError(Subject::file(name), "bones must be an object");
             for (const auto& [bone, rot] : value.items()) {
                 int j;
                 try {
                     j = boneIndex(bone);
                 } catch (const InvalidInput& e) {
-                    throw IoError(name, "bones." + bone + ": " + e.reason());
+                    throw IoError(Subject::file(name), "bones." + bone + ": " + e.reason());
                 }
                 spec.pose.eulerDeg[j] =
                     eulerXyzDegFromRotation(rotationFromJson(rot, name, "bones." + bone, {}));
@@ -183,24 +188,26 @@ std::vector<int> ikChain(const std::string& effector) {
     if (effector == "foot_l") return {14, 15, 16};
     if (effector == "foot_r") return {18, 19, 20};
     if (effector == "head") return {3, 4};
-    throw InvalidInput(effector, "not an IK end effector (hand_l, hand_r, foot_l, foot_r, head)");
+    throw InvalidInput(Subject::object(effector),
+                       "not an IK end effector (hand_l, hand_r, foot_l, foot_r, head)");
 }
 
 namespace {
 std::vector<IkTarget> ikTargetsFromJson(const nlohmann::json& doc, const std::string& path) {
     if (!doc.is_object() || !doc.contains("targets") || !doc["targets"].is_object())
-        throw IoError(path, "IK targets need a \"targets\" object {effector: [x, y, z]}");
+        throw IoError(Subject::file(path),
+                      "IK targets need a \"targets\" object {effector: [x, y, z]}");
     io::requireKnownKeys(doc, {"targets", "notes"}, path, "");
     std::vector<IkTarget> out;
     for (const auto& [name, value] : doc["targets"].items()) {
         try {
             ikChain(name);
         } catch (const InvalidInput& e) {
-            throw IoError(path, "targets." + name + ": " + e.reason());
+            throw IoError(Subject::file(path), "targets." + name + ": " + e.reason());
         }
         out.push_back({name, vec3(value, path, "targets." + name)});
     }
-    if (out.empty()) throw IoError(path, "no targets");
+    if (out.empty()) throw IoError(Subject::file(path), "no targets");
     return out;
 }
 }  // namespace
@@ -216,7 +223,7 @@ std::vector<IkResult> solveIk(const Armature& armature, Pose& pose,
     std::vector<IkResult> results;
     for (const IkTarget& t : targets) {
         if (!seen.insert(t.effector).second)
-            throw InvalidInput(t.effector, "two IK targets on one effector");
+            throw InvalidInput(Subject::object(t.effector), "two IK targets on one effector");
         const std::vector<int> chain = ikChain(t.effector);
         const int tip = chain.back();
         const auto effector = [&](const Pose& p) {
@@ -246,7 +253,8 @@ std::vector<IkResult> solveIk(const Armature& armature, Pose& pose,
                                                                 (M_PI / 180.0) * (M_PI / 180.0) *
                                                                 Eigen::Matrix3d::Identity();
             const Eigen::LDLT<Eigen::Matrix3d> ldlt(JJt);
-            if (ldlt.info() != Eigen::Success) throw SolverError(t.effector, "IK step failed");
+            if (ldlt.info() != Eigen::Success)
+                throw SolverError(Subject::object(t.effector), "IK step failed");
             Eigen::VectorXd dq = J.transpose() * ldlt.solve(e);
             const double big = dq.cwiseAbs().maxCoeff();
             if (big > options.maxStepDeg) dq *= options.maxStepDeg / big;

@@ -184,14 +184,16 @@ double leastClearance(const std::vector<openvdb::Vec3s>& points, const openvdb::
 Eigen::Vector3d uterusAxis(const openvdb::FloatGrid& cavity, const io::Landmarks& landmarks) {
     std::vector<Eigen::Vector3d> pts;
     interiorVoxels(cavity, pts);
-    if (pts.size() < 10) throw InvalidInput("amniotic cavity", "empty: no uterus axis");
+    if (pts.size() < 10)
+        throw InvalidInput(Subject::object("amniotic cavity"), "empty: no uterus axis");
     Eigen::Vector3d c = Eigen::Vector3d::Zero();
     for (const auto& p : pts) c += p;
     c /= double(pts.size());
     Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
     for (const auto& p : pts) cov += (p - c) * (p - c).transpose();
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
-    if (eig.info() != Eigen::Success) throw SolverError("amniotic cavity", "principal axes failed");
+    if (eig.info() != Eigen::Success)
+        throw SolverError(Subject::object("amniotic cavity"), "principal axes failed");
     Eigen::Vector3d u = eig.eigenvectors().col(2);  // largest eigenvalue last
     Eigen::Vector3d away(0, 0, 1);
     if (landmarks.has("femoral_head_left") && landmarks.has("femoral_head_right"))
@@ -262,7 +264,8 @@ Eigen::Isometry3d fitInside(const std::vector<openvdb::Vec3s>& points,
             Eigen::Matrix<double, 6, 6> M = A;
             M.diagonal() += mu * (A.diagonal().array() + 1e-9).matrix();
             const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(M);
-            if (ldlt.info() != Eigen::Success) throw SolverError("cavity fit", "step failed");
+            if (ldlt.info() != Eigen::Success)
+                throw SolverError(Subject::object("cavity fit"), "step failed");
             const Eigen::Matrix<double, 6, 1> d = -ldlt.solve(b);
             Eigen::Isometry3d step = Eigen::Isometry3d::Identity();
             const double angle = d.head<3>().norm();
@@ -503,11 +506,11 @@ void RepositionRun::choosePose() {
     const std::vector<ClampedJoint> clamped = clampToLimits(arm, pose);
     if (options.strict && !clamped.empty()) {
         const auto& c = clamped.front();
-        throw InvalidInput(c.bone, "the pose exceeds the joint limits (requested [" +
-                                       formatNumber(c.requestedDeg[0]) + ", " +
-                                       formatNumber(c.requestedDeg[1]) + ", " +
-                                       formatNumber(c.requestedDeg[2]) +
-                                       "] deg); without --strict it is clamped");
+        throw InvalidInput(
+            Subject::object(c.bone),
+            "the pose exceeds the joint limits (requested [" + formatNumber(c.requestedDeg[0]) +
+                ", " + formatNumber(c.requestedDeg[1]) + ", " + formatNumber(c.requestedDeg[2]) +
+                "] deg); without --strict it is clamped");
     }
     if (request.spec.absoluteRoot) {
         pose.root = *request.spec.absoluteRoot;
@@ -563,7 +566,7 @@ void RepositionRun::skinAndFit() {
                          {"uterus_axis", {uAxis[0], uAxis[1], uAxis[2]}}};
     }
     if (!fits && !options.allowOutside)
-        throw InvalidInput(request.spec.name.empty() ? "pose" : request.spec.name,
+        throw InvalidInput(Subject::object(request.spec.name.empty() ? "pose" : request.spec.name),
                            "the posed fetus does not fit in the amniotic cavity (least "
                            "clearance " +
                                formatNumber(finalClearance) + " mm, needs " + formatNumber(wanted) +
@@ -712,7 +715,8 @@ void RepositionRun::rebuildUfu() {
 void RepositionRun::rerouteCord(openvdb::FloatGrid::Ptr& cord, const openvdb::FloatGrid& placenta) {
     std::vector<Eigen::Vector3d> inside;
     interiorVoxels(*cord, inside);
-    if (inside.empty()) throw InvalidInput(cord->getName(), "the umbilical cord is empty");
+    if (inside.empty())
+        throw InvalidInput(Subject::object(cord->getName()), "the umbilical cord is empty");
     Probe placentaProbe(placenta), fetusProbe(*envelope);
     Eigen::Vector3d insertion = inside[0], umbilicus = inside[0];
     double bestP = 1e300, bestF = 1e300;
@@ -776,14 +780,18 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
                                  const PoseRequest& request, const RepositionOptions& options,
                                  openvdb::util::NullInterrupter* interrupter) {
     const auto tStart = Clock::now();
-    if (!(options.clearanceMm >= 0)) throw InvalidInput("clearanceMm", "must be >= 0");
-    if (!(options.cavityVoxelMm > 0)) throw InvalidInput("cavityVoxelMm", "must be positive");
-    if (options.cordSegments < 4) throw InvalidInput("cordSegments", "must be at least 4");
+    if (!(options.clearanceMm >= 0))
+        throw InvalidInput(Subject::parameter("clearanceMm"), "must be >= 0");
+    if (!(options.cavityVoxelMm > 0))
+        throw InvalidInput(Subject::parameter("cavityVoxelMm"), "must be positive");
+    if (options.cordSegments < 4)
+        throw InvalidInput(Subject::parameter("cordSegments"), "must be at least 4");
     const openvdb::FloatGrid::Ptr envelope = levelSetOf(ufu, kFetalBody);
     if (!envelope)
-        throw InvalidInput("fetal_body", "the UFU has no fetal body level set (tissue 20)");
+        throw InvalidInput(Subject::object("fetal_body"),
+                           "the UFU has no fetal body level set (tissue 20)");
     if (levelSetOf(ufu, kSecondFetus))
-        throw InvalidInput("fetal_body_2",
+        throw InvalidInput(Subject::object("fetal_body_2"),
                            "twins: femo pose poses a single fetus (tissue 20); "
                            "the second fetus (40-48) is not supported");
     RepositionRun run(ufu, landmarks, request, options, interrupter, envelope);

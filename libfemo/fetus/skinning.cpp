@@ -10,7 +10,7 @@ namespace femo::fetus {
 SkinningMethod skinningMethodFromName(const std::string& name) {
     if (name == "lbs") return SkinningMethod::Linear;
     if (name == "dqs") return SkinningMethod::DualQuaternion;
-    throw InvalidInput("skinning", "must be lbs or dqs, not '" + name + "'");
+    throw InvalidInput(Subject::parameter("skinning"), "must be lbs or dqs, not '" + name + "'");
 }
 
 const char* skinningMethodName(SkinningMethod method) {
@@ -40,9 +40,10 @@ std::vector<openvdb::Vec3s> skinPoints(const std::vector<openvdb::Vec3s>& rest,
                                        const std::array<Eigen::Isometry3d, kBoneCount>& G,
                                        SkinningMethod method) {
     if (weights.size() != rest.size())
-        throw InvalidInput("skin weights", "one weight set per vertex is needed (" +
-                                               std::to_string(weights.size()) + " for " +
-                                               std::to_string(rest.size()) + " vertices)");
+        throw InvalidInput(Subject::object("skin weights"),
+                           "one weight set per vertex is needed (" +
+                               std::to_string(weights.size()) + " for " +
+                               std::to_string(rest.size()) + " vertices)");
     std::array<DualQuaternion, kBoneCount> dq;
     for (int j = 0; j < kBoneCount; ++j) dq[j] = dualQuaternionOf(G[j]);
     std::vector<openvdb::Vec3s> out(rest.size());

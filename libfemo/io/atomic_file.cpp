@@ -19,10 +19,10 @@ namespace fs = std::filesystem;
 
 AtomicFile::AtomicFile(std::string target) : target_(std::move(target)) {
     const fs::path t(target_);
-    if (t.filename().empty()) throw IoError(target_, "not a file name");
+    if (t.filename().empty()) throw IoError(Subject::file(target_), "not a file name");
     const fs::path dir = t.has_parent_path() ? t.parent_path() : fs::path(".");
     if (!fs::is_directory(dir))
-        throw IoError(target_, "folder " + dir.string() + " does not exist");
+        throw IoError(Subject::file(target_), "folder " + dir.string() + " does not exist");
     temp_ =
         (dir / (".femo-tmp-" + std::to_string(getpid()) + "-" + t.filename().string())).string();
 }
@@ -37,7 +37,7 @@ AtomicFile::~AtomicFile() {
 void AtomicFile::commit() {
     std::error_code ec;
     fs::rename(temp_, target_, ec);
-    if (ec) throw IoError(target_, "cannot rename temporary file: " + ec.message());
+    if (ec) throw IoError(Subject::file(target_), "cannot rename temporary file: " + ec.message());
     committed_ = true;
 }
 
@@ -51,21 +51,21 @@ void writeFileAtomic(const std::string& path, const std::string& bytes) {
     AtomicFile file(path);
     {
         std::ofstream out(file.path(), std::ios::binary);
-        if (!out) throw IoError(path, "cannot open for writing");
+        if (!out) throw IoError(Subject::file(path), "cannot open for writing");
         errno = 0;  // writeFailure() names the write's own errno
         out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
         out.close();
-        if (!out) throw IoError(path, writeFailure());
+        if (!out) throw IoError(Subject::file(path), writeFailure());
     }
     file.commit();
 }
 
 void requireFile(const std::string& path) {
     std::error_code ec;
-    if (!fs::exists(path, ec)) throw IoError(path, "no such file");
-    if (fs::is_directory(path, ec)) throw IoError(path, "is a folder, not a file");
+    if (!fs::exists(path, ec)) throw IoError(Subject::file(path), "no such file");
+    if (fs::is_directory(path, ec)) throw IoError(Subject::file(path), "is a folder, not a file");
     std::ifstream in(path, std::ios::binary);
-    if (!in) throw IoError(path, "cannot open (permission denied?)");
+    if (!in) throw IoError(Subject::file(path), "cannot open (permission denied?)");
 }
 
 std::string readFile(const std::string& path) {
@@ -77,14 +77,14 @@ std::string readFile(const std::string& path) {
 }
 
 void requireWritableOutput(const std::string& path, bool isFolder) {
-    if (path.empty()) throw IoError(path, "no output named");
+    if (path.empty()) throw IoError(Subject::file(path), "no output named");
     std::error_code ec;
     const fs::path target = fs::absolute(path, ec).lexically_normal();
     if (fs::exists(target, ec)) {
         if (isFolder && !fs::is_directory(target, ec))
-            throw IoError(path, "is a file, not a folder");
+            throw IoError(Subject::file(path), "is a file, not a folder");
         if (!isFolder && fs::is_directory(target, ec))
-            throw IoError(path, "is a folder, not a file");
+            throw IoError(Subject::file(path), "is a folder, not a file");
     }
     fs::path folder = isFolder ? target : target.parent_path();
     if (!isFolder && !fs::exists(folder, ec)) {
@@ -93,16 +93,17 @@ void requireWritableOutput(const std::string& path, bool isFolder) {
         while (!fs::exists(above, ec) && above.has_parent_path() && above != above.parent_path())
             above = above.parent_path();
         if (fs::is_directory(above, ec))
-            throw IoError(path, "folder " + folder.string() + " does not exist");
+            throw IoError(Subject::file(path), "folder " + folder.string() + " does not exist");
     }
     while (!fs::exists(folder, ec) && folder.has_parent_path() && folder != folder.parent_path())
         folder = folder.parent_path();
     if (!fs::is_directory(folder, ec))
-        throw IoError(path, folder.string() + " is a file, not a folder");
+        throw IoError(Subject::file(path), folder.string() + " is a file, not a folder");
     const std::string probe = (folder / (".femo-probe-" + std::to_string(getpid()))).string();
     const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0600);
     if (fd < 0)
-        throw IoError(path, "cannot write in " + folder.string() + ": " + std::strerror(errno));
+        throw IoError(Subject::file(path),
+                      "cannot write in " + folder.string() + ": " + std::strerror(errno));
     ::close(fd);
     ::unlink(probe.c_str());
 }
@@ -110,7 +111,8 @@ void requireWritableOutput(const std::string& path, bool isFolder) {
 void makeDirectories(const std::string& dir) {
     std::error_code ec;
     fs::create_directories(dir, ec);
-    if (ec || !fs::is_directory(dir)) throw IoError(dir, "cannot create folder: " + ec.message());
+    if (ec || !fs::is_directory(dir))
+        throw IoError(Subject::file(dir), "cannot create folder: " + ec.message());
 }
 
 std::string extensionOf(const std::string& path) {

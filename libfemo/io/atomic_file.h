@@ -51,7 +51,7 @@ void requireFile(const std::string& path);
 /// its nearest existing ancestor must be a folder that accepts a new file (a probe file is
 /// created there and removed). A file output's folder must exist and accept a new file.
 /// Nothing is left behind.
-/// @throw femo::IoError (file = @a path) naming what is in the way
+/// @throw femo::IoError (subject: the file @a path) naming what is in the way
 void requireWritableOutput(const std::string& path, bool isFolder);
 
 /// @brief Create @a dir (and parents) if needed.

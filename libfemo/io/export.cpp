@@ -36,13 +36,13 @@ void requireExtension(const std::string& path, ExportFormat format,
         if (ext == a) return;
     std::string list;
     for (const char* a : allowed) list += std::string(list.empty() ? "" : ", ") + a;
-    throw InvalidInput(path, "the " + formatName(format) + " format needs " + list);
+    throw InvalidInput(Subject::file(path), "the " + formatName(format) + " format needs " + list);
 }
 
 void refuseExisting(const std::string& path, bool force) {
     std::error_code ec;
     if (!force && std::filesystem::exists(path, ec)) {
-        throw InvalidInput(path, "exists (set force to overwrite)");
+        throw InvalidInput(Subject::file(path), "exists (set force to overwrite)");
     }
 }
 
@@ -54,7 +54,8 @@ ExportFormat parseExportFormat(const std::string& name) {
         if (name == n) return format;
         list += std::string(list.empty() ? "" : ", ") + n;
     }
-    throw InvalidInput("format", "unknown export format '" + name + "' (" + list + ")");
+    throw InvalidInput(Subject::parameter("format"),
+                       "unknown export format '" + name + "' (" + list + ")");
 }
 
 std::string formatName(ExportFormat format) {
@@ -81,7 +82,8 @@ std::vector<std::string> exportPaths(const std::string& path, ExportFormat forma
             return {path};
         case ExportFormat::Raw: {
             const std::string header = stemOf(path) + ".json";
-            if (header == path) throw InvalidInput(path, "a raw export cannot be named .json");
+            if (header == path)
+                throw InvalidInput(Subject::file(path), "a raw export cannot be named .json");
             return {path, header};
         }
         case ExportFormat::Gprmax:
@@ -104,23 +106,26 @@ ExportResult exportLabels(const openvdb::Int32Grid& labels, const std::string& p
                           const ExportOptions& options,
                           openvdb::util::NullInterrupter* interrupter) {
     if (formatNeedsFrequency(options.format) && !(options.frequencyHz > 0.0)) {
-        throw InvalidInput("frequencyHz", "a frequency is required for the " +
-                                              formatName(options.format) + " format");
+        throw InvalidInput(
+            Subject::parameter("frequencyHz"),
+            "a frequency is required for the " + formatName(options.format) + " format");
     }
     if (options.frequencyHz != 0.0) checkFrequency(options.frequencyHz, "frequencyHz");
     if (options.debye) {
         if (options.format != ExportFormat::Gprmax) {
-            throw InvalidInput("debye", "Debye dispersion is only written for the gprmax format");
+            throw InvalidInput(Subject::parameter("debye"),
+                               "Debye dispersion is only written for the gprmax format");
         }
         checkFrequency(options.debyeBand.minHz, "debyeBand");
         checkFrequency(options.debyeBand.maxHz, "debyeBand");
         if (!(options.debyeBand.maxHz > options.debyeBand.minHz)) {
-            throw InvalidInput("debyeBand", "Debye band is empty (min >= max)");
+            throw InvalidInput(Subject::parameter("debyeBand"), "Debye band is empty (min >= max)");
         }
     }
     const ImageGeometry g = geometryOfGrid(labels);
     if (g.size.x() <= 0 || g.size.y() <= 0 || g.size.z() <= 0) {
-        throw InvalidInput(path, "the label map is empty (no femo:image_size, no active voxel)");
+        throw InvalidInput(Subject::file(path),
+                           "the label map is empty (no femo:image_size, no active voxel)");
     }
     const std::vector<std::string> files = exportPaths(path, options.format);
     for (const auto& f : files) refuseExisting(f, options.force);

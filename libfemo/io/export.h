@@ -16,7 +16,7 @@
 ///    /mesh/x, /mesh/y, /mesh/z: float cell edges in metres. Index 0 = background (air).
 ///  - MEEP epsilon_input_file: double dataset "eps", C-order shape (Nx, Ny, Nz).
 ///
-/// Errors about an option name the ExportOptions field (InvalidInput::file() is "format",
+/// Errors about an option name the ExportOptions field (a Subject::parameter: "format",
 /// "frequencyHz", "debye", "debyeBand" or "rawType"); errors about a file name the file.
 #pragma once
 

@@ -55,9 +55,11 @@ ExportResult writeGprMax(const openvdb::Int32Grid& labels, const ImageGeometry& 
     namespace fs = std::filesystem;
     using detail::formatNumber;
     const auto ids = detail::solverLabels(labels, g, h5Path, "gprmax", options.frequencyHz);
-    if (ids.size() > 32767) throw InvalidInput(h5Path, "too many materials for int16");
+    if (ids.size() > 32767)
+        throw InvalidInput(Subject::file(h5Path), "too many materials for int16");
     for (int id : ids)
-        if (id < 0) throw InvalidInput(h5Path, "negative label " + std::to_string(id));
+        if (id < 0)
+            throw InvalidInput(Subject::file(h5Path), "negative label " + std::to_string(id));
     const auto materials = materialsFor(ids, options.frequencyHz, detail::tissueTableOf(options));
     const detail::LabelRemap remap = detail::makeRemap(ids, -1, 0);  // outside: build nothing
 

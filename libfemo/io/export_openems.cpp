@@ -84,7 +84,8 @@ ExportResult writeOpenEms(const openvdb::Int32Grid& labels, const ImageGeometry&
                           openvdb::util::NullInterrupter* interrupter) {
     const auto ids = detail::solverLabels(labels, g, h5Path, "openems", options.frequencyHz);
     if (ids.size() + 1 > 255) {
-        throw InvalidInput(h5Path, "openEMS discrete material holds at most 254 tissues (uint8)");
+        throw InvalidInput(Subject::file(h5Path),
+                           "openEMS discrete material holds at most 254 tissues (uint8)");
     }
     const TissueTable& table = detail::tissueTableOf(options);
     std::vector<TissueProperties> materials{outsideMaterial(table, options.frequencyHz)};

@@ -14,14 +14,17 @@ ExportResult writeRaw(const openvdb::Int32Grid& labels, const ImageGeometry& g,
     const auto ids = presentLabels(labels, g);
     const int maxId = ids.empty() ? 0 : ids.back();
     for (int id : ids)
-        if (id < 0) throw InvalidInput(rawPath, "negative label " + std::to_string(id));
+        if (id < 0)
+            throw InvalidInput(Subject::file(rawPath), "negative label " + std::to_string(id));
     RawType type = options.rawType;
     if (type == RawType::Auto) type = maxId <= 255 ? RawType::UInt8 : RawType::UInt16;
     if (type == RawType::UInt8 && maxId > 255) {
-        throw InvalidInput("rawType", "label " + std::to_string(maxId) + " does not fit uint8");
+        throw InvalidInput(Subject::parameter("rawType"),
+                           "label " + std::to_string(maxId) + " does not fit uint8");
     }
     if (maxId > 65535)
-        throw InvalidInput(rawPath, "label " + std::to_string(maxId) + " does not fit uint16");
+        throw InvalidInput(Subject::file(rawPath),
+                           "label " + std::to_string(maxId) + " does not fit uint16");
     const int bytes = type == RawType::UInt8 ? 1 : 2;
     if (options.frequencyHz > 0.0) checkFrequency(options.frequencyHz, "frequencyHz");
     const TissueTable& table = detail::tissueTableOf(options);

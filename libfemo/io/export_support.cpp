@@ -27,10 +27,11 @@ std::vector<int> solverLabels(const openvdb::Int32Grid& labels, const ImageGeome
     for (int r = 0; r < 3; ++r)
         for (int c = 0; c < 3; ++c)
             if (std::abs(d(r, c) - (r == c ? 1.0 : 0.0)) > 1e-9) {
-                throw InvalidInput(path, format +
-                                             " needs an axis-aligned LPS grid (identity "
-                                             "direction); this label map is oblique: rasterize "
-                                             "the model first");
+                throw InvalidInput(Subject::file(path),
+                                   format +
+                                       " needs an axis-aligned LPS grid (identity "
+                                       "direction); this label map is oblique: rasterize "
+                                       "the model first");
             }
     checkFrequency(frequencyHz, "frequencyHz");
     return presentLabels(labels, geometry);

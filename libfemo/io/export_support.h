@@ -77,11 +77,11 @@ void writeLabelsLittleEndian(std::ostream& out, const openvdb::Int32Grid& labels
 template <typename Fn>
 void writeBinary(const AtomicFile& out, Fn&& write) {
     std::ofstream f(out.path(), std::ios::binary | std::ios::trunc);
-    if (!f) throw IoError(out.target(), "cannot write");
+    if (!f) throw IoError(Subject::file(out.target()), "cannot write");
     errno = 0;  // writeFailure() names the write's own errno
     write(f);
     f.close();
-    if (!f) throw IoError(out.target(), writeFailure());
+    if (!f) throw IoError(Subject::file(out.target()), writeFailure());
 }
 
 /// Lookup from label id to a format's value (ids are small non-negative ints in practice).

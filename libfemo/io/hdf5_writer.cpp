@@ -8,12 +8,12 @@
 namespace femo::io::hdf5 {
 
 hid_t checkId(hid_t id, const std::string& path, const char* what) {
-    if (id < 0) throw IoError(path, std::string("HDF5: cannot ") + what);
+    if (id < 0) throw IoError(Subject::file(path), std::string("HDF5: cannot ") + what);
     return id;
 }
 
 void checkStatus(herr_t status, const std::string& path, const char* what) {
-    if (status < 0) throw IoError(path, std::string("HDF5: cannot ") + what);
+    if (status < 0) throw IoError(Subject::file(path), std::string("HDF5: cannot ") + what);
 }
 
 /// @brief A creation property list of class @a cls (group or dataset) without the object's

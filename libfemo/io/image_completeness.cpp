@@ -28,14 +28,14 @@ bool endsWith(const std::string& s, const std::string& suffix) {
 std::uint64_t fileSize(const std::string& path) {
     std::error_code ec;
     const auto n = fs::file_size(path, ec);
-    if (ec) throw IoError(path, "cannot be read");
+    if (ec) throw IoError(Subject::file(path), "cannot be read");
     return n;
 }
 
 /// The first @a maxBytes of a file (headers only: the voxels are never read here).
 std::string readHead(const std::string& path, std::size_t maxBytes) {
     std::ifstream in(path, std::ios::binary);
-    if (!in) throw IoError(path, "cannot be read");
+    if (!in) throw IoError(Subject::file(path), "cannot be read");
     std::string head(maxBytes, '\0');
     in.read(head.data(), std::streamsize(maxBytes));
     head.resize(std::size_t(in.gcount()));
@@ -48,11 +48,11 @@ std::string readHead(const std::string& path, std::size_t maxBytes) {
 std::uint64_t inflatedSize(const std::string& path, std::uint64_t offset,
                            std::string* head = nullptr, std::size_t keep = 0) {
     std::ifstream in(path, std::ios::binary);
-    if (!in) throw IoError(path, "cannot be read");
+    if (!in) throw IoError(Subject::file(path), "cannot be read");
     in.seekg(std::streamoff(offset));
     z_stream zs{};
     if (inflateInit2(&zs, 15 + 32) != Z_OK)  // 15 + 32: zlib or gzip header, detected
-        throw IoError(path, "cannot start decompression");
+        throw IoError(Subject::file(path), "cannot start decompression");
     std::vector<unsigned char> src(1 << 18), out(1 << 18);
     std::uint64_t total = 0;
     bool ended = false;
@@ -82,9 +82,9 @@ std::uint64_t inflatedSize(const std::string& path, std::uint64_t offset,
         if (rc == Z_OK) continue;
         inflateEnd(&zs);
         if (rc == Z_BUF_ERROR && !inputLeft)  // the input ended inside the stream
-            throw IoError(path, "truncated: the compressed data ends after " +
-                                    std::to_string(total) + " bytes");
-        throw IoError(path,
+            throw IoError(Subject::file(path), "truncated: the compressed data ends after " +
+                                                   std::to_string(total) + " bytes");
+        throw IoError(Subject::file(path),
                       std::string("corrupt compressed data (") + (zs.msg ? zs.msg : "zlib") + ")");
     }
     inflateEnd(&zs);
@@ -93,8 +93,8 @@ std::uint64_t inflatedSize(const std::string& path, std::uint64_t offset,
 
 void requireBytes(const std::string& path, std::uint64_t have, std::uint64_t need) {
     if (have < need)
-        throw IoError(path, "truncated: " + std::to_string(have) + " of " + std::to_string(need) +
-                                " bytes of image data");
+        throw IoError(Subject::file(path), "truncated: " + std::to_string(have) + " of " +
+                                               std::to_string(need) + " bytes of image data");
 }
 
 template <typename T>
@@ -166,7 +166,8 @@ void checkNifti(const std::string& path, std::uint64_t imageBytes) {
     std::string head;
     const std::uint64_t total = gz ? inflatedSize(path, 0, &head, 540) : fileSize(path);
     if (!gz) head = readHead(path, 540);
-    if (head.size() < 348) throw IoError(path, "truncated: the NIfTI header is incomplete");
+    if (head.size() < 348)
+        throw IoError(Subject::file(path), "truncated: the NIfTI header is incomplete");
     const NiftiLayout layout = niftiLayouts(head).front();
     const bool swap = layout.swap;
     std::uint64_t voxOffset = 0;
@@ -175,7 +176,8 @@ void checkNifti(const std::string& path, std::uint64_t imageBytes) {
         const float offset = readAt<float>(head, 108, swap);
         voxOffset = !(offset > 0.0f) ? 0 : offset >= 1.8e19f ? UINT64_MAX : std::uint64_t(offset);
     } else {
-        if (head.size() < 540) throw IoError(path, "truncated: the NIfTI-2 header is incomplete");
+        if (head.size() < 540)
+            throw IoError(Subject::file(path), "truncated: the NIfTI-2 header is incomplete");
         voxOffset = std::uint64_t(std::max<std::int64_t>(0, readAt<std::int64_t>(head, 168, swap)));
     }
     const std::string magic = head.substr(layout.version == 1 ? 344 : 4, 3);
@@ -186,10 +188,11 @@ void checkNifti(const std::string& path, std::uint64_t imageBytes) {
     std::string img = path;
     const auto hdr = lower(img).rfind(".hdr");
     if (hdr == std::string::npos)
-        throw IoError(path, "the NIfTI header is of a .hdr/.img pair (magic '" + magic +
-                                "'), but the file is not a .hdr");
+        throw IoError(Subject::file(path), "the NIfTI header is of a .hdr/.img pair (magic '" +
+                                               magic + "'), but the file is not a .hdr");
     img.replace(hdr, 4, ".img");
-    if (!fs::exists(img)) throw IoError(img, "the image file of the NIfTI pair is missing");
+    if (!fs::exists(img))
+        throw IoError(Subject::file(img), "the image file of the NIfTI pair is missing");
     requireBytes(img, payloadBytes(img, voxOffset, endsWith(lower(img), ".gz")), imageBytes);
 }
 
@@ -226,10 +229,12 @@ std::vector<HeaderField> headerFields(const std::string& head, char sep) {
 std::string dataFileOf(const std::string& path, const std::string& name, const char* what) {
     const std::string p = (fs::path(path).parent_path() / name).string();
     if (!fs::exists(p))
-        throw IoError(p, std::string("the data file of the ") + what + " header is missing");
+        throw IoError(Subject::file(p),
+                      std::string("the data file of the ") + what + " header is missing");
     // ITK sizes the data from a seek to the end, which fails on a folder (2^64 - 1 bytes).
     if (!fs::is_regular_file(p))
-        throw IoError(p, std::string("the data file of the ") + what + " header is not a file");
+        throw IoError(Subject::file(p),
+                      std::string("the data file of the ") + what + " header is not a file");
     return p;
 }
 
@@ -289,8 +294,9 @@ void checkMeta(const std::string& path, std::uint64_t imageBytes) {
     if (compressed && compressedSize > 0) {
         const std::uint64_t stored = payloadBytes(where, offset, false);
         if (stored < compressedSize)
-            throw IoError(where, "truncated: " + std::to_string(stored) + " of " +
-                                     std::to_string(compressedSize) + " bytes of compressed data");
+            throw IoError(Subject::file(where), "truncated: " + std::to_string(stored) + " of " +
+                                                    std::to_string(compressedSize) +
+                                                    " bytes of compressed data");
     }
     requireBytes(where, payloadBytes(where, offset, compressed), imageBytes);
 }
@@ -316,25 +322,28 @@ void requireMetaHeader(const std::string& path) {
         });
         const std::size_t eq = text.find('=');
         if (binary || text.size() > 254 || eq == std::string::npos)
-            throw IoError(path, "the MetaImage header's line " + std::to_string(line) +
-                                    " is not a 'Key = Value' line of text under 255 bytes");
+            throw IoError(Subject::file(path),
+                          "the MetaImage header's line " + std::to_string(line) +
+                              " is not a 'Key = Value' line of text under 255 bytes");
         const std::string key = trim(text.substr(0, eq)), value = trim(text.substr(eq + 1));
         if (lower(key) == "ndims") {
             char* stop = nullptr;
             errno = 0;
             const long n = std::strtol(value.c_str(), &stop, 10);
             if (value.empty() || *stop != '\0' || errno != 0 || n < 1 || n > 10)
-                throw IoError(path, "the MetaImage header's NDims '" + value + "' is not 1 to 10");
+                throw IoError(Subject::file(path),
+                              "the MetaImage header's NDims '" + value + "' is not 1 to 10");
         }
         if (key != "ElementDataFile") continue;
-        if (value.empty()) throw IoError(path, "the MetaImage header's ElementDataFile is empty");
+        if (value.empty())
+            throw IoError(Subject::file(path), "the MetaImage header's ElementDataFile is empty");
         if (isFileListOrPattern(value))
-            throw IoError(path,
+            throw IoError(Subject::file(path),
                           "the MetaImage data is a list or pattern of files (ElementDataFile); "
                           "femo reads LOCAL data or a single data file");
         return;
     }
-    throw IoError(path, "the MetaImage header has no ElementDataFile line");
+    throw IoError(Subject::file(path), "the MetaImage header has no ElementDataFile line");
 }
 
 constexpr double kLargestGeometry = 1e15;  ///< its square still fits a float
@@ -372,12 +381,12 @@ void requireFiniteNiftiGeometry(const std::string& path) {
                                      ? readAt<float>(head, f.at1 + 4 * k, layout.swap)
                                      : readAt<double>(head, f.at2 + 8 * k, layout.swap);
                 if (!std::isfinite(v))
-                    throw IoError(path,
+                    throw IoError(Subject::file(path),
                                   std::string("the NIfTI header's ") + f.name + " is not finite");
                 // ITK normalises the axes in float: squares of larger values overflow to infinity.
                 if (std::abs(v) > kLargestGeometry)
-                    throw IoError(path, std::string("the NIfTI header's ") + f.name +
-                                            " is out of range (above 1e15)");
+                    throw IoError(Subject::file(path), std::string("the NIfTI header's ") + f.name +
+                                                           " is out of range (above 1e15)");
             }
         }
     }

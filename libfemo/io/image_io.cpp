@@ -135,13 +135,13 @@ itk::ImageIOBase::Pointer openImageIO(const std::string& path) {
     // the process on a corrupt PNG, whatever the file is called).
     const std::string reader = imageIO ? imageIO->GetNameOfClass() : "";
     if (reader != "NiftiImageIO" && reader != "NrrdImageIO" && reader != "MetaImageIO")
-        throw IoError(path, "not an image femo can read (NIfTI, NRRD, MetaImage)");
+        throw IoError(Subject::file(path), "not an image femo can read (NIfTI, NRRD, MetaImage)");
     requireParsableHeader(path);
     imageIO->SetFileName(path);
     try {
         imageIO->ReadImageInformation();
     } catch (const itk::ExceptionObject& e) {
-        throw IoError(path, itkReason(e, path));
+        throw IoError(Subject::file(path), itkReason(e, path));
     }
     return imageIO;
 }
@@ -189,7 +189,7 @@ void applyGeometry(ImageT& image, const ImageGeometry& g) {
     typename ImageT::SpacingType spacing;
     typename ImageT::DirectionType direction;
     for (unsigned r = 0; r < kDim; ++r) {
-        if (g.size[r] <= 0) throw InvalidInput("", "image has an empty dimension");
+        if (g.size[r] <= 0) throw InvalidInput(Subject::none(), "image has an empty dimension");
         size[r] = static_cast<itk::SizeValueType>(g.size[r]);
         origin[r] = g.origin[r];
         spacing[r] = g.spacing[r];
@@ -215,9 +215,9 @@ typename itk::Image<PixelT, kDim>::Pointer readScalar(const std::string& path) {
         const QuietStderr quiet;
         reader->Update();
     } catch (const itk::ExceptionObject& e) {
-        throw IoError(path, itkReason(e, path));
+        throw IoError(Subject::file(path), itkReason(e, path));
     } catch (const std::bad_alloc&) {
-        throw IoError(path, kUnallocatable);
+        throw IoError(Subject::file(path), kUnallocatable);
     }
     return reader->GetOutput();
 }
@@ -287,7 +287,7 @@ void writeDense(const std::string& path, const GridT& grid, const ImageGeometry&
     try {
         image->Allocate();
     } catch (const itk::ExceptionObject& e) {
-        throw IoError(path, "cannot allocate the image: " + itkReason(e));
+        throw IoError(Subject::file(path), "cannot allocate the image: " + itkReason(e));
     }
     gridToDense(grid, g, image->GetBufferPointer());
     auto write = [&](const std::string& target) {
@@ -299,14 +299,14 @@ void writeDense(const std::string& path, const GridT& grid, const ImageGeometry&
             const QuietStderr quiet;  // nifticlib prints a short write ("** ERROR: NWAD") ...
             writer->Update();
         } catch (const itk::ExceptionObject& e) {
-            throw IoError(path, itkReason(e, path));
+            throw IoError(Subject::file(path), itkReason(e, path));
         }
         // ... and ITK does not report it: read back that every promised byte is there.
         try {
             requireCompleteImage(
                 target, std::uint64_t(image->GetPixelContainer()->Size()) * sizeof(PixelT));
         } catch (const IoError&) {
-            throw IoError(path,
+            throw IoError(Subject::file(path),
                           "write failed: the file is short (disk full, or a file-size "
                           "limit?)");
         }
@@ -322,7 +322,8 @@ void writeDense(const std::string& path, const GridT& grid, const ImageGeometry&
                                      target.filename().string() + ".d");
         std::error_code ec;
         fs::create_directory(temp, ec);
-        if (ec) throw IoError(path, "cannot create a temporary folder: " + ec.message());
+        if (ec)
+            throw IoError(Subject::file(path), "cannot create a temporary folder: " + ec.message());
         try {
             write((temp / target.filename()).string());
             for (const auto& e : fs::directory_iterator(temp)) {
@@ -361,8 +362,9 @@ ImageInfo probeOpenedImage(const std::string& path, itk::ImageIOBase& io) {
     requireCompleteImage(path, std::uint64_t(io.GetImageSizeInBytes()));
     if (io.GetNumberOfDimensions() != 3 &&
         !(io.GetNumberOfDimensions() == 4 && io.GetDimensions(3) == 1)) {
-        throw IoError(path, "not a 3-D image (" + std::to_string(io.GetNumberOfDimensions()) +
-                                " dimensions)");
+        throw IoError(
+            Subject::file(path),
+            "not a 3-D image (" + std::to_string(io.GetNumberOfDimensions()) + " dimensions)");
     }
     ImageInfo info;
     info.componentType = itk::ImageIOBase::GetComponentTypeAsString(io.GetComponentType());
@@ -377,13 +379,13 @@ ImageInfo probeOpenedImage(const std::string& path, itk::ImageIOBase& io) {
         const QuietStderr quiet;
         reader->UpdateOutputInformation();
     } catch (const itk::ExceptionObject& e) {
-        throw IoError(path, itkReason(e, path));
+        throw IoError(Subject::file(path), itkReason(e, path));
     }
     info.geometry = geometryOfImage(*reader->GetOutput());
     try {
         makeTransform(info.geometry);  // refused here, with the file named, not when gridded
     } catch (const InvalidInput& e) {
-        throw IoError(path, e.reason());
+        throw IoError(Subject::file(path), e.reason());
     }
     return info;
 }
@@ -396,7 +398,7 @@ ImageInfo probeImage(const std::string& path) {
         return probeOpenedImage(path, *io);
     } catch (const itk::ExceptionObject& e) {
         // A header ITK parsed but cannot size (an unknown component type, ...).
-        throw IoError(path, itkReason(e, path));
+        throw IoError(Subject::file(path), itkReason(e, path));
     }
 }
 
@@ -404,8 +406,8 @@ openvdb::Int32Grid::Ptr readLabelImage(const std::string& path, bool allowEmpty)
     initialize();
     const ImageInfo info = probeImage(path);
     if (!info.integer) {
-        throw IoError(path, "not a label map: pixel type is " + info.componentType +
-                                ", labels must be integers");
+        throw IoError(Subject::file(path), "not a label map: pixel type is " + info.componentType +
+                                               ", labels must be integers");
     }
     openvdb::Int32Grid::Ptr grid;
     if (info.components == 1) {
@@ -422,9 +424,9 @@ openvdb::Int32Grid::Ptr readLabelImage(const std::string& path, bool allowEmpty)
             const QuietStderr quiet;
             reader->Update();
         } catch (const itk::ExceptionObject& e) {
-            throw IoError(path, itkReason(e, path));
+            throw IoError(Subject::file(path), itkReason(e, path));
         } catch (const std::bad_alloc&) {
-            throw IoError(path, kUnallocatable);
+            throw IoError(Subject::file(path), kUnallocatable);
         }
         auto image = reader->GetOutput();
         const ImageGeometry g = geometryOfImage(*image);
@@ -441,7 +443,7 @@ openvdb::Int32Grid::Ptr readLabelImage(const std::string& path, bool allowEmpty)
     grid->setGridClass(openvdb::GRID_UNKNOWN);
     grid->insertMeta(meta::kSource, openvdb::StringMetadata(path));
     if (!allowEmpty && grid->activeVoxelCount() == 0) {
-        throw InvalidInput(path, "label map has no labels (every voxel is 0)");
+        throw InvalidInput(Subject::file(path), "label map has no labels (every voxel is 0)");
     }
     return grid;
 }
@@ -450,7 +452,8 @@ openvdb::FloatGrid::Ptr readIntensityImage(const std::string& path) {
     initialize();
     const ImageInfo info = probeImage(path);
     if (info.components != 1)
-        throw IoError(path, "multi-component images are not supported as intensities");
+        throw IoError(Subject::file(path),
+                      "multi-component images are not supported as intensities");
     auto image = readScalar<float>(path);
     auto grid =
         denseToGrid<openvdb::FloatGrid>(image->GetBufferPointer(), geometryOfImage(*image), 0.0f);
@@ -462,7 +465,8 @@ openvdb::FloatGrid::Ptr readIntensityImage(const std::string& path) {
 void writeLabelImage(const std::string& path, const openvdb::Int32Grid& labels,
                      const ImageGeometry& geometry) {
     if (!isImagePath(path))
-        throw IoError(path, "unknown image extension (use .nii, .nii.gz, .nrrd, .mha, .mhd)");
+        throw IoError(Subject::file(path),
+                      "unknown image extension (use .nii, .nii.gz, .nrrd, .mha, .mhd)");
     openvdb::Int32 lo = 0, hi = 0;
     bool first = true;
     for (auto it = labels.cbeginValueOn(); it; ++it) {

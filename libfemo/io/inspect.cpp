@@ -173,8 +173,9 @@ nlohmann::json inspectFile(const std::string& path, const TissueTable& tissues,
     if (ext == ".vdb") return inspectVdb(path, tissues);
     if (isImagePath(path)) return inspectImage(path, tissues);
     if (isMeshPath(path)) return inspectMesh(path, frame);
-    throw IoError(path, "unknown file type '" + ext +
-                            "' (.vdb, .nii, .nii.gz, .nrrd, .mha, .mhd, .ply, .obj, .stl)");
+    throw IoError(Subject::file(path),
+                  "unknown file type '" + ext +
+                      "' (.vdb, .nii, .nii.gz, .nrrd, .mha, .mhd, .ply, .obj, .stl)");
 }
 
 std::string formatInspection(const nlohmann::json& r) {

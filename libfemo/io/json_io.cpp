@@ -14,7 +14,7 @@ nlohmann::json readJson(const std::string& path) {
         return nlohmann::json::parse(text);
     } catch (const nlohmann::json::exception& e) {  // parse_error, and out_of_range (406:
                                                     // a number too large for a double)
-        throw IoError(path, "bad JSON: " + jsonReason(e));
+        throw IoError(Subject::file(path), "bad JSON: " + jsonReason(e));
     }
 }
 
@@ -26,7 +26,7 @@ std::string jsonReason(const nlohmann::json::exception& e) {
 }
 
 void throwMalformedJson(const std::string& path, const nlohmann::json::exception& e) {
-    throw IoError(path, "malformed: " + jsonReason(e));
+    throw IoError(Subject::file(path), "malformed: " + jsonReason(e));
 }
 
 void writeJson(const std::string& path, const nlohmann::json& value) {
@@ -39,7 +39,9 @@ nlohmann::json vec3Json(const openvdb::Vec3d& v) {
 
 openvdb::Vec3d vec3FromJson(const nlohmann::json& value, const std::string& file,
                             const std::string& key) {
-    const auto bad = [&] { throw IoError(file, key + ": must be an array of 3 finite numbers"); };
+    const auto bad = [&] {
+        throw IoError(Subject::file(file), key + ": must be an array of 3 finite numbers");
+    };
     if (!value.is_array() || value.size() != 3) bad();
     openvdb::Vec3d v;
     for (int k = 0; k < 3; ++k) {
@@ -53,12 +55,13 @@ openvdb::Vec3d vec3FromJson(const nlohmann::json& value, const std::string& file
 void requireKnownKeys(const nlohmann::json& object, const std::vector<std::string>& allowed,
                       const std::string& file, const std::string& where) {
     const std::string at = where.empty() ? "" : where + ": ";
-    if (!object.is_object()) throw InvalidInput(file, at + "must be an object");
+    if (!object.is_object()) throw InvalidInput(Subject::file(file), at + "must be an object");
     for (const auto& item : object.items()) {
         if (std::find(allowed.begin(), allowed.end(), item.key()) != allowed.end()) continue;
         std::string keys;
         for (const auto& k : allowed) keys += (keys.empty() ? "" : ", ") + k;
-        throw InvalidInput(file, at + "unknown key '" + item.key() + "' (keys: " + keys + ")");
+        throw InvalidInput(Subject::file(file),
+                           at + "unknown key '" + item.key() + "' (keys: " + keys + ")");
     }
 }
 

@@ -20,14 +20,16 @@ openvdb::Vec3d parsePoint(const std::string& path, const std::string& name,
 Landmarks readSlicerMarkups(const std::string& path, const nlohmann::json& doc) {
     Landmarks lm;
     if (!doc["markups"].is_array())
-        throw IoError(path, "Slicer markups: \"markups\" is not an array");
+        throw IoError(Subject::file(path), "Slicer markups: \"markups\" is not an array");
     for (const auto& markup : doc["markups"]) {
         const std::string system = markup.value("coordinateSystem", std::string("LPS"));
         if (system != "LPS" && system != "RAS")
-            throw IoError(path, "Slicer markups: unknown coordinateSystem " + system);
+            throw IoError(Subject::file(path),
+                          "Slicer markups: unknown coordinateSystem " + system);
         const std::string units = markup.value("coordinateUnits", std::string("mm"));
         if (units != "mm")
-            throw IoError(path, "Slicer markups: coordinateUnits " + units + " (only mm)");
+            throw IoError(Subject::file(path),
+                          "Slicer markups: coordinateUnits " + units + " (only mm)");
         if (!markup.contains("controlPoints")) continue;
         int unnamed = 0;
         for (const auto& cp : markup["controlPoints"]) {
@@ -44,13 +46,13 @@ Landmarks readSlicerMarkups(const std::string& path, const nlohmann::json& doc) 
 
 Landmarks readLandmarksJson(const std::string& path, const nlohmann::json& doc,
                             const Frame* frameOverride) {
-    if (!doc.is_object()) throw IoError(path, "landmarks: expected a JSON object");
+    if (!doc.is_object()) throw IoError(Subject::file(path), "landmarks: expected a JSON object");
     Landmarks lm;
     if (doc.contains("markups")) {
         lm = readSlicerMarkups(path, doc);
     } else {
         if (!doc.contains("landmarks") || !doc["landmarks"].is_object()) {
-            throw IoError(path, "landmarks: no \"landmarks\" object");
+            throw IoError(Subject::file(path), "landmarks: no \"landmarks\" object");
         }
         Frame frame;
         try {
@@ -59,13 +61,13 @@ Landmarks readLandmarksJson(const std::string& path, const nlohmann::json& doc,
             else if (doc.contains("frame"))
                 frame = Frame::fromJson(doc["frame"]);
         } catch (const Error& e) {
-            throw IoError(path, e.reason());
+            throw IoError(Subject::file(path), e.reason());
         }
         for (const auto& [name, v] : doc["landmarks"].items()) {
             lm.points[name] = frame.toLps(parsePoint(path, name, v));
         }
     }
-    if (lm.points.empty()) throw IoError(path, "no landmarks in the file");
+    if (lm.points.empty()) throw IoError(Subject::file(path), "no landmarks in the file");
     return lm;
 }
 
@@ -73,7 +75,8 @@ Landmarks readLandmarksJson(const std::string& path, const nlohmann::json& doc,
 
 const openvdb::Vec3d& Landmarks::at(const std::string& name) const {
     auto it = points.find(name);
-    if (it == points.end()) throw InvalidInput("", "landmark '" + name + "' is missing");
+    if (it == points.end())
+        throw InvalidInput(Subject::none(), "landmark '" + name + "' is missing");
     return it->second;
 }
 
@@ -110,10 +113,11 @@ Landmarks modelLandmarks(const openvdb::MetaMap& meta, const std::string& name) 
     try {
         j = nlohmann::json::parse(m->value());
     } catch (const nlohmann::json::exception&) {
-        throw IoError(name, std::string(kMaternalLandmarksKey) + " is not JSON");
+        throw IoError(Subject::file(name), std::string(kMaternalLandmarksKey) + " is not JSON");
     }
     if (!j.is_object())
-        throw IoError(name, std::string(kMaternalLandmarksKey) + " is not an object");
+        throw IoError(Subject::file(name),
+                      std::string(kMaternalLandmarksKey) + " is not an object");
     for (const auto& [key, v] : j.items()) {
         out.points[key] = vec3FromJson(v, name, std::string(kMaternalLandmarksKey) + "." + key);
     }

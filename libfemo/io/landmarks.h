@@ -67,7 +67,7 @@ inline constexpr const char* kMaternalLandmarksKey = "femo:maternal_landmarks";
 void storeModelLandmarks(openvdb::MetaMap& fileMetadata, const Landmarks& landmarks);
 
 /// @brief The landmarks a model.vdb carries, or empty points if it has none.
-/// @throw femo::IoError (file = @a name) if the metadata is there but not valid
+/// @throw femo::IoError (subject: the file @a name) if the metadata is there but not valid
 Landmarks modelLandmarks(const openvdb::MetaMap& fileMetadata, const std::string& name);
 
 }  // namespace femo::io

@@ -33,7 +33,8 @@ Axis parseAxis(const std::string& s, const std::string& what) {
     if (t == "x" || t == "X") return {0, sign};
     if (t == "y" || t == "Y") return {1, sign};
     if (t == "z" || t == "Z") return {2, sign};
-    throw InvalidInput("", "frame: " + what + " axis '" + s + "' is not one of +x,-x,+y,-y,+z,-z");
+    throw InvalidInput(Subject::parameter("frame"),
+                       what + " axis '" + s + "' is not one of +x,-x,+y,-y,+z,-z");
 }
 
 std::string negate(const std::string& axis) {
@@ -49,15 +50,16 @@ double mmPerUnit(const std::string& u) {
     if (u == "dm") return 100.0;
     if (u == "m") return 1000.0;
     if (u == "in" || u == "inch") return 25.4;
-    throw InvalidInput("", "frame: unknown units '" + u + "' (mm, cm, dm, m, in)");
+    throw InvalidInput(Subject::parameter("frame"),
+                       "unknown units '" + u + "' (mm, cm, dm, m, in)");
 }
 
 void validate(const std::string& path, const TriangleMesh& mesh) {
-    if (mesh.triangles.empty()) throw InvalidInput(path, "mesh has no faces");
+    if (mesh.triangles.empty()) throw InvalidInput(Subject::file(path), "mesh has no faces");
     for (std::size_t i = 0; i < mesh.points.size(); ++i) {
         const auto& p = mesh.points[i];
         if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2])) {
-            throw InvalidInput(path,
+            throw InvalidInput(Subject::file(path),
                                "vertex " + std::to_string(i) + " has a NaN or infinite coordinate");
         }
     }
@@ -65,10 +67,10 @@ void validate(const std::string& path, const TriangleMesh& mesh) {
     for (std::size_t f = 0; f < mesh.triangles.size(); ++f) {
         for (int k = 0; k < 3; ++k) {
             if (mesh.triangles[f][k] >= n) {
-                throw InvalidInput(path, "face " + std::to_string(f) + " refers to vertex " +
-                                             std::to_string(mesh.triangles[f][k]) +
-                                             " but there are only " + std::to_string(n) +
-                                             " vertices");
+                throw InvalidInput(Subject::file(path),
+                                   "face " + std::to_string(f) + " refers to vertex " +
+                                       std::to_string(mesh.triangles[f][k]) +
+                                       " but there are only " + std::to_string(n) + " vertices");
             }
         }
     }
@@ -78,11 +80,13 @@ void validate(const std::string& path, const TriangleMesh& mesh) {
 void addPolygon(TriangleMesh& mesh, const std::vector<long long>& poly, const std::string& path,
                 std::size_t faceNo) {
     if (poly.size() < 3)
-        throw IoError(path, "face " + std::to_string(faceNo) + " has fewer than 3 corners");
+        throw IoError(Subject::file(path),
+                      "face " + std::to_string(faceNo) + " has fewer than 3 corners");
     for (long long v : poly) {
         if (v < 0 || v > 0xffffffffLL) {
-            throw InvalidInput(path, "face " + std::to_string(faceNo) + " refers to vertex " +
-                                         std::to_string(v) + " which does not exist");
+            throw InvalidInput(Subject::file(path), "face " + std::to_string(faceNo) +
+                                                        " refers to vertex " + std::to_string(v) +
+                                                        " which does not exist");
         }
     }
     for (std::size_t k = 1; k + 1 < poly.size(); ++k) {
@@ -104,7 +108,7 @@ PlyType plyType(const std::string& t, const std::string& path) {
     if (t == "uint" || t == "uint32") return PlyType::UInt32;
     if (t == "float" || t == "float32") return PlyType::Float32;
     if (t == "double" || t == "float64") return PlyType::Float64;
-    throw IoError(path, "PLY: unknown property type '" + t + "'");
+    throw IoError(Subject::file(path), "PLY: unknown property type '" + t + "'");
 }
 
 std::size_t plySize(PlyType t) {
@@ -151,11 +155,12 @@ class PlyReader {
     double read(PlyType t) {
         if (ascii_) {
             double v;
-            if (!(text_ >> v)) throw IoError(path_, "PLY: truncated or malformed ASCII data");
+            if (!(text_ >> v))
+                throw IoError(Subject::file(path_), "PLY: truncated or malformed ASCII data");
             return v;
         }
         const std::size_t n = plySize(t);
-        if (pos_ + n > data_.size()) throw IoError(path_, "PLY: file is truncated");
+        if (pos_ + n > data_.size()) throw IoError(Subject::file(path_), "PLY: file is truncated");
         unsigned char b[8];
         std::memcpy(b, data_.data() + pos_, n);
         pos_ += n;
@@ -210,11 +215,12 @@ class PlyReader {
 };
 
 TriangleMesh readPly(const std::string& path, const std::string& data) {
-    if (data.compare(0, 3, "ply") != 0) throw IoError(path, "not a PLY file (no 'ply' magic)");
+    if (data.compare(0, 3, "ply") != 0)
+        throw IoError(Subject::file(path), "not a PLY file (no 'ply' magic)");
     const auto headerEnd = data.find("end_header");
-    if (headerEnd == std::string::npos) throw IoError(path, "PLY: no end_header");
+    if (headerEnd == std::string::npos) throw IoError(Subject::file(path), "PLY: no end_header");
     std::size_t pos = data.find('\n', headerEnd);
-    if (pos == std::string::npos) throw IoError(path, "PLY: file is truncated");
+    if (pos == std::string::npos) throw IoError(Subject::file(path), "PLY: file is truncated");
     ++pos;
     std::istringstream header(data.substr(0, headerEnd));
     std::string line, format;
@@ -229,11 +235,13 @@ TriangleMesh readPly(const std::string& path, const std::string& data) {
             PlyElement e;
             long long count = -1;
             ls >> e.name >> count;
-            if (!ls || count < 0) throw IoError(path, "PLY: malformed element line '" + line + "'");
+            if (!ls || count < 0)
+                throw IoError(Subject::file(path), "PLY: malformed element line '" + line + "'");
             e.count = static_cast<std::size_t>(count);
             elements.push_back(e);
         } else if (word == "property") {
-            if (elements.empty()) throw IoError(path, "PLY: property before any element");
+            if (elements.empty())
+                throw IoError(Subject::file(path), "PLY: property before any element");
             PlyProperty p;
             std::string t;
             ls >> t;
@@ -252,7 +260,7 @@ TriangleMesh readPly(const std::string& path, const std::string& data) {
     }
     const bool ascii = format == "ascii";
     if (!ascii && format != "binary_little_endian" && format != "binary_big_endian") {
-        throw IoError(path, "PLY: unknown format '" + format + "'");
+        throw IoError(Subject::file(path), "PLY: unknown format '" + format + "'");
     }
     // The header's claims, against the limits and against the bytes that follow it, before
     // anything is reserved for them (an ASCII value takes at least two bytes, a separator
@@ -268,9 +276,9 @@ TriangleMesh readPly(const std::string& path, const std::string& data) {
     }
     const std::uint64_t bodyBytes = data.size() - pos;
     if (leastBytes > bodyBytes + 1)
-        throw IoError(path, "PLY: file is truncated (the header promises at least " +
-                                std::to_string(leastBytes) + " bytes of data, " +
-                                std::to_string(bodyBytes) + " follow it)");
+        throw IoError(Subject::file(path), "PLY: file is truncated (the header promises at least " +
+                                               std::to_string(leastBytes) + " bytes of data, " +
+                                               std::to_string(bodyBytes) + " follow it)");
     PlyReader reader(path, data, pos, ascii, format == "binary_big_endian");
     TriangleMesh mesh;
     std::size_t faceNo = 0;
@@ -284,7 +292,7 @@ TriangleMesh readPly(const std::string& path, const std::string& data) {
             if (n == "vertex_indices" || n == "vertex_index") iface = int(k);
         }
         if (e.name == "vertex" && (ix < 0 || iy < 0 || iz < 0))
-            throw IoError(path, "PLY: vertices lack x, y, z");
+            throw IoError(Subject::file(path), "PLY: vertices lack x, y, z");
         if (e.name == "vertex") mesh.points.reserve(e.count);
         std::vector<long long> poly;
         for (std::size_t i = 0; i < e.count; ++i) {
@@ -294,14 +302,15 @@ TriangleMesh readPly(const std::string& path, const std::string& data) {
                 if (prop.list) {
                     const double count = reader.read(prop.countType);
                     if (!(count >= 0 && count <= 1e6))  // NaN too
-                        throw IoError(path, "PLY: bad list length");
+                        throw IoError(Subject::file(path), "PLY: bad list length");
                     poly.clear();
                     for (int c = 0; c < int(count); ++c) {
                         // A double from the file: only then an index (addPolygon checks range).
                         const double index = reader.read(prop.type);
                         if (!(std::abs(index) < 9.0e18))
-                            throw IoError(path, "PLY: face " + std::to_string(faceNo) +
-                                                    " has a non-integer or huge index");
+                            throw IoError(Subject::file(path),
+                                          "PLY: face " + std::to_string(faceNo) +
+                                              " has a non-integer or huge index");
                         poly.push_back(static_cast<long long>(index));
                     }
                     if (e.name == "face" && int(k) == iface) addPolygon(mesh, poly, path, faceNo++);
@@ -375,7 +384,8 @@ TriangleMesh readObj(const std::string& path, const std::string& data) {
                 mesh.points.emplace_back(std::stof(sx), std::stof(sy), std::stof(sz));
             } catch (const std::exception&) {
                 // A non-number ("nan" and "inf" parse; validate() refuses them).
-                throw IoError(path, "line " + std::to_string(lineNo) + ": malformed vertex");
+                throw IoError(Subject::file(path),
+                              "line " + std::to_string(lineNo) + ": malformed vertex");
             }
         } else if (line[0] == 'f' && (line[1] == ' ' || line[1] == '\t')) {
             std::istringstream ls(line.substr(2));
@@ -386,7 +396,8 @@ TriangleMesh readObj(const std::string& path, const std::string& data) {
                 try {
                     v = std::stoll(corner.substr(0, corner.find('/')));
                 } catch (const std::exception&) {
-                    throw IoError(path, "line " + std::to_string(lineNo) + ": malformed face");
+                    throw IoError(Subject::file(path),
+                                  "line " + std::to_string(lineNo) + ": malformed face");
                 }
                 // OBJ indices are 1-based; negative ones count back from the last vertex.
                 poly.push_back(v < 0 ? static_cast<long long>(mesh.points.size()) + v : v - 1);
@@ -449,18 +460,21 @@ TriangleMesh readStl(const std::string& path, const std::string& data) {
         while (in >> word) {
             if (word == "vertex") {
                 float x, y, z;
-                if (!(in >> x >> y >> z)) throw IoError(path, "STL: malformed vertex");
+                if (!(in >> x >> y >> z))
+                    throw IoError(Subject::file(path), "STL: malformed vertex");
                 corners.push_back(vertex(openvdb::Vec3s(x, y, z)));
             } else if (word == "endloop") {
-                if (corners.size() != 3) throw IoError(path, "STL: facet without 3 vertices");
+                if (corners.size() != 3)
+                    throw IoError(Subject::file(path), "STL: facet without 3 vertices");
                 mesh.triangles.emplace_back(corners[0], corners[1], corners[2]);
                 corners.clear();
             }
         }
     } else {
-        throw IoError(path, data.size() < 84
-                                ? "STL: file is truncated"
-                                : "STL: size does not match the triangle count (truncated?)");
+        throw IoError(Subject::file(path),
+                      data.size() < 84
+                          ? "STL: file is truncated"
+                          : "STL: size does not match the triangle count (truncated?)");
     }
     return mesh;
 }
@@ -503,12 +517,13 @@ Frame Frame::fromJson(const nlohmann::json& j) {
         for (const char* k : {"down", "inferior"})
             if (j.contains(k)) f.up = negate(j[k].get<std::string>());
     } catch (const nlohmann::json::exception& e) {
-        throw InvalidInput("", std::string("frame: ") + e.what());
+        throw InvalidInput(Subject::parameter("frame"), e.what());
     }
     const Axis l = parseAxis(f.left, "left"), a = parseAxis(f.anterior, "anterior"),
                u = parseAxis(f.up, "up");
     if (l.index == a.index || l.index == u.index || a.index == u.index) {
-        throw InvalidInput("", "frame: left, anterior and up must be three different axes");
+        throw InvalidInput(Subject::parameter("frame"),
+                           "left, anterior and up must be three different axes");
     }
     return f;
 }
@@ -528,7 +543,7 @@ Frame Frame::parse(const std::string& spec) {
     while (std::getline(in, item, ',')) {
         const auto eq = item.find('=');
         if (eq == std::string::npos)
-            throw InvalidInput("", "frame: expected key=value in '" + item + "'");
+            throw InvalidInput(Subject::parameter("frame"), "expected key=value in '" + item + "'");
         j[item.substr(0, eq)] = item.substr(eq + 1);
     }
     return fromJson(j);
@@ -559,7 +574,8 @@ bool isMeshPath(const std::string& path) {
 TriangleMesh readMesh(const std::string& path, const Frame& frame) {
     const std::string ext = extensionOf(path);
     if (!isMeshPath(path))
-        throw IoError(path, "unknown mesh extension '" + ext + "' (use .ply, .obj, .stl)");
+        throw IoError(Subject::file(path),
+                      "unknown mesh extension '" + ext + "' (use .ply, .obj, .stl)");
     const std::string data = readFile(path);
     TriangleMesh mesh = ext == ".ply"   ? readPly(path, data)
                         : ext == ".obj" ? readObj(path, data)
@@ -579,7 +595,8 @@ void writeMesh(const std::string& path, const TriangleMesh& mesh, MeshEncoding e
     else if (ext == ".stl")
         writeStl(path, mesh);
     else
-        throw IoError(path, "unknown mesh extension '" + ext + "' (use .ply, .obj, .stl)");
+        throw IoError(Subject::file(path),
+                      "unknown mesh extension '" + ext + "' (use .ply, .obj, .stl)");
 }
 
 }  // namespace femo::io

@@ -18,17 +18,17 @@ namespace femo::io {
 void writePng(const std::string& path, int width, int height,
               const std::vector<std::uint8_t>& rgb) {
     if (width <= 0 || height <= 0 || rgb.size() != std::size_t(width) * height * 3) {
-        throw InvalidInput(path, "picture has no pixels");
+        throw InvalidInput(Subject::file(path), "picture has no pixels");
     }
     AtomicFile file(path);
     FILE* fp = std::fopen(file.path().c_str(), "wb");
-    if (!fp) throw IoError(path, "cannot open for writing");
+    if (!fp) throw IoError(Subject::file(path), "cannot open for writing");
     png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
     png_infop info = png ? png_create_info_struct(png) : nullptr;
     if (!png || !info || setjmp(png_jmpbuf(png))) {
         png_destroy_write_struct(&png, &info);
         std::fclose(fp);
-        throw IoError(path, "PNG encoding failed");
+        throw IoError(Subject::file(path), "PNG encoding failed");
     }
     png_init_io(png, fp);
     png_set_IHDR(png, info, width, height, 8, PNG_COLOR_TYPE_RGB, PNG_INTERLACE_NONE,
@@ -39,7 +39,7 @@ void writePng(const std::string& path, int width, int height,
     }
     png_write_end(png, nullptr);
     png_destroy_write_struct(&png, &info);
-    if (std::fclose(fp) != 0) throw IoError(path, "write failed");
+    if (std::fclose(fp) != 0) throw IoError(Subject::file(path), "write failed");
     file.commit();
 }
 
@@ -52,7 +52,7 @@ std::vector<std::uint8_t> readPng(const std::string& path, int& width, int& heig
     if (!png || !info || setjmp(png_jmpbuf(png))) {
         png_destroy_read_struct(&png, &info, nullptr);
         std::fclose(fp);
-        throw IoError(path, "not a readable PNG");
+        throw IoError(Subject::file(path), "not a readable PNG");
     }
     png_init_io(png, fp);
     png_read_info(png, info);
@@ -73,7 +73,7 @@ std::vector<std::uint8_t> readPng(const std::string& path, int& width, int& heig
 
 void writeExr(const std::string& path, int width, int height, const std::vector<float>& values) {
     if (width <= 0 || height <= 0 || values.size() != std::size_t(width) * height) {
-        throw InvalidInput(path, "picture has no pixels");
+        throw InvalidInput(Subject::file(path), "picture has no pixels");
     }
     AtomicFile file(path);
     try {
@@ -86,7 +86,7 @@ void writeExr(const std::string& path, int width, int height, const std::vector<
         out.setFrameBuffer(fb);
         out.writePixels(height);
     } catch (const std::exception& e) {
-        throw IoError(path, std::string("EXR encoding failed: ") + e.what());
+        throw IoError(Subject::file(path), std::string("EXR encoding failed: ") + e.what());
     }
     file.commit();
 }
@@ -106,7 +106,7 @@ std::vector<float> readExr(const std::string& path, int& width, int& height) {
         in.readPixels(dw.min.y, dw.max.y);
         return values;
     } catch (const std::exception& e) {
-        throw IoError(path, std::string("not a readable EXR: ") + e.what());
+        throw IoError(Subject::file(path), std::string("not a readable EXR: ") + e.what());
     }
 }
 

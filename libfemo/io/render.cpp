@@ -12,6 +12,7 @@
 #include <optional>
 
 #include "libfemo/core/error.h"
+#include "libfemo/core/level_set_check.h"
 #include "libfemo/core/metadata.h"
 #include "libfemo/core/progress.h"
 #include "libfemo/io/slice.h"
@@ -23,14 +24,16 @@ RenderView parseRenderView(const std::string& name) {
     if (name == "back") return RenderView::Back;
     if (name == "left" || name == "side") return RenderView::Left;
     if (name == "right") return RenderView::Right;
-    throw InvalidInput("view", "must be front, back, left, right or side, not '" + name + "'");
+    throw InvalidInput(Subject::parameter("view"),
+                       "must be front, back, left, right or side, not '" + name + "'");
 }
 
 RenderCut parseRenderCut(const std::string& name) {
     if (name == "none" || name.empty()) return RenderCut::None;
     if (name == "sagittal") return RenderCut::Sagittal;
     if (name == "coronal") return RenderCut::Coronal;
-    throw InvalidInput("cut", "must be none, sagittal or coronal, not '" + name + "'");
+    throw InvalidInput(Subject::parameter("cut"),
+                       "must be none, sagittal or coronal, not '" + name + "'");
 }
 
 namespace {
@@ -165,16 +168,17 @@ void drawScaleBar(Picture& p) {
 Picture renderModel(const openvdb::GridPtrVec& grids, const TissueTable& tissues,
                     const RenderOptions& o, openvdb::util::NullInterrupter* interrupter) {
     if (o.heightPx < 32 || o.heightPx > 8192)
-        throw InvalidInput("heightPx", "the picture height must be 32-8192 pixels");
+        throw InvalidInput(Subject::parameter("heightPx"),
+                           "the picture height must be 32-8192 pixels");
     if (!(o.maternalAlpha >= 0.0 && o.maternalAlpha <= 1.0) ||
         !(o.uterusAlpha >= 0.0 && o.uterusAlpha <= 1.0))
-        throw InvalidInput("maternalAlpha", "opacities must be in [0, 1]");
+        throw InvalidInput(Subject::parameter("maternalAlpha"), "opacities must be in [0, 1]");
     std::vector<Surface> surfaces;
     openvdb::BBoxd box;
     std::optional<Vec3d> fetusCentre;
     for (const auto& g : grids) {
         const auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
-        if (!f || f->getGridClass() != openvdb::GRID_LEVEL_SET || !f->hasUniformVoxels()) continue;
+        if (!f || !isLevelSet(*f)) continue;
         const int id = tissueIdOf(*f);
         const double alpha = opacityOf(id, o);
         if (alpha <= 0.0 || f->activeVoxelCount() == 0) continue;
@@ -189,7 +193,8 @@ Picture renderModel(const openvdb::GridPtrVec& grids, const TissueTable& tissues
         if (id == tissue::kFetalBody && !fetusCentre) fetusCentre = b.getCenter();
     }
     if (surfaces.empty())
-        throw InvalidInput("grids", "no level set with a drawable tissue (body, uterus, fetus)");
+        throw InvalidInput(Subject::parameter("grids"),
+                           "no level set with a drawable tissue (body, uterus, fetus)");
 
     Vec3d look, right, up;
     viewAxes(o.view, look, right, up);
@@ -313,9 +318,10 @@ Picture renderView(const openvdb::GridPtrVec& grids, const TissueTable& tissues,
             centre = g->transform().indexToWorld(g->evalActiveVoxelBoundingBox()).getCenter();
     }
     if (!labels)
-        throw InvalidInput("view", "a " + view +
-                                       " slice needs the label grid 'labels' (femo "
-                                       "rasterize, or femo run's model.vdb)");
+        throw InvalidInput(Subject::parameter("view"),
+                           "a " + view +
+                               " slice needs the label grid 'labels' (femo "
+                               "rasterize, or femo run's model.vdb)");
     const SliceAxis axis = parseSliceAxis(view);
     std::optional<double> at;
     if (centre)

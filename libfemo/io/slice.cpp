@@ -52,7 +52,8 @@ ViewAxes viewAxes(SliceAxis axis) {
 template <typename GridT, typename SampleFn>
 Slice sample(const GridT& grid, SliceAxis axis, std::optional<double> atMm, SampleFn&& fn) {
     const openvdb::BBoxd box = displayBounds(grid);
-    if (box.empty()) throw InvalidInput(grid.getName(), "grid is empty: nothing to slice");
+    if (box.empty())
+        throw InvalidInput(Subject::object(grid.getName()), "grid is empty: nothing to slice");
     const ViewAxes v = viewAxes(axis);
     const auto vs = grid.voxelSize();
     Slice s;
@@ -60,10 +61,10 @@ Slice sample(const GridT& grid, SliceAxis axis, std::optional<double> atMm, Samp
     s.atMm = atMm ? *atMm : 0.5 * (box.min()[v.normal] + box.max()[v.normal]);
     if (s.atMm < box.min()[v.normal] || s.atMm > box.max()[v.normal]) {
         const char* names[] = {"x (left)", "y (posterior)", "z (superior)"};
-        throw InvalidInput(grid.getName(), "plane " + std::string(names[v.normal]) + " = " +
-                                               formatNumber(s.atMm) + " mm misses the grid (" +
-                                               formatNumber(box.min()[v.normal]) + " to " +
-                                               formatNumber(box.max()[v.normal]) + " mm)");
+        throw InvalidInput(Subject::object(grid.getName()),
+                           "plane " + std::string(names[v.normal]) + " = " + formatNumber(s.atMm) +
+                               " mm misses the grid (" + formatNumber(box.min()[v.normal]) +
+                               " to " + formatNumber(box.max()[v.normal]) + " mm)");
     }
     const double cExtent = box.max()[v.column] - box.min()[v.column];
     const double rExtent = box.max()[v.row] - box.min()[v.row];
@@ -135,7 +136,8 @@ SliceAxis parseSliceAxis(const std::string& name) {
     if (name == "axial") return SliceAxis::Axial;
     if (name == "coronal") return SliceAxis::Coronal;
     if (name == "sagittal") return SliceAxis::Sagittal;
-    throw InvalidInput("axis", "must be coronal, sagittal or axial, not '" + name + "'");
+    throw InvalidInput(Subject::parameter("axis"),
+                       "must be coronal, sagittal or axial, not '" + name + "'");
 }
 
 Slice sliceGrid(const openvdb::GridBase& grid, SliceAxis axis, std::optional<double> atMm,
@@ -165,7 +167,8 @@ Slice sliceGrid(const openvdb::GridBase& grid, SliceAxis axis, std::optional<dou
         }
         return s;
     }
-    throw InvalidInput(grid.getName(), "cannot slice a grid of type " + grid.valueType());
+    throw InvalidInput(Subject::object(grid.getName()),
+                       "cannot slice a grid of type " + grid.valueType());
 }
 
 Slice sliceFile(const std::string& path, SliceAxis axis, std::optional<double> atMm,
@@ -180,15 +183,16 @@ Slice sliceFile(const std::string& path, SliceAxis axis, std::optional<double> a
             return sliceGrid(*readIntensityImage(path), axis, atMm, tissues);
         }
     } catch (const InvalidInput& e) {
-        if (e.file() == path) throw;
-        throw InvalidInput(path, e.reason());
+        if (e.subject() == Subject::file(path)) throw;
+        throw InvalidInput(Subject::file(path), e.reason());
     }
-    throw IoError(path, "cannot slice this file type (use a .vdb or an image)");
+    throw IoError(Subject::file(path), "cannot slice this file type (use a .vdb or an image)");
 }
 
 void checkSlicePath(const std::string& path) {
     const std::string ext = extensionOf(path);
-    if (ext != ".png" && ext != ".exr") throw InvalidInput(path, "must end in .png or .exr");
+    if (ext != ".png" && ext != ".exr")
+        throw InvalidInput(Subject::file(path), "must end in .png or .exr");
 }
 
 void writeSlice(const std::string& path, const Slice& slice) {

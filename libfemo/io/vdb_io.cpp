@@ -40,7 +40,7 @@ void makeUuidDeterministic(const std::string& path, const std::string& target) {
     std::fstream file(path, std::ios::in | std::ios::out | std::ios::binary);
     std::string bytes((std::istreambuf_iterator<char>(file)), std::istreambuf_iterator<char>());
     if (bytes.size() < kUuidOffset + kUuidLength || bytes[kUuidOffset + 8] != '-') {
-        throw IoError(target, "unexpected VDB header layout");
+        throw IoError(Subject::file(target), "unexpected VDB header layout");
     }
     Fnv128 hash;
     hash.update(bytes.data(), kUuidOffset);
@@ -53,7 +53,7 @@ void makeUuidDeterministic(const std::string& path, const std::string& target) {
     file.clear();
     file.seekp(kUuidOffset);
     file.write(uuid, kUuidLength);
-    if (!file) throw IoError(target, "cannot finish the VDB header");
+    if (!file) throw IoError(Subject::file(target), "cannot finish the VDB header");
 }
 
 }  // namespace
@@ -61,9 +61,9 @@ void makeUuidDeterministic(const std::string& path, const std::string& target) {
 void writeVdb(const std::string& path, const openvdb::GridPtrVec& grids,
               const openvdb::MetaMap& fileMetadata) {
     initialize();
-    if (grids.empty()) throw InvalidInput(path, "nothing to write: no grids");
+    if (grids.empty()) throw InvalidInput(Subject::file(path), "nothing to write: no grids");
     for (const auto& g : grids) {
-        if (!g) throw InvalidInput(path, "null grid");
+        if (!g) throw InvalidInput(Subject::file(path), "null grid");
         if (!g->getMetadata<openvdb::StringMetadata>(meta::kUnits)) {
             g->insertMeta(meta::kUnits, openvdb::StringMetadata("mm"));
         }
@@ -79,7 +79,7 @@ void writeVdb(const std::string& path, const openvdb::GridPtrVec& grids,
         out.write(grids, meta);
         out.close();
     } catch (const openvdb::Exception& e) {
-        throw IoError(path, std::string("cannot write VDB: ") + e.what());
+        throw IoError(Subject::file(path), std::string("cannot write VDB: ") + e.what());
     }
     makeUuidDeterministic(file.path(), path);
     file.commit();
@@ -107,14 +107,15 @@ class VdbLayout {
         in_.read(magic, 8);
         pos_ = std::uint64_t(in_.gcount());
         if (!in_ || !(magic[0] == ' ' && magic[1] == 'B' && magic[2] == 'D' && magic[3] == 'V'))
-            throw IoError(path_, "not a VDB file");
+            throw IoError(Subject::file(path_), "not a VDB file");
         const std::uint32_t version = u32("file version");
         // 222 (OpenVDB 3.0, node mask compression) to 224, what OpenVDB 10 writes: older files
         // lay their headers out differently, newer ones are read by OpenVDB 10 with a warning
         // and whatever layout it assumes.
         if (version < 222 || version > 224)
-            throw IoError(path_, "VDB file format version " + std::to_string(version) +
-                                     " (femo reads 222-224: OpenVDB 3.0 to 10)");
+            throw IoError(Subject::file(path_), "VDB file format version " +
+                                                    std::to_string(version) +
+                                                    " (femo reads 222-224: OpenVDB 3.0 to 10)");
         u32("library major version");
         u32("library minor version");
         char hasOffsets = 0;
@@ -141,8 +142,8 @@ class VdbLayout {
             seekTo(descriptors[g].gridPos);
             gridData(descriptors[g], g);
             if (pos_ > descriptors[g].endPos)
-                throw IoError(path_, "unreadable VDB: grid " + std::to_string(g) +
-                                         "'s tree runs past its end offset");
+                throw IoError(Subject::file(path_), "unreadable VDB: grid " + std::to_string(g) +
+                                                        "'s tree runs past its end offset");
         }
     }
 
@@ -163,8 +164,9 @@ class VdbLayout {
         u64("block offset");
         d.endPos = u64("grid end offset");
         if (seeks && (d.gridPos > size_ || d.endPos > size_ || d.gridPos > d.endPos))
-            throw IoError(path_, "unreadable VDB (truncated?): grid " + std::to_string(g) +
-                                     " ends beyond the end of the file");
+            throw IoError(Subject::file(path_), "unreadable VDB (truncated?): grid " +
+                                                    std::to_string(g) +
+                                                    " ends beyond the end of the file");
         return d;
     }
     /// io::Archive::readGrid from the grid's start: compression flags, metadata, transform,
@@ -179,14 +181,17 @@ class VdbLayout {
     }
     std::uint64_t left() { return pos_ > size_ ? 0 : size_ - pos_; }
     [[noreturn]] void tooLong(const std::string& what, std::uint64_t n) {
-        throw IoError(path_, "unreadable VDB: " + what + " claims " + std::to_string(n) +
-                                 ", more than the file's remaining " + std::to_string(left()) +
-                                 " bytes hold");
+        throw IoError(Subject::file(path_), "unreadable VDB: " + what + " claims " +
+                                                std::to_string(n) +
+                                                ", more than the file's remaining " +
+                                                std::to_string(left()) + " bytes hold");
     }
     void read(void* to, std::size_t n, const std::string& what) {
         in_.read(static_cast<char*>(to), std::streamsize(n));
         pos_ += std::uint64_t(in_.gcount());
-        if (!in_) throw IoError(path_, "unreadable VDB (truncated?): the file ends in the " + what);
+        if (!in_)
+            throw IoError(Subject::file(path_),
+                          "unreadable VDB (truncated?): the file ends in the " + what);
     }
     std::uint32_t u32(const std::string& what) {
         std::uint32_t v = 0;
@@ -205,7 +210,8 @@ class VdbLayout {
         if (n <= (1u << 16)) {
             in_.ignore(std::streamsize(n));
             if (std::uint64_t(in_.gcount()) != n)
-                throw IoError(path_, "unreadable VDB (truncated?): the file ends in the " + what);
+                throw IoError(Subject::file(path_),
+                              "unreadable VDB (truncated?): the file ends in the " + what);
             pos_ += n;
         } else {
             seekTo(pos_ + n);
@@ -247,8 +253,9 @@ class VdbLayout {
             if (bytes > left()) tooLong(what + " compressed block", bytes);
             // OpenVDB reads the 16-byte blosc header of the block whatever its length.
             if (bytes < 16)
-                throw IoError(path_, "unreadable VDB: " + what + " holds a compressed block of " +
-                                         std::to_string(bytes) + " bytes, shorter than its header");
+                throw IoError(Subject::file(path_),
+                              "unreadable VDB: " + what + " holds a compressed block of " +
+                                  std::to_string(bytes) + " bytes, shorter than its header");
             char header[16] = {};
             read(header, 16, what + " blosc header");
             std::uint32_t uncompressed = 0;
@@ -285,9 +292,10 @@ class VdbLayout {
             {"Tree_mask_5_4_3", {1, 1, L::Mask}}};
         for (const auto& [name, t] : types)
             if (type == name) return t;
-        throw IoError(path_, what + " is of type '" + type +
-                                 "': femo reads grids of float, double, int32, int64, vec3 and "
-                                 "bool values and masks");
+        throw IoError(Subject::file(path_),
+                      what + " is of type '" + type +
+                          "': femo reads grids of float, double, int32, int64, vec3 and "
+                          "bool values and masks");
     }
     /// math/Maps.h, each map's read(): its fixed fields (Vec3d, Mat4d), and the frustum's
     /// bounding box, taper, depth and second map.
@@ -307,7 +315,8 @@ class VdbLayout {
             skip(48 + 16, what);  // BBoxd, taper, depth
             return transform(what, depth + 1);
         }
-        throw IoError(path_, "unreadable VDB: " + what + " is an unknown map '" + type + "'");
+        throw IoError(Subject::file(path_),
+                      "unreadable VDB: " + what + " is an unknown map '" + type + "'");
     }
     /// A node mask of @a Words 64-bit words, as util/NodeMask.h load() reads it.
     template <std::size_t Words>
@@ -347,7 +356,7 @@ class VdbLayout {
         std::int64_t stated = 0;
         read(&stated, 8, what);
         const auto wrong = [&](const std::string& why) {
-            throw IoError(path_, "unreadable VDB: " + what + ": " + why);
+            throw IoError(Subject::file(path_), "unreadable VDB: " + what + ": " + why);
         };
         if (stated <= 0) {
             if (stated < -std::int64_t(size_) || std::uint64_t(-stated) != bytes)
@@ -388,8 +397,9 @@ class VdbLayout {
             char active = 0;
             read(&active, 1, what + " tile");
             if (active != 0 && active != 1)  // read into a bool (RootNode::readTopology)
-                throw IoError(path_, "unreadable VDB: " + what + " has a tile whose active " +
-                                         "flag is neither 0 nor 1");
+                throw IoError(Subject::file(path_), "unreadable VDB: " + what +
+                                                        " has a tile whose active " +
+                                                        "flag is neither 0 nor 1");
         }
         // The parts' names, made once (the loops below run per node and per leaf).
         const std::string nodeMask = what + " node mask", node = what + " node",
@@ -439,19 +449,22 @@ class VdbLayout {
             const std::string entry = what + " '" + name + "'";
             if (name == "is_saved_as_half_float") {  // GridBase::saveFloatAsHalf()
                 if (type != "bool" || numBytes != 1)
-                    throw IoError(path_, "unreadable VDB: " + entry + " is not a bool");
+                    throw IoError(Subject::file(path_),
+                                  "unreadable VDB: " + entry + " is not a bool");
                 char flag = 0;
                 read(&flag, 1, entry);
                 if (flag != 0 && flag != 1)  // read into a bool
-                    throw IoError(path_, "unreadable VDB: " + entry + " is neither 0 nor 1");
+                    throw IoError(Subject::file(path_),
+                                  "unreadable VDB: " + entry + " is neither 0 nor 1");
                 half_ = flag == 1;
             } else if (type == "__delayedload") {
                 delayedLoad(numBytes, entry);
             } else if (const std::uint32_t fixed = fixedSize(type); fixed != 0) {
                 if (numBytes != fixed)
-                    throw IoError(path_, "unreadable VDB: " + entry + " of type " + type +
-                                             " states " + std::to_string(numBytes) +
-                                             " bytes, its type holds " + std::to_string(fixed));
+                    throw IoError(Subject::file(path_),
+                                  "unreadable VDB: " + entry + " of type " + type + " states " +
+                                      std::to_string(numBytes) + " bytes, its type holds " +
+                                      std::to_string(fixed));
                 skip(fixed, entry);
             } else {
                 skip(numBytes, entry);  // string or unknown type: the stated length is read
@@ -494,14 +507,16 @@ void requireSaneGrid(const std::string& path, const openvdb::GridBase& grid) {
     const openvdb::Vec3d size = grid.voxelSize();
     for (int a = 0; a < 3; ++a) {
         if (!std::isfinite(size[a]) || size[a] <= 0.0)
-            throw IoError(path, "grid '" + grid.getName() + "' has no finite, positive voxel size");
+            throw IoError(Subject::file(path),
+                          "grid '" + grid.getName() + "' has no finite, positive voxel size");
     }
     // Every later step asks for the affine form of the map, which OpenVDB refuses for a
     // determinant within 3e-9 of zero (math/Maps.h, AffineMap::updateAcceleration).
     try {
         (void)grid.transform().baseMap()->getAffineMap();
     } catch (const openvdb::ArithmeticError&) {
-        throw IoError(path, "grid '" + grid.getName() + "' has a nearly singular transform");
+        throw IoError(Subject::file(path),
+                      "grid '" + grid.getName() + "' has a nearly singular transform");
     }
     const openvdb::CoordBBox box = grid.evalActiveVoxelBoundingBox();
     if (box.empty()) return;
@@ -523,11 +538,12 @@ openvdb::GridBase::Ptr readVdbGrid(const std::string& path, const std::string& n
             chosen = file.hasGrid("labels") ? "labels" : "";
             if (chosen.empty()) {
                 auto it = file.beginName();
-                if (it == file.endName()) throw IoError(path, "no grids in the file");
+                if (it == file.endName())
+                    throw IoError(Subject::file(path), "no grids in the file");
                 chosen = *it;
             }
         } else if (!file.hasGrid(chosen)) {
-            throw InvalidInput(path, "no grid named '" + chosen + "'");
+            throw InvalidInput(Subject::file(path), "no grid named '" + chosen + "'");
         }
         auto grid = file.readGrid(chosen);
         file.close();
@@ -536,7 +552,7 @@ openvdb::GridBase::Ptr readVdbGrid(const std::string& path, const std::string& n
     } catch (const femo::Error&) {
         throw;
     } catch (const std::exception& e) {  // OpenVDB's own, and a length it trusted (bad_alloc)
-        throw IoError(path, std::string("unreadable VDB (truncated?): ") + e.what());
+        throw IoError(Subject::file(path), std::string("unreadable VDB (truncated?): ") + e.what());
     }
 }
 
@@ -559,7 +575,7 @@ openvdb::GridPtrVec readVdb(const std::string& path, openvdb::MetaMap* fileMetad
     } catch (const femo::Error&) {
         throw;
     } catch (const std::exception& e) {  // OpenVDB's own, and a length it trusted (bad_alloc)
-        throw IoError(path, std::string("unreadable VDB (truncated?): ") + e.what());
+        throw IoError(Subject::file(path), std::string("unreadable VDB (truncated?): ") + e.what());
     }
 }
 

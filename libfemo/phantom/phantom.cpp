@@ -18,14 +18,16 @@ using namespace femo::shape;
 Modality parseModality(const std::string& s) {
     if (s == "mri") return Modality::Mri;
     if (s == "us") return Modality::Us;
-    throw InvalidInput("modality", "unknown modality '" + s + "' (expected mri or us)");
+    throw InvalidInput(Subject::parameter("modality"),
+                       "unknown modality '" + s + "' (expected mri or us)");
 }
 Presentation parsePresentation(const std::string& s) {
     if (s == "cephalic") return Presentation::Cephalic;
     if (s == "breech") return Presentation::Breech;
     if (s == "transverse") return Presentation::Transverse;
-    throw InvalidInput("presentation", "unknown presentation '" + s +
-                                           "' (expected cephalic, breech or transverse)");
+    throw InvalidInput(
+        Subject::parameter("presentation"),
+        "unknown presentation '" + s + "' (expected cephalic, breech or transverse)");
 }
 PlacentaSite parsePlacentaSite(const std::string& s) {
     if (s == "anterior") return PlacentaSite::Anterior;
@@ -33,13 +35,14 @@ PlacentaSite parsePlacentaSite(const std::string& s) {
     if (s == "fundal") return PlacentaSite::Fundal;
     if (s == "left") return PlacentaSite::Left;
     if (s == "right") return PlacentaSite::Right;
-    throw InvalidInput("placenta", "unknown placenta site '" + s +
-                                       "' (expected anterior, posterior, fundal, left or right)");
+    throw InvalidInput(
+        Subject::parameter("placenta"),
+        "unknown placenta site '" + s + "' (expected anterior, posterior, fundal, left or right)");
 }
 BladderState parseBladderState(const std::string& s) {
     if (s == "empty") return BladderState::Empty;
     if (s == "full") return BladderState::Full;
-    throw InvalidInput("maternalBladder",
+    throw InvalidInput(Subject::parameter("maternalBladder"),
                        "unknown bladder state '" + s + "' (expected empty or full)");
 }
 std::string toString(Modality m) {
@@ -98,47 +101,56 @@ using nlohmann::json;
 
 /// @throw femo::InvalidInput naming the PhantomOptions field that is out of range
 void validate(const PhantomOptions& o) {
-    if (!std::isfinite(o.gaWeeks)) throw InvalidInput("gaWeeks", "gestational age is not a number");
+    if (!std::isfinite(o.gaWeeks))
+        throw InvalidInput(Subject::parameter("gaWeeks"), "gestational age is not a number");
     if (o.modality == Modality::Mri && (o.gaWeeks < 24.0 || o.gaWeeks > 40.0)) {
-        throw InvalidInput("gaWeeks", "gestational age " + formatNumber(o.gaWeeks) +
-                                          " weeks is outside the MRI range 24-40 weeks");
+        throw InvalidInput(Subject::parameter("gaWeeks"),
+                           "gestational age " + formatNumber(o.gaWeeks) +
+                               " weeks is outside the MRI range 24-40 weeks");
     }
     if (o.modality == Modality::Us && (o.gaWeeks < 6.0 || o.gaWeeks > 13.0)) {
-        throw InvalidInput("gaWeeks", "gestational age " + formatNumber(o.gaWeeks) +
-                                          " weeks is outside the ultrasound range 6-13 weeks");
+        throw InvalidInput(Subject::parameter("gaWeeks"),
+                           "gestational age " + formatNumber(o.gaWeeks) +
+                               " weeks is outside the ultrasound range 6-13 weeks");
     }
     if (!(o.variation >= 0.0 && o.variation <= 2.0)) {
-        throw InvalidInput("variation", "must be between 0 and 2 (chart z-score SD)");
+        throw InvalidInput(Subject::parameter("variation"),
+                           "must be between 0 and 2 (chart z-score SD)");
     }
     for (int k = 0; k < 3; ++k) {
         if (o.spacingMm[k] < 0.0 || (o.spacingMm[k] > 0.0 && o.spacingMm[k] < 0.05) ||
             o.spacingMm[k] > 20.0) {
-            throw InvalidInput("spacingMm",
+            throw InvalidInput(Subject::parameter("spacingMm"),
                                "spacing must be 0 (default) or between 0.05 and 20 mm");
         }
     }
     if (std::abs(o.obliqueXDeg) > 60.0)
-        throw InvalidInput("obliqueXDeg", "oblique angles must be within +/-60 degrees");
+        throw InvalidInput(Subject::parameter("obliqueXDeg"),
+                           "oblique angles must be within +/-60 degrees");
     if (std::abs(o.obliqueYDeg) > 60.0)
-        throw InvalidInput("obliqueYDeg", "oblique angles must be within +/-60 degrees");
+        throw InvalidInput(Subject::parameter("obliqueYDeg"),
+                           "oblique angles must be within +/-60 degrees");
     if (!(o.truthVoxelMm >= 0.05 && o.truthVoxelMm <= 5.0) || o.truthMaxVoxelMm < o.truthVoxelMm) {
-        throw InvalidInput("truthVoxelMm",
+        throw InvalidInput(Subject::parameter("truthVoxelMm"),
                            "truth voxel must be 0.05-5 mm and not above the maximum");
     }
     if (o.truthHalfWidthVoxels < 3.0f)
-        throw InvalidInput("truthHalfWidthVoxels", "narrow band must be >= 3 voxels");
+        throw InvalidInput(Subject::parameter("truthHalfWidthVoxels"),
+                           "narrow band must be >= 3 voxels");
     if (o.fovMarginMm < 0.0 || o.fovMarginMm > 200.0)
-        throw InvalidInput("fovMarginMm", "must be 0-200 mm");
+        throw InvalidInput(Subject::parameter("fovMarginMm"), "must be 0-200 mm");
     const auto& r = o.realism;
     if (!(r.boundaryNoise >= 0.0 && r.boundaryNoise <= 1.0)) {
-        throw InvalidInput("realism.boundaryNoise", "boundary noise is a probability (0-1)");
+        throw InvalidInput(Subject::parameter("realism.boundaryNoise"),
+                           "boundary noise is a probability (0-1)");
     }
     if (r.islands < 0 || r.islands > 10000)
-        throw InvalidInput("realism.islands", "the count must be 0-10000");
+        throw InvalidInput(Subject::parameter("realism.islands"), "the count must be 0-10000");
     if (r.holes < 0 || r.holes > 10000)
-        throw InvalidInput("realism.holes", "the count must be 0-10000");
+        throw InvalidInput(Subject::parameter("realism.holes"), "the count must be 0-10000");
     if (r.missingSlab < 0 || r.missingSlab > 1000)
-        throw InvalidInput("realism.missingSlab", "the slab must be 0-1000 slices");
+        throw InvalidInput(Subject::parameter("realism.missingSlab"),
+                           "the slab must be 0-1000 slices");
 }
 
 /// The report's "parameters": the options as given.
@@ -204,7 +216,7 @@ Phantom buildPhantom(const PhantomOptions& o, const TissueTable& table) {
         for (const char* n : io::kMaternalLandmarks) {
             const Vec3d& p = ph.landmarks.at(n);
             if (ph.fieldOfView->distance(p) > 0.0)
-                throw SolverError("phantom", std::string(n) + " outside the FOV");
+                throw SolverError(Subject::object("phantom"), std::string(n) + " outside the FOV");
         }
     }
     ph.report = rep;

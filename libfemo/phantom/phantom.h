@@ -108,7 +108,7 @@ struct Phantom {
 };
 
 /// @brief Build the phantom's geometry from the growth charts.
-/// @throw femo::InvalidInput naming the PhantomOptions field (file() is e.g. "gaWeeks",
+/// @throw femo::InvalidInput naming the PhantomOptions field (a Subject::parameter, e.g. "gaWeeks",
 /// "realism.boundaryNoise") if the GA is outside the modality's range (MRI 24-40, US 6-13
 /// weeks) or an option is out of range; naming the table if it lacks one of the phantom's ids
 /// (core/tissue.h's femo::tissue constants).

@@ -90,7 +90,9 @@ Mat3d presentationRotation(Presentation p) {
 
 void addTissue(Phantom& ph, const TissueTable& table, int id, ShapePtr shape) {
     const Tissue* t = table.byId(id);
-    if (!t) throw InvalidInput(table.source(), "tissue table lacks id " + std::to_string(id));
+    if (!t)
+        throw InvalidInput(Subject::file(table.source()),
+                           "tissue table lacks id " + std::to_string(id));
     ph.tissues.push_back({id, t->name, t->priority, std::move(shape)});
 }
 

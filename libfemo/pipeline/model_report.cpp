@@ -6,6 +6,7 @@
 
 #include "libfemo/core/error.h"
 #include "libfemo/core/labels.h"
+#include "libfemo/core/level_set_check.h"
 #include "libfemo/core/mesh.h"
 #include "libfemo/core/mesh_quality.h"
 #include "libfemo/core/metadata.h"
@@ -88,7 +89,8 @@ nlohmann::json assembleModel(const ModelInputs& in, const std::string& dir,
             else
                 fractions.push_back(g);
         }
-        if (!labels) throw InvalidInput(in.raster, "no Int32Grid named 'labels' in the file");
+        if (!labels)
+            throw InvalidInput(Subject::file(in.raster), "no Int32Grid named 'labels' in the file");
     }
     if (interrupter) interrupter->wasInterrupted(10);
 
@@ -143,7 +145,7 @@ nlohmann::json assembleModel(const ModelInputs& in, const std::string& dir,
         fs::remove(target + ".tmp", ec);
         fs::copy_file(f, target + ".tmp", fs::copy_options::overwrite_existing, ec);
         if (!ec) fs::rename(target + ".tmp", target, ec);
-        if (ec) throw IoError(target, "cannot copy the export: " + ec.message());
+        if (ec) throw IoError(Subject::file(target), "cannot copy the export: " + ec.message());
         files.push_back(name);
     }
     if (interrupter) interrupter->wasInterrupted(40);
@@ -193,7 +195,7 @@ nlohmann::json assembleModel(const ModelInputs& in, const std::string& dir,
         for (const auto& g : grids) {
             const int id = tissueIdOf(*g);
             const auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
-            if (!f || f->getGridClass() != openvdb::GRID_LEVEL_SET) continue;
+            if (!f || !isLevelSet(*f)) continue;
             const bool body =
                 id == tissue::kFetalBody || id == tissue::kFetalBody + tissue::kSecondFetusOffset;
             const bool brain =

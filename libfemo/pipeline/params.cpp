@@ -29,7 +29,7 @@ std::string typeName(const nlohmann::json& v) {
 
 [[noreturn]] void wrongType(const std::string& where, const std::string& key, const char* wanted,
                             const nlohmann::json& v) {
-    throw InvalidInput(where,
+    throw InvalidInput(Subject::file(where),
                        key + ": expected " + wanted + ", got " + typeName(v) + " " + v.dump());
 }
 
@@ -48,7 +48,7 @@ Int integer(const std::string& where, const std::string& key, const nlohmann::js
     const double x = v.get<double>();
     if (x < double(std::numeric_limits<Int>::lowest()) ||
         x > double(std::numeric_limits<Int>::max()))
-        throw InvalidInput(where, key + ": " + v.dump() + " is out of range");
+        throw InvalidInput(Subject::file(where), key + ": " + v.dump() + " is out of range");
     if (v.is_number_unsigned()) return Int(v.get<std::uint64_t>());
     if (v.is_number_integer()) return Int(v.get<std::int64_t>());
     return Int(x);
@@ -91,7 +91,8 @@ void assign(const Param& p, const nlohmann::json& v, const std::string& where) {
 void applyJson(const std::vector<Param>& params, const nlohmann::json& values,
                const std::string& where, const std::vector<std::string>& reserved) {
     if (!values.is_object())
-        throw InvalidInput(where, "expected an object of options, got " + typeName(values));
+        throw InvalidInput(Subject::file(where),
+                           "expected an object of options, got " + typeName(values));
     for (const auto& item : values.items()) {
         // Named copies, not a structured binding: clang 14 (the sanitizer builds) cannot capture
         // a binding in the lambda below.
@@ -104,7 +105,8 @@ void applyJson(const std::vector<Param>& params, const nlohmann::json& values,
             std::string known;
             for (const auto& x : params)
                 if (!x.isOutput) known += (known.empty() ? "" : ", ") + x.key;
-            throw InvalidInput(where, "unknown key '" + key + "' (keys: " + known + ")");
+            throw InvalidInput(Subject::file(where),
+                               "unknown key '" + key + "' (keys: " + known + ")");
         }
         assign(*p, v, where);
     }

@@ -155,7 +155,7 @@ std::string contentHash(const std::string& path) {
     for (const auto& f : files) {
         h.update(fs::relative(f, path).generic_string());
         std::ifstream in(f, std::ios::binary);
-        if (!in) throw IoError(f.string(), "cannot read it");
+        if (!in) throw IoError(Subject::file(f.string()), "cannot read it");
         while (in.read(buffer.data(), std::streamsize(buffer.size())) || in.gcount() > 0)
             h.update(buffer.data(), std::size_t(in.gcount()));
     }
@@ -179,7 +179,8 @@ void resolveInputs(const Step& step, nlohmann::json& options, const fs::path& ba
         path = path.lexically_normal();
         std::error_code ec;
         if (!fs::exists(path, ec))
-            throw InvalidInput(at, p.key + ": input file " + path.string() + " does not exist");
+            throw InvalidInput(Subject::file(at),
+                               p.key + ": input file " + path.string() + " does not exist");
         options[p.key] = path.string();
     }
 }
@@ -188,7 +189,7 @@ void resolveInputs(const Step& step, nlohmann::json& options, const fs::path& ba
 
 namespace {
 Pipeline pipelineFromJson(const nlohmann::json& j, const std::string& path) {
-    if (!j.is_object()) throw InvalidInput(path, "a pipeline is a JSON object");
+    if (!j.is_object()) throw InvalidInput(Subject::file(path), "a pipeline is a JSON object");
     io::requireKnownKeys(j, {"femo_pipeline", "name", "description", "inputs", "body", "steps"},
                          path, "");
     Pipeline p;
@@ -196,55 +197,61 @@ Pipeline pipelineFromJson(const nlohmann::json& j, const std::string& path) {
     const fs::path base = fs::absolute(path).parent_path();
     auto text = [&](const char* key) {
         if (!j.contains(key)) return std::string();
-        if (!j[key].is_string()) throw InvalidInput(path, std::string(key) + ": expected a string");
+        if (!j[key].is_string())
+            throw InvalidInput(Subject::file(path), std::string(key) + ": expected a string");
         return j[key].get<std::string>();
     };
     p.name = text("name");
     p.description = text("description");
     if (j.contains("femo_pipeline") && j["femo_pipeline"] != 1)
-        throw InvalidInput(path, "femo_pipeline: this femo reads version 1");
+        throw InvalidInput(Subject::file(path), "femo_pipeline: this femo reads version 1");
 
     // The inputs: phantom parameters, or a segmentation with its landmarks.
     if (!j.contains("inputs") || !j["inputs"].is_object())
-        throw InvalidInput(path,
+        throw InvalidInput(Subject::file(path),
                            "inputs: give {\"phantom\": {...}} or {\"labels\": FILE, "
                            "\"landmarks\": FILE}");
     const nlohmann::json& in = j["inputs"];
     io::requireKnownKeys(in, {"phantom", "labels", "landmarks"}, path, "inputs");
     if (in.contains("phantom") == in.contains("labels"))
-        throw InvalidInput(path, "inputs: give a phantom or a label map (labels), one of them");
+        throw InvalidInput(Subject::file(path),
+                           "inputs: give a phantom or a label map (labels), one of them");
     if (in.contains("phantom")) {
         if (in.contains("landmarks"))
-            throw InvalidInput(path, "inputs: landmarks come with a label map, not a phantom");
+            throw InvalidInput(Subject::file(path),
+                               "inputs: landmarks come with a label map, not a phantom");
         p.steps.push_back({"phantom", in["phantom"], "inputs.phantom"});
     } else {
         nlohmann::json files = in;
         for (const char* k : {"labels", "landmarks"}) {
             if (!files.contains(k) || !files[k].is_string())
-                throw InvalidInput(path, std::string("inputs: ") + k + ": expected a file name");
+                throw InvalidInput(Subject::file(path),
+                                   std::string("inputs: ") + k + ": expected a file name");
             fs::path f(files[k].get<std::string>());
             if (f.is_relative()) f = base / f;
             f = f.lexically_normal();
             std::error_code ec;
             if (!fs::exists(f, ec))
-                throw InvalidInput(path, std::string("inputs: ") + k + ": input file " +
-                                             f.string() + " does not exist");
+                throw InvalidInput(
+                    Subject::file(path),
+                    std::string("inputs: ") + k + ": input file " + f.string() + " does not exist");
             (std::string(k) == "labels" ? p.labels : p.landmarks) = f.string();
         }
     }
     p.steps.push_back({"body", j.value("body", nlohmann::json::object()), "body"});
     if (!j.contains("steps") || !j["steps"].is_array())
-        throw InvalidInput(path, "steps: expected an array of steps");
+        throw InvalidInput(Subject::file(path), "steps: expected an array of steps");
     for (std::size_t i = 0; i < j["steps"].size(); ++i) {
         const nlohmann::json& s = j["steps"][i];
         const std::string at = "steps[" + std::to_string(i) + "]";
         if (!s.is_object() || !s.contains("step") || !s["step"].is_string())
-            throw InvalidInput(path, at + ": each step is an object with \"step\": NAME");
+            throw InvalidInput(Subject::file(path),
+                               at + ": each step is an object with \"step\": NAME");
         const std::string name = s["step"].get<std::string>();
         if (name == "phantom" || name == "body")
-            throw InvalidInput(path, at + ": " + name + " is given under " +
-                                         (name == "phantom" ? "inputs" : "body") +
-                                         ", not as a step");
+            throw InvalidInput(Subject::file(path), at + ": " + name + " is given under " +
+                                                        (name == "phantom" ? "inputs" : "body") +
+                                                        ", not as a step");
         p.steps.push_back({name, s, at + " (" + name + ")"});
     }
 
@@ -260,16 +267,17 @@ Pipeline pipelineFromJson(const nlohmann::json& j, const std::string& path) {
         try {
             step = makeStep(spec.name);
         } catch (const InvalidInput& e) {
-            throw InvalidInput(at, e.reason());
+            throw InvalidInput(Subject::file(at), e.reason());
         }
         const std::string out = step->outputParam().key;
         if (spec.options.contains(out))
-            throw InvalidInput(at, out + ": set by femo run (DIR/steps/NN-" + spec.name + ")");
+            throw InvalidInput(Subject::file(at),
+                               out + ": set by femo run (DIR/steps/NN-" + spec.name + ")");
         spec.options.erase("step");
         resolveInputs(*step, spec.options, base, at);
         applyJson(step->params(), spec.options, at);
         const std::string lacks = wire(*step, state);
-        if (!lacks.empty()) throw InvalidInput(at, "needs " + lacks);
+        if (!lacks.empty()) throw InvalidInput(Subject::file(at), "needs " + lacks);
         advance(state, *step, "<" + spec.name + ">", {{"files", nlohmann::json::array()}});
     }
     return p;
@@ -377,15 +385,17 @@ void removeFailedStep(const std::string& dir, const fs::path& created) {
     } catch (const Interrupted& e) {
         throw Interrupted(label, e.what());
     } catch (const InvalidInput& e) {
-        const Param* p = findParam(step.params(), e.file());
-        if (p) throw InvalidInput(label, p->key + ": " + e.reason());
-        throw InvalidInput(label, e.what());
+        // A parameter is named by the step's key, as the pipeline file spells it.
+        const Param* p =
+            e.subject().isParameter() ? findParam(step.params(), e.subject().name) : nullptr;
+        if (p) throw InvalidInput(Subject::file(label), p->key + ": " + e.reason());
+        throw InvalidInput(Subject::file(label), e.what());
     } catch (const SolverError& e) {
-        throw SolverError(label, e.what());
+        throw SolverError(Subject::file(label), e.what());
     } catch (const IoError& e) {
-        throw IoError(label, e.what());
+        throw IoError(Subject::file(label), e.what());
     } catch (const Error& e) {
-        throw Error(label, e.what());
+        throw Error(Subject::file(label), e.what());
     }
 }
 
@@ -394,7 +404,8 @@ void removeFailedStep(const std::string& dir, const fs::path& created) {
 RunResult runPipeline(const Pipeline& pipeline, const RunOptions& options,
                       const StepContext& context) {
     const auto t0 = std::chrono::steady_clock::now();
-    if (options.out.empty()) throw ParameterError("out", "an output folder is required");
+    if (options.out.empty())
+        throw ParameterError(Subject::parameter("out"), "an output folder is required");
     const std::string out = fs::absolute(options.out).lexically_normal().string();
     io::requireWritableOutput(options.out, true);
     // The highest folder of DIR/steps that does not exist yet: a failed run removes the folders
@@ -413,12 +424,14 @@ RunResult runPipeline(const Pipeline& pipeline, const RunOptions& options,
             if (options.only == label || options.only == pipeline.steps[i].name) {
                 if (only != pipeline.steps.size())
                     throw ParameterError(
-                        "only", "'" + options.only + "' names several steps: give NN-name");
+                        Subject::parameter("only"),
+                        "'" + options.only + "' names several steps: give NN-name");
                 only = i;
             }
         }
         if (only == pipeline.steps.size())
-            throw ParameterError("only", "the pipeline has no step '" + options.only + "'");
+            throw ParameterError(Subject::parameter("only"),
+                                 "the pipeline has no step '" + options.only + "'");
     }
 
     RunResult result;
@@ -443,9 +456,9 @@ RunResult runPipeline(const Pipeline& pipeline, const RunOptions& options,
         const bool forced = options.force && (options.only.empty() || i == only);
         std::optional<nlohmann::json> done = forced ? std::nullopt : validRecord(dir, key);
         if (!done && !options.only.empty() && i < only)
-            throw InvalidInput(out, "steps/" + folder +
-                                        " is not done or is out of date: run "
-                                        "the pipeline without --only first");
+            throw InvalidInput(Subject::file(out), "steps/" + folder +
+                                                       " is not done or is out of date: run "
+                                                       "the pipeline without --only first");
         if (done) {
             rec.cached = true;
             rec.seconds = done->value("seconds", 0.0);

@@ -13,7 +13,7 @@ namespace femo::pipeline {
 const Param& Step::outputParam() const {
     for (const auto& p : params_)
         if (p.isOutput) return p;
-    throw InvalidInput(name(), "the step names no output");  // a programming error
+    throw InvalidInput(Subject::object(name()), "the step names no output");  // a programming error
 }
 
 const std::vector<std::string>& stepNames() {
@@ -34,7 +34,8 @@ std::unique_ptr<Step> makeStep(const std::string& name) {
     if (f == factories.end()) {
         std::string known;
         for (const auto& n : stepNames()) known += (known.empty() ? "" : ", ") + n;
-        throw InvalidInput("step", "femo has no step '" + name + "' (steps: " + known + ")");
+        throw InvalidInput(Subject::parameter("step"),
+                           "femo has no step '" + name + "' (steps: " + known + ")");
     }
     return f->second();
 }

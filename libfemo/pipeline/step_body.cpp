@@ -41,12 +41,14 @@ class BodyStep final : public Step {
     }
 
     StepOutcome run(const StepContext& ctx) override {
-        if (out_.empty()) throw ParameterError("out", "an output folder is required");
+        if (out_.empty())
+            throw ParameterError(Subject::parameter("out"), "an output folder is required");
         body::BodyOptions o = o_;
         body::Envelope e;
         if (!from_.empty()) {
             if (landmarks_.empty())
-                throw ParameterError("landmarks", "a body mesh (from) needs its landmarks JSON");
+                throw ParameterError(Subject::parameter("landmarks"),
+                                     "a body mesh (from) needs its landmarks JSON");
             const io::Frame frame = io::Frame::parse(frame_.empty() ? "lps" : frame_);
             e = body::meshEnvelope(from_, frame, landmarks_, o.voxelMm);
         } else {

@@ -20,7 +20,7 @@ auto asParameter(Check&& check) {
     } catch (const ParameterError&) {
         throw;
     } catch (const InvalidInput& e) {
-        throw ParameterError(e.file(), e.reason());
+        throw ParameterError(e.subject(), e.reason());
     }
 }
 
@@ -58,7 +58,7 @@ class ExportStep final : public Step {
         else if (dtype_ == "uint16")
             options.rawType = io::RawType::UInt16;
         else if (dtype_ != "auto")
-            throw ParameterError("dtype", "must be auto, uint8 or uint16");
+            throw ParameterError(Subject::parameter("dtype"), "must be auto, uint8 or uint16");
         if (!debye_.empty()) {
             const auto colon = debye_.find(':');
             try {
@@ -66,26 +66,30 @@ class ExportStep final : public Step {
                 options.debyeBand.minHz = std::stod(debye_.substr(0, colon));
                 options.debyeBand.maxHz = std::stod(debye_.substr(colon + 1));
             } catch (const std::exception&) {
-                throw ParameterError("debye", "must be MIN:MAX in Hz, e.g. 100e6:6e9");
+                throw ParameterError(Subject::parameter("debye"),
+                                     "must be MIN:MAX in Hz, e.g. 100e6:6e9");
             }
             options.debye = true;
         }
         if (io::formatNeedsFrequency(options.format) && !(frequency_ > 0.0))
-            throw ParameterError("frequency", "is required for the format " + format_);
+            throw ParameterError(Subject::parameter("frequency"),
+                                 "is required for the format " + format_);
         if (options.debye && options.format != io::ExportFormat::Gprmax)
-            throw ParameterError("debye", "Debye dispersion is only written for the gprmax format");
+            throw ParameterError(Subject::parameter("debye"),
+                                 "Debye dispersion is only written for the gprmax format");
         std::vector<std::string> outputs =
             asParameter([&] { return io::exportPaths(out_, options.format); });
         if (!report_.empty()) outputs.push_back(report_);
         std::error_code ec;
         for (const auto& path : outputs) {
             if (!force_ && std::filesystem::exists(path, ec))
-                throw InvalidInput(path, "exists (use --force to overwrite)");
+                throw InvalidInput(Subject::file(path), "exists (use --force to overwrite)");
         }
         io::requireFile(labels_);
         const auto grids = io::readVdb(labels_);
         auto labels = io::findGrid<openvdb::Int32Grid>(grids, "labels");
-        if (!labels) throw InvalidInput(labels_, "no Int32Grid named 'labels' in the file");
+        if (!labels)
+            throw InvalidInput(Subject::file(labels_), "no Int32Grid named 'labels' in the file");
 
         const io::ExportResult r = io::exportLabels(*labels, out_, options, ctx.progress);
         nlohmann::json report = r.report;

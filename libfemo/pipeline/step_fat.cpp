@@ -6,6 +6,7 @@
 #include <chrono>
 #include <filesystem>
 
+#include "libfemo/core/level_set_check.h"
 #include "libfemo/core/metadata.h"
 #include "libfemo/core/process.h"
 #include "libfemo/core/tissue.h"
@@ -57,7 +58,8 @@ class FatStep final : public Step {
     StepOutcome run(const StepContext& ctx) override {
         const auto t0 = std::chrono::steady_clock::now();
         if (preset_.empty() == strokes_.empty())
-            throw ParameterError("preset", "give a preset or a stroke file (one of them)");
+            throw ParameterError(Subject::parameter("preset"),
+                                 "give a preset or a stroke file (one of them)");
         fat::FatOptions o = options_;
         if (thickness_) o.baseThicknessMm = *thickness_;
         o.posture = fat::postureFromName(posture_);
@@ -83,19 +85,20 @@ class FatStep final : public Step {
         openvdb::FloatGrid::Ptr body;
         for (const auto& g : grids)
             if (auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
-                f && f->getGridClass() == openvdb::GRID_LEVEL_SET &&
+                f && isLevelSet(*f) &&
                 tissueIdOf(*f, f->getName() == "body" ? tissue::kMaternalBody : -1) ==
                     tissue::kMaternalBody)
                 body = f;
         if (!body)
-            throw InvalidInput(model,
+            throw InvalidInput(Subject::file(model),
                                "no body level set (tissue 1) in the model: give the "
                                "model.vdb of femo insert");
         io::Landmarks lm = landmarks_.empty() ? io::modelLandmarks(fileMeta, model)
                                               : io::readLandmarks(landmarks_);
         if (lm.points.empty() && !folderLandmarks.empty()) lm = io::readLandmarks(folderLandmarks);
         if (lm.points.empty())
-            throw InvalidInput(model, "the model carries no maternal landmarks: give landmarks");
+            throw InvalidInput(Subject::file(model),
+                               "the model carries no maternal landmarks: give landmarks");
 
         auto* intr = ctx.bar();
         if (intr) intr->start("fat: sculpt, stuff, settle and skin the fat layer");

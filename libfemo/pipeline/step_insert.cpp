@@ -9,6 +9,7 @@
 
 #include "libfemo/body/body_mesh.h"
 #include "libfemo/body/insertion.h"
+#include "libfemo/core/level_set_check.h"
 #include "libfemo/core/metadata.h"
 #include "libfemo/core/process.h"
 #include "libfemo/core/transform.h"
@@ -119,14 +120,15 @@ class InsertStep final : public Step {
 
     StepOutcome run(const StepContext& ctx) override {
         const auto t0 = std::chrono::steady_clock::now();
-        if (out_.empty()) throw ParameterError("out", "an output folder is required");
+        if (out_.empty())
+            throw ParameterError(Subject::parameter("out"), "an output folder is required");
         body::InsertOptions o = options_;
         if (method_ == "method") {
             o.registration.method = body::RegistrationMethod::Method;
         } else if (method_ == "least-squares") {
             o.registration.method = body::RegistrationMethod::LeastSquares;
         } else {
-            throw ParameterError("method",
+            throw ParameterError(Subject::parameter("method"),
                                  "must be method or least-squares, not '" + method_ + "'");
         }
         if (solver_ == "multigrid") {
@@ -141,7 +143,7 @@ class InsertStep final : public Step {
             o.linearSolver = sim::LinearSolverKind::ConjugateGradient;
         } else {
             throw ParameterError(
-                "solver",
+                Subject::parameter("solver"),
                 "must be multigrid, cholmod-cg, cholmod, ldlt or cg, not '" + solver_ + "'");
         }
         // The body: a `femo body` folder or a mesh with its frame and landmarks.
@@ -150,7 +152,8 @@ class InsertStep final : public Step {
             meshPath = body_ + "/body.ply";
             if (lmPath.empty()) lmPath = body_ + "/landmarks.json";
         } else if (lmPath.empty()) {
-            throw ParameterError("landmarks", "a body mesh needs its landmarks JSON");
+            throw ParameterError(Subject::parameter("landmarks"),
+                                 "a body mesh needs its landmarks JSON");
         }
         io::requireFile(meshPath);
         io::requireFile(lmPath);
@@ -160,8 +163,7 @@ class InsertStep final : public Step {
         const std::string vdbPath = body_ + "/body.vdb";
         if (std::filesystem::is_directory(body_) && std::filesystem::exists(vdbPath)) {
             for (const auto& g : io::readVdb(vdbPath))
-                if (auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
-                    f && f->getGridClass() == openvdb::GRID_LEVEL_SET)
+                if (auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g); f && isLevelSet(*f))
                     o.bodyLevelSet = f;
         }
         const openvdb::GridPtrVec ufu = io::readVdb(ufu_);
@@ -196,10 +198,11 @@ class InsertStep final : public Step {
         if (!r.converged) {
             const std::string dir = out_ + "/unconverged";
             writeOutputs(dir, r, b.landmarks, report);
-            throw SolverError(ufu_, "the abdomen enlargement did not converge in " +
-                                        std::to_string(o.maxSteps) +
-                                        " iterations (Y = " + report["final_y_mm3"].dump() +
-                                        " mm^3); the last state is in " + dir);
+            throw SolverError(Subject::file(ufu_),
+                              "the abdomen enlargement did not converge in " +
+                                  std::to_string(o.maxSteps) +
+                                  " iterations (Y = " + report["final_y_mm3"].dump() +
+                                  " mm^3); the last state is in " + dir);
         }
         writeOutputs(out_, r, b.landmarks, report);
         return {report, formatted("femo insert: %zu iterations, Y %.3g mm^3, least wall margin "

@@ -48,7 +48,8 @@ LabelRequest parseIds(const std::string& s) {
                 for (int i = a; i <= b; ++i) r.ranged.push_back(i);
             }
         } catch (const std::exception&) {
-            throw ParameterError("labels", "bad label list '" + s + "' (e.g. 20,21 or 20-28)");
+            throw ParameterError(Subject::parameter("labels"),
+                                 "bad label list '" + s + "' (e.g. 20,21 or 20-28)");
         }
     }
     return r;
@@ -62,11 +63,12 @@ openvdb::Int32Grid::Ptr readLabels(const std::string& path) {
             for (const auto& x : grids)
                 if ((g = openvdb::gridPtrCast<openvdb::Int32Grid>(x))) break;
         }
-        if (!g) throw IoError(path, "no Int32 label grid in the file");
+        if (!g) throw IoError(Subject::file(path), "no Int32 label grid in the file");
         return g;
     }
     if (!io::isImagePath(path))
-        throw IoError(path, "not a label image (.nii, .nii.gz, .nrrd, .mha, .mhd) or .vdb");
+        throw IoError(Subject::file(path),
+                      "not a label image (.nii, .nii.gz, .nrrd, .mha, .mhd) or .vdb");
     return io::readLabelImage(path);
 }
 
@@ -119,7 +121,7 @@ class MeshStep final : public Step {
         } else if (method_ == "naive") {
             o.method = surface::Method::Naive;
         } else {
-            throw ParameterError("method",
+            throw ParameterError(Subject::parameter("method"),
                                  "unknown method '" + method_ + "' (pss, hermite, poisson, naive)");
         }
         o.voxelMm = float(voxel_);
@@ -157,14 +159,16 @@ class MeshStep final : public Step {
                     skipped.push_back({id, "absent (in a range)"});
                 }
             }
-            if (ids.empty()) throw InvalidInput(input_, "no label of '" + labels_ + "' is present");
+            if (ids.empty())
+                throw InvalidInput(Subject::file(input_),
+                                   "no label of '" + labels_ + "' is present");
         }
         std::vector<surface::LabelSurface> result;
         try {
             result = surface::reconstructLabels(*labels, ids, table, o, ctx.bar());
         } catch (const InvalidInput& e) {
-            if (!e.file().empty()) throw;  // a parameter's name
-            throw InvalidInput(input_, e.reason());
+            if (e.subject().isParameter()) throw;
+            throw InvalidInput(Subject::file(input_), e.what());
         }
 
         if (std::none_of(result.begin(), result.end(),
@@ -173,7 +177,8 @@ class MeshStep final : public Step {
             for (const auto& x : result)
                 why += (why.empty() ? "" : "; ") +
                        ("label " + std::to_string(x.label) + ": " + x.error);
-            throw InvalidInput(input_, "no surface could be reconstructed (" + why + ")");
+            throw InvalidInput(Subject::file(input_),
+                               "no surface could be reconstructed (" + why + ")");
         }
         io::makeDirectories(out_);
         // The meshes side by side (each file is written atomically; an error is rethrown here).

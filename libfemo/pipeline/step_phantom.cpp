@@ -71,12 +71,14 @@ class PhantomStep final : public Step {
             } else if (spacing_.size() == 3) {
                 o.spacingMm = openvdb::Vec3d(spacing_[0], spacing_[1], spacing_[2]);
             } else {
-                throw ParameterError("spacing", "give one value or three (X,Y,Z mm)");
+                throw ParameterError(Subject::parameter("spacing"),
+                                     "give one value or three (X,Y,Z mm)");
             }
         }
         if (!oblique_.empty()) {
             if (oblique_.size() != 2)
-                throw ParameterError("oblique", "give two angles (about x, about y), degrees");
+                throw ParameterError(Subject::parameter("oblique"),
+                                     "give two angles (about x, about y), degrees");
             o.obliqueXDeg = oblique_[0];
             o.obliqueYDeg = oblique_[1];
         }
@@ -88,7 +90,8 @@ class PhantomStep final : public Step {
         o.realism.islands = islands_;
         o.realism.holes = holes_;
         o.realism.missingSlab = missingSlab_;
-        if (out_.empty()) throw ParameterError("out", "an output folder is required");
+        if (out_.empty())
+            throw ParameterError(Subject::parameter("out"), "an output folder is required");
 
         const TissueTable& table = *ctx.tissues;
         auto* intr = ctx.bar();

@@ -54,11 +54,14 @@ class PoseStep final : public Step {
 
     StepOutcome run(const StepContext& ctx) override {
         const auto t0 = std::chrono::steady_clock::now();
-        if (out_.empty()) throw ParameterError("out", "an output folder is required");
+        if (out_.empty())
+            throw ParameterError(Subject::parameter("out"), "an output folder is required");
         if (pose_.empty() && preset_.empty() && ik_.empty())
-            throw ParameterError("pose", "give a pose file, a preset or IK targets (ik)");
+            throw ParameterError(Subject::parameter("pose"),
+                                 "give a pose file, a preset or IK targets (ik)");
         if (!pose_.empty() && !preset_.empty())
-            throw ParameterError("preset", "give a pose file or a preset, not both");
+            throw ParameterError(Subject::parameter("preset"),
+                                 "give a pose file or a preset, not both");
         fetus::RepositionOptions options = options_;
         options.skinning = fetus::skinningMethodFromName(skinning_);
         options.jointLimits = jointLimits_;

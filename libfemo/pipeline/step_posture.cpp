@@ -71,13 +71,14 @@ class PostureStep final : public Step {
         const io::Landmarks lm = landmarks_.empty() ? io::modelLandmarks(fileMeta, model)
                                                     : io::readLandmarks(landmarks_);
         if (lm.points.empty())
-            throw InvalidInput(model,
+            throw InvalidInput(Subject::file(model),
                                "the model carries no maternal landmarks (no femoral heads for "
                                "the posture): give landmarks");
         o.modelName = model;
         if (const auto p = fileMeta.getMetadata<openvdb::StringMetadata>("femo:posture")) {
             if (p->value() == "standing")
-                throw InvalidInput(model, "the model is already standing (femo:posture)");
+                throw InvalidInput(Subject::file(model),
+                                   "the model is already standing (femo:posture)");
             o.from = fat::postureFromName(p->value());
         }
         if (const auto s = fileMeta.getMetadata<openvdb::DoubleMetadata>("femo:skin_mm"))

@@ -21,7 +21,8 @@ namespace {
 openvdb::Vec3d triple(const std::vector<double>& v, const char* key) {
     if (v.size() != 3)
         throw ParameterError(
-            key, "must be three comma-separated numbers (got " + std::to_string(v.size()) + ")");
+            Subject::parameter(key),
+            "must be three comma-separated numbers (got " + std::to_string(v.size()) + ")");
     return {v[0], v[1], v[2]};
 }
 
@@ -69,7 +70,8 @@ class RasterizeStep final : public Step {
             !report_.empty() ? report_ : (fs::path(out_).replace_extension("").string() + ".json");
         if (!force_) {
             for (const auto& p : {out_, reportPath}) {
-                if (fs::exists(p, ec)) throw InvalidInput(p, "exists (use --force to overwrite)");
+                if (fs::exists(p, ec))
+                    throw InvalidInput(Subject::file(p), "exists (use --force to overwrite)");
             }
         }
         if (frequency_ != 0.0) checkFrequency(frequency_);
@@ -85,7 +87,7 @@ class RasterizeStep final : public Step {
             const openvdb::Vec3d s = triple(size_, "size");
             for (int i = 0; i < 3; ++i) {
                 if (s[i] != std::floor(s[i]) || s[i] <= 0)
-                    throw ParameterError("size", "must be positive integers");
+                    throw ParameterError(Subject::parameter("size"), "must be positive integers");
             }
             options.size = openvdb::Coord(int(s[0]), int(s[1]), int(s[2]));
         }
@@ -93,7 +95,7 @@ class RasterizeStep final : public Step {
         if (!std::isfinite(voxel_) || voxel_ <= 0.0) {
             std::ostringstream s;
             s << "--voxel must be positive (got " << voxel_ << " mm)";
-            throw InvalidInput(model_, s.str());
+            throw InvalidInput(Subject::file(model_), s.str());
         }
 
         const TissueTable& table = *ctx.tissues;

@@ -5,6 +5,7 @@
 #include <filesystem>
 
 #include "libfemo/core/error.h"
+#include "libfemo/core/level_set_check.h"
 #include "libfemo/core/metadata.h"
 #include "libfemo/io/atomic_file.h"
 #include "libfemo/io/mesh_io.h"
@@ -15,20 +16,10 @@ namespace femo::raster {
 namespace fs = std::filesystem;
 
 void Model::add(ModelTissue tissue) {
-    const std::string who = tissue.source.empty() ? tissue.name : tissue.source;
+    const Subject who =
+        tissue.source.empty() ? Subject::object(tissue.name) : Subject::file(tissue.source);
     if (!tissue.levelSet) throw InvalidInput(who, "no level set");
-    const auto& grid = *tissue.levelSet;
-    if (grid.getGridClass() != openvdb::GRID_LEVEL_SET) {
-        throw InvalidInput(who, "grid '" + grid.getName() + "' is not a level set");
-    }
-    if (!(grid.background() > 0.0f)) {
-        throw InvalidInput(who, "level set '" + grid.getName() +
-                                    "' has a non-positive background (not negative-inside)");
-    }
-    if (!grid.transform().isLinear() || !grid.hasUniformVoxels()) {
-        throw InvalidInput(
-            who, "level set '" + grid.getName() + "' needs a linear transform with uniform voxels");
-    }
+    requireLevelSet(*tissue.levelSet, who, {.linear = true});
     tissues_.push_back(std::move(tissue));
 }
 
@@ -52,6 +43,8 @@ Model modelFromGrids(const openvdb::GridPtrVec& grids, const TissueTable& table,
                      const std::string& source, std::vector<std::string>* warnings) {
     Model model;
     for (const auto& base : grids) {
+        // The grids that claim to be level sets: add() refuses a broken one rather than the
+        // model dropping a tissue without a word.
         if (!base || base->getGridClass() != openvdb::GRID_LEVEL_SET) continue;
         auto grid = openvdb::gridConstPtrCast<openvdb::FloatGrid>(base);
         if (!grid) continue;
@@ -104,7 +97,7 @@ Model modelFromMeshFolder(const std::string& dir, const TissueTable& table,
             files.push_back(entry.path());
         }
     }
-    if (ec) throw IoError(dir, "cannot list folder: " + ec.message());
+    if (ec) throw IoError(Subject::file(dir), "cannot list folder: " + ec.message());
     std::sort(files.begin(), files.end());
     Model model;
     for (const auto& file : files) {
@@ -122,7 +115,7 @@ Model modelFromMeshFolder(const std::string& dir, const TissueTable& table,
         auto mesh = std::make_shared<TriangleMesh>(io::readMesh(path));
         const MeshReport report = analyzeMesh(*mesh);
         if (!report.closed) {
-            throw TopologyError(path,
+            throw TopologyError(Subject::file(path),
                                 "mesh is not closed (" + std::to_string(report.boundaryEdges) +
                                     " boundary edges, " + std::to_string(report.nonManifoldEdges) +
                                     " non-manifold, " + std::to_string(report.inconsistentEdges) +
@@ -151,14 +144,16 @@ Model loadModel(const std::string& path, const TissueTable& table, const ModelLo
     if (fs::is_directory(path, ec)) {
         model = modelFromMeshFolder(path, table, options, warnings);
         if (model.empty()) {
-            throw InvalidInput(path, "empty model: no <tissue>.ply/.obj/.stl mesh in the folder");
+            throw InvalidInput(Subject::file(path),
+                               "empty model: no <tissue>.ply/.obj/.stl mesh in the folder");
         }
     } else {
         io::requireFile(path);
         const auto grids = io::readVdb(path);
         model = modelFromGrids(grids, table, path, warnings);
         if (model.empty()) {
-            throw InvalidInput(path, "empty model: no level set with a tissue in the file");
+            throw InvalidInput(Subject::file(path),
+                               "empty model: no level set with a tissue in the file");
         }
     }
     return model;

@@ -1000,12 +1000,12 @@ void Rasterizer::thinPass() {
 
 ImageGeometry rasterGeometry(const Model& model, const RasterOptions& options,
                              std::vector<std::string>* warnings) {
-    if (model.empty()) throw InvalidInput("", "empty model: no tissue to rasterize");
+    if (model.empty()) throw InvalidInput(Subject::none(), "empty model: no tissue to rasterize");
     const double v = options.voxelMm;
     if (!std::isfinite(v) || v <= 0.0) {
         std::ostringstream s;
         s << "voxel size must be positive (got " << v << " mm)";
-        throw InvalidInput("", s.str());
+        throw InvalidInput(Subject::none(), s.str());
     }
     if (warnings && (v < 0.5 || v > 8.0)) {
         std::ostringstream s;
@@ -1013,15 +1013,17 @@ ImageGeometry rasterGeometry(const Model& model, const RasterOptions& options,
         warnings->push_back(s.str());
     }
     if (options.thinSupersampling < 1 || options.thinSupersampling > 8) {
-        throw InvalidInput("", "thin-structure supersampling must be 1-8");
+        throw InvalidInput(Subject::none(), "thin-structure supersampling must be 1-8");
     }
     if (options.supersampling < 1 || options.supersampling > 8) {
-        throw InvalidInput(
-            "", "supersampling must be 1-8 (got " + std::to_string(options.supersampling) + ")");
+        throw InvalidInput(Subject::none(), "supersampling must be 1-8 (got " +
+                                                std::to_string(options.supersampling) + ")");
     }
-    if (options.paddingVoxels < 0) throw InvalidInput("", "padding must not be negative");
+    if (options.paddingVoxels < 0)
+        throw InvalidInput(Subject::none(), "padding must not be negative");
     const openvdb::BBoxd b = model.worldBounds();
-    if (b.min().x() > b.max().x()) throw InvalidInput("", "empty model: every level set is empty");
+    if (b.min().x() > b.max().x())
+        throw InvalidInput(Subject::none(), "empty model: every level set is empty");
 
     ImageGeometry g;
     g.spacing = Vec3d(v);
@@ -1051,7 +1053,7 @@ ImageGeometry rasterGeometry(const Model& model, const RasterOptions& options,
         lo = Coord(0);
     }
     if (g.size.x() <= 0 || g.size.y() <= 0 || g.size.z() <= 0) {
-        throw InvalidInput("", "grid size must be positive");
+        throw InvalidInput(Subject::none(), "grid size must be positive");
     }
     if (warnings && (lo.x() < 0 || lo.y() < 0 || lo.z() < 0 || hi.x() >= g.size.x() ||
                      hi.y() >= g.size.y() || hi.z() >= g.size.z())) {

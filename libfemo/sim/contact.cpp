@@ -17,6 +17,7 @@
 #include <string>
 
 #include "libfemo/core/error.h"
+#include "libfemo/core/level_set_check.h"
 #include "libfemo/core/progress.h"
 #include "libfemo/core/text.h"
 
@@ -54,36 +55,8 @@ Affine indexToWorld(const openvdb::math::Transform& xf) {
     return m;
 }
 
-/// The checks every grid passes: a negative-inside level set on an isotropic linear transform.
-void requireLevelSet(const FloatGrid& grid, const std::string& role) {
-    const std::string name = "'" + grid.getName() + "'";
-    if (grid.getGridClass() != openvdb::GRID_LEVEL_SET) {
-        throw InvalidInput(role, "grid " + name + " is not a level set (class " +
-                                     FloatGrid::gridClassToString(grid.getGridClass()) + ")");
-    }
-    if (!(grid.background() > 0.0f)) {
-        throw InvalidInput(
-            role, "level set " + name + " has a non-positive background (not negative-inside)");
-    }
-    if (!grid.transform().isLinear()) {
-        throw InvalidInput(role, "level set " + name + " has a non-linear transform");
-    }
-    // Isotropic: the index axes map to orthogonal world vectors of one length (uniform voxels
-    // alone would let a shear through).
-    const Affine m = indexToWorld(grid.transform());
-    const Vec3d c[3] = {m.a.col(0), m.a.col(1), m.a.col(2)};
-    const double h2 = c[0].lengthSqr();
-    for (int i = 0; i < 3; ++i) {
-        for (int j = i; j < 3; ++j) {
-            const double want = i == j ? h2 : 0.0;
-            if (!(std::abs(c[i].dot(c[j]) - want) <= 1e-6 * h2)) {
-                throw InvalidInput(role, "level set " + name +
-                                             " has a non-isotropic transform (voxel axes of "
-                                             "unequal lengths or not orthogonal)");
-            }
-        }
-    }
-}
+/// The contact samples both grids through one affine map each.
+constexpr LevelSetRequirements kContactGrid{.linear = true};
 
 struct Resolved {
     double margin = 0.0;  // mm
@@ -95,16 +68,16 @@ struct Resolved {
 
 Resolved resolve(const FloatGrid& ufu, const ContactOptions& o) {
     if (!(o.marginMm >= 0.0) || !std::isfinite(o.marginMm)) {
-        throw InvalidInput("contact",
-                           "marginMm must be >= 0 (got " + formatNumber(o.marginMm) + ")");
+        throw InvalidInput(Subject::parameter("marginMm"),
+                           "must be >= 0 (got " + formatNumber(o.marginMm) + ")");
     }
     if (!(o.sampleVoxelMm >= 0.0) || !std::isfinite(o.sampleVoxelMm)) {
-        throw InvalidInput(
-            "contact", "sampleVoxelMm must be >= 0 (got " + formatNumber(o.sampleVoxelMm) + ")");
+        throw InvalidInput(Subject::parameter("sampleVoxelMm"),
+                           "must be >= 0 (got " + formatNumber(o.sampleVoxelMm) + ")");
     }
     if (!(o.heavisideWidthVoxels > 0.0) || !std::isfinite(o.heavisideWidthVoxels)) {
-        throw InvalidInput("contact", "heavisideWidthVoxels must be > 0 (got " +
-                                          formatNumber(o.heavisideWidthVoxels) + ")");
+        throw InvalidInput(Subject::parameter("heavisideWidthVoxels"),
+                           "must be > 0 (got " + formatNumber(o.heavisideWidthVoxels) + ")");
     }
     Resolved r;
     const double dx = ufu.voxelSize()[0];
@@ -331,7 +304,7 @@ double smoothedHeaviside(double s, double eps) {
 
 openvdb::FloatGrid::Ptr widenedForMargin(const openvdb::FloatGrid& ufu,
                                          const ContactOptions& options) {
-    requireLevelSet(ufu, "ufu");
+    requireLevelSet(ufu, Subject::object("ufu"), kContactGrid);
     const Resolved r = resolve(ufu, options);
     FloatGrid::Ptr holder;
     const FloatGrid& g = ufuWithBand(ufu, r, holder, nullptr);
@@ -341,8 +314,8 @@ openvdb::FloatGrid::Ptr widenedForMargin(const openvdb::FloatGrid& ufu,
 IntersectionVolume intersectionVolume(const openvdb::FloatGrid& ufu, const openvdb::FloatGrid& body,
                                       const ContactOptions& options,
                                       openvdb::util::NullInterrupter* interrupter) {
-    requireLevelSet(ufu, "ufu");
-    requireLevelSet(body, "body");
+    requireLevelSet(ufu, Subject::object("ufu"), kContactGrid);
+    requireLevelSet(body, Subject::object("body"), kContactGrid);
     const Resolved r = resolve(ufu, options);
     FloatGrid::Ptr holder;
     const FloatGrid& u = ufuWithBand(ufu, r, holder, interrupter);
@@ -361,13 +334,13 @@ ContactForces contactForces(const openvdb::FloatGrid& ufu, const openvdb::FloatG
                             const std::vector<openvdb::Vec3d>& normals,
                             const std::vector<double>& areas, const ContactOptions& options,
                             openvdb::util::NullInterrupter* interrupter) {
-    requireLevelSet(ufu, "ufu");
-    requireLevelSet(body, "body");
+    requireLevelSet(ufu, Subject::object("ufu"), kContactGrid);
+    requireLevelSet(body, Subject::object("body"), kContactGrid);
     if (normals.size() != positions.size() || areas.size() != positions.size()) {
-        throw InvalidInput("contact", "surface samples: " + std::to_string(positions.size()) +
-                                          " positions, " + std::to_string(normals.size()) +
-                                          " normals, " + std::to_string(areas.size()) +
-                                          " areas (sizes differ)");
+        throw InvalidInput(Subject::object("contact"),
+                           "surface samples: " + std::to_string(positions.size()) + " positions, " +
+                               std::to_string(normals.size()) + " normals, " +
+                               std::to_string(areas.size()) + " areas (sizes differ)");
     }
     const Resolved r = resolve(ufu, options);
     FloatGrid::Ptr holder;

@@ -87,11 +87,11 @@ double maxNorm(const std::vector<openvdb::Vec3d>& a, const std::vector<openvdb::
 HexStiffness hexStiffness(const std::array<openvdb::Vec3d, 8>& corners, double youngKPa,
                           double poisson) {
     if (!(youngKPa > 0.0) || !std::isfinite(youngKPa))
-        throw InvalidInput(
-            "", "Young's modulus must be positive (got " + formatNumber(youngKPa) + " kPa)");
+        throw InvalidInput(Subject::none(), "Young's modulus must be positive (got " +
+                                                formatNumber(youngKPa) + " kPa)");
     if (!(poisson > -1.0 && poisson < 0.5))
-        throw InvalidInput(
-            "", "Poisson ratio must be in (-1, 0.5) (got " + formatNumber(poisson) + ")");
+        throw InvalidInput(Subject::none(), "Poisson ratio must be in (-1, 0.5) (got " +
+                                                formatNumber(poisson) + ")");
     // Isotropic elasticity in Voigt form, engineering shear strains (Hughes 2.7):
     // sigma = D eps, eps = (exx, eyy, ezz, gxy, gyz, gzx).
     const double lambda = youngKPa * poisson / ((1 + poisson) * (1 - 2 * poisson));
@@ -106,7 +106,8 @@ HexStiffness hexStiffness(const std::array<openvdb::Vec3d, 8>& corners, double y
         std::array<openvdb::Vec3d, 8> dN;
         const double detJ = shapeGradients(corners, gaussPoint(g), dN);
         if (!(detJ > 0.0))
-            throw InvalidInput("", "hexahedron has a non-positive Jacobian at a Gauss point");
+            throw InvalidInput(Subject::none(),
+                               "hexahedron has a non-positive Jacobian at a Gauss point");
         Eigen::Matrix<double, 6, 24> B = Eigen::Matrix<double, 6, 24>::Zero();
         for (int a = 0; a < 8; ++a) {
             const double x = dN[a][0], y = dN[a][1], z = dN[a][2];
@@ -161,21 +162,22 @@ CorotationalSolver& CorotationalSolver::operator=(CorotationalSolver&&) noexcept
 
 CorotationalSolver::CorotationalSolver(HexLattice lattice, const CorotationalOptions& options)
     : lattice_(std::move(lattice)), options_(options) {
-    if (lattice_.empty()) throw InvalidInput("", "the lattice has no element");
+    if (lattice_.empty()) throw InvalidInput(Subject::none(), "the lattice has no element");
     const auto& o = options_;
     if (!(o.timeStep > 0.0) || !std::isfinite(o.timeStep))
-        throw InvalidInput("", "time step must be positive");
-    if (!(o.massDensity > 0.0)) throw InvalidInput("", "mass density must be positive");
+        throw InvalidInput(Subject::none(), "time step must be positive");
+    if (!(o.massDensity > 0.0))
+        throw InvalidInput(Subject::none(), "mass density must be positive");
     if (!(o.damping >= 0.0) || !(o.stiffnessDamping >= 0.0))
-        throw InvalidInput("", "damping coefficients must not be negative");
+        throw InvalidInput(Subject::none(), "damping coefficients must not be negative");
     if (o.maxIterations < 1 || o.linearMaxIterations < 1 || o.refreshIterations < 1)
-        throw InvalidInput("", "iteration limits must be at least 1");
+        throw InvalidInput(Subject::none(), "iteration limits must be at least 1");
     if (!(o.tolerance > 0.0) || !(o.linearTolerance > 0.0))
-        throw InvalidInput("", "tolerances must be positive");
+        throw InvalidInput(Subject::none(), "tolerances must be positive");
     if (!(o.minJacobian >= 0.0 && o.minJacobian < 1.0))
-        throw InvalidInput("", "minJacobian must be in [0, 1)");
+        throw InvalidInput(Subject::none(), "minJacobian must be in [0, 1)");
     if (!(o.chordContraction >= 0.0 && o.chordContraction < 1.0))
-        throw InvalidInput("", "chordContraction must be in [0, 1)");
+        throw InvalidInput(Subject::none(), "chordContraction must be in [0, 1)");
 
     const double h = lattice_.cellMm();
     std::array<openvdb::Vec3d, 8> cube;
@@ -237,11 +239,11 @@ namespace {
 void requireNodeVectors(const char* what, const std::vector<openvdb::Vec3d>& values,
                         std::size_t count) {
     if (values.size() != count)
-        throw InvalidInput("", std::string(what) + ": " + std::to_string(values.size()) +
-                                   " values for " + std::to_string(count) + " nodes");
+        throw InvalidInput(Subject::object(what), std::to_string(values.size()) + " values for " +
+                                                      std::to_string(count) + " nodes");
     for (const auto& p : values)
         if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2]))
-            throw InvalidInput("", std::string(what) + ": non-finite value");
+            throw InvalidInput(Subject::object(what), "non-finite value");
 }
 }  // namespace
 
@@ -254,11 +256,12 @@ void CorotationalSolver::setPositions(const std::vector<openvdb::Vec3d>& positio
 
 void CorotationalSolver::setStiffnessScales(std::vector<double> scales) {
     if (scales.size() != scale_.size())
-        throw InvalidInput("", "setStiffnessScales: " + std::to_string(scales.size()) +
-                                   " scales for " + std::to_string(scale_.size()) + " elements");
+        throw InvalidInput(Subject::none(), "setStiffnessScales: " + std::to_string(scales.size()) +
+                                                " scales for " + std::to_string(scale_.size()) +
+                                                " elements");
     for (const double s : scales)
         if (!(s > 0.0) || !std::isfinite(s))
-            throw InvalidInput("", "stiffness scales must be positive and finite");
+            throw InvalidInput(Subject::none(), "stiffness scales must be positive and finite");
     scale_ = std::move(scales);
     if (factor_) factor_->valid = false;  // the values changed, not the pattern
     evaluated_.reset();
@@ -268,9 +271,9 @@ void CorotationalSolver::setStiffnessScales(std::vector<double> scales) {
 void CorotationalSolver::prescribe(std::size_t n, const openvdb::Vec3d& position,
                                    std::uint8_t mask) {
     if (n >= x_.size())
-        throw InvalidInput("", "node " + std::to_string(n) + " is not in the lattice");
+        throw InvalidInput(Subject::none(), "node " + std::to_string(n) + " is not in the lattice");
     if (!std::isfinite(position[0]) || !std::isfinite(position[1]) || !std::isfinite(position[2]))
-        throw InvalidInput("", "prescribe: non-finite position");
+        throw InvalidInput(Subject::none(), "prescribe: non-finite position");
     const std::uint8_t old = lattice_.fixedMask(n);
     for (int k = 0; k < 3; ++k)
         if (mask >> k & 1) target_[n][k] = position[k];
@@ -294,7 +297,7 @@ std::unique_ptr<CorotationalSolver::Pattern> CorotationalSolver::makePattern(
     for (std::size_t n = 0; n < nn; ++n)
         for (int k = 0; k < 3; ++k)
             if (!(fixed[n] >> k & 1)) p->freeIndex[3 * n + std::size_t(k)] = std::int32_t(nFree++);
-    if (nFree == 0) throw InvalidInput("", "every node is fixed: nothing to solve");
+    if (nFree == 0) throw InvalidInput(Subject::none(), "every node is fixed: nothing to solve");
     p->base.assign(nn, 0);
     p->rows.assign(nn, 0);
     std::int64_t nnz = 0;
@@ -307,7 +310,7 @@ std::unique_ptr<CorotationalSolver::Pattern> CorotationalSolver::makePattern(
         nnz += std::int64_t(rows) * (3 - std::popcount(unsigned(fixed[n])));
     }
     if (nnz >= std::numeric_limits<int>::max())
-        throw InvalidInput("", "lattice too large for a 32-bit sparse matrix");
+        throw InvalidInput(Subject::none(), "lattice too large for a 32-bit sparse matrix");
     p->nFree = Eigen::Index(nFree);
     p->A.resize(p->nFree, p->nFree);
     p->A.resizeNonZeros(Eigen::Index(nnz));
@@ -400,7 +403,7 @@ void CorotationalSolver::evaluate(const std::vector<openvdb::Vec3d>& x,
             << cellName(lattice_.elementCell(std::size_t(w.worst)))
             << ") is inverted or crushed: det F = " << w.minDet << " at a Gauss point (limit "
             << options_.minJacobian << ")";
-        throw TopologyError("", msg.str());
+        throw TopologyError(Subject::none(), msg.str());
     }
 }
 
@@ -504,25 +507,27 @@ void CorotationalSolver::factorise(const Eigen::SparseMatrix<double>& A, StepRep
             }
         }
         if ((ldlt ? f.ldlt.info() : f.cholmod.info()) != Eigen::Success)
-            throw SolverError("", "sparse Cholesky analysis failed");
+            throw SolverError(Subject::none(), "sparse Cholesky analysis failed");
         f.analysed = true;
     }
     if (ldlt) {
         f.ldlt.factorize(A);
         if (f.ldlt.info() != Eigen::Success)
             throw SolverError(
-                "", "LDLT factorisation failed (is the lattice held against rigid motion?)");
+                Subject::none(),
+                "LDLT factorisation failed (is the lattice held against rigid motion?)");
         // A is symmetric positive definite once the rigid modes are held: a pivot that is not
         // clearly positive means a singular system (too few fixed components).
         const Eigen::VectorXd& d = f.ldlt.vectorD();
         const double dmax = d.cwiseAbs().maxCoeff();
         if (!(d.minCoeff() > 1e-12 * dmax))
             throw SolverError(
-                "", "singular stiffness system (is the lattice held against rigid motion?)");
+                Subject::none(),
+                "singular stiffness system (is the lattice held against rigid motion?)");
     } else {
         f.cholmod.factorize(A);  // fails unless A is positive definite
         if (f.cholmod.info() != Eigen::Success)
-            throw SolverError("",
+            throw SolverError(Subject::none(),
                               "CHOLMOD factorisation failed: the stiffness is not positive "
                               "definite (is the lattice held against rigid motion?)");
     }
@@ -551,7 +556,7 @@ Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
             const bool ldlt = options_.linearSolver == LinearSolverKind::SimplicialLDLT;
             x = ldlt ? Eigen::VectorXd(f.ldlt.solve(b)) : Eigen::VectorXd(f.cholmod.solve(b));
             if ((ldlt ? f.ldlt.info() : f.cholmod.info()) != Eigen::Success)
-                throw SolverError("", "sparse Cholesky solve failed");
+                throw SolverError(Subject::none(), "sparse Cholesky solve failed");
             break;
         }
         case LinearSolverKind::CholmodCG: {
@@ -560,7 +565,7 @@ Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
             const Preconditioner byFactor = [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) {
                 z = cholmod.solve(r);
                 if (cholmod.info() != Eigen::Success)
-                    throw SolverError("", "sparse Cholesky solve failed");
+                    throw SolverError(Subject::none(), "sparse Cholesky solve failed");
             };
             CgReport cg = conjugateGradient(A, b, byFactor, tolerance, options_.refreshIterations,
                                             x, "lattice stiffness system");
@@ -571,7 +576,7 @@ Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
                                        "lattice stiffness system");
                 report.linearIterations += cg.iterations;
                 if (!cg.converged)
-                    throw SolverError("",
+                    throw SolverError(Subject::none(),
                                       "conjugate gradients on a fresh factor did not "
                                       "converge (residual " +
                                           formatNumber(cg.relativeResidual) + ")");
@@ -604,9 +609,10 @@ Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
             f.lastIterations = cg.iterations;
             if (refreshCoarse) f.freshIterations = cg.iterations;
             if (!cg.converged)
-                throw SolverError("", "multigrid conjugate gradients did not converge in " +
-                                          std::to_string(cg.iterations) + " iterations (residual " +
-                                          formatNumber(cg.relativeResidual) + ")");
+                throw SolverError(Subject::none(),
+                                  "multigrid conjugate gradients did not converge in " +
+                                      std::to_string(cg.iterations) + " iterations (residual " +
+                                      formatNumber(cg.relativeResidual) + ")");
             report.linearResidual = std::max(report.linearResidual, cg.relativeResidual);
             break;
         }
@@ -616,19 +622,20 @@ Eigen::VectorXd CorotationalSolver::solve(const Eigen::SparseMatrix<double>& A,
             cg.setTolerance(tolerance);
             cg.compute(A);
             if (cg.info() != Eigen::Success)
-                throw SolverError("", "conjugate gradients setup failed");
+                throw SolverError(Subject::none(), "conjugate gradients setup failed");
             x = cg.solve(b);
             report.linearIterations += int(cg.iterations());
             if (cg.info() != Eigen::Success)
-                throw SolverError("", "conjugate gradients did not converge in " +
-                                          std::to_string(cg.iterations()) +
-                                          " iterations (residual " + formatNumber(cg.error()) +
-                                          ")");
+                throw SolverError(Subject::none(), "conjugate gradients did not converge in " +
+                                                       std::to_string(cg.iterations()) +
+                                                       " iterations (residual " +
+                                                       formatNumber(cg.error()) + ")");
             factorised = true;
             break;
         }
     }
-    if (!x.allFinite()) throw SolverError("", "linear solve produced non-finite values");
+    if (!x.allFinite())
+        throw SolverError(Subject::none(), "linear solve produced non-finite values");
     if (factorised)
         report.linearResidual = std::max(report.linearResidual, (A * x - b).norm() / bn);
     return x;
@@ -859,7 +866,8 @@ StepReport CorotationalSolver::stepImpl(const std::vector<openvdb::Vec3d>& fext,
             }
             ++report.iterations;
         }
-        if (!std::isfinite(report.residualNorm)) throw SolverError("", "non-finite residual");
+        if (!std::isfinite(report.residualNorm))
+            throw SolverError(Subject::none(), "non-finite residual");
         std::fill(v_.begin(), v_.end(), openvdb::Vec3d(0.0));
         keepEvaluation(std::move(w));  // both exits of the loop evaluated w at x_
     } else {
@@ -908,9 +916,10 @@ std::vector<openvdb::Vec3d> solveQuasiStatic(const HexLattice& lattice,
     const StepReport r = solver.step(externalForces);
     if (report) *report = r;
     if (!r.converged)
-        throw SolverError("", "quasi-static Newton iterations did not converge in " +
-                                  std::to_string(r.iterations) + " iterations (residual " +
-                                  formatNumber(r.residualNorm) + " mN)");
+        throw SolverError(Subject::none(), "quasi-static Newton iterations did not converge in " +
+                                               std::to_string(r.iterations) +
+                                               " iterations (residual " +
+                                               formatNumber(r.residualNorm) + " mN)");
     return solver.positions();
 }
 

@@ -61,8 +61,9 @@ Eigen::VectorXd blockJacobiCg(const Eigen::SparseMatrix<double>& A, const Eigen:
         maxIterations, x, kWhat);
     *iterations = rep.iterations;
     if (!rep.converged)
-        throw SolverError(kWhat, "conjugate gradients did not converge in " +
-                                     std::to_string(maxIterations) + " iterations");
+        throw SolverError(Subject::object(kWhat), "conjugate gradients did not converge in " +
+                                                      std::to_string(maxIterations) +
+                                                      " iterations");
     return x;
 }
 
@@ -72,16 +73,18 @@ std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::u
                                    const Vec3d& g, const TetFemOptions& o, TetFemReport* report,
                                    openvdb::util::NullInterrupter* interrupter) {
     const auto t0 = std::chrono::steady_clock::now();
-    if (!(o.youngKPa > 0.0)) throw InvalidInput("youngKPa", "must be positive");
+    if (!(o.youngKPa > 0.0)) throw InvalidInput(Subject::parameter("youngKPa"), "must be positive");
     if (!(o.poisson > -1.0 && o.poisson < 0.5))
-        throw InvalidInput("poisson", "must be in (-1, 0.5)");
-    if (!(o.densityKgM3 > 0.0)) throw InvalidInput("densityKgM3", "must be positive");
-    if (o.maxIterations < 1) throw InvalidInput("maxIterations", "must be >= 1");
+        throw InvalidInput(Subject::parameter("poisson"), "must be in (-1, 0.5)");
+    if (!(o.densityKgM3 > 0.0))
+        throw InvalidInput(Subject::parameter("densityKgM3"), "must be positive");
+    if (o.maxIterations < 1)
+        throw InvalidInput(Subject::parameter("maxIterations"), "must be >= 1");
     const std::size_t nn = mesh.points.size(), ne = mesh.tets.size();
     if (fixed.size() != nn)
-        throw InvalidInput(
-            "fixed", std::to_string(fixed.size()) + " flags for " + std::to_string(nn) + " nodes");
-    if (ne == 0) throw InvalidInput("mesh", "the tetrahedral mesh is empty");
+        throw InvalidInput(Subject::object("fixed"), std::to_string(fixed.size()) + " flags for " +
+                                                         std::to_string(nn) + " nodes");
+    if (ne == 0) throw InvalidInput(Subject::object("mesh"), "the tetrahedral mesh is empty");
     const double E = o.youngKPa, nu = o.poisson;
     const double lambda = E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)), mu = E / (2.0 * (1.0 + nu));
 
@@ -109,7 +112,8 @@ std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::u
     });
     for (std::size_t e = 0; e < ne; ++e)
         if (badRest[e])
-            throw InvalidInput("mesh", "element " + std::to_string(e) + " is inverted at rest");
+            throw InvalidInput(Subject::object("mesh"),
+                               "element " + std::to_string(e) + " is inverted at rest");
 
     // Node -> incident (element, local index), and sorted neighbour lists (self included).
     std::vector<std::int32_t> incStart(nn + 1, 0), incElem(4 * ne);
@@ -144,7 +148,8 @@ std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::u
             ++freeNodes;
             for (int a = 0; a < 3; ++a) dof[3 * i + std::size_t(a)] = nFree++;
         }
-    if (nFree == 0) throw InvalidInput("fixed", "every node is fixed: nothing can settle");
+    if (nFree == 0)
+        throw InvalidInput(Subject::object("fixed"), "every node is fixed: nothing can settle");
     std::vector<double> mass(nn, 0.0);
     const double rho = o.densityKgM3 * 1e-9;  // kg/mm^3
     for (std::size_t e = 0; e < ne; ++e)
@@ -288,7 +293,7 @@ std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::u
                         trial[i][a] = x[i][a] + step * dx[d];
             if (minJacobianAt(trial) > o.minJacobian) break;
             if (half == 8)
-                throw TopologyError("fat settling",
+                throw TopologyError(Subject::object("fat settling"),
                                     "every step inverts an element (the load is "
                                     "too large for the layer's stiffness)");
             step *= 0.5;

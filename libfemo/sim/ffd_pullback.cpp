@@ -9,6 +9,7 @@
 #include <cmath>
 
 #include "libfemo/core/error.h"
+#include "libfemo/core/level_set_check.h"
 #include "libfemo/core/progress.h"
 
 namespace femo::sim {
@@ -193,8 +194,9 @@ std::array<openvdb::Vec3d, 8> cornersOf(const HexLattice& lattice, std::size_t e
 
 void requirePositions(const HexLattice& lattice, const std::vector<openvdb::Vec3d>& positions) {
     if (positions.size() != lattice.nodeCount())
-        throw InvalidInput("positions", std::to_string(positions.size()) + " positions for " +
-                                            std::to_string(lattice.nodeCount()) + " nodes");
+        throw InvalidInput(Subject::object("positions"),
+                           std::to_string(positions.size()) + " positions for " +
+                               std::to_string(lattice.nodeCount()) + " nodes");
 }
 
 /// Elements with a node farther than @a tol from its position in @a reference.
@@ -223,11 +225,6 @@ auto levelSetSampler(const openvdb::FloatGrid& rest) {
             if (!active) value = value < 0.0f ? -bg : bg;
         };
     };
-}
-
-void requireLevelSet(const openvdb::FloatGrid& rest) {
-    if (rest.getGridClass() != openvdb::GRID_LEVEL_SET || !(rest.background() > 0.0f))
-        throw InvalidInput("rest", "not a level set (class level set, positive background)");
 }
 
 }  // namespace
@@ -261,7 +258,7 @@ openvdb::FloatGrid::Ptr pullBackLevelSet(const openvdb::FloatGrid& rest, const H
                                          const std::vector<openvdb::Vec3d>& positions,
                                          const PullBackOptions& options, PullBackReport* report,
                                          openvdb::util::NullInterrupter* interrupter) {
-    requireLevelSet(rest);
+    requireLevelSet(rest, Subject::object("rest"));
     return pullBackFromRest(rest, lattice, positions, options, report, interrupter,
                             levelSetSampler(rest));
 }
@@ -281,8 +278,8 @@ openvdb::Int32Grid::Ptr pullBackLabels(const openvdb::Int32Grid& rest, const Hex
 PulledBackLevelSet::PulledBackLevelSet(openvdb::FloatGrid::ConstPtr rest, const HexLattice& lattice,
                                        const PullBackOptions& options)
     : rest_(std::move(rest)), lattice_(&lattice), options_(options) {
-    if (!rest_) throw InvalidInput("rest", "no grid");
-    requireLevelSet(*rest_);
+    if (!rest_) throw InvalidInput(Subject::object("rest"), "no grid");
+    requireLevelSet(*rest_, Subject::object("rest"));
     grid_ = rest_->deepCopy();
     incStart_.assign(lattice.nodeCount() + 1, 0);
     for (const auto& el : lattice.elements())

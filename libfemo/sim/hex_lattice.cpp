@@ -11,6 +11,7 @@
 #include <limits>
 
 #include "libfemo/core/error.h"
+#include "libfemo/core/level_set_check.h"
 #include "libfemo/core/progress.h"
 #include "libfemo/core/text.h"
 #include "libfemo/sim/vtu.h"
@@ -74,21 +75,21 @@ HexLattice HexLattice::build(const openvdb::BBoxd& region, double cellMm,
                                                       std::int64_t, std::uint8_t*)>& mark,
                              openvdb::util::NullInterrupter* interrupter) {
     if (!(cellMm > 0.0) || !std::isfinite(cellMm))
-        throw InvalidInput(
-            "", "lattice cell size must be positive (got " + formatNumber(cellMm) + " mm)");
+        throw InvalidInput(Subject::none(), "lattice cell size must be positive (got " +
+                                                formatNumber(cellMm) + " mm)");
     const openvdb::Vec3d extent = region.max() - region.min();
     if (!(extent[0] > 0.0 && extent[1] > 0.0 && extent[2] > 0.0))
-        throw InvalidInput("", "lattice region is empty");
+        throw InvalidInput(Subject::none(), "lattice region is empty");
     openvdb::Coord dims;
     for (int a = 0; a < 3; ++a) {
         const double n = std::ceil(extent[a] / cellMm - 1e-9);
         if (n >= double((1 << kKeyBits) - 1))
-            throw InvalidInput("", "lattice has too many cells along an axis");
+            throw InvalidInput(Subject::none(), "lattice has too many cells along an axis");
         dims[a] = std::max(1, int(n));
     }
     const std::int64_t total = std::int64_t(dims[0]) * dims[1] * dims[2];
     if (total > std::int64_t(std::numeric_limits<std::int32_t>::max()))
-        throw InvalidInput("", "lattice has more than 2^31 cells");
+        throw InvalidInput(Subject::none(), "lattice has more than 2^31 cells");
 
     if (interrupter) interrupter->start("hexahedral lattice");
     std::vector<std::uint8_t> keep(std::size_t(total), 0);
@@ -130,7 +131,7 @@ HexLattice HexLattice::build(const openvdb::BBoxd& region, double cellMm,
 
 HexLattice HexLattice::fromPredicate(const openvdb::BBoxd& region, const CellPredicate& holdsMatter,
                                      double cellMm, openvdb::util::NullInterrupter* interrupter) {
-    if (!holdsMatter) throw InvalidInput("", "lattice predicate is empty");
+    if (!holdsMatter) throw InvalidInput(Subject::none(), "lattice predicate is empty");
     const openvdb::Vec3d origin = region.min();
     return build(
         region, cellMm,
@@ -146,10 +147,8 @@ HexLattice HexLattice::fromPredicate(const openvdb::BBoxd& region, const CellPre
 HexLattice HexLattice::fromLevelSet(const openvdb::FloatGrid& levelSet,
                                     const openvdb::BBoxd& region, double cellMm,
                                     openvdb::util::NullInterrupter* interrupter) {
+    requireLevelSet(levelSet, Subject::object("lattice"));
     const double background = levelSet.background();
-    if (levelSet.getGridClass() != openvdb::GRID_LEVEL_SET || !(background > 0.0))
-        throw InvalidInput(levelSet.getName(),
-                           "not a level set (GRID_LEVEL_SET, positive background)");
     const openvdb::Vec3d vs = levelSet.voxelSize();
     const double voxel = std::min({vs[0], vs[1], vs[2]});
     const openvdb::Vec3d origin = region.min();
@@ -174,8 +173,8 @@ HexLattice HexLattice::fromLevelSet(const openvdb::FloatGrid& levelSet,
 
 HexLattice HexLattice::fromLevelSet(const openvdb::FloatGrid& levelSet, double cellMm,
                                     openvdb::util::NullInterrupter* interrupter) {
+    requireLevelSet(levelSet, Subject::object("lattice"), {.nonEmpty = true});
     const openvdb::CoordBBox ib = levelSet.evalActiveVoxelBoundingBox();
-    if (ib.empty()) throw InvalidInput(levelSet.getName(), "level set has no active voxels");
     openvdb::BBoxd world;
     for (int c = 0; c < 8; ++c) {
         const openvdb::Vec3d corner((c & 1) ? ib.max()[0] + 0.5 : ib.min()[0] - 0.5,
@@ -205,7 +204,7 @@ std::int32_t HexLattice::findElement(const openvdb::Coord& ijk) const {
 
 void HexLattice::setFixed(std::size_t n, std::uint8_t mask) {
     if (n >= fixed_.size())
-        throw InvalidInput("", "node " + std::to_string(n) + " is not in the lattice");
+        throw InvalidInput(Subject::none(), "node " + std::to_string(n) + " is not in the lattice");
     fixed_[n] = mask & kFixAll;
 }
 
@@ -277,9 +276,10 @@ std::vector<openvdb::Vec3d> deform(const Embedding& embedding,
         if (embedding.element[i] < 0) continue;
         for (const std::int32_t node : embedding.nodes[i])
             if (node < 0 || std::size_t(node) >= nodePositions.size())
-                throw InvalidInput("", "embedding refers to node " + std::to_string(node) +
-                                           " of a lattice with " +
-                                           std::to_string(nodePositions.size()) + " nodes");
+                throw InvalidInput(Subject::none(),
+                                   "embedding refers to node " + std::to_string(node) +
+                                       " of a lattice with " +
+                                       std::to_string(nodePositions.size()) + " nodes");
     }
     tbb::parallel_for(
         tbb::blocked_range<std::size_t>(0, n, 4096), [&](const tbb::blocked_range<std::size_t>& r) {
@@ -299,8 +299,9 @@ void writeVtu(const std::string& path, const HexLattice& lattice,
               const std::vector<openvdb::Vec3d>& positions) {
     const std::size_t nn = lattice.nodeCount(), ne = lattice.elementCount();
     if (positions.size() != nn)
-        throw InvalidInput(path, "writeVtu: " + std::to_string(positions.size()) +
-                                     " positions for " + std::to_string(nn) + " nodes");
+        throw InvalidInput(Subject::file(path), "writeVtu: " + std::to_string(positions.size()) +
+                                                    " positions for " + std::to_string(nn) +
+                                                    " nodes");
     VtuGrid g;
     g.cellSize = 8;
     g.cellType = 12;  // VTK_HEXAHEDRON

@@ -438,13 +438,15 @@ StuffingResult isosurfaceStuffing(const FieldSamplerFactory& makeSampler,
                                   const openvdb::BoolGrid& region, const StuffingOptions& o,
                                   openvdb::util::NullInterrupter* interrupter) {
     if (!(o.latticeMm > 0.0) || !std::isfinite(o.latticeMm))
-        throw InvalidInput("latticeMm", "the lattice spacing must be positive");
+        throw InvalidInput(Subject::parameter("latticeMm"), "the lattice spacing must be positive");
     if (!(o.alphaLong >= 0.0 && o.alphaLong < 0.5))
-        throw InvalidInput("alphaLong", "must be in [0, 0.5)");
+        throw InvalidInput(Subject::parameter("alphaLong"), "must be in [0, 0.5)");
     if (!(o.alphaShort >= 0.0 && o.alphaShort < 0.5))
-        throw InvalidInput("alphaShort", "must be in [0, 0.5)");
-    if (o.rootIterations < 0) throw InvalidInput("rootIterations", "must be >= 0");
-    if (region.activeVoxelCount() == 0) throw InvalidInput("region", "the region is empty");
+        throw InvalidInput(Subject::parameter("alphaShort"), "must be in [0, 0.5)");
+    if (o.rootIterations < 0)
+        throw InvalidInput(Subject::parameter("rootIterations"), "must be >= 0");
+    if (region.activeVoxelCount() == 0)
+        throw InvalidInput(Subject::object("region"), "the region is empty");
 
     Lattice L;
     L.h = o.latticeMm;

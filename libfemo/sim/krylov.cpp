@@ -45,7 +45,7 @@ CgReport conjugateGradient(const Eigen::SparseMatrix<double>& A, const Eigen::Ve
         symmetricMultiply(A, p, Ap);
         const double pAp = deterministicDot(p, Ap);
         if (!(pAp > 0.0) || !std::isfinite(pAp))
-            throw SolverError(what,
+            throw SolverError(Subject::object(what),
                               "the system is not positive definite (conjugate gradients broke "
                               "down)");
         const double alpha = rz / pAp;
@@ -71,8 +71,8 @@ CgReport conjugateGradient(const Eigen::SparseMatrix<double>& A, const Eigen::Ve
 
 BlockJacobi::BlockJacobi(const Eigen::SparseMatrix<double>& A, const char* what) {
     if (A.rows() % 3 != 0)
-        throw SolverError(what, "block-Jacobi needs unknowns in threes (" +
-                                    std::to_string(A.rows()) + " unknowns)");
+        throw SolverError(Subject::object(what), "block-Jacobi needs unknowns in threes (" +
+                                                     std::to_string(A.rows()) + " unknowns)");
     blockStart_.resize(std::size_t(A.rows() / 3) + 1);
     for (std::size_t b = 0; b < blockStart_.size(); ++b) blockStart_[b] = std::int32_t(3 * b);
     factor(A, what);
@@ -107,8 +107,9 @@ void BlockJacobi::factor(const Eigen::SparseMatrix<double>& A, const char* what)
     });
     for (std::size_t b = 0; b < blocks; ++b)
         if (singular[b])
-            throw SolverError(what, "a node's diagonal block is not positive definite (node " +
-                                        std::to_string(b) + ")");
+            throw SolverError(Subject::object(what),
+                              "a node's diagonal block is not positive definite (node " +
+                                  std::to_string(b) + ")");
 }
 
 void BlockJacobi::apply(const Eigen::VectorXd& r, Eigen::VectorXd& z) const {

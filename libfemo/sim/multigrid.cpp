@@ -129,13 +129,13 @@ LatticeMultigrid::LatticeMultigrid(const HexLattice& lattice,
                                    Eigen::Index freeCount, const MultigridOptions& options)
     : options_(options) {
     if (freeIndex.size() != 3 * lattice.nodeCount())
-        throw InvalidInput("", "multigrid: " + std::to_string(freeIndex.size()) +
-                                   " dof indices for " + std::to_string(lattice.nodeCount()) +
-                                   " nodes");
+        throw InvalidInput(Subject::object("multigrid"),
+                           std::to_string(freeIndex.size()) + " dof indices for " +
+                               std::to_string(lattice.nodeCount()) + " nodes");
     if (options.maxLevels < 2 || options.chebyshevDegree < 1 || options.powerIterations < 1 ||
         !(options.smoothingRange > 1.0) || options.coarsestDofs < 1 ||
         options.refreshExtraIterations < 0)
-        throw InvalidInput("", "multigrid options out of range");
+        throw InvalidInput(Subject::none(), "multigrid options out of range");
     auto finest = std::make_unique<Level>();
     finest->coords.resize(lattice.nodeCount());
     for (std::size_t n = 0; n < lattice.nodeCount(); ++n) finest->coords[n] = lattice.nodeCoord(n);
@@ -235,7 +235,8 @@ Eigen::Index LatticeMultigrid::dofs(int l) const {
 void LatticeMultigrid::setOperator(const Eigen::SparseMatrix<double>& A, bool coarse) {
     constexpr const char* kWhat = "multigrid hierarchy";
     if (A.rows() != levels_.front()->unknowns || A.cols() != A.rows())
-        throw SolverError(kWhat, "the operator does not match the lattice's unknowns");
+        throw SolverError(Subject::object(kWhat),
+                          "the operator does not match the lattice's unknowns");
     if (levels_.size() > 1 && !levels_.back()->factor) coarse = true;  // none to keep yet
     levels_.front()->A = &A;
     for (std::size_t l = 0; l < (coarse ? levels_.size() : 1); ++l) {
@@ -284,7 +285,8 @@ void LatticeMultigrid::cycle(std::size_t l, const Eigen::VectorXd& b, Eigen::Vec
 }
 
 void LatticeMultigrid::apply(const Eigen::VectorXd& r, Eigen::VectorXd& z) const {
-    if (!levels_.front()->A) throw SolverError("multigrid hierarchy", "no operator set");
+    if (!levels_.front()->A)
+        throw SolverError(Subject::object("multigrid hierarchy"), "no operator set");
     cycle(0, r, z);
 }
 

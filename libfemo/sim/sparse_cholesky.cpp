@@ -46,10 +46,10 @@ void SparseCholesky::factorize(const Eigen::SparseMatrix<double>& A, const std::
     f.valid = false;
     rows_ = 0;
     if (A.rows() != A.cols() || A.rows() == 0)
-        throw SolverError(what, "the system matrix is empty or not square");
+        throw SolverError(Subject::object(what), "the system matrix is empty or not square");
     for (Eigen::Index k = 0; k < A.nonZeros(); ++k)
         if (!std::isfinite(A.valuePtr()[k]))
-            throw SolverError(what, "the system matrix holds non-finite values");
+            throw SolverError(Subject::object(what), "the system matrix holds non-finite values");
     f.useCholmod = A.rows() >= kCholmodFromRows;
     if (f.useCholmod) {
         useSerialBlas();
@@ -64,18 +64,21 @@ void SparseCholesky::factorize(const Eigen::SparseMatrix<double>& A, const std::
             f.cholmod.analyzePattern(A);
         }
         if (f.cholmod.info() != Eigen::Success)
-            throw SolverError(what, "sparse Cholesky analysis failed");
+            throw SolverError(Subject::object(what), "sparse Cholesky analysis failed");
         f.cholmod.factorize(A);
         if (f.cholmod.info() != Eigen::Success)
-            throw SolverError(what, "Cholesky factorisation failed: not positive definite");
+            throw SolverError(Subject::object(what),
+                              "Cholesky factorisation failed: not positive definite");
     } else {
         f.ldlt.compute(A);
-        if (f.ldlt.info() != Eigen::Success) throw SolverError(what, "LDL^T factorisation failed");
+        if (f.ldlt.info() != Eigen::Success)
+            throw SolverError(Subject::object(what), "LDL^T factorisation failed");
         // Positive definite means every pivot clearly positive; a tiny or negative one is a
         // singular system (a component with nothing to hold it).
         const Eigen::VectorXd& d = f.ldlt.vectorD();
         if (!(d.minCoeff() > 1e-12 * d.cwiseAbs().maxCoeff()))
-            throw SolverError(what, "singular or indefinite system (a pivot is not positive)");
+            throw SolverError(Subject::object(what),
+                              "singular or indefinite system (a pivot is not positive)");
     }
     f.valid = true;
     rows_ = A.rows();
@@ -83,17 +86,22 @@ void SparseCholesky::factorize(const Eigen::SparseMatrix<double>& A, const std::
 
 Eigen::MatrixXd SparseCholesky::solve(const Eigen::MatrixXd& B) const {
     const Impl& f = *impl_;
-    if (!f.valid) throw SolverError(what_, "solve before a successful factorisation");
-    if (B.rows() != rows_) throw SolverError(what_, "right-hand side of the wrong size");
+    if (!f.valid)
+        throw SolverError(Subject::object(what_), "solve before a successful factorisation");
+    if (B.rows() != rows_)
+        throw SolverError(Subject::object(what_), "right-hand side of the wrong size");
     Eigen::MatrixXd X;
     if (f.useCholmod) {
         X = f.cholmod.solve(B);
-        if (f.cholmod.info() != Eigen::Success) throw SolverError(what_, "Cholesky solve failed");
+        if (f.cholmod.info() != Eigen::Success)
+            throw SolverError(Subject::object(what_), "Cholesky solve failed");
     } else {
         X = f.ldlt.solve(B);
-        if (f.ldlt.info() != Eigen::Success) throw SolverError(what_, "LDL^T solve failed");
+        if (f.ldlt.info() != Eigen::Success)
+            throw SolverError(Subject::object(what_), "LDL^T solve failed");
     }
-    if (!X.allFinite()) throw SolverError(what_, "the solve produced non-finite values");
+    if (!X.allFinite())
+        throw SolverError(Subject::object(what_), "the solve produced non-finite values");
     return X;
 }
 

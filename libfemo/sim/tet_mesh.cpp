@@ -193,9 +193,9 @@ TetLocation locatePoints(const TetMesh& mesh, const std::vector<Vec3d>& points) 
 std::vector<Vec3d> interpolate(const TetMesh& mesh, const TetLocation& location,
                                const std::vector<Vec3d>& positions) {
     if (positions.size() != mesh.points.size())
-        throw InvalidInput("positions", "interpolate: " + std::to_string(positions.size()) +
-                                            " positions for " + std::to_string(mesh.points.size()) +
-                                            " points");
+        throw InvalidInput(Subject::object("positions"),
+                           "interpolate: " + std::to_string(positions.size()) + " positions for " +
+                               std::to_string(mesh.points.size()) + " points");
     std::vector<Vec3d> out(location.element.size(), Vec3d(0.0));
     tbb::parallel_for(std::size_t(0), out.size(), [&](std::size_t i) {
         const std::int32_t e = location.element[i];
@@ -212,9 +212,10 @@ void writeTetVtu(const std::string& path, const TetMesh& mesh, const std::vector
                  const std::vector<std::uint8_t>& fixed) {
     const std::size_t nn = mesh.points.size();
     if (positions.size() != nn || fixed.size() != nn)
-        throw InvalidInput(path, "writeTetVtu: " + std::to_string(positions.size()) +
-                                     " positions and " + std::to_string(fixed.size()) +
-                                     " fixed flags for " + std::to_string(nn) + " points");
+        throw InvalidInput(Subject::file(path),
+                           "writeTetVtu: " + std::to_string(positions.size()) + " positions and " +
+                               std::to_string(fixed.size()) + " fixed flags for " +
+                               std::to_string(nn) + " points");
     VtuGrid g;
     g.cellSize = 4;
     g.cellType = 10;  // VTK_TETRA

@@ -111,11 +111,13 @@ std::size_t removeOutliers(PointSamples& samples, const OutlierOptions& options,
                            const NeighbourLists* given) {
     const std::size_t k = std::size_t(std::max(options.neighbours, 3));
     if (samples.size() < k + 1) {
-        throw InvalidInput("", std::to_string(samples.size()) +
-                                   " samples, fewer than k + 1 = " + std::to_string(k + 1));
+        throw InvalidInput(Subject::none(),
+                           std::to_string(samples.size()) +
+                               " samples, fewer than k + 1 = " + std::to_string(k + 1));
     }
     if (given && (given->size() != samples.size() || given->width < k))
-        throw InvalidInput("", "neighbour lists do not match the samples or are narrower than k");
+        throw InvalidInput(Subject::none(),
+                           "neighbour lists do not match the samples or are narrower than k");
     // The samples do not move during the removal: one list per sample (k plus a reserve for the
     // removed ones, on the sample's own sheet) serves every pass; each pass uses the first k
     // neighbours still present.
@@ -200,8 +202,9 @@ std::size_t removeOutliers(PointSamples& samples, const OutlierOptions& options,
     samples.normals = std::move(normals);
     samples.keep(alive);
     if (samples.size() < k + 1) {
-        throw InvalidInput("", "outlier removal left " + std::to_string(samples.size()) +
-                                   " samples, fewer than k + 1 = " + std::to_string(k + 1));
+        throw InvalidInput(Subject::none(),
+                           "outlier removal left " + std::to_string(samples.size()) +
+                               " samples, fewer than k + 1 = " + std::to_string(k + 1));
     }
     return removedTotal;
 }

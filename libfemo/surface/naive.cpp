@@ -12,7 +12,7 @@
 namespace femo::surface {
 
 TriangleMesh naiveMesh(const openvdb::BoolGrid& mask) {
-    if (mask.activeVoxelCount() == 0) throw InvalidInput("", "empty mask");
+    if (mask.activeVoxelCount() == 0) throw InvalidInput(Subject::none(), "empty mask");
     // Inside 0, outside 1 (volume-to-mesh takes values below the isovalue as inside).
     auto grid = openvdb::FloatGrid::create(1.f);
     grid->setTransform(mask.transform().copy());

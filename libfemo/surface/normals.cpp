@@ -92,13 +92,14 @@ void NeighbourLists::keep(const std::vector<char>& flags) {
 }
 
 void estimateNormals(PointSamples& samples, int k, const NeighbourLists* lists) {
-    if (k < 3) throw InvalidInput("k", "must be at least 3");
+    if (k < 3) throw InvalidInput(Subject::parameter("k"), "must be at least 3");
     if (static_cast<std::size_t>(k) > samples.size()) {
-        throw InvalidInput("", "k = " + std::to_string(k) + " neighbours exceeds the " +
-                                   std::to_string(samples.size()) + " boundary samples");
+        throw InvalidInput(Subject::none(),
+                           "k = " + std::to_string(k) + " neighbours exceeds the " +
+                               std::to_string(samples.size()) + " boundary samples");
     }
     if (lists && lists->size() != samples.size())
-        throw InvalidInput("", "neighbour lists do not match the samples");
+        throw InvalidInput(Subject::none(), "neighbour lists do not match the samples");
     std::unique_ptr<PointIndex> index;
     if (!lists) index = std::make_unique<PointIndex>(samples.points);
     std::vector<openvdb::Vec3d> normals(samples.size());

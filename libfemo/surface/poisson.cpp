@@ -41,8 +41,10 @@ struct Stencil {
 openvdb::FloatGrid::Ptr screenedPoisson(const PointSamples& samples, const PoissonOptions& options,
                                         PoissonStats* stats,
                                         openvdb::util::NullInterrupter* interrupter) {
-    if (samples.empty()) throw InvalidInput("", "no samples for the Poisson reconstruction");
-    if (!(options.voxelMm > 0.0)) throw InvalidInput("voxelMm", "must be positive");
+    if (samples.empty())
+        throw InvalidInput(Subject::none(), "no samples for the Poisson reconstruction");
+    if (!(options.voxelMm > 0.0))
+        throw InvalidInput(Subject::parameter("voxelMm"), "must be positive");
     const double D = options.voxelMm;
     auto xform = femo::makeIsotropicTransform(D);
 
@@ -146,11 +148,13 @@ openvdb::FloatGrid::Ptr screenedPoisson(const PointSamples& samples, const Poiss
     cg.setTolerance(options.tolerance);
     cg.setMaxIterations(options.maxIterations);
     cg.compute(A);
-    if (cg.info() != Eigen::Success) throw SolverError("", "Poisson system setup failed");
+    if (cg.info() != Eigen::Success)
+        throw SolverError(Subject::none(), "Poisson system setup failed");
     x = cg.solveWithGuess(b, x);
     if (cg.info() != Eigen::Success && !(cg.error() < 1e-3)) {
-        throw SolverError("", "Poisson conjugate gradients did not converge (residual " +
-                                  formatNumber(cg.error()) + ")");
+        throw SolverError(Subject::none(),
+                          "Poisson conjugate gradients did not converge (residual " +
+                              formatNumber(cg.error()) + ")");
     }
     if (stats) {
         stats->unknowns = n;
@@ -168,7 +172,7 @@ openvdb::FloatGrid::Ptr screenedPoisson(const PointSamples& samples, const Poiss
     }
     openvdb::tools::signedFloodFill(g->tree());
     const TriangleMesh mesh = femo::meshFromLevelSet(*g, 0.0);
-    if (mesh.empty()) throw SolverError("", "Poisson indicator has no 1/2 crossing");
+    if (mesh.empty()) throw SolverError(Subject::none(), "Poisson indicator has no 1/2 crossing");
     (void)totalArea;
     return femo::levelSetFromMesh(mesh, options.outputVoxelMm, options.halfWidthVoxels);
 }

@@ -36,10 +36,12 @@ void SampleBlock::pad() {
 
 PointSetSurface::PointSetSurface(const PointSamples& samples, const PssParameters& parameters)
     : samples_(samples), parameters_(parameters), index_(samples.points) {
-    if (!(parameters.support > 0.0)) throw InvalidInput("support", "must be positive");
+    if (!(parameters.support > 0.0))
+        throw InvalidInput(Subject::parameter("support"), "must be positive");
     if (!(parameters.hermite >= 0.0 && parameters.hermite <= 1.0))
-        throw InvalidInput("hermite", "must lie in [0, 1]");
-    if (parameters.maxSteps < 1) throw InvalidInput("maxSteps", "must be at least 1");
+        throw InvalidInput(Subject::parameter("hermite"), "must lie in [0, 1]");
+    if (parameters.maxSteps < 1)
+        throw InvalidInput(Subject::parameter("maxSteps"), "must be at least 1");
 }
 
 void PointSetSurface::gather(const openvdb::Vec3d& centre, double radius,

@@ -253,7 +253,8 @@ class PssLevelSet::LeafEvaluation {
 PssLevelSet::PssLevelSet(const PointSetSurface& surface, const PssLevelSetOptions& options,
                          openvdb::util::NullInterrupter* interrupter)
     : surface_(surface), options_(options), interrupter_(interrupter) {
-    if (!(options.voxelMm > 0.0)) throw InvalidInput("voxelMm", "must be positive");
+    if (!(options.voxelMm > 0.0))
+        throw InvalidInput(Subject::parameter("voxelMm"), "must be positive");
     voxel_ = options.voxelMm;
     const float hw = std::max(options.halfWidthVoxels, 3.f);
     band_ = hw * voxel_;

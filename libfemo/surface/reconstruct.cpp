@@ -51,16 +51,20 @@ struct Task {
 }  // namespace
 
 void validate(const ReconstructOptions& o) {
-    if (!(o.voxelMm > 0.f)) throw InvalidInput("voxelMm", "must be positive");
+    if (!(o.voxelMm > 0.f)) throw InvalidInput(Subject::parameter("voxelMm"), "must be positive");
     if (o.neighbours < 3 || o.neighbours > 1000)
-        throw InvalidInput("neighbours", "must lie in 3-1000 (the method uses 50-120)");
-    if (o.supportMm < 0.f) throw InvalidInput("supportMm", "must not be negative");
-    if (!(o.supportFactor > 0.f)) throw InvalidInput("supportFactor", "must be positive");
+        throw InvalidInput(Subject::parameter("neighbours"),
+                           "must lie in 3-1000 (the method uses 50-120)");
+    if (o.supportMm < 0.f)
+        throw InvalidInput(Subject::parameter("supportMm"), "must not be negative");
+    if (!(o.supportFactor > 0.f))
+        throw InvalidInput(Subject::parameter("supportFactor"), "must be positive");
     if (!(o.minSupportFactor >= 0.f))
-        throw InvalidInput("minSupportFactor", "must not be negative");
+        throw InvalidInput(Subject::parameter("minSupportFactor"), "must not be negative");
     if (!(o.pss.hermite >= 0.0 && o.pss.hermite <= 1.0))
-        throw InvalidInput("pss.hermite", "must lie in [0, 1]");
-    if (o.pss.maxSteps < 1) throw InvalidInput("pss.maxSteps", "must be at least 1");
+        throw InvalidInput(Subject::parameter("pss.hermite"), "must lie in [0, 1]");
+    if (o.pss.maxSteps < 1)
+        throw InvalidInput(Subject::parameter("pss.maxSteps"), "must be at least 1");
 }
 
 FilteredSamples filterSamples(const openvdb::BoolGrid& mask, const ReconstructOptions& options,
@@ -81,9 +85,10 @@ FilteredSamples filterSamples(const openvdb::BoolGrid& mask, const ReconstructOp
     report.boundaryFaces = report.samples = samples.size();
     const std::size_t k = std::size_t(options.neighbours);
     if (samples.size() < k + 1) {
-        throw InvalidInput("", "only " + std::to_string(samples.size()) +
-                                   " boundary samples, fewer than k + 1 = " +
-                                   std::to_string(k + 1) + " (lower -k, or use --method naive)");
+        throw InvalidInput(Subject::none(),
+                           "only " + std::to_string(samples.size()) +
+                               " boundary samples, fewer than k + 1 = " + std::to_string(k + 1) +
+                               " (lower -k, or use --method naive)");
     }
     const openvdb::Vec2d spacing = spacingRange(mask.transform());
     if (options.removeOutliers) {
@@ -91,9 +96,10 @@ FilteredSamples filterSamples(const openvdb::BoolGrid& mask, const ReconstructOp
         Task task(interrupter, "sample islands", &report);
         report.outliersRemoved += removeSmallComponents(samples, spacing[1] * 1.01 + 1e-6, k);
         if (samples.size() < k + 1) {
-            throw InvalidInput("", "only " + std::to_string(samples.size()) +
-                                       " boundary samples outside islands, fewer than k + 1 = " +
-                                       std::to_string(k + 1));
+            throw InvalidInput(Subject::none(),
+                               "only " + std::to_string(samples.size()) +
+                                   " boundary samples outside islands, fewer than k + 1 = " +
+                                   std::to_string(k + 1));
         }
     }
     // The raw face centres and the inside voxel centres behind them: the band's seeds and the
@@ -124,10 +130,11 @@ FilteredSamples filterSamples(const openvdb::BoolGrid& mask, const ReconstructOp
         samples = mergeSmallFaces(samples, mask.transform());
         report.samples = samples.size();
         if (samples.size() < k + 1) {
-            throw InvalidInput("", "only " + std::to_string(samples.size()) +
-                                       " samples after merging the small faces, fewer than k + "
-                                       "1 = " +
-                                       std::to_string(k + 1) + " (lower -k)");
+            throw InvalidInput(Subject::none(),
+                               "only " + std::to_string(samples.size()) +
+                                   " samples after merging the small faces, fewer than k + "
+                                   "1 = " +
+                                   std::to_string(k + 1) + " (lower -k)");
         }
     }
     PssParameters& pp = out.parameters;
@@ -156,8 +163,9 @@ FilteredSamples filterSamples(const openvdb::BoolGrid& mask, const ReconstructOp
         report.maxIterations = st.maxSteps;
         lists.keep(st.kept);
         if (samples.size() < k + 1) {
-            throw InvalidInput("", "only " + std::to_string(samples.size()) +
-                                       " samples in the surface's domain, fewer than k + 1");
+            throw InvalidInput(Subject::none(),
+                               "only " + std::to_string(samples.size()) +
+                                   " samples in the surface's domain, fewer than k + 1");
         }
         // Normals of the smoothed samples: every outlier pass refits them on its surviving
         // neighbourhood (the same k nearest, oriented the same way), so only without it.
@@ -185,9 +193,9 @@ openvdb::FloatGrid::Ptr reconstructMask(const openvdb::BoolGrid& mask,
     SurfaceReport& report = reportOut ? *reportOut : local;
     report.maskVoxels = mask.activeVoxelCount();
     report.maskVolumeMl = double(report.maskVoxels) * femo::voxelVolume(mask.transform()) / 1000.0;
-    if (report.maskVoxels == 0) throw InvalidInput("", "empty label");
+    if (report.maskVoxels == 0) throw InvalidInput(Subject::none(), "empty label");
     if (report.maskVoxels == 1)
-        throw InvalidInput("", "single-voxel label: no surface to reconstruct");
+        throw InvalidInput(Subject::none(), "single-voxel label: no surface to reconstruct");
     const double voxel = options.voxelMm;
     const float hw = std::max(options.halfWidthVoxels, 3.f);
 
@@ -354,7 +362,7 @@ openvdb::FloatGrid::Ptr reconstructLabel(const openvdb::Int32Grid& labels, int l
                                          openvdb::util::NullInterrupter* interrupter) {
     auto mask = femo::labelMask(labels, label);
     if (mask->activeVoxelCount() == 0)
-        throw InvalidInput("", "label " + std::to_string(label) + " is absent");
+        throw InvalidInput(Subject::none(), "label " + std::to_string(label) + " is absent");
     SurfaceReport local;
     SurfaceReport& r = report ? *report : local;
     r.label = label;
@@ -375,7 +383,8 @@ std::vector<LabelSurface> reconstructLabels(const openvdb::Int32Grid& labels, st
         for (const auto& [l, n] : counts) ids.push_back(l);
     }
     for (int id : ids) {
-        if (!counts.count(id)) throw InvalidInput("", "label " + std::to_string(id) + " is absent");
+        if (!counts.count(id))
+            throw InvalidInput(Subject::none(), "label " + std::to_string(id) + " is absent");
     }
     const std::map<int, int> parents = nestingParents(labels, table);
     auto depth = [&](int l) {

@@ -73,8 +73,8 @@ struct ReconstructOptions {
 };
 
 /// @brief Check @a options before a reconstruction (reconstructLabels() and filterSamples() do).
-/// @throw femo::InvalidInput whose file() names the offending field ("voxelMm", "neighbours",
-/// "supportMm", "supportFactor", "minSupportFactor", "pss.hermite", "pss.maxSteps")
+/// @throw femo::InvalidInput whose Subject::parameter names the offending field ("voxelMm",
+/// "neighbours", "supportMm", "supportFactor", "minSupportFactor", "pss.hermite", "pss.maxSteps")
 void validate(const ReconstructOptions& options);
 
 /// What one label's reconstruction did (the report.json entry, less file names).
