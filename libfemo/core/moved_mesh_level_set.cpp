@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "libfemo/core/error.h"
+#include "libfemo/core/level_set_check.h"
 
 namespace femo {
 
@@ -119,14 +120,6 @@ class PseudoNormals {
     std::unordered_map<std::uint64_t, Vec3d> edge_;
 };
 
-void requireUniformLevelSet(const openvdb::FloatGrid& g) {
-    if (g.getGridClass() != openvdb::GRID_LEVEL_SET || !(g.background() > 0.0f) ||
-        !g.transform().isLinear() || !g.hasUniformVoxels())
-        throw InvalidInput(g.getName(),
-                           "not a level set on a uniform linear transform (the moved mesh's "
-                           "level set needs one)");
-}
-
 /// The voxels of the index-space boxes of @a faces of @a meshes, as an active mask.
 openvdb::BoolTree faceBoxes(const std::vector<const TriangleMesh*>& meshes,
                             const std::vector<std::uint32_t>& faces,
@@ -161,11 +154,11 @@ openvdb::FloatGrid::Ptr levelSetOfMovedMesh(const openvdb::FloatGrid& levelSet,
                                             const TriangleMesh& before, const TriangleMesh& after,
                                             const MovedMeshLevelSetOptions& options,
                                             MovedMeshLevelSetReport* report) {
-    requireUniformLevelSet(levelSet);
+    requireLevelSet(levelSet, Subject::object(levelSet.getName()), {.nonEmpty = false, .linear = true});
     if (before.points.size() != after.points.size() ||
         before.triangles.size() != after.triangles.size() ||
         !std::equal(before.triangles.begin(), before.triangles.end(), after.triangles.begin()))
-        throw InvalidInput("mesh", "the moved mesh's faces differ from the mesh's (" +
+        throw InvalidInput(Subject::object("moved mesh"), "the moved mesh's faces differ from the mesh's (" +
                                        std::to_string(after.triangles.size()) + " against " +
                                        std::to_string(before.triangles.size()) + ")");
     MovedMeshLevelSetReport rep;

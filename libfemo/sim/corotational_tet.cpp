@@ -63,8 +63,9 @@ Eigen::VectorXd blockJacobiCg(const Eigen::SparseMatrix<double>& A, const Eigen:
         maxIterations, x, kWhat);
     *iterations = rep.iterations;
     if (!rep.converged)
-        throw SolverError(kWhat, "conjugate gradients did not converge in " +
-                                     std::to_string(maxIterations) + " iterations");
+        throw SolverError(Subject::object(kWhat), "conjugate gradients did not converge in " +
+                                                      std::to_string(maxIterations) +
+                                                      " iterations");
     return x;
 }
 
@@ -74,16 +75,18 @@ std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::u
                                    const Vec3d& g, const TetFemOptions& o, TetFemReport* report,
                                    openvdb::util::NullInterrupter* interrupter) {
     const auto t0 = std::chrono::steady_clock::now();
-    if (!(o.youngKPa > 0.0)) throw InvalidInput("youngKPa", "must be positive");
+    if (!(o.youngKPa > 0.0)) throw InvalidInput(Subject::parameter("youngKPa"), "must be positive");
     if (!(o.poisson > -1.0 && o.poisson < 0.5))
-        throw InvalidInput("poisson", "must be in (-1, 0.5)");
-    if (!(o.densityKgM3 > 0.0)) throw InvalidInput("densityKgM3", "must be positive");
-    if (o.maxIterations < 1) throw InvalidInput("maxIterations", "must be >= 1");
+        throw InvalidInput(Subject::parameter("poisson"), "must be in (-1, 0.5)");
+    if (!(o.densityKgM3 > 0.0))
+        throw InvalidInput(Subject::parameter("densityKgM3"), "must be positive");
+    if (o.maxIterations < 1)
+        throw InvalidInput(Subject::parameter("maxIterations"), "must be >= 1");
     const std::size_t nn = mesh.points.size(), ne = mesh.tets.size();
     if (fixed.size() != nn)
-        throw InvalidInput(
-            "fixed", std::to_string(fixed.size()) + " flags for " + std::to_string(nn) + " nodes");
-    if (ne == 0) throw InvalidInput("mesh", "the tetrahedral mesh is empty");
+        throw InvalidInput(Subject::object("fixed"), std::to_string(fixed.size()) + " flags for " +
+                                                         std::to_string(nn) + " nodes");
+    if (ne == 0) throw InvalidInput(Subject::object("mesh"), "the tetrahedral mesh is empty");
     const double E = o.youngKPa, nu = o.poisson;
     const double lambda = E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)), mu = E / (2.0 * (1.0 + nu));
 
@@ -111,7 +114,8 @@ std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::u
     });
     for (std::size_t e = 0; e < ne; ++e)
         if (badRest[e])
-            throw InvalidInput("mesh", "element " + std::to_string(e) + " is inverted at rest");
+            throw InvalidInput(Subject::object("mesh"),
+                               "element " + std::to_string(e) + " is inverted at rest");
 
     // Free dofs in node order (a fixed node holds all three components); lumped masses; the
     // load; the tangent's pattern.
@@ -120,7 +124,7 @@ std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::u
     for (std::size_t i = 0; i < nn; ++i) masks[i] = fixed[i] ? std::uint8_t(7) : std::uint8_t(0);
     DofMap freeDofs(std::move(masks));
     if (freeDofs.freeCount() == 0)
-        throw InvalidInput("fixed", "every node is fixed: nothing can settle");
+        throw InvalidInput(Subject::object("fixed"), "every node is fixed: nothing can settle");
     SparsePattern pattern(adj, std::move(freeDofs));
     const DofMap& dofs = pattern.dofs();
     std::vector<Vec3d> load(nn);
@@ -221,7 +225,7 @@ std::vector<Vec3d> settleUnderLoad(const TetMesh& mesh, const std::vector<std::u
             0.0, search);
         rep.lineSearchHalvings += step.halvings;
         if (!step.admissible)
-            throw TopologyError("fat settling",
+            throw TopologyError(Subject::object("fat settling"),
                                 "every step inverts an element (the load is "
                                 "too large for the layer's stiffness)");
         x.swap(trial);

@@ -64,7 +64,7 @@ NodeAdjacency::NodeAdjacency(const std::vector<std::array<std::int32_t, N>>& ele
     for (std::size_t e = 0; e < ne; ++e)
         for (const std::int32_t v : elements[e])
             if (v < 0 || std::size_t(v) >= nn)
-                throw InvalidInput("", "element " + std::to_string(e) + " names node " +
+                throw InvalidInput(Subject::none(), "element " + std::to_string(e) + " names node " +
                                            std::to_string(v) + " of " + std::to_string(nn));
     // Incidences, by a counting sort on the node: ascending element order per node.
     incStart_.assign(nn + 1, 0);
@@ -108,7 +108,7 @@ NodeAdjacency::NodeAdjacency(const std::vector<std::array<std::int32_t, N>>& ele
     }
     if (maxNeighbours_ > std::numeric_limits<std::uint16_t>::max())
         throw InvalidInput(
-            "", "a node has " + std::to_string(maxNeighbours_) + " neighbours (at most 65535)");
+            Subject::none(), "a node has " + std::to_string(maxNeighbours_) + " neighbours (at most 65535)");
     nbr_.resize(std::size_t(nbrStart_[nn]));
     slot_.resize(N * incElem_.size());
     selfSlot_.resize(nn);
@@ -138,7 +138,7 @@ template NodeAdjacency::NodeAdjacency(const std::vector<std::array<std::int32_t,
 SparsePattern::SparsePattern(const NodeAdjacency& adjacency, DofMap dofs) : dofs_(std::move(dofs)) {
     const std::size_t nn = dofs_.nodeCount();
     if (adjacency.nodeCount() != nn)
-        throw InvalidInput("", "the dof map has " + std::to_string(nn) + " nodes, the adjacency " +
+        throw InvalidInput(Subject::none(), "the dof map has " + std::to_string(nn) + " nodes, the adjacency " +
                                    std::to_string(adjacency.nodeCount()));
     base_.assign(nn, 0);
     rows_.assign(nn, 0);
@@ -152,7 +152,7 @@ SparsePattern::SparsePattern(const NodeAdjacency& adjacency, DofMap dofs) : dofs
         nnz += std::int64_t(rows) * dofs_.freeComponents(n);
     }
     if (nnz >= std::numeric_limits<int>::max())
-        throw InvalidInput("", "mesh too large for a 32-bit sparse matrix");
+        throw InvalidInput(Subject::none(), "mesh too large for a 32-bit sparse matrix");
     const Eigen::Index nFree = dofs_.freeCount();
     A_.resize(nFree, nFree);
     A_.resizeNonZeros(Eigen::Index(nnz));
