@@ -35,28 +35,30 @@ int main(int argc, char** argv) {
                 body = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
         const fat::StrokeSet strokes = fat::readFatPreset(argc > 2 ? argv[2] : "average");
         const fat::FatResult f = fat::buildFatLayer(*body, lm, strokes);
-        const auto& rep = f.report;
+        const fat::FatReport& rep = f.report;
+        const sim::TetQuality& quality = rep.layer.stuffing.quality;
         nlohmann::json out;
         out["preset"] = strokes.name;
-        out["stuffing_seconds"] = rep["timing_seconds"]["stuffing"];
-        out["settling_seconds"] = rep["timing_seconds"]["settling"];
-        out["stuffing_plus_settling_seconds"] = rep["timing_seconds"]["stuffing"].get<double>() +
-                                                rep["timing_seconds"]["settling"].get<double>();
-        out["fat_seconds_total"] = rep["seconds"];
-        out["timing_seconds"] = rep["timing_seconds"];
-        out["elements"] = rep["stuffing"]["elements"];
-        out["min_dihedral_deg"] = rep["stuffing"]["min_dihedral_deg"];
-        out["max_dihedral_deg"] = rep["stuffing"]["max_dihedral_deg"];
-        out["slivers_below_5_deg"] = rep["stuffing"]["slivers_below_5_deg"];
-        out["outside_paper_bounds"] = rep["stuffing"]["outside_paper_bounds"];
-        out["layer_ml"] = rep["volumes_ml"]["layer"];
-        out["target_ml"] = rep["volumes_ml"]["layer_sculpted"];
-        out["first_order_target_ml"] = rep["volumes_ml"]["first_order_target"];
-        out["volume_change_percent"] = rep["volumes_ml"]["change_percent"];
-        out["settling_max_mm"] = rep["settling"]["envelope_max_displacement_mm"];
+        out["stuffing_seconds"] = rep.timingSeconds.stuffing;
+        out["settling_seconds"] = rep.timingSeconds.settling;
+        out["stuffing_plus_settling_seconds"] =
+            rep.timingSeconds.stuffing + rep.timingSeconds.settling;
+        out["fat_seconds_total"] = rep.seconds;
+        out["timing_seconds"] = fat::toJson(rep)["timing_seconds"];
+        out["elements"] = quality.elements;
+        out["min_dihedral_deg"] = quality.minDihedralDeg;
+        out["max_dihedral_deg"] = quality.maxDihedralDeg;
+        out["slivers_below_5_deg"] = quality.slivers;
+        out["outside_paper_bounds"] = quality.belowBound;
+        out["layer_ml"] = rep.volumesMl.layer;
+        out["target_ml"] = rep.volumesMl.layerSculpted;
+        out["first_order_target_ml"] = rep.volumesMl.firstOrderTarget;
+        out["volume_change_percent"] = rep.volumesMl.changePercent;
+        if (rep.layer.settling)
+            out["settling_max_mm"] = rep.layer.settling->envelopeMaxDisplacementMm;
         out["thickness_median_mm"] = nlohmann::json::object();
         for (const auto& r : fat::kRegions)
-            out["thickness_median_mm"][r] = rep["thickness_mm"][r].value("median", 0.0);
+            out["thickness_median_mm"][r] = rep.thicknessMm.at(r).median;
 
         // The standing posture of the layered model.
         openvdb::GridPtrVec layered;
@@ -70,14 +72,15 @@ int main(int argc, char** argv) {
         const fat::PostureResult p = fat::standingPosture(layered, lm, po);
         out["posture_seconds"] =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        out["posture_rotation_deg"] = p.report["ufu_rotation"]["about_axis_deg"];
-        out["posture_least_wall_margin_mm"] = p.report["least_wall_margin_mm"];
-        out["posture_fetus_to_skin_mm"] = p.report["fetus_to_skin_mm"];
-        out["posture_envelope_closed"] = p.report["envelope_closed"];
+        const nlohmann::json posture = fat::toJson(p.report);
+        out["posture_rotation_deg"] = p.report.ufuRotation.aboutAxisDeg;
+        out["posture_least_wall_margin_mm"] = p.report.leastWallMarginMm;
+        out["posture_fetus_to_skin_mm"] = posture["fetus_to_skin_mm"];
+        out["posture_envelope_closed"] = p.report.envelopeClosed;
         out["posture_self_intersections"] = findSelfIntersections(p.envelopeMesh).pairs;
-        out["posture_iterations"] = p.report["insertion"]["iterations"].size();
-        out["posture_timing_seconds"] = p.report["insertion"]["timing_seconds"];
-        out["posture_phase_seconds"] = p.report["timing_seconds"];
+        out["posture_iterations"] = p.report.insertion.iterations.size();
+        out["posture_timing_seconds"] = body::toJson(p.report.insertion.timingSeconds);
+        out["posture_phase_seconds"] = posture["timing_seconds"];
         std::cout << out.dump() << std::endl;
     } catch (const std::exception& e) {
         std::fprintf(stderr, "bench_fat: %s\n", e.what());

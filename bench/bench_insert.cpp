@@ -42,29 +42,31 @@ int main(int argc, char** argv) {
         rusage ru{};
         getrusage(RUSAGE_SELF, &ru);
         double iterSecs = 0.0;
-        for (const auto& it : r.iterations) iterSecs += it.seconds;
-        const auto& rep = r.report;
+        const body::InsertReport& rep = r.report;
+        for (const auto& it : rep.iterations) iterSecs += it.seconds;
         nlohmann::json out = {
             {"bench", "insert"},
             {"body", argv[1]},
             {"cell_mm", o.cellMm},
             {"seconds", secs},
-            {"iterations", r.iterations.size()},
-            {"seconds_per_iteration", r.iterations.empty() ? 0.0 : iterSecs / r.iterations.size()},
-            {"timing_seconds", rep["timing_seconds"]},
+            {"iterations", rep.iterations.size()},
+            {"seconds_per_iteration",
+             rep.iterations.empty() ? 0.0 : iterSecs / rep.iterations.size()},
+            {"timing_seconds", body::toJson(rep.timingSeconds)},
             {"peak_rss_mb", double(ru.ru_maxrss) / 1024.0},
-            {"converged", r.converged},
-            {"least_wall_margin_mm", rep["least_wall_margin_mm"]},
-            {"final_y_exact_mm3", rep["final_y_exact_mm3"]},
-            {"outside_region_max_displacement_mm", rep["outside_region_max_displacement_mm"]},
-            {"deformed_mesh", rep["deformed_mesh"]},
-            {"lattice", rep["lattice"]},
-            {"body_mesh", rep["body_mesh"]},
-            {"start_scale", rep["start_scale"]},
-            {"body_volume_ml", rep["body_volume_ml"]},
-            {"registration_max_residual_mm", rep["registration"]["max_residual_mm"]}};
+            {"converged", rep.converged},
+            {"least_wall_margin_mm", rep.leastWallMarginMm},
+            {"final_y_exact_mm3", rep.finalYExactMm3},
+            {"outside_region_max_displacement_mm", rep.outsideRegionMaxDisplacementMm},
+            {"deformed_mesh", body::toJson(rep.deformedMesh)},
+            {"lattice", body::toJson(rep.lattice)},
+            {"body_mesh", body::toJson(rep.bodyMesh)},
+            {"start_scale", rep.startScale},
+            {"body_volume_ml",
+             {{"before", rep.bodyVolumeBeforeMl}, {"after", rep.bodyVolumeAfterMl}}},
+            {"registration_max_residual_mm", rep.registration.maxResidualMm}};
         std::printf("%s\n", out.dump().c_str());
-        return r.converged ? 0 : 1;
+        return rep.converged ? 0 : 1;
     } catch (const Error& e) {
         std::fprintf(stderr, "bench_insert: error: %s\n", e.what());
         return 1;

@@ -69,31 +69,31 @@ int main(int argc, char** argv) {
                 const auto r = repositionFetus(ufu, lm, req, o);
                 std::int64_t crossing = 0;
                 nlohmann::json clipped = nlohmann::json::object();
-                for (const auto& organ : r.report["organs"]) {
-                    crossing += organ["voxels_crossing_envelope"].get<std::int64_t>();
-                    if (organ["ml_clipped_to_envelope"].get<double>() > 0)
-                        clipped[organ["name"].get<std::string>()] = organ["ml_clipped_to_envelope"];
+                for (const auto& organ : r.report.organs) {
+                    crossing += organ.voxelsCrossingEnvelope;
+                    if (organ.mlClippedToEnvelope > 0)
+                        clipped[organ.name] = organ.mlClippedToEnvelope;
                 }
-                const auto& c = r.report["cavity"];
-                const auto& e = r.report["envelope"];
+                const CavityReport& c = r.report.cavity;
+                const PosedEnvelopeReport& e = r.report.envelope;
                 out["presets"].push_back(
                     {{"preset", name},
                      {"skinning", skinningMethodName(m)},
                      {"seconds", seconds(t0)},
-                     {"volume_change_percent", e["volume_change_percent"]},
-                     {"level_set_volume_change_percent", e["level_set_volume_change_percent"]},
+                     {"volume_change_percent", e.volumeChangePercent},
+                     {"level_set_volume_change_percent", e.levelSetVolumeChangePercent},
                      {"organ_voxels_crossing_envelope", crossing},
-                     {"inverted_faces", e["inverted_faces"]},
-                     {"self_intersecting_pairs", e["self_intersecting_pairs"]},
-                     {"contact_area_mm2", e["contact_area_mm2"]},
-                     {"closed", e["closed"]},
+                     {"inverted_faces", e.invertedFaces},
+                     {"self_intersecting_pairs", e.selfIntersections.pairs},
+                     {"contact_area_mm2", e.selfIntersections.intersectingAreaMm2},
+                     {"closed", e.closed},
                      {"organ_ml_clipped", clipped},
-                     {"fits", c["fits"]},
-                     {"least_clearance_mm", c["least_clearance_mm"]},
-                     {"clearance_as_segmented_mm", c["clearance_as_segmented_mm"]},
-                     {"fit_centroid_shift_mm", c["fit_centroid_shift_mm"]},
-                     {"fit_rotation_deg", c["fit_rotation_deg"]},
-                     {"timing", r.report["timing"]}});
+                     {"fits", c.fits},
+                     {"least_clearance_mm", c.leastClearanceMm},
+                     {"clearance_as_segmented_mm", c.clearanceAsSegmentedMm},
+                     {"fit_centroid_shift_mm", c.fitCentroidShiftMm},
+                     {"fit_rotation_deg", c.fitRotationDeg},
+                     {"timing", toJson(r.report)["timing"]}});
             }
         // IK: targets the effectors reach under random poses within the joint limits.
         std::mt19937 rng(2026);

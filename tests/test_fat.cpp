@@ -136,20 +136,20 @@ TEST(Fat, UniformOffsetVolumeIsTheOffsetVolume) {
     const double t = 8.0;
     const fat::FatResult res =
         fat::buildFatLayer(*sphereBody(), sphereLandmarks(), strokeSet(t), unsettled());
-    const auto& v = res.report["volumes_ml"];
+    const fat::FatVolumes& v = res.report.volumesMl;
     const double exact = 4.0 / 3.0 * M_PI * (std::pow(kR + t, 3) - std::pow(kR, 3)) * 1e-3;
-    EXPECT_NEAR(v["layer"].get<double>(), exact, 0.01 * exact);
+    EXPECT_NEAR(v.layer, exact, 0.01 * exact);
     // Area times thickness to first order.
     const double firstOrder = 4.0 * M_PI * kR * kR * t * 1e-3;
-    EXPECT_NEAR(v["first_order_target"].get<double>(), firstOrder, 0.01 * firstOrder);
+    EXPECT_NEAR(v.firstOrderTarget, firstOrder, 0.01 * firstOrder);
     // The skin is the outer 1.5 mm, the fat the rest: each the volume of its spherical shell.
     const double skin = 4.0 / 3.0 * M_PI * (std::pow(kR + t, 3) - std::pow(kR + t - 1.5, 3)) * 1e-3;
-    EXPECT_NEAR(v["skin"].get<double>(), skin, 0.03 * skin);
+    EXPECT_NEAR(v.skin, skin, 0.03 * skin);
     const double fatShell = 4.0 / 3.0 * M_PI * (std::pow(kR + t - 1.5, 3) - std::pow(kR, 3)) * 1e-3;
-    EXPECT_NEAR(v["fat"].get<double>(), fatShell, 0.02 * fatShell);
+    EXPECT_NEAR(v.fat, fatShell, 0.02 * fatShell);
     // The thickness everywhere is t.
-    EXPECT_NEAR(res.report["thickness_mm"]["all"]["min"].get<double>(), t, 0.2);
-    EXPECT_NEAR(res.report["thickness_mm"]["all"]["max"].get<double>(), t, 0.2);
+    EXPECT_NEAR(res.report.thicknessMm.at("all").min, t, 0.2);
+    EXPECT_NEAR(res.report.thicknessMm.at("all").max, t, 0.2);
 }
 
 TEST(Fat, AnchorsHoldTheSurfaceAndTheirNodes) {
@@ -355,9 +355,11 @@ TEST(FatRegions, LandmarksSplitTheBody) {
     EXPECT_EQ(fat::bodyRegion(Vec3d(0, -120, 1250), f), "chest");
     EXPECT_EQ(fat::bodyRegion(Vec3d(0, 0, 1550), f), "other");
     const auto d = fat::distribution({4.0, 1.0, 3.0, 2.0, 5.0});
-    EXPECT_DOUBLE_EQ(d["median"].get<double>(), 3.0);
-    EXPECT_DOUBLE_EQ(d["min"].get<double>(), 1.0);
-    EXPECT_DOUBLE_EQ(d["max"].get<double>(), 5.0);
+    EXPECT_EQ(d.count, 5u);
+    EXPECT_DOUBLE_EQ(d.median, 3.0);
+    EXPECT_DOUBLE_EQ(d.min, 1.0);
+    EXPECT_DOUBLE_EQ(d.max, 5.0);
+    EXPECT_EQ(fat::toJson(fat::distribution({})).dump(), R"({"count":0})");
     EXPECT_THROW(fat::bodyFrame(io::Landmarks{}, 0.0, 1.0, "b"), InvalidInput);
 }
 
@@ -446,14 +448,48 @@ PostureModel postureModel() {
 
 }  // namespace
 
+// The posture's typed report as report.json writes it: the keys a reader looks for, null for
+// the absent fetus and fat layer, the fat's timing only with a fat layer, the insertion nested.
+TEST(Posture, ReportRoundTripsThroughJson) {
+    fat::PostureReport r;
+    r.angleDeg = 20.0;
+    r.axis = Vec3d(1, 0, 0);
+    r.ufuRotation.aboutAxisDeg = 19.5;
+    r.leastWallMarginMm = 10.1;
+    r.insertion.converged = true;
+    nlohmann::json j = nlohmann::json::parse(fat::toJson(r).dump());
+    for (const char* key :
+         {"angle_deg", "axis", "pivot", "sign_convention", "ufu_rotation", "least_wall_margin_mm",
+          "fetus_to_skin_mm", "body_volume_ml", "envelope_closed", "layered", "fat_settling",
+          "insertion", "timing_seconds", "seconds"})
+        EXPECT_TRUE(j.contains(key)) << key;
+    EXPECT_EQ(j["ufu_rotation"]["about_axis_deg"].get<double>(), 19.5);
+    EXPECT_EQ(j["axis"][0].get<double>(), 1.0);
+    EXPECT_TRUE(j["fetus_to_skin_mm"].is_null());
+    EXPECT_TRUE(j["fat_settling"].is_null());
+    EXPECT_FALSE(j["timing_seconds"].contains("fat_settling"));
+    EXPECT_TRUE(j["insertion"]["converged"].get<bool>());
+
+    r.fetusToSkinMm = fat::PostureFetusToSkin{30.0, 26.0};
+    r.layered = true;
+    r.fatSettling = fat::PostureFatSettling{{}, Vec3d(0, -9810, -9810)};
+    r.timingSeconds.fatSettling = 2.0;
+    j = nlohmann::json::parse(fat::toJson(r).dump());
+    EXPECT_EQ(j["fetus_to_skin_mm"]["change"].get<double>(), -4.0);
+    EXPECT_EQ(j["fat_settling"]["load_change_mm_s2"][2].get<double>(), -9810.0);
+    EXPECT_TRUE(j["fat_settling"].contains("stuffing"));
+    EXPECT_EQ(j["fat_settling"]["settling"], nlohmann::json({{"settled", false}}));
+    EXPECT_EQ(j["timing_seconds"]["fat_settling"].get<double>(), 2.0);
+}
+
 TEST(Posture, TurnsTheUfuByTheAngleAndKeepsTheMargin) {
     const PostureModel m = postureModel();
     fat::PostureOptions o;
     o.angleDeg = 20.0;
     const fat::PostureResult r = fat::standingPosture(m.grids, m.landmarks, o);
     // The UFU's rotation is the requested one about the femoral-head axis.
-    EXPECT_NEAR(r.report["ufu_rotation"]["about_axis_deg"].get<double>(), 20.0, 1e-6);
-    EXPECT_LT(r.report["ufu_rotation"]["axis_deviation_deg"].get<double>(), 1e-4);
+    EXPECT_NEAR(r.report.ufuRotation.aboutAxisDeg, 20.0, 1e-6);
+    EXPECT_LT(r.report.ufuRotation.axisDeviationDeg, 1e-4);
     // The fundus went anteriorly and inferiorly: the UFU's top point (0, -62, 85) turned.
     const auto& wall = *openvdb::gridPtrCast<openvdb::FloatGrid>(r.grids[1]);
     const openvdb::math::Mat3d R = shape::rotationAbout(Vec3d(1, 0, 0), 20.0 * M_PI / 180.0);
@@ -468,10 +504,11 @@ TEST(Posture, TurnsTheUfuByTheAngleAndKeepsTheMargin) {
         EXPECT_NEAR(phi, 0.0, 0.6);  // the turned fundus is on the turned wall
     }
     // The wall yielded and kept the margin; the envelope is closed.
-    EXPECT_TRUE(r.insertion.deformed);
-    EXPECT_GE(r.report["least_wall_margin_mm"].get<double>(), 9.5);
-    EXPECT_TRUE(r.report["envelope_closed"].get<bool>());
-    EXPECT_LT(r.report["fetus_to_skin_mm"]["change"].get<double>(), 0.0);  // the fetus came forward
+    EXPECT_TRUE(r.insertion.report.deformed);
+    EXPECT_GE(r.report.leastWallMarginMm, 9.5);
+    EXPECT_TRUE(r.report.envelopeClosed);
+    ASSERT_TRUE(r.report.fetusToSkinMm);
+    EXPECT_LT(r.report.fetusToSkinMm->afterMm, r.report.fetusToSkinMm->beforeMm);  // came forward
 }
 
 TEST(Posture, RefusesBadAnglesAndModelsWithoutFemoralHeads) {
@@ -546,6 +583,7 @@ TEST(Fat, SameLayerWithOneAndTwoThreads) {
     EXPECT_EQ(a.envelopeMesh.points, b.envelopeMesh.points);
     EXPECT_EQ(gridHash(*a.fat), gridHash(*b.fat));
     EXPECT_EQ(gridHash(*a.skin), gridHash(*b.skin));
-    EXPECT_EQ(a.report["volumes_ml"].dump(), b.report["volumes_ml"].dump());
-    EXPECT_EQ(a.report["thickness_mm"].dump(), b.report["thickness_mm"].dump());
+    const nlohmann::json ja = fat::toJson(a.report), jb = fat::toJson(b.report);
+    EXPECT_EQ(ja["volumes_ml"].dump(), jb["volumes_ml"].dump());
+    EXPECT_EQ(ja["thickness_mm"].dump(), jb["thickness_mm"].dump());
 }

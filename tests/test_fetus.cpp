@@ -522,8 +522,8 @@ TEST(Reposition, IdentityPoseLeavesTheUfuUntouched) {
     const RepositionResult r = repositionFetus(ufu, stickLandmarks(), req);
     ASSERT_EQ(r.grids.size(), ufu.size());
     for (std::size_t i = 0; i < ufu.size(); ++i) EXPECT_EQ(r.grids[i], ufu[i]);  // the same grids
-    EXPECT_EQ(r.report["envelope"]["volume_change_percent"].get<double>(), 0.0);
-    EXPECT_FALSE(r.report["cord"]["rerouted"].get<bool>());
+    EXPECT_EQ(r.report.envelope.volumeChangePercent, 0.0);
+    EXPECT_FALSE(r.report.cord.rerouted);
 }
 
 TEST(Reposition, BreechTurnsTheFetusKeepsItsVolumeAndTheUfuConsistent) {
@@ -531,20 +531,19 @@ TEST(Reposition, BreechTurnsTheFetusKeepsItsVolumeAndTheUfuConsistent) {
     PoseRequest req;
     req.spec = readPreset("breech_frank");
     const RepositionResult r = repositionFetus(ufu, stickLandmarks(), req);
-    const auto& rep = r.report;
+    const RepositionReport& rep = r.report;
     // Head toward the fundus (+z here): the posed cranial axis along the uterus axis.
     const Eigen::Vector3d cranial = posedCranialAxis(r.armature, r.bones);
-    const auto& ua = rep["cavity"]["uterus_axis"];
-    const Eigen::Vector3d u(ua[0].get<double>(), ua[1].get<double>(), ua[2].get<double>());
+    const Eigen::Vector3d& u = rep.cavity.uterusAxis;
     EXPECT_GT(u[2], 0.99);
     EXPECT_GT(cranial.dot(u), 0.9);
-    EXPECT_LT(std::abs(rep["envelope"]["volume_change_percent"].get<double>()), 1.0);
-    EXPECT_TRUE(rep["envelope"]["closed"].get<bool>());
-    EXPECT_TRUE(rep["cavity"]["fits"].get<bool>());
-    EXPECT_GE(rep["cavity"]["least_clearance_mm"].get<double>(), 0.5);
-    for (const auto& o : rep["organs"]) EXPECT_EQ(o["voxels_outside_envelope"].get<int>(), 0) << o;
-    EXPECT_TRUE(rep["cord"]["rerouted"].get<bool>());
-    EXPECT_GT(rep["cord"]["least_clearance_to_fetus_mm"].get<double>(), 0.0);
+    EXPECT_LT(std::abs(rep.envelope.volumeChangePercent), 1.0);
+    EXPECT_TRUE(rep.envelope.closed);
+    EXPECT_TRUE(rep.cavity.fits);
+    EXPECT_GE(rep.cavity.leastClearanceMm, 0.5);
+    for (const auto& o : rep.organs) EXPECT_EQ(o.voxelsOutsideEnvelope, 0) << o.name;
+    EXPECT_TRUE(rep.cord.rerouted);
+    EXPECT_GT(rep.cord.leastClearanceToFetusMm, 0.0);
     // The fluid is the cavity minus the posed fetus and cord: its volume plus theirs is the
     // cavity's (to the voxel resolution).
     double fluid = 0, fetus = 0, cord = 0;

@@ -111,6 +111,86 @@ std::string insertCommand(const test::ScratchDir& dir, bool withUfuLandmarks = t
 
 }  // namespace
 
+// The typed report as report.json writes it: every key a reader looks for, the values of the
+// fields, the optional "maternal" only when set, and the text the file holds parsing back to the
+// same JSON.
+TEST(Insert, ReportRoundTripsThroughJson) {
+    body::InsertReport r;
+    r.registration.method = "method";
+    r.registration.residualMm = {{"femoral_head_left", 0.25}};
+    r.droppedGrids = {"maternal_body"};
+    r.outerSurface = {"uterine_wall", "bladder"};
+    r.trunkRegion = openvdb::BBoxd(Vec3d(-150, -200, 700), Vec3d(150, 100, 1300));
+    r.lattice.nodes = 1200;
+    r.lattice.verticesInNoElement = 3;
+    r.startScale = 0.6;
+    r.deformed = true;
+    r.iterations.resize(2);
+    r.iterations[1].yMm3 = 12.5;
+    r.converged = true;
+    r.leastWallMarginMm = 10.25;
+    r.leastWallMarginAt = Vec3d(1, -180, 1000);
+    r.deformedMesh.selfIntersections.examples = {{4, 9}};
+    r.deformedMesh.largestBend.at = {1.0f, 2.0f, 3.0f};
+    r.timingSeconds.iterations = 7.5;
+
+    const nlohmann::json j = nlohmann::json::parse(body::toJson(r).dump());
+    for (const char* key : {"registration",
+                            "dropped_grids",
+                            "outer_surface",
+                            "body_level_set",
+                            "body_mesh",
+                            "parameters",
+                            "trunk_region",
+                            "lattice",
+                            "ufu_centre",
+                            "initial_y_mm3",
+                            "start_scale",
+                            "deformed",
+                            "note",
+                            "iterations",
+                            "converged",
+                            "final_y_mm3",
+                            "final_y_exact_mm3",
+                            "least_wall_margin_mm",
+                            "least_wall_margin_at",
+                            "body_volume_ml",
+                            "outside_region_max_displacement_mm",
+                            "max_node_displacement_mm",
+                            "ufu_pose",
+                            "deformed_mesh",
+                            "timing_seconds",
+                            "seconds"})
+        EXPECT_TRUE(j.contains(key)) << key;
+    EXPECT_FALSE(j.contains("maternal"));
+    EXPECT_EQ(j["registration"]["residual_mm"]["femoral_head_left"].get<double>(), 0.25);
+    EXPECT_EQ(j["dropped_grids"], nlohmann::json({"maternal_body"}));
+    EXPECT_EQ(j["body_level_set"], "built from the mesh");
+    EXPECT_EQ(j["parameters"]["posterior"], "fixed");
+    EXPECT_EQ(j["parameters"]["linear_solver"], "multigrid");
+    EXPECT_EQ(j["trunk_region"]["max"][2].get<double>(), 1300.0);
+    EXPECT_EQ(j["lattice"]["nodes"].get<std::size_t>(), 1200u);
+    EXPECT_EQ(j["lattice"]["vertices_in_no_element"].get<std::size_t>(), 3u);
+    EXPECT_EQ(j["start_scale"].get<double>(), 0.6);
+    ASSERT_EQ(j["iterations"].size(), 2u);
+    EXPECT_EQ(j["iterations"][1]["y_mm3"].get<double>(), 12.5);
+    EXPECT_TRUE(j["iterations"][1].contains("lambda_kpa_per_mm3"));
+    EXPECT_TRUE(j["converged"].get<bool>());
+    EXPECT_EQ(j["least_wall_margin_mm"].get<double>(), 10.25);
+    EXPECT_EQ(j["least_wall_margin_at"][1].get<double>(), -180.0);
+    EXPECT_EQ(j["ufu_pose"]["rotation"][1][1].get<double>(), 1.0);  // identity
+    EXPECT_EQ(j["deformed_mesh"]["self_intersection_examples"][0][1].get<int>(), 9);
+    EXPECT_EQ(j["deformed_mesh"]["largest_bend_at"][2].get<double>(), 3.0);
+    EXPECT_EQ(j["timing_seconds"]["iterations"].get<double>(), 7.5);
+    EXPECT_EQ(j["timing_seconds"].size(), 8u);
+
+    r.maternal = body::InsertMaternal{"maternal.nii.gz", {{4, {2.0, 2.0, 0.5, 1.5, 3.0, 6.0}}}};
+    const nlohmann::json m = body::toJson(r)["maternal"];
+    EXPECT_EQ(m["source"], "maternal.nii.gz");
+    EXPECT_EQ(m["tissues"]["4"]["overwritten_by_ufu_ml"].get<double>(), 0.5);
+    EXPECT_EQ(m["tissues"]["4"]["max_displacement_mm"].get<double>(), 6.0);
+}
+
 TEST(Insert, BoxMeshIsClosed) {
     const SmallCase c = smallCase();
     const MeshReport r = analyzeMesh(c.body);
@@ -130,20 +210,21 @@ TEST(Insert, SmallInsertionHoldsTheUfu) {
     const double secs =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     std::printf("small insertion: %.2f s, %zu iterations, least wall margin %.2f mm\n", secs,
-                r.iterations.size(), r.report["least_wall_margin_mm"].get<double>());
-    ASSERT_TRUE(r.converged);
-    EXPECT_TRUE(r.deformed);
+                r.report.iterations.size(), r.report.leastWallMarginMm);
+    ASSERT_TRUE(r.report.converged);
+    EXPECT_TRUE(r.report.deformed);
     // (a) the analytic truth: every body vertex at least the margin from the sphere (vertices
     // only: a flat triangle between two of them may sag inside by its chord height).
     double least = 1e9;
     for (const auto& p : r.mesh.points) least = std::min(least, (Vec3d(p) - c.centre).length());
     EXPECT_GE(least, 75.0 + o.marginMm - 0.05);
-    EXPECT_NEAR(r.report["least_wall_margin_mm"].get<double>(), least - 75.0, 0.1);
-    EXPECT_LE(r.iterations.back().maxPenetrationMm, o.marginSafetyMm);
+    EXPECT_NEAR(r.report.leastWallMarginMm, least - 75.0, 0.1);
+    EXPECT_LE(r.report.iterations.back().maxPenetrationMm, o.marginSafetyMm);
     // (b) the registration undoes the shift; the report carries its residuals.
-    EXPECT_LT(r.registration.maxResidualMm, 1e-6);
-    for (const auto& [name, mm] : r.registration.residualMm)
-        EXPECT_DOUBLE_EQ(r.report["registration"]["residual_mm"][name].get<double>(), mm);
+    EXPECT_LT(r.report.registration.maxResidualMm, 1e-6);
+    const nlohmann::json written = body::toJson(r.report);
+    for (const auto& [name, mm] : r.report.registration.residualMm)
+        EXPECT_DOUBLE_EQ(written["registration"]["residual_mm"][name].get<double>(), mm);
     const auto moved = openvdb::gridPtrCast<openvdb::FloatGrid>(r.ufuGrids.at(0));
     ASSERT_TRUE(moved);
     // Moved by its transform: the surface point c + (75, 0, 0) of the body frame is on it.
@@ -160,8 +241,8 @@ TEST(Insert, SmallInsertionHoldsTheUfu) {
     EXPECT_LT(mr.bounds.min()[1], -100.0 - 20.0);
     EXPECT_GT(mr.volumeMm3, analyzeMesh(c.body).volumeMm3);
     // Vertices outside the trunk region are bit-identical.
-    const auto& reg = r.report["trunk_region"];
-    const double x0 = reg["min"][0], x1 = reg["max"][0], z0 = reg["min"][2], z1 = reg["max"][2];
+    const openvdb::BBoxd& reg = r.report.trunkRegion;
+    const double x0 = reg.min()[0], x1 = reg.max()[0], z0 = reg.min()[2], z1 = reg.max()[2];
     std::size_t outside = 0;
     for (std::size_t i = 0; i < c.body.points.size(); ++i) {
         const auto& p = c.body.points[i];
@@ -170,7 +251,7 @@ TEST(Insert, SmallInsertionHoldsTheUfu) {
         ASSERT_EQ(r.mesh.points[i], p) << "vertex " << i;
     }
     EXPECT_GT(outside, 1000u);
-    EXPECT_EQ(r.report["outside_region_max_displacement_mm"].get<double>(), 0.0);
+    EXPECT_EQ(r.report.outsideRegionMaxDisplacementMm, 0.0);
     EXPECT_EQ(r.nodePositions.size(), r.lattice.nodeCount());
     EXPECT_EQ(r.levelSet->getName(), "body");
     EXPECT_EQ(tissueIdOf(*r.levelSet), 1);
@@ -180,12 +261,12 @@ TEST(Insert, SmallInsertionHoldsTheUfu) {
 TEST(Insert, FitsWithoutDeformation) {
     SmallCase c = smallCase(40.0);  // well inside the box, margin included
     const body::InsertResult r = body::insertUfu(c.body, c.bodyLm, c.ufu, &c.ufuLm);
-    EXPECT_TRUE(r.converged);
-    EXPECT_FALSE(r.deformed);
-    EXPECT_TRUE(r.iterations.empty());
+    EXPECT_TRUE(r.report.converged);
+    EXPECT_FALSE(r.report.deformed);
+    EXPECT_TRUE(r.report.iterations.empty());
     EXPECT_EQ(r.mesh.points, c.body.points);
-    EXPECT_NE(r.report["note"].get<std::string>().find("no deformation"), std::string::npos);
-    EXPECT_GE(r.report["least_wall_margin_mm"].get<double>(), 10.0);
+    EXPECT_NE(r.report.note.find("no deformation"), std::string::npos);
+    EXPECT_GE(r.report.leastWallMarginMm, 10.0);
 }
 
 TEST(Insert, TooLargeUfuIsAClearError) {
@@ -284,13 +365,14 @@ TEST(Insert, MaternalTissuesAreWarpedAndPushedAside) {
     o.cellMm = 20.0;
     o.refineEdgeMm = 0.0;
     const body::InsertResult r = body::insertUfu(c.body, c.bodyLm, c.ufu, &c.ufuLm, o, &m);
-    ASSERT_TRUE(r.converged);
+    ASSERT_TRUE(r.report.converged);
     ASSERT_TRUE(r.maternalLabels);
-    const auto& t = r.report["maternal"]["tissues"];
-    EXPECT_GT(t["4"]["mean_displacement_mm"].get<double>(), 1.0);
-    EXPECT_LT(t["5"]["max_displacement_mm"].get<double>(), 1e-9);  // rounding of the FFD only
-    EXPECT_EQ(t["5"]["volume_after_ml"].get<double>(), t["5"]["volume_before_ml"].get<double>());
-    EXPECT_EQ(t["5"]["overwritten_by_ufu_ml"].get<double>(), 0.0);
+    ASSERT_TRUE(r.report.maternal);
+    const auto& t = r.report.maternal->tissues;
+    EXPECT_GT(t.at(4).meanDisplacementMm, 1.0);
+    EXPECT_LT(t.at(5).maxDisplacementMm, 1e-9);  // rounding of the FFD only
+    EXPECT_EQ(t.at(5).volumeAfterMl, t.at(5).volumeBeforeMl);
+    EXPECT_EQ(t.at(5).overwrittenByUfuMl, 0.0);
     std::size_t inUfu = 0, five = 0, four = 0;
     for (auto v = r.maternalLabels->cbeginValueOn(); v; ++v) {
         ASSERT_TRUE(v.isVoxelValue());
@@ -302,10 +384,10 @@ TEST(Insert, MaternalTissuesAreWarpedAndPushedAside) {
     for (auto v = labels->cbeginValueOn(); v; ++v)
         if (*v == 5 && r.maternalLabels->tree().getValue(v.getCoord()) != 5)
             ADD_FAILURE() << "tissue 5 voxel lost at " << labels->indexToWorld(v.getCoord());
-    EXPECT_DOUBLE_EQ(double(five) * 8.0 / 1000.0, t["5"]["volume_after_ml"].get<double>());
+    EXPECT_DOUBLE_EQ(double(five) * 8.0 / 1000.0, t.at(5).volumeAfterMl);
     // The reported volumes against the voxels counted in the map itself (the report's
     // after = warped - overwritten is its definition, not a check).
-    EXPECT_DOUBLE_EQ(double(four) * 8.0 / 1000.0, t["4"]["volume_after_ml"].get<double>());
+    EXPECT_DOUBLE_EQ(double(four) * 8.0 / 1000.0, t.at(4).volumeAfterMl);
 }
 
 // Not converged within --max-steps: the best state under DIR/unconverged/ with its report, exit
@@ -405,12 +487,9 @@ TEST(Insert, FreeUfuMovesBackUnderTheWallAndStaysInside) {
     o.freeUfu = true;
     o.tetherNPerMm = 0.5;
     const body::InsertResult soft = body::insertUfu(c.body, c.bodyLm, c.ufu, &c.ufuLm, o);
-    ASSERT_TRUE(soft.converged);
-    const auto& pose = soft.report["ufu_pose"];
-    const Vec3d motion(pose["centre_motion_mm"][0].get<double>(),
-                       pose["centre_motion_mm"][1].get<double>(),
-                       pose["centre_motion_mm"][2].get<double>());
-    EXPECT_GT(motion[1], 0.5) << soft.report["ufu_pose"].dump();
+    ASSERT_TRUE(soft.report.converged);
+    const Vec3d motion = soft.report.ufuPose.centreMotionMm;
+    EXPECT_GT(motion[1], 0.5) << motion;
     const Vec3d moved = c.centre + motion;
     double least = 1e9;
     for (const auto& p : soft.mesh.points) least = std::min(least, (Vec3d(p) - moved).length());
@@ -423,7 +502,6 @@ TEST(Insert, FreeUfuMovesBackUnderTheWallAndStaysInside) {
 
     o.tetherNPerMm = 5.0;
     const body::InsertResult stiff = body::insertUfu(c.body, c.bodyLm, c.ufu, &c.ufuLm, o);
-    ASSERT_TRUE(stiff.converged);
-    const auto& m2 = stiff.report["ufu_pose"]["centre_motion_mm"];
-    EXPECT_LT(std::abs(m2[1].get<double>()), 0.5 * motion[1]);
+    ASSERT_TRUE(stiff.report.converged);
+    EXPECT_LT(std::abs(stiff.report.ufuPose.centreMotionMm[1]), 0.5 * motion[1]);
 }

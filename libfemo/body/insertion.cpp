@@ -177,7 +177,7 @@ shape::Rigid rigidOfMotion(const Eigen::Matrix<double, 6, 1>& m, const Vec3d& c)
 /// The --maternal labels warped by the final FFD (nearest label, sim::pullBackLabels), then
 /// removed where the UFU's outer surface (@a outer, phi < 0) takes their place; res gets the
 /// warped grid, the return value the per-tissue figures.
-nlohmann::json warpMaternal(const MaternalTissues& maternal, const sim::HexLattice& lattice,
+InsertMaternal warpMaternal(const MaternalTissues& maternal, const sim::HexLattice& lattice,
                             const std::vector<Vec3d>& nodes, const openvdb::FloatGrid& outer,
                             InsertResult& res) {
     // Voxels, not tiles, so that every count below is a voxel count.
@@ -224,21 +224,19 @@ nlohmann::json warpMaternal(const MaternalTissues& maternal, const sim::HexLatti
         }
     }
     for (const auto& c : removed) warped->tree().setValueOff(c, 0);
-    nlohmann::json tissues = nlohmann::json::object();
+    InsertMaternal out;
+    out.source = maternal.name;
     for (const auto& [label, t] : tally)
-        tissues[std::to_string(label)] = {
-            {"volume_before_ml", double(t.before) * voxelMl},
-            {"volume_warped_ml", double(t.warped) * voxelMl},
-            {"overwritten_by_ufu_ml", double(t.overwritten) * voxelMl},
-            {"volume_after_ml", double(t.warped - t.overwritten) * voxelMl},
-            {"mean_displacement_mm", t.before ? t.motionSum / double(t.before) : 0.0},
-            {"max_displacement_mm", t.motionMax}};
+        out.tissues[label] = {double(t.before) * voxelMl,
+                              double(t.warped) * voxelMl,
+                              double(t.overwritten) * voxelMl,
+                              double(t.warped - t.overwritten) * voxelMl,
+                              t.before ? t.motionSum / double(t.before) : 0.0,
+                              t.motionMax};
     warped->setName(rest.getName());
     warped->insertMeta(rest);
     res.maternalLabels = warped;
-    return {{"source", maternal.name},
-            {"method", "nearest label at the inverse FFD of each voxel; removed inside the UFU"},
-            {"tissues", tissues}};
+    return out;
 }
 
 }  // namespace
@@ -287,29 +285,6 @@ sim::CorotationalOptions enlargementSolverOptions(const InsertOptions& o) {
     return so;
 }
 
-/// The report's row of each iteration.
-nlohmann::json iterationRows(const std::vector<InsertIteration>& iterations) {
-    nlohmann::json rows = nlohmann::json::array();
-    for (const auto& it : iterations)
-        rows.push_back({{"y_mm3", it.yMm3},
-                        {"scale", it.scale},
-                        {"turn_deg", it.turnDeg},
-                        {"max_node_displacement_mm", it.maxNodeDisplacementMm},
-                        {"overlap_area_mm2", it.overlapAreaMm2},
-                        {"max_penetration_mm", it.maxPenetrationMm},
-                        {"lambda_kpa_per_mm3", it.lambda},
-                        {"pressure_kpa", it.pressureKPa},
-                        {"contact_seconds", it.contactSeconds},
-                        {"solver_seconds", it.solverSeconds},
-                        {"pull_back_seconds", it.pullBackSeconds},
-                        {"ufu_translation_mm", it.ufuTranslationMm},
-                        {"ufu_rotation_deg", it.ufuRotationDeg},
-                        {"newton_iterations", it.newtonIterations},
-                        {"factorisations", it.factorisations},
-                        {"seconds", it.seconds}});
-    return rows;
-}
-
 /// The state that the phases of insertUfu() share, in the order of the steps of insertion.h
 /// that set it. Each phase is one member function; insertUfu() calls them in order.
 struct InsertionRun {
@@ -317,7 +292,7 @@ struct InsertionRun {
                  const InsertOptions& o, openvdb::util::NullInterrupter* interrupter);
 
     /// Record the time since the last lap as the phase @a phase of the report.
-    void lap(const char* phase);
+    void lap(double InsertTiming::*phase);
     /// Steps 1-2: deep-copy and register the UFU, and build its outer surface's contact grid.
     void registerUfu(const openvdb::GridPtrVec& ufuGrids, const io::Landmarks* ufuLandmarks);
     /// Step 3, first part: the trunk region and the body's rest level set.
@@ -373,7 +348,7 @@ struct InsertionRun {
     openvdb::util::NullInterrupter* interrupter;
     const MeshReport before;
     InsertResult res;
-    nlohmann::json timing;
+    InsertReport& rep = res.report;
     Clock::time_point tPhase = Clock::now();
 
     // Steps 1-2: the UFU.
@@ -442,8 +417,8 @@ InsertionRun::InsertionRun(const TriangleMesh& inputMesh, const io::Landmarks& b
         throw TopologyError(o.registration.bodyName, "the body mesh is not closed and outward");
 }
 
-void InsertionRun::lap(const char* phase) {
-    timing[phase] = secondsSince(tPhase);
+void InsertionRun::lap(double InsertTiming::*phase) {
+    rep.timingSeconds.*phase = secondsSince(tPhase);
     tPhase = Clock::now();
 }
 
@@ -453,13 +428,12 @@ void InsertionRun::registerUfu(const openvdb::GridPtrVec& ufuGrids,
     std::vector<openvdb::GridBase::Ptr> copies;
     openvdb::FloatGrid::Ptr wall;
     std::vector<openvdb::FloatGrid::Ptr> levelSets;
-    nlohmann::json dropped = nlohmann::json::array();
     for (const auto& g : ufuGrids) {
         if (!g) continue;
         // The images' maternal body (tissue 1, around the UFU in an MRI) is replaced by the
         // whole-body envelope.
         if (tissueIdOf(*g) == tissue::kMaternalBody) {
-            dropped.push_back(g->getName());
+            rep.droppedGrids.push_back(g->getName());
             continue;
         }
         copies.push_back(g->deepCopyGrid());
@@ -470,7 +444,6 @@ void InsertionRun::registerUfu(const openvdb::GridPtrVec& ufuGrids,
     }
     if (levelSets.empty())
         throw InvalidInput(o.ufuName, "no level set (FloatGrid of class level set) in the UFU");
-    res.report["dropped_grids"] = dropped;
     // 2. The outer surface: the uterine wall united with the images' maternal organs (tissue ids
     // below 10, e.g. the bladder), which the wall does not enclose; every id from 10 up is
     // nested in the wall by the tissue table's nesting rule. Without a wall, every level set.
@@ -480,12 +453,12 @@ void InsertionRun::registerUfu(const openvdb::GridPtrVec& ufuGrids,
     openvdb::BBoxd ufuImageBox;
     for (const auto& g : outerParts) ufuImageBox.expand(activeWorldBounds(*g));
     if (ufuLandmarks) {
-        res.registration = registerLandmarks(*ufuLandmarks, bodyLandmarks, o.registration);
+        rep.registration = registerLandmarks(*ufuLandmarks, bodyLandmarks, o.registration);
     } else {
-        res.registration.transform = defaultPelvicPlacement(bodyLandmarks, ufuImageBox.getCenter());
-        res.registration.method = "default pelvic placement (no UFU landmarks)";
+        rep.registration.transform = defaultPelvicPlacement(bodyLandmarks, ufuImageBox.getCenter());
+        rep.registration.method = "default pelvic placement (no UFU landmarks)";
     }
-    for (auto& g : copies) applyRigid(*g, res.registration.transform);
+    for (auto& g : copies) applyRigid(*g, rep.registration.transform);
     res.ufuGrids.assign(copies.begin(), copies.end());
     for (const auto& g : outerParts) ufuBox.expand(activeWorldBounds(*g));
     centre = ufuBox.getCenter();
@@ -501,9 +474,7 @@ void InsertionRun::registerUfu(const openvdb::GridPtrVec& ufuGrids,
     contactUfu = shape::resampledLevelSet(*outerParts.front(), cv);
     for (std::size_t i = 1; i < outerParts.size(); ++i)
         openvdb::tools::csgUnion(*contactUfu, *shape::resampledLevelSet(*outerParts[i], cv));
-    nlohmann::json outerNames = nlohmann::json::array();
-    for (const auto& g : outerParts) outerNames.push_back(g->getName());
-    res.report["outer_surface"] = outerNames;
+    for (const auto& g : outerParts) rep.outerSurface.push_back(g->getName());
     sim::ContactOptions wo;
     wo.marginMm = maxMargin;
     contactUfu = sim::widenedForMargin(*contactUfu, wo);
@@ -536,7 +507,7 @@ void InsertionRun::trunkRegionAndLevelSet() {
         restBody->hasUniformVoxels() &&
         std::abs(restBody->voxelSize()[0] - o.levelSetVoxelMm) < 1e-6 * o.levelSetVoxelMm;
     if (!reuseLevelSet) restBody = levelSetFromMesh(mesh, o.levelSetVoxelMm, 3.0f);
-    res.report["body_level_set"] = reuseLevelSet ? "given" : "built from the mesh";
+    rep.bodyLevelSetGiven = reuseLevelSet;
 }
 
 double InsertionRun::overlapAt(const openvdb::FloatGrid& bodyLevelSet, double scale,
@@ -600,10 +571,8 @@ void InsertionRun::buildLattice() {
         if (count == 0 || sum / double(count) <= o.refineEdgeMm) break;
         mesh = subdivideMidpoint(mesh);
     }
-    res.report["body_mesh"] = {{"input_vertices", inputMesh.points.size()},
-                               {"input_faces", inputMesh.triangles.size()},
-                               {"midpoint_subdivisions", refinements},
-                               {"faces", mesh.triangles.size()}};
+    rep.bodyMesh = {inputMesh.points.size(), inputMesh.triangles.size(), refinements,
+                    mesh.triangles.size()};
     lattice = sim::HexLattice::fromLevelSet(*restBody, region, o.cellMm, interrupter);
     if (lattice.empty()) throw InvalidInput(o.registration.bodyName, "no body in the trunk region");
     const double tol = 1e-6 * o.cellMm;
@@ -635,36 +604,34 @@ void InsertionRun::buildLattice() {
 }
 
 void InsertionRun::reportSetup() {
-    res.report["registration"] = res.registration.toJson();
-    res.report["parameters"] = {{"margin_mm", o.marginMm},
-                                {"margin_safety_mm", o.marginSafetyMm},
-                                {"cell_mm", o.cellMm},
-                                {"trunk_below_mm", o.trunkBelowMm},
-                                {"shoulder_fraction", o.shoulderFraction},
-                                {"trunk_half_width_mm", halfWidth},
-                                {"spine_offset_mm", o.spineOffsetMm},
-                                {"posterior_stiffness", o.posteriorStiffness},
-                                {"posterior", o.posteriorStiffness == 0.0 ? "fixed" : "stiff"},
-                                {"young_kpa", o.youngKPa},
-                                {"poisson", o.poisson},
-                                {"growth_steps", o.growthSteps},
-                                {"max_steps", o.maxSteps},
-                                {"y_tolerance_mm3", o.yToleranceMm3},
-                                {"motion_tolerance_mm", o.motionToleranceMm},
-                                {"relaxation", o.relaxation},
-                                {"level_set_voxel_mm", o.levelSetVoxelMm},
-                                {"contact_voxel_mm", cv},
-                                {"newton_iterations", o.newtonIterations},
-                                {"linear_solver", solverName(o.linearSolver)}};
-    res.report["trunk_region"] = {{"min", io::vec3Json(rmin)}, {"max", io::vec3Json(rmax)}};
-    res.report["lattice"] = {{"elements", lattice.elementCount()},
-                             {"nodes", lattice.nodeCount()},
-                             {"fixed_face_nodes", faceNodes},
-                             {"fixed_posterior_nodes", posteriorNodes},
-                             {"stiff_elements", stiff},
-                             {"embedded_vertices", inside.size() - embedding.outside},
-                             {"vertices_in_no_element", embedding.outside}};
-    res.report["ufu_centre"] = io::vec3Json(centre);
+    rep.parameters = {o.marginMm,
+                      o.marginSafetyMm,
+                      o.cellMm,
+                      o.trunkBelowMm,
+                      o.shoulderFraction,
+                      halfWidth,
+                      o.spineOffsetMm,
+                      o.posteriorStiffness,
+                      o.youngKPa,
+                      o.poisson,
+                      o.growthSteps,
+                      o.maxSteps,
+                      o.yToleranceMm3,
+                      o.motionToleranceMm,
+                      o.relaxation,
+                      o.levelSetVoxelMm,
+                      cv,
+                      o.newtonIterations,
+                      o.linearSolver};
+    rep.trunkRegion = openvdb::BBoxd(rmin, rmax);
+    rep.lattice = {lattice.elementCount(),
+                   lattice.nodeCount(),
+                   faceNodes,
+                   posteriorNodes,
+                   stiff,
+                   inside.size() - embedding.outside,
+                   embedding.outside};
+    rep.ufuCentre = centre;
 }
 
 void InsertionRun::chooseStartScale() {
@@ -689,7 +656,7 @@ void InsertionRun::chooseStartScale() {
             s0 = lo;
         }
     }
-    res.report["start_scale"] = s0;
+    rep.startScale = s0;
 }
 
 std::vector<Vec3d> InsertionRun::toNodes(const std::vector<Vec3d>& perVertex) const {
@@ -706,16 +673,16 @@ void InsertionRun::grow() {
     // 5. The enlargement.
     solver.emplace(lattice, enlargementSolverOptions(o));
     solver->setStiffnessScales(scales);
-    lap("solver_setup");
+    lap(&InsertTiming::solverSetup);
     nodes = lattice.restPositions();
     current = mesh;
     finalY = y1;
     body = restBody;
     if (!(y1 > o.yToleranceMm3)) {
-        res.converged = true;
+        rep.converged = true;
         return;
     }
-    res.deformed = true;
+    rep.deformed = true;
     startGrowth();
     for (int k = 1; k <= o.maxSteps; ++k) {
         const double grown = s0 < 1.0 ? (s - s0) / (1.0 - s0) : turning ? turn : 1.0;
@@ -734,10 +701,10 @@ void InsertionRun::grow() {
         const bool holds = it.yMm3 <= o.yToleranceMm3 || it.maxPenetrationMm <= o.marginSafetyMm;
         if (s == 1.0 && (!turning || turn == 1.0) && holds && lastMotion <= o.motionToleranceMm &&
             lastPoseMotion <= o.motionToleranceMm) {
-            res.converged = true;
+            rep.converged = true;
             it.pressureKPa = pressure;
             it.seconds = secondsSince(ti);
-            res.iterations.push_back(it);
+            rep.iterations.push_back(it);
             break;
         }
         const auto ts = Clock::now();
@@ -761,9 +728,9 @@ void InsertionRun::grow() {
         it.pressureKPa = pressure;
         followLattice(it);
         it.seconds = secondsSince(ti);
-        res.iterations.push_back(it);
+        rep.iterations.push_back(it);
     }
-    if (!res.converged)
+    if (!rep.converged)
         note += std::string(note.empty() ? "" : "; ") +
                 "not converged within maxSteps: the last state is returned";
 }
@@ -926,7 +893,7 @@ void InsertionRun::outputs() {
     posedUfu = scaledAbout(*contactUfu, centre, 1.0, turnedBy(o, turn, ufuPose));
     res.mesh = current;
     res.levelSet =
-        res.deformed ? levelSetFromMesh(current, o.levelSetVoxelMm, 3.0f) : restBody->deepCopy();
+        rep.deformed ? levelSetFromMesh(current, o.levelSetVoxelMm, 3.0f) : restBody->deepCopy();
     res.levelSet->setName("body");
     stampTissueMetadata(*res.levelSet, tissue::kMaternalBody,
                         TissueTable::builtin().priorityOf(tissue::kMaternalBody));
@@ -966,9 +933,9 @@ void InsertionRun::measurements(const MaternalTissues* maternal) {
         }
     // The same faces of the input: a fold the body mesh came with is not the FFD's.
     const SelfIntersectionReport selfX =
-        res.deformed ? findSelfIntersections(current, &movedFaces) : SelfIntersectionReport{};
+        rep.deformed ? findSelfIntersections(current, &movedFaces) : SelfIntersectionReport{};
     const SelfIntersectionReport selfXBefore =
-        res.deformed ? findSelfIntersections(mesh, &movedFaces) : SelfIntersectionReport{};
+        rep.deformed ? findSelfIntersections(mesh, &movedFaces) : SelfIntersectionReport{};
     const BendReport bendAfter = maxBendAngle(current, &movedFaces);
     const BendReport bendBefore = maxBendAngle(mesh, &movedFaces);
     double outsideMove = 0.0;
@@ -980,45 +947,28 @@ void InsertionRun::measurements(const MaternalTissues* maternal) {
                 outsideMove =
                     std::max(outsideMove, double((current.points[i] - mesh.points[i]).length()));
     }
-    res.report["ufu_pose"] = {
-        {"free", o.freeUfu},
-        {"tether_n_per_mm", o.tetherNPerMm},
-        {"rotation",
-         {{ufuPose.rotation(0, 0), ufuPose.rotation(0, 1), ufuPose.rotation(0, 2)},
-          {ufuPose.rotation(1, 0), ufuPose.rotation(1, 1), ufuPose.rotation(1, 2)},
-          {ufuPose.rotation(2, 0), ufuPose.rotation(2, 1), ufuPose.rotation(2, 2)}}},
-        {"translation_mm", io::vec3Json(ufuPose.translation)},
-        {"centre_motion_mm", io::vec3Json(ufuPose.apply(centre) - centre)}};
-    res.report["deformed"] = res.deformed;
-    res.report["note"] = note;
-    res.report["iterations"] = iterationRows(res.iterations);
-    res.report["converged"] = res.converged;
-    res.report["final_y_mm3"] = finalY;
-    res.report["final_y_exact_mm3"] = finalExactY;
-    res.report["least_wall_margin_mm"] = least;
-    res.report["least_wall_margin_at"] = io::vec3Json(leastAt);
-    res.report["body_volume_ml"] = {{"before", before.volumeMm3 / 1000.0},
-                                    {"after", after.volumeMm3 / 1000.0}};
-    res.report["outside_region_max_displacement_mm"] = outsideMove;
+    rep.ufuPose = {o.freeUfu, o.tetherNPerMm, ufuPose, ufuPose.apply(centre) - centre};
+    rep.note = note;
+    rep.finalYMm3 = finalY;
+    rep.finalYExactMm3 = finalExactY;
+    rep.leastWallMarginMm = least;
+    rep.leastWallMarginAt = leastAt;
+    rep.bodyVolumeBeforeMl = before.volumeMm3 / 1000.0;
+    rep.bodyVolumeAfterMl = after.volumeMm3 / 1000.0;
+    rep.outsideRegionMaxDisplacementMm = outsideMove;
     double maxDisp = 0.0;
     for (std::size_t n = 0; n < nodes.size(); ++n)
         maxDisp = std::max(maxDisp, (nodes[n] - lattice.restPositions()[n]).length());
-    res.report["max_node_displacement_mm"] = maxDisp;
-    nlohmann::json examples = nlohmann::json::array();
-    for (const auto& pr : selfX.examples) examples.push_back({pr[0], pr[1]});
-    res.report["deformed_mesh"] = {
-        {"closed", after.closed},
-        {"components", after.components},
-        {"moved_faces", std::count(movedFaces.begin(), movedFaces.end(), 1)},
-        {"self_intersecting_pairs", selfX.pairs},
-        {"self_intersection_examples", examples},
-        {"self_intersection_count_truncated", selfX.truncated},
-        {"self_intersecting_pairs_before", selfXBefore.pairs},
-        {"largest_bend_deg", bendAfter.maxBendDegrees},
-        {"largest_bend_at", {bendAfter.at[0], bendAfter.at[1], bendAfter.at[2]}},
-        {"largest_bend_before_deg", bendBefore.maxBendDegrees}};
+    rep.maxNodeDisplacementMm = maxDisp;
+    rep.deformedMesh = {after.closed,
+                        after.components,
+                        std::size_t(std::count(movedFaces.begin(), movedFaces.end(), 1)),
+                        selfX,
+                        selfXBefore.pairs,
+                        bendAfter,
+                        bendBefore.maxBendDegrees};
     if (maternal && maternal->labels)
-        res.report["maternal"] = warpMaternal(*maternal, lattice, nodes, *posedUfu, res);
+        rep.maternal = warpMaternal(*maternal, lattice, nodes, *posedUfu, res);
 }
 
 }  // namespace
@@ -1030,31 +980,177 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
     const auto t0 = Clock::now();
     checkOptions(o);
     InsertionRun run(inputMesh, bodyLandmarks, o, interrupter);
-    // The phases, timed as the report's timing_seconds.
+    // The phases, timed as the report's timingSeconds.
     run.registerUfu(ufuGrids, ufuLandmarks);
-    run.lap("ufu_setup");
+    run.lap(&InsertTiming::ufuSetup);
     checkInterrupt(interrupter);
     run.trunkRegionAndLevelSet();
-    run.lap("body_level_set");
+    run.lap(&InsertTiming::bodyLevelSet);
     checkInterrupt(interrupter);
     run.initialOverlap();
-    run.lap("initial_y");
-    run.res.report["initial_y_mm3"] = run.y1;
+    run.lap(&InsertTiming::initialY);
+    run.rep.initialYMm3 = run.y1;
     run.checkCanFit(ufuLandmarks != nullptr);
     run.buildLattice();
-    run.lap("lattice");
+    run.lap(&InsertTiming::lattice);
     run.reportSetup();
     run.chooseStartScale();
-    run.lap("start_scale");
+    run.lap(&InsertTiming::startScale);
     run.grow();
     checkInterrupt(interrupter);
-    run.lap("iterations");
+    run.lap(&InsertTiming::iterations);
     run.outputs();
     run.measurements(maternal);
-    run.lap("measurements");
-    run.res.report["timing_seconds"] = run.timing;
-    run.res.report["seconds"] = secondsSince(t0);
+    run.lap(&InsertTiming::measurements);
+    run.rep.seconds = secondsSince(t0);
     return std::move(run.res);
+}
+
+namespace {
+
+nlohmann::json iterationRows(const std::vector<InsertIteration>& iterations) {
+    nlohmann::json rows = nlohmann::json::array();
+    for (const auto& it : iterations)
+        rows.push_back({{"y_mm3", it.yMm3},
+                        {"scale", it.scale},
+                        {"turn_deg", it.turnDeg},
+                        {"max_node_displacement_mm", it.maxNodeDisplacementMm},
+                        {"overlap_area_mm2", it.overlapAreaMm2},
+                        {"max_penetration_mm", it.maxPenetrationMm},
+                        {"lambda_kpa_per_mm3", it.lambda},
+                        {"pressure_kpa", it.pressureKPa},
+                        {"contact_seconds", it.contactSeconds},
+                        {"solver_seconds", it.solverSeconds},
+                        {"pull_back_seconds", it.pullBackSeconds},
+                        {"ufu_translation_mm", it.ufuTranslationMm},
+                        {"ufu_rotation_deg", it.ufuRotationDeg},
+                        {"newton_iterations", it.newtonIterations},
+                        {"factorisations", it.factorisations},
+                        {"seconds", it.seconds}});
+    return rows;
+}
+
+nlohmann::json parametersJson(const InsertParameters& p) {
+    return {{"margin_mm", p.marginMm},
+            {"margin_safety_mm", p.marginSafetyMm},
+            {"cell_mm", p.cellMm},
+            {"trunk_below_mm", p.trunkBelowMm},
+            {"shoulder_fraction", p.shoulderFraction},
+            {"trunk_half_width_mm", p.trunkHalfWidthMm},
+            {"spine_offset_mm", p.spineOffsetMm},
+            {"posterior_stiffness", p.posteriorStiffness},
+            {"posterior", p.posteriorStiffness == 0.0 ? "fixed" : "stiff"},
+            {"young_kpa", p.youngKPa},
+            {"poisson", p.poisson},
+            {"growth_steps", p.growthSteps},
+            {"max_steps", p.maxSteps},
+            {"y_tolerance_mm3", p.yToleranceMm3},
+            {"motion_tolerance_mm", p.motionToleranceMm},
+            {"relaxation", p.relaxation},
+            {"level_set_voxel_mm", p.levelSetVoxelMm},
+            {"contact_voxel_mm", p.contactVoxelMm},
+            {"newton_iterations", p.newtonIterations},
+            {"linear_solver", solverName(p.linearSolver)}};
+}
+
+nlohmann::json ufuPoseJson(const InsertUfuPose& p) {
+    const openvdb::Mat3d& r = p.motion.rotation;
+    return {
+        {"free", p.free},
+        {"tether_n_per_mm", p.tetherNPerMm},
+        {"rotation",
+         {{r(0, 0), r(0, 1), r(0, 2)}, {r(1, 0), r(1, 1), r(1, 2)}, {r(2, 0), r(2, 1), r(2, 2)}}},
+        {"translation_mm", io::vec3Json(p.motion.translation)},
+        {"centre_motion_mm", io::vec3Json(p.centreMotionMm)}};
+}
+
+nlohmann::json maternalJson(const InsertMaternal& m) {
+    nlohmann::json tissues = nlohmann::json::object();
+    for (const auto& [label, t] : m.tissues)
+        tissues[std::to_string(label)] = {{"volume_before_ml", t.volumeBeforeMl},
+                                          {"volume_warped_ml", t.volumeWarpedMl},
+                                          {"overwritten_by_ufu_ml", t.overwrittenByUfuMl},
+                                          {"volume_after_ml", t.volumeAfterMl},
+                                          {"mean_displacement_mm", t.meanDisplacementMm},
+                                          {"max_displacement_mm", t.maxDisplacementMm}};
+    return {{"source", m.source},
+            {"method", "nearest label at the inverse FFD of each voxel; removed inside the UFU"},
+            {"tissues", tissues}};
+}
+
+}  // namespace
+
+nlohmann::json toJson(const InsertLattice& l) {
+    return {{"elements", l.elements},
+            {"nodes", l.nodes},
+            {"fixed_face_nodes", l.fixedFaceNodes},
+            {"fixed_posterior_nodes", l.fixedPosteriorNodes},
+            {"stiff_elements", l.stiffElements},
+            {"embedded_vertices", l.embeddedVertices},
+            {"vertices_in_no_element", l.verticesInNoElement}};
+}
+
+nlohmann::json toJson(const InsertBodyMesh& m) {
+    return {{"input_vertices", m.inputVertices},
+            {"input_faces", m.inputFaces},
+            {"midpoint_subdivisions", m.midpointSubdivisions},
+            {"faces", m.faces}};
+}
+
+nlohmann::json toJson(const InsertDeformedMesh& m) {
+    nlohmann::json examples = nlohmann::json::array();
+    for (const auto& pr : m.selfIntersections.examples) examples.push_back({pr[0], pr[1]});
+    const auto& at = m.largestBend.at;
+    return {{"closed", m.closed},
+            {"components", m.components},
+            {"moved_faces", m.movedFaces},
+            {"self_intersecting_pairs", m.selfIntersections.pairs},
+            {"self_intersection_examples", examples},
+            {"self_intersection_count_truncated", m.selfIntersections.truncated},
+            {"self_intersecting_pairs_before", m.selfIntersectingPairsBefore},
+            {"largest_bend_deg", m.largestBend.maxBendDegrees},
+            {"largest_bend_at", {at[0], at[1], at[2]}},
+            {"largest_bend_before_deg", m.largestBendBeforeDeg}};
+}
+
+nlohmann::json toJson(const InsertTiming& t) {
+    return {{"ufu_setup", t.ufuSetup},     {"body_level_set", t.bodyLevelSet},
+            {"initial_y", t.initialY},     {"lattice", t.lattice},
+            {"start_scale", t.startScale}, {"solver_setup", t.solverSetup},
+            {"iterations", t.iterations},  {"measurements", t.measurements}};
+}
+
+nlohmann::json toJson(const InsertReport& r) {
+    nlohmann::json j = {
+        {"registration", r.registration.toJson()},
+        {"dropped_grids", r.droppedGrids},
+        {"outer_surface", r.outerSurface},
+        {"body_level_set", r.bodyLevelSetGiven ? "given" : "built from the mesh"},
+        {"body_mesh", toJson(r.bodyMesh)},
+        {"parameters", parametersJson(r.parameters)},
+        {"trunk_region",
+         {{"min", io::vec3Json(r.trunkRegion.min())}, {"max", io::vec3Json(r.trunkRegion.max())}}},
+        {"lattice", toJson(r.lattice)},
+        {"ufu_centre", io::vec3Json(r.ufuCentre)},
+        {"initial_y_mm3", r.initialYMm3},
+        {"start_scale", r.startScale},
+        {"ufu_pose", ufuPoseJson(r.ufuPose)},
+        {"deformed", r.deformed},
+        {"note", r.note},
+        {"iterations", iterationRows(r.iterations)},
+        {"converged", r.converged},
+        {"final_y_mm3", r.finalYMm3},
+        {"final_y_exact_mm3", r.finalYExactMm3},
+        {"least_wall_margin_mm", r.leastWallMarginMm},
+        {"least_wall_margin_at", io::vec3Json(r.leastWallMarginAt)},
+        {"body_volume_ml", {{"before", r.bodyVolumeBeforeMl}, {"after", r.bodyVolumeAfterMl}}},
+        {"outside_region_max_displacement_mm", r.outsideRegionMaxDisplacementMm},
+        {"max_node_displacement_mm", r.maxNodeDisplacementMm},
+        {"deformed_mesh", toJson(r.deformedMesh)},
+        {"timing_seconds", toJson(r.timingSeconds)},
+        {"seconds", r.seconds}};
+    if (r.maternal) j["maternal"] = maternalJson(*r.maternal);
+    return j;
 }
 
 }  // namespace femo::body

@@ -58,12 +58,15 @@
 #include <openvdb/openvdb.h>
 #include <openvdb/util/NullInterrupter.h>
 
+#include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "libfemo/body/registration.h"
 #include "libfemo/core/mesh.h"
+#include "libfemo/core/mesh_quality.h"
 #include "libfemo/io/landmarks.h"
 #include "libfemo/sim/corotational_hex.h"
 #include "libfemo/sim/hex_lattice.h"
@@ -185,19 +188,153 @@ struct InsertIteration {
     double seconds = 0.0;                ///< wall time of the iteration
 };
 
+/// The enlargement's parameters as used (InsertReport::parameters): the options, with the
+/// automatic trunk half width and the contact spacing resolved.
+struct InsertParameters {
+    double marginMm = 0.0;            ///< InsertOptions::marginMm, mm
+    double marginSafetyMm = 0.0;      ///< mm
+    double cellMm = 0.0;              ///< mm
+    double trunkBelowMm = 0.0;        ///< mm
+    double shoulderFraction = 0.0;    ///< of the stature
+    double trunkHalfWidthMm = 0.0;    ///< as used (0 in the options = 1.8 x half the hip span), mm
+    double spineOffsetMm = 0.0;       ///< mm
+    double posteriorStiffness = 0.0;  ///< 0 = the posterior nodes held fixed
+    double youngKPa = 0.0;            ///< kPa
+    double poisson = 0.0;
+    int growthSteps = 0;
+    int maxSteps = 0;
+    double yToleranceMm3 = 0.0;      ///< mm^3
+    double motionToleranceMm = 0.0;  ///< mm
+    double relaxation = 0.0;
+    double levelSetVoxelMm = 0.0;  ///< mm
+    double contactVoxelMm = 0.0;   ///< as used: a multiple of the outer UFU grid's voxel, mm
+    int newtonIterations = 0;
+    sim::LinearSolverKind linearSolver = sim::LinearSolverKind::MultigridCG;
+};
+
+/// The trunk lattice (InsertReport::lattice).
+struct InsertLattice {
+    std::size_t elements = 0;
+    std::size_t nodes = 0;
+    std::size_t fixedFaceNodes = 0;       ///< on the top, bottom and lateral faces
+    std::size_t fixedPosteriorNodes = 0;  ///< behind the spine (posteriorStiffness = 0)
+    std::size_t stiffElements = 0;        ///< behind the spine (posteriorStiffness > 0)
+    std::size_t embeddedVertices = 0;     ///< body vertices that move with the lattice
+    std::size_t verticesInNoElement = 0;  ///< inside the region but in no element: never moved
+};
+
+/// The body mesh the enlargement moves (InsertReport::bodyMesh).
+struct InsertBodyMesh {
+    std::size_t inputVertices = 0;
+    std::size_t inputFaces = 0;
+    int midpointSubdivisions = 0;  ///< of the trunk's coarse faces (InsertOptions::refineEdgeMm)
+    std::size_t faces = 0;         ///< after the subdivisions
+};
+
+/// The UFU's final pose (InsertReport::ufuPose).
+struct InsertUfuPose {
+    bool free = false;          ///< InsertOptions::freeUfu
+    double tetherNPerMm = 0.0;  ///< N/mm
+    /// The free UFU's motion from its registered pose (the identity when held).
+    shape::Rigid motion;
+    openvdb::Vec3d centreMotionMm{0.0};  ///< the motion of the UFU's centre, mm
+};
+
+/// The deformed body mesh's checks (InsertReport::deformedMesh), on the faces that moved.
+struct InsertDeformedMesh {
+    bool closed = false;
+    int components = 0;
+    std::size_t movedFaces = 0;
+    SelfIntersectionReport selfIntersections;     ///< of the moved faces
+    std::size_t selfIntersectingPairsBefore = 0;  ///< the same faces of the input mesh
+    BendReport largestBend;                       ///< of the moved faces (degrees, mm)
+    double largestBendBeforeDeg = 0.0;            ///< the same faces of the input mesh
+};
+
+/// One tissue of the warped --maternal labels (InsertMaternal::tissues).
+struct InsertMaternalTissue {
+    double volumeBeforeMl = 0.0;      ///< ml
+    double volumeWarpedMl = 0.0;      ///< after the FFD, ml
+    double overwrittenByUfuMl = 0.0;  ///< of the warped volume, inside the UFU, ml
+    double volumeAfterMl = 0.0;       ///< warped less overwritten, ml
+    double meanDisplacementMm = 0.0;  ///< of its voxel centres, mm
+    double maxDisplacementMm = 0.0;   ///< mm
+};
+
+/// The warped --maternal labels (InsertReport::maternal).
+struct InsertMaternal {
+    std::string source;                           ///< MaternalTissues::name
+    std::map<int, InsertMaternalTissue> tissues;  ///< by label
+};
+
+/// Wall time of each phase of insertUfu(), s.
+struct InsertTiming {
+    double ufuSetup = 0.0;      ///< steps 1-2: the UFU copied, registered, its contact grid
+    double bodyLevelSet = 0.0;  ///< the trunk region and the body's rest level set
+    double initialY = 0.0;      ///< Y at rest
+    double lattice = 0.0;       ///< step 3
+    double startScale = 0.0;    ///< step 4
+    double solverSetup = 0.0;   ///< the FEM solver
+    double iterations = 0.0;    ///< step 5
+    double measurements = 0.0;  ///< step 6
+};
+
+/// What insertUfu() found (femo insert's report.json, through toJson()).
+struct InsertReport {
+    Registration registration;
+    std::vector<std::string> droppedGrids;  ///< the UFU's maternal-body grids, not inserted
+    std::vector<std::string> outerSurface;  ///< the grids whose union is the outer UFU surface
+    bool bodyLevelSetGiven = false;         ///< InsertOptions::bodyLevelSet used (else built)
+    InsertBodyMesh bodyMesh;
+    InsertParameters parameters;
+    openvdb::BBoxd trunkRegion;  ///< mm
+    InsertLattice lattice;
+    openvdb::Vec3d ufuCentre{0.0};  ///< the scaling centre: the outer UFU's box centre, mm
+    double initialYMm3 = 0.0;       ///< Y at rest at full size (with the margin), mm^3
+    double startScale = 1.0;        ///< s0
+    bool deformed = false;          ///< false when the UFU fitted from the start
+    std::string note;               ///< why nothing was deformed, or what did not converge
+    std::vector<InsertIteration> iterations;
+    bool converged = false;
+    double finalYMm3 = 0.0;          ///< Y of the last iteration (with the safety margin), mm^3
+    double finalYExactMm3 = 0.0;     ///< Y on the deformed mesh's own level set (the margin), mm^3
+    double leastWallMarginMm = 0.0;  ///< least skin-to-UFU distance, mm
+    openvdb::Vec3d leastWallMarginAt{0.0};        ///< the skin vertex where it is reached, mm
+    double bodyVolumeBeforeMl = 0.0;              ///< ml
+    double bodyVolumeAfterMl = 0.0;               ///< ml
+    double outsideRegionMaxDisplacementMm = 0.0;  ///< vertices outside the trunk region: 0, mm
+    double maxNodeDisplacementMm = 0.0;           ///< over the lattice, mm
+    InsertUfuPose ufuPose;
+    InsertDeformedMesh deformedMesh;
+    std::optional<InsertMaternal> maternal;  ///< with MaternalTissues
+    InsertTiming timingSeconds;
+    double seconds = 0.0;  ///< the whole of insertUfu(), s
+};
+
+/// @brief @a report as femo insert's report.json holds it: {"registration", "dropped_grids",
+/// "outer_surface", "body_level_set", "body_mesh", "parameters", "trunk_region" {min, max},
+/// "lattice", "ufu_centre", "initial_y_mm3", "start_scale", "deformed", "note", "iterations",
+/// "converged", "final_y_mm3", "final_y_exact_mm3", "least_wall_margin_mm",
+/// "least_wall_margin_at", "body_volume_ml" {before, after},
+/// "outside_region_max_displacement_mm", "max_node_displacement_mm", "ufu_pose",
+/// "deformed_mesh", "maternal" (with --maternal), "timing_seconds", "seconds"}, the members'
+/// names in snake case.
+nlohmann::json toJson(const InsertReport& report);
+/// @brief The parts of toJson(const InsertReport&).
+nlohmann::json toJson(const InsertLattice& lattice);
+nlohmann::json toJson(const InsertBodyMesh& mesh);
+nlohmann::json toJson(const InsertDeformedMesh& mesh);
+nlohmann::json toJson(const InsertTiming& timing);
+
 /// What insertUfu() returns.
 struct InsertResult {
     TriangleMesh mesh;                 ///< the deformed body, LPS mm
     openvdb::FloatGrid::Ptr levelSet;  ///< its level set: "body", tissue 1
     openvdb::GridPtrVec ufuGrids;      ///< every UFU grid in the body frame (metadata kept)
-    Registration registration;
-    sim::HexLattice lattice;                    ///< the trunk lattice at rest (fixed masks set)
+    sim::HexLattice lattice;           ///< the trunk lattice at rest (fixed masks set)
     std::vector<openvdb::Vec3d> nodePositions;  ///< its final node positions
-    std::vector<InsertIteration> iterations;
-    openvdb::Int32Grid::Ptr maternalLabels;  ///< the warped --maternal labels (if given)
-    bool converged = false;
-    bool deformed = false;  ///< false when the UFU fitted from the start
-    nlohmann::json report;  ///< see insertUfu()
+    openvdb::Int32Grid::Ptr maternalLabels;     ///< the warped --maternal labels (if given)
+    InsertReport report;  ///< the registration, the iterations, convergence and the checks
 };
 
 /// @brief Register the UFU into the body and enlarge the abdomen until it holds it (see the file
@@ -210,21 +347,7 @@ struct InsertResult {
 /// first-trimester default pelvic placement (the UFU must then fit without deformation)
 /// @param maternal the body's internal tissues to warp with the abdomen, may be null
 /// @param interrupter polled between iterations and inside the contact evaluation, may be null
-/// @return the result; report = {"registration", "dropped_grids", "outer_surface",
-/// "body_level_set", "body_mesh" {input_vertices, input_faces, midpoint_subdivisions, faces},
-/// "parameters", "trunk_region" {min, max}, "lattice" {elements, nodes, fixed_face_nodes,
-/// fixed_posterior_nodes, stiff_elements, embedded_vertices, vertices_in_no_element},
-/// "ufu_centre", "initial_y_mm3", "start_scale", "deformed", "note", "iterations" [{y_mm3,
-/// scale, max_penetration_mm, overlap_area_mm2, lambda_kpa_per_mm3, pressure_kpa,
-/// max_node_displacement_mm, newton_iterations, factorisations, contact_seconds,
-/// solver_seconds, pull_back_seconds, seconds}], "converged", "final_y_mm3",
-/// "final_y_exact_mm3", "least_wall_margin_mm", "least_wall_margin_at", "body_volume_ml"
-/// {before, after}, "outside_region_max_displacement_mm", "max_node_displacement_mm",
-/// "deformed_mesh" {closed, components, moved_faces, self_intersecting_pairs[_before],
-/// self_intersection_examples, largest_bend_deg, largest_bend_at, largest_bend_before_deg},
-/// "maternal" (with --maternal: per tissue volume_before_ml, volume_warped_ml,
-/// overwritten_by_ufu_ml, volume_after_ml, mean/max_displacement_mm), "timing_seconds",
-/// "seconds"}
+/// @return the result (its report: see InsertReport)
 /// @throw femo::InvalidInput (file = the option's name) for an option out of range; (file =
 /// options.ufuName) for no usable UFU grid, a default-placed UFU that does not fit, or "the UFU
 /// cannot fit: ..." when the dilated UFU reaches beyond the trunk region's fixed faces or the

@@ -39,8 +39,8 @@ const std::string& bodyRegion(const openvdb::Vec3d& p, const BodyFrame& f) {
     return anterior ? R[5] : R[1];
 }
 
-nlohmann::json distribution(std::vector<double> v) {
-    if (v.empty()) return {{"count", 0}};
+Distribution distribution(std::vector<double> v) {
+    if (v.empty()) return {};
     std::sort(v.begin(), v.end());
     const auto at = [&](double q) {
         const double x = q * double(v.size() - 1);
@@ -48,11 +48,13 @@ nlohmann::json distribution(std::vector<double> v) {
         const std::size_t j = std::min(i + 1, v.size() - 1);
         return v[i] + (x - double(i)) * (v[j] - v[i]);
     };
-    return {{"count", v.size()},
-            {"min", v.front()},
-            {"median", at(0.5)},
-            {"p95", at(0.95)},
-            {"max", v.back()}};
+    return {v.size(), v.front(), at(0.5), at(0.95), v.back()};
+}
+
+nlohmann::json toJson(const Distribution& d) {
+    if (d.count == 0) return {{"count", 0}};
+    return {
+        {"count", d.count}, {"min", d.min}, {"median", d.median}, {"p95", d.p95}, {"max", d.max}};
 }
 
 }  // namespace femo::fat

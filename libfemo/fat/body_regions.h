@@ -44,7 +44,16 @@ BodyFrame bodyFrame(const io::Landmarks& landmarks, double soleZ, double topZ,
 /// The region (an entry of kRegions) of the point @a p.
 const std::string& bodyRegion(const openvdb::Vec3d& p, const BodyFrame& frame);
 
-/// @brief {count, min, median, p95, max} of @a values (mm); {count: 0} if empty.
-nlohmann::json distribution(std::vector<double> values);
+/// The spread of a set of values (thicknesses, mm).
+struct Distribution {
+    std::size_t count = 0;
+    double min = 0.0, median = 0.0, p95 = 0.0, max = 0.0;  ///< 0 when count is 0
+};
+
+/// @brief The distribution of @a values (percentiles linearly interpolated between ranks).
+Distribution distribution(std::vector<double> values);
+
+/// @brief {count, min, median, p95, max}; {count: 0} when empty.
+nlohmann::json toJson(const Distribution& distribution);
 
 }  // namespace femo::fat

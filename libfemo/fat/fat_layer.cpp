@@ -22,6 +22,7 @@
 #include "libfemo/core/tissue.h"
 #include "libfemo/core/wendland.h"
 #include "libfemo/fat/body_regions.h"
+#include "libfemo/io/json_io.h"
 
 namespace femo::fat {
 
@@ -146,22 +147,14 @@ LayerSettling settleLayer(const openvdb::FloatGrid& muscle, const openvdb::Float
     // 2007, table 1).
     const sim::TetQuality q = sim::tetQuality(out.tets, 10.7, 164.8, 5.0);
     const std::size_t nn = out.tets.points.size();
-    out.report["stuffing"] = {{"cells", stuffed.cells},
-                              {"lattice_nodes", stuffed.latticeNodes},
-                              {"warped_nodes", stuffed.warpedNodes},
-                              {"cut_points", stuffed.cutPoints},
-                              {"degenerate_dropped", stuffed.degenerate},
-                              {"elements", q.elements},
-                              {"vertices", nn},
-                              {"min_dihedral_deg", q.minDihedralDeg},
-                              {"max_dihedral_deg", q.maxDihedralDeg},
-                              {"min_dihedral_at", q.minAt},
-                              {"slivers_below_5_deg", q.slivers},
-                              {"paper_bounds_deg", {q.boundMinDeg, q.boundMaxDeg}},
-                              {"outside_paper_bounds", q.belowBound},
-                              {"inverted", q.inverted},
-                              {"volume_ml", q.volumeMm3 * 1e-3},
-                              {"seconds", secondsSince(tPhase)}};
+    out.report.stuffing = {stuffed.cells,
+                           stuffed.latticeNodes,
+                           stuffed.warpedNodes,
+                           stuffed.cutPoints,
+                           stuffed.degenerate,
+                           nn,
+                           q,
+                           secondsSince(tPhase)};
     checkInterrupt(interrupter);
     // The muscle side and the anchors fixed.
     out.fixed.assign(nn, 0);
@@ -178,7 +171,6 @@ LayerSettling settleLayer(const openvdb::FloatGrid& muscle, const openvdb::Float
     out.outer = outerMesh;
     if (!o.settle) {
         out.settled = out.tets.points;
-        out.report["settling"] = {{"settled", false}};
         return out;
     }
     sim::TetFemReport fem;
@@ -192,26 +184,12 @@ LayerSettling settleLayer(const openvdb::FloatGrid& muscle, const openvdb::Float
         sumD += d;
         out.outer.points[i] = openvdb::Vec3s(moved[i]);
     }
-    out.report["settling"] = {
-        {"gravity_mm_s2", {gravity[0], gravity[1], gravity[2]}},
-        {"young_kpa", o.fem.youngKPa},
-        {"poisson", o.fem.poisson},
-        {"density_kg_m3", o.fem.densityKgM3},
-        {"iterations", fem.iterations},
-        {"factorisations", fem.factorisations},
-        {"cg_iterations", fem.linearIterations},
-        {"converged", fem.converged},
-        {"residual_ratio", fem.residualRatio},
-        {"free_nodes", fem.freeNodes},
-        {"fixed_nodes", nn - fem.freeNodes},
-        {"max_node_displacement_mm", fem.maxDisplacementMm},
-        {"mean_node_displacement_mm", fem.meanDisplacementMm},
-        {"min_jacobian", fem.minJacobian},
-        {"tet_volume_change_percent", fem.volumeChangePercent},
-        {"envelope_max_displacement_mm", maxD},
-        {"envelope_mean_displacement_mm", moved.empty() ? 0.0 : sumD / double(moved.size())},
-        {"envelope_vertices_outside_tets", loc.outside},
-        {"seconds", fem.seconds}};
+    out.report.settling =
+        SettlingReport{gravity,       o.fem.youngKPa,
+                       o.fem.poisson, o.fem.densityKgM3,
+                       fem,           nn - fem.freeNodes,
+                       maxD,          moved.empty() ? 0.0 : sumD / double(moved.size()),
+                       loc.outside};
     return out;
 }
 
@@ -256,7 +234,9 @@ FatResult buildFatLayer(const openvdb::FloatGrid& body, const io::Landmarks& lan
                         openvdb::util::NullInterrupter* interrupter) {
     const auto t0 = Clock::now();
     auto tPhase = t0;
-    nlohmann::json timing;
+    FatResult res;
+    FatReport& rep = res.report;
+    FatTiming& timing = rep.timingSeconds;
     const double base = o.baseThicknessMm.value_or(strokes.baseThicknessMm);
     if (!(base >= 0.0) || !std::isfinite(base))
         throw InvalidInput("baseThicknessMm", "the base thickness must not be negative");
@@ -267,7 +247,6 @@ FatResult buildFatLayer(const openvdb::FloatGrid& body, const io::Landmarks& lan
         throw InvalidInput(o.modelName, "the body grid is not a level set with uniform voxels");
     const std::string file = strokes.name.empty() ? "strokes" : strokes.name;
 
-    FatResult res;
     // 1. The muscle layer and its wide-band distance (the outer surface at rest is phi = t0).
     const TriangleMesh muscleMesh = meshFromLevelSet(body);
     const double voxel = o.voxelMm > 0.0 ? o.voxelMm : body.voxelSize()[0];
@@ -288,27 +267,25 @@ FatResult buildFatLayer(const openvdb::FloatGrid& body, const io::Landmarks& lan
     TriangleMesh outer = meshFromLevelSet(*wide, base);
     const TriangleMesh restOuterMesh = outer;
     const Surface restOuter{*wide, base, restOuterMesh};
-    timing["muscle"] = secondsSince(tPhase);
+    timing.muscle = secondsSince(tPhase);
     tPhase = Clock::now();
     checkInterrupt(interrupter);
 
     // 2. The sculpted outer surface.
     std::vector<Vec3d> strokeCentres, anchorCentres;
-    nlohmann::json strokeReport = nlohmann::json::array(), anchorReport = nlohmann::json::array();
     for (std::size_t i = 0; i < strokes.strokes.size(); ++i) {
         const auto& s = strokes.strokes[i];
         strokeCentres.push_back(resolveCentre(s.centre, s.radiusMm, landmarks, restOuter, file,
                                               "strokes[" + std::to_string(i) + "]"));
         const Vec3d& p = strokeCentres.back();
-        strokeReport.push_back(
-            {{"centre", {p[0], p[1], p[2]}}, {"radius_mm", s.radiusMm}, {"alpha_mm", s.alphaMm}});
+        rep.strokes.strokes.push_back({p, s.radiusMm, s.alphaMm});
     }
     for (std::size_t i = 0; i < strokes.anchors.size(); ++i) {
         const auto& a = strokes.anchors[i];
         anchorCentres.push_back(resolveCentre(a.centre, a.radiusMm, landmarks, restOuter, file,
                                               "anchors[" + std::to_string(i) + "]"));
         const Vec3d& p = anchorCentres.back();
-        anchorReport.push_back({{"centre", {p[0], p[1], p[2]}}, {"radius_mm", a.radiusMm}});
+        rep.strokes.anchors.push_back({p, a.radiusMm});
     }
     const auto anchorMask = [&](const Vec3d& q) {
         double m = 1.0;
@@ -342,18 +319,16 @@ FatResult buildFatLayer(const openvdb::FloatGrid& body, const io::Landmarks& lan
     }
     const openvdb::FloatGrid::Ptr sculpted =
         unionWith(*levelSetFromMesh(outer, xform, 3.0f), *muscle);
-    timing["sculpt"] = secondsSince(tPhase);
+    timing.sculpt = secondsSince(tPhase);
     tPhase = Clock::now();
     checkInterrupt(interrupter);
 
     // 3-4. Stuffing and settling.
-    std::vector<LayerAnchor> anchors;
-    for (std::size_t a = 0; a < anchorCentres.size(); ++a)
-        anchors.push_back({anchorCentres[a], strokes.anchors[a].radiusMm});
-    LayerSettling settled =
-        settleLayer(*muscle, *sculpted, outer, anchors, gravityOf(o.posture), o, interrupter);
-    timing["stuffing"] = settled.report["stuffing"]["seconds"];
-    timing["settling"] = settled.report["settling"].value("seconds", 0.0);
+    LayerSettling settled = settleLayer(*muscle, *sculpted, outer, rep.strokes.anchors,
+                                        gravityOf(o.posture), o, interrupter);
+    rep.layer = settled.report;
+    timing.stuffing = rep.layer.stuffing.seconds;
+    timing.settling = rep.layer.settling ? rep.layer.settling->fem.seconds : 0.0;
     tPhase = Clock::now();
     res.tets = std::move(settled.tets);
     res.settled = std::move(settled.settled);
@@ -365,7 +340,7 @@ FatResult buildFatLayer(const openvdb::FloatGrid& body, const io::Landmarks& lan
     res.envelopeMesh = meshFromLevelSet(*res.envelope);
     const openvdb::FloatGrid::Ptr eroded =
         skinAndFat(*res.envelope, *muscle, o.skinMm, res.skin, res.fat);
-    timing["skin"] = secondsSince(tPhase);
+    timing.skin = secondsSince(tPhase);
     tPhase = Clock::now();
 
     // The report: volumes, thickness per region, quality.
@@ -392,52 +367,122 @@ FatResult buildFatLayer(const openvdb::FloatGrid& body, const io::Landmarks& lan
         byRegion[bodyRegion(mpts[i], frame)].push_back(thick[i]);
         byRegion["all"].push_back(thick[i]);
     }
+    for (const auto& r : kRegions) rep.thicknessMm[r] = distribution(byRegion[r]);
+    rep.thicknessMm["all"] = distribution(byRegion["all"]);
+    rep.envelopeMesh = analyzeMesh(res.envelopeMesh);
+    rep.strokes.name = strokes.name;
+    rep.strokes.baseThicknessMm = base;
+    rep.strokes.aimsMm = strokes.aims;
+    rep.strokes.sources = strokes.sources;
+    rep.parameters = {
+        o.skinMm, voxel, o.stuffing.latticeMm, o.stuffing.alphaLong, o.stuffing.alphaShort,
+        o.posture};
+    rep.volumesMl = {vMuscle * ml,
+                     vSculpted * ml,
+                     vEnvelope * ml,
+                     (vSculpted - vMuscle) * ml,
+                     (vEnvelope - vMuscle) * ml,
+                     (vEnvelope - vEroded) * ml,
+                     (vEroded - vMuscle) * ml,
+                     firstOrder * ml,
+                     100.0 * ((vEnvelope - vMuscle) - (vSculpted - vMuscle)) /
+                         std::max(1e-9, vSculpted - vMuscle)};
+    timing.report = secondsSince(tPhase);
+    rep.seconds = secondsSince(t0);
+    return res;
+}
+
+nlohmann::json toJson(const LayerSettlingReport& r) {
+    const StuffingReport& st = r.stuffing;
+    const sim::TetQuality& q = st.quality;
+    nlohmann::json j;
+    j["stuffing"] = {{"cells", st.cells},
+                     {"lattice_nodes", st.latticeNodes},
+                     {"warped_nodes", st.warpedNodes},
+                     {"cut_points", st.cutPoints},
+                     {"degenerate_dropped", st.degenerateDropped},
+                     {"elements", q.elements},
+                     {"vertices", st.vertices},
+                     {"min_dihedral_deg", q.minDihedralDeg},
+                     {"max_dihedral_deg", q.maxDihedralDeg},
+                     {"min_dihedral_at", q.minAt},
+                     {"slivers_below_5_deg", q.slivers},
+                     {"paper_bounds_deg", {q.boundMinDeg, q.boundMaxDeg}},
+                     {"outside_paper_bounds", q.belowBound},
+                     {"inverted", q.inverted},
+                     {"volume_ml", q.volumeMm3 * 1e-3},
+                     {"seconds", st.seconds}};
+    if (!r.settling) {
+        j["settling"] = {{"settled", false}};
+        return j;
+    }
+    const SettlingReport& se = *r.settling;
+    const sim::TetFemReport& fem = se.fem;
+    j["settling"] = {{"gravity_mm_s2", io::vec3Json(se.gravityMmS2)},
+                     {"young_kpa", se.youngKPa},
+                     {"poisson", se.poisson},
+                     {"density_kg_m3", se.densityKgM3},
+                     {"iterations", fem.iterations},
+                     {"factorisations", fem.factorisations},
+                     {"cg_iterations", fem.linearIterations},
+                     {"converged", fem.converged},
+                     {"residual_ratio", fem.residualRatio},
+                     {"free_nodes", fem.freeNodes},
+                     {"fixed_nodes", se.fixedNodes},
+                     {"max_node_displacement_mm", fem.maxDisplacementMm},
+                     {"mean_node_displacement_mm", fem.meanDisplacementMm},
+                     {"min_jacobian", fem.minJacobian},
+                     {"tet_volume_change_percent", fem.volumeChangePercent},
+                     {"envelope_max_displacement_mm", se.envelopeMaxDisplacementMm},
+                     {"envelope_mean_displacement_mm", se.envelopeMeanDisplacementMm},
+                     {"envelope_vertices_outside_tets", se.envelopeVerticesOutsideTets},
+                     {"seconds", fem.seconds}};
+    return j;
+}
+
+nlohmann::json toJson(const FatReport& r) {
+    nlohmann::json strokes = nlohmann::json::array(), anchors = nlohmann::json::array();
+    for (const auto& s : r.strokes.strokes)
+        strokes.push_back({{"centre", io::vec3Json(s.centre)},
+                           {"radius_mm", s.radiusMm},
+                           {"alpha_mm", s.alphaMm}});
+    for (const auto& a : r.strokes.anchors)
+        anchors.push_back({{"centre", io::vec3Json(a.centre)}, {"radius_mm", a.radiusMm}});
     nlohmann::json thickness;
-    for (const auto& r : kRegions) thickness[r] = distribution(byRegion[r]);
-    thickness["all"] = distribution(byRegion["all"]);
+    for (const auto& [region, d] : r.thicknessMm) thickness[region] = toJson(d);
     thickness["note"] =
         "skin + fat, from each vertex of the muscle surface to the envelope (closest point)";
-    const MeshReport envReport = analyzeMesh(res.envelopeMesh);
-    res.report = {{"strokes",
-                   {{"name", strokes.name},
-                    {"base_thickness_mm", base},
-                    {"strokes", strokeReport},
-                    {"anchors", anchorReport},
-                    {"aims_mm", strokes.aims},
-                    {"sources", strokes.sources}}},
-                  {"parameters",
-                   {{"skin_mm", o.skinMm},
-                    {"voxel_mm", voxel},
-                    {"lattice_mm", o.stuffing.latticeMm},
-                    {"alpha_long", o.stuffing.alphaLong},
-                    {"alpha_short", o.stuffing.alphaShort},
-                    {"posture", postureName(o.posture)}}},
-                  {"stuffing", settled.report["stuffing"]},
-                  {"settling", settled.report["settling"]},
-                  {"volumes_ml",
-                   {{"muscle", vMuscle * ml},
-                    {"sculpted_envelope", vSculpted * ml},
-                    {"envelope", vEnvelope * ml},
-                    {"layer_sculpted", (vSculpted - vMuscle) * ml},
-                    {"layer", (vEnvelope - vMuscle) * ml},
-                    {"skin", (vEnvelope - vEroded) * ml},
-                    {"fat", (vEroded - vMuscle) * ml},
-                    {"first_order_target", firstOrder * ml},
-                    {"change_percent", 100.0 * ((vEnvelope - vMuscle) - (vSculpted - vMuscle)) /
-                                           std::max(1e-9, vSculpted - vMuscle)},
-                    {"note",
-                     "layer = skin + fat = envelope - muscle; change = settled layer against the "
-                     "sculpted one (the preset's target)"}}},
-                  {"thickness_mm", thickness},
-                  {"envelope_mesh",
-                   {{"closed", envReport.closed},
-                    {"components", envReport.components},
-                    {"vertices", envReport.vertices},
-                    {"faces", envReport.faces}}}};
-    timing["report"] = secondsSince(tPhase);
-    res.report["timing_seconds"] = timing;
-    res.report["seconds"] = secondsSince(t0);
-    return res;
+    const FatVolumes& v = r.volumesMl;
+    const FatTiming& t = r.timingSeconds;
+    nlohmann::json j = toJson(r.layer);
+    j["strokes"] = {{"name", r.strokes.name},      {"base_thickness_mm", r.strokes.baseThicknessMm},
+                    {"strokes", strokes},          {"anchors", anchors},
+                    {"aims_mm", r.strokes.aimsMm}, {"sources", r.strokes.sources}};
+    j["parameters"] = {
+        {"skin_mm", r.parameters.skinMm},         {"voxel_mm", r.parameters.voxelMm},
+        {"lattice_mm", r.parameters.latticeMm},   {"alpha_long", r.parameters.alphaLong},
+        {"alpha_short", r.parameters.alphaShort}, {"posture", postureName(r.parameters.posture)}};
+    j["volumes_ml"] = {{"muscle", v.muscle},
+                       {"sculpted_envelope", v.sculptedEnvelope},
+                       {"envelope", v.envelope},
+                       {"layer_sculpted", v.layerSculpted},
+                       {"layer", v.layer},
+                       {"skin", v.skin},
+                       {"fat", v.fat},
+                       {"first_order_target", v.firstOrderTarget},
+                       {"change_percent", v.changePercent},
+                       {"note",
+                        "layer = skin + fat = envelope - muscle; change = settled layer against "
+                        "the sculpted one (the preset's target)"}};
+    j["thickness_mm"] = thickness;
+    j["envelope_mesh"] = {{"closed", r.envelopeMesh.closed},
+                          {"components", r.envelopeMesh.components},
+                          {"vertices", r.envelopeMesh.vertices},
+                          {"faces", r.envelopeMesh.faces}};
+    j["timing_seconds"] = {{"muscle", t.muscle},     {"sculpt", t.sculpt}, {"stuffing", t.stuffing},
+                           {"settling", t.settling}, {"skin", t.skin},     {"report", t.report}};
+    j["seconds"] = r.seconds;
+    return j;
 }
 
 }  // namespace femo::fat

@@ -33,12 +33,14 @@
 #include <openvdb/openvdb.h>
 #include <openvdb/util/NullInterrupter.h>
 
+#include <map>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
 
 #include "libfemo/core/mesh.h"
+#include "libfemo/fat/body_regions.h"
 #include "libfemo/fat/strokes.h"
 #include "libfemo/io/landmarks.h"
 #include "libfemo/sim/corotational_tet.h"
@@ -78,6 +80,127 @@ struct FatOptions {
     std::string modelName = "model";  ///< for errors
 };
 
+/// A place where the layer is held (an anchor): nodes within radiusMm of centre are fixed.
+struct LayerAnchor {
+    openvdb::Vec3d centre;
+    double radiusMm = 0.0;
+};
+
+/// The isosurface stuffing of the layer (settleLayer(), step 3).
+struct StuffingReport {
+    std::size_t cells = 0;  ///< BCC cubes considered
+    std::size_t latticeNodes = 0;
+    std::size_t warpedNodes = 0;
+    std::size_t cutPoints = 0;          ///< cut points that became vertices
+    std::size_t degenerateDropped = 0;  ///< output tetrahedra of zero volume
+    std::size_t vertices = 0;
+    /// Dihedral angles (degrees) against the paper's bounds for its safe parameters, 10.7 to
+    /// 164.8 degrees (Labelle & Shewchuk 2007, table 1), slivers below 5 degrees; volume mm^3.
+    sim::TetQuality quality;
+    double seconds = 0.0;  ///< s
+};
+
+/// The settling of the layer under gravity (settleLayer(), step 4).
+struct SettlingReport {
+    openvdb::Vec3d gravityMmS2{0.0};  ///< mm/s^2
+    double youngKPa = 0.0;            ///< kPa
+    double poisson = 0.0;
+    double densityKgM3 = 0.0;  ///< kg/m^3
+    sim::TetFemReport fem;     ///< the solver's figures (displacements mm, time s)
+    std::size_t fixedNodes = 0;
+    double envelopeMaxDisplacementMm = 0.0;       ///< of the outer mesh's vertices, mm
+    double envelopeMeanDisplacementMm = 0.0;      ///< mm
+    std::size_t envelopeVerticesOutsideTets = 0;  ///< extrapolated from the nearest element
+};
+
+/// What settleLayer() found.
+struct LayerSettlingReport {
+    StuffingReport stuffing;
+    std::optional<SettlingReport> settling;  ///< unset when FatOptions::settle is off
+};
+
+/// @brief {"stuffing" {cells, lattice_nodes, warped_nodes, cut_points, degenerate_dropped,
+/// elements, vertices, min/max_dihedral_deg, min_dihedral_at, slivers_below_5_deg,
+/// paper_bounds_deg, outside_paper_bounds, inverted, volume_ml, seconds}, "settling"
+/// {gravity_mm_s2, young_kpa, poisson, density_kg_m3, iterations, factorisations,
+/// cg_iterations, converged, residual_ratio, free_nodes, fixed_nodes, max/mean_node_
+/// displacement_mm, min_jacobian, tet_volume_change_percent, envelope_max/mean_displacement_mm,
+/// envelope_vertices_outside_tets, seconds}, or {"settled": false} without the settling}.
+nlohmann::json toJson(const LayerSettlingReport& report);
+
+/// A stroke as placed on the body (FatStrokesReport::strokes).
+struct PlacedStroke {
+    openvdb::Vec3d centre{0.0};  ///< on the rest outer surface, mm
+    double radiusMm = 0.0;       ///< mm
+    double alphaMm = 0.0;        ///< mm
+};
+
+/// The stroke set as applied (FatReport::strokes).
+struct FatStrokesReport {
+    std::string name;
+    double baseThicknessMm = 0.0;  ///< as used (FatOptions::baseThicknessMm or the set's), mm
+    std::vector<PlacedStroke> strokes;
+    std::vector<LayerAnchor> anchors;  ///< centres on the rest outer surface, mm
+    nlohmann::json aimsMm;             ///< StrokeSet::aims, as the stroke file gives them
+    nlohmann::json sources;            ///< StrokeSet::sources, likewise
+};
+
+/// The options of buildFatLayer() as used (FatReport::parameters).
+struct FatParameters {
+    double skinMm = 0.0;     ///< mm
+    double voxelMm = 0.0;    ///< as used (0 in the options = the body's), mm
+    double latticeMm = 0.0;  ///< mm
+    double alphaLong = 0.0;
+    double alphaShort = 0.0;
+    Posture posture = Posture::Supine;
+};
+
+/// The volumes of the layer, ml, from the level sets' meshes (FatReport::volumesMl).
+struct FatVolumes {
+    double muscle = 0.0;
+    double sculptedEnvelope = 0.0;  ///< the sculpted outer surface, before the settling
+    double envelope = 0.0;          ///< the settled one
+    double layerSculpted = 0.0;     ///< sculpted envelope - muscle: the preset's target
+    double layer = 0.0;             ///< skin + fat = envelope - muscle
+    double skin = 0.0;
+    double fat = 0.0;
+    double firstOrderTarget = 0.0;  ///< the muscle surface's area x the intended thickness
+    double changePercent = 0.0;     ///< the settled layer against the sculpted one, %
+};
+
+/// Wall time of each phase of buildFatLayer(), s.
+struct FatTiming {
+    double muscle = 0.0;  ///< the muscle's mesh and wide-band distance
+    double sculpt = 0.0;
+    double stuffing = 0.0;
+    double settling = 0.0;  ///< 0 without the settling
+    double skin = 0.0;      ///< the envelope, the skin and the fat
+    double report = 0.0;    ///< the volumes and thicknesses
+};
+
+/// What buildFatLayer() found (femo fat's report.json, through toJson()).
+struct FatReport {
+    FatStrokesReport strokes;
+    FatParameters parameters;
+    LayerSettlingReport layer;  ///< stuffing and settling
+    FatVolumes volumesMl;
+    /// Skin + fat, from each vertex of the muscle surface to the envelope (closest point), mm,
+    /// by region (every entry of kRegions, and "all").
+    std::map<std::string, Distribution> thicknessMm;
+    MeshReport envelopeMesh;
+    FatTiming timingSeconds;
+    double seconds = 0.0;  ///< the whole of buildFatLayer(), s
+};
+
+/// @brief @a report as femo fat's report.json holds it: {"strokes" {name, base_thickness_mm,
+/// strokes [{centre, radius_mm, alpha_mm}], anchors [{centre, radius_mm}], aims_mm, sources},
+/// "parameters" {skin_mm, voxel_mm, lattice_mm, alpha_long, alpha_short, posture}, "stuffing",
+/// "settling" (as toJson(const LayerSettlingReport&)), "volumes_ml" {muscle,
+/// sculpted_envelope, envelope, layer_sculpted, layer, skin, fat, first_order_target,
+/// change_percent, note}, "thickness_mm" {region: distribution, note}, "envelope_mesh" {closed,
+/// components, vertices, faces}, "timing_seconds", "seconds"}.
+nlohmann::json toJson(const FatReport& report);
+
 /// What buildFatLayer() returns.
 struct FatResult {
     openvdb::FloatGrid::Ptr muscle;       ///< the input body level set (tissue 1), unchanged
@@ -88,13 +211,7 @@ struct FatResult {
     sim::TetMesh tets;                    ///< the stuffed layer at rest
     std::vector<openvdb::Vec3d> settled;  ///< its settled node positions
     std::vector<std::uint8_t> fixed;      ///< its fixed nodes
-    nlohmann::json report;                ///< see buildFatLayer()
-};
-
-/// A place where the layer is held (an anchor): nodes within radiusMm of centre are fixed.
-struct LayerAnchor {
-    openvdb::Vec3d centre;
-    double radiusMm = 0.0;
+    FatReport report;
 };
 
 /// What settleLayer() returns.
@@ -103,7 +220,7 @@ struct LayerSettling {
     std::vector<openvdb::Vec3d> settled;  ///< its settled node positions
     std::vector<std::uint8_t> fixed;      ///< its fixed nodes
     TriangleMesh outer;                   ///< the outer mesh moved with the tetrahedra
-    nlohmann::json report;                ///< {"stuffing": {...}, "settling": {...}}
+    LayerSettlingReport report;
 };
 
 /// @brief Steps 3 and 4 of the file comment: stuff the layer between @a muscle and @a outer
@@ -130,13 +247,6 @@ openvdb::FloatGrid::Ptr skinAndFat(const openvdb::FloatGrid& envelope,
 /// @param body the body's level set (tissue 1: the muscle layer), LPS mm, uniform voxels
 /// @param landmarks the maternal landmarks (femoral heads, L3/L4 disc), for the stroke centres
 /// and the region breakdown
-/// @return the result; report = {"strokes" {name, base_thickness_mm, strokes, anchors, aims_mm,
-/// sources}, "parameters", "stuffing" {cells, lattice_nodes, warped_nodes, cut_points,
-/// elements, vertices, min/max_dihedral_deg, min_dihedral_at, slivers_below_5_deg,
-/// outside_paper_bounds, paper_bounds_deg, inverted, volume_ml}, "settling" {...},
-/// "volumes_ml" {muscle, sculpted_envelope, envelope, layer_sculpted, layer, skin, fat,
-/// first_order_target, change_percent}, "thickness_mm" {region: distribution},
-/// "envelope_mesh" {closed, vertices, faces}, "timing_seconds", "seconds"}
 /// @throw femo::InvalidInput naming the option or (file = the stroke set's name) the stroke:
 /// a negative thickness, a skin that is not positive, a stroke centre off the body by more
 /// than its radius or a ray that never leaves it, a missing landmark, anchors that leave no

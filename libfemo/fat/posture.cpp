@@ -12,6 +12,7 @@
 #include "libfemo/core/metadata.h"
 #include "libfemo/core/progress.h"
 #include "libfemo/core/tissue.h"
+#include "libfemo/io/json_io.h"
 #include "libfemo/sim/ffd_pullback.h"
 
 namespace femo::fat {
@@ -54,10 +55,11 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
                               const PostureOptions& o,
                               openvdb::util::NullInterrupter* interrupter) {
     const auto t0 = std::chrono::steady_clock::now();
-    nlohmann::json timing;
+    PostureResult res;
+    PostureReport& rep = res.report;
     auto tPhase = t0;
-    const auto phaseDone = [&](const char* name) {
-        timing[name] = secondsSince(tPhase);
+    const auto phaseDone = [&](auto PostureTiming::*phase) {
+        rep.timingSeconds.*phase = secondsSince(tPhase);
         tPhase = std::chrono::steady_clock::now();
     };
     validate(o);
@@ -91,9 +93,8 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
         openvdb::tools::csgUnion(*envelope, *skinGrid->deepCopy());
     }
     const TriangleMesh envelopeBefore = meshFromLevelSet(*envelope);
-    phaseDone("envelope");
+    phaseDone(&PostureTiming::envelope);
 
-    PostureResult res;
     const Vec3d fl = lm.points.at("femoral_head_left"), fr = lm.points.at("femoral_head_right");
     body::InsertOptions io = o.insert;
     io.rotationDeg = o.angleDeg;
@@ -105,21 +106,20 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
     io.refineEdgeMm = 0.0;  // the envelope is already a fine mesh of its level set
     res.insertion = body::insertUfu(envelopeBefore, lm, ufu, &lm, io, nullptr, interrupter);
     const body::InsertResult& r = res.insertion;
-    if (!r.converged)
+    if (!r.report.converged)
         throw SolverError(o.modelName,
                           "the abdominal wall did not reach equilibrium under the "
                           "turned UFU in " +
                               std::to_string(io.maxSteps) + " iterations");
-    phaseDone("insertion");
+    phaseDone(&PostureTiming::insertion);
     // The muscle follows the FFD; with a fat layer it settles again standing.
     openvdb::FloatGrid::Ptr muscleAfter =
-        r.deformed
+        r.report.deformed
             ? sim::pullBackLevelSet(*muscle, r.lattice, r.nodePositions, {}, nullptr, interrupter)
             : muscle->deepCopy();
     muscleAfter->setName(muscle->getName());
     muscleAfter->insertMeta(*muscle);
-    phaseDone("muscle_pull_back");
-    nlohmann::json fatReport = nullptr;
+    phaseDone(&PostureTiming::musclePullBack);
     TriangleMesh finalEnvelope = r.mesh;
     openvdb::FloatGrid::Ptr envelopeAfter = r.levelSet;
     if (layered) {
@@ -127,12 +127,11 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
         fo.modelName = o.modelName;
         const Vec3d dg = gravityOf(Posture::Standing) - gravityOf(o.from);
         LayerSettling s = settleLayer(*muscleAfter, *r.levelSet, r.mesh, {}, dg, fo, interrupter);
-        phaseDone("fat_settling");
+        phaseDone(&PostureTiming::fatSettling);
         finalEnvelope = s.outer;
         envelopeAfter = openvdb::tools::csgUnionCopy(
             *levelSetFromMesh(s.outer, muscleAfter->transform(), 3.0f), *muscleAfter);
-        fatReport = s.report;
-        fatReport["load_change_mm_s2"] = {dg[0], dg[1], dg[2]};
+        rep.fatSettling = PostureFatSettling{s.report, dg};
         openvdb::FloatGrid::Ptr skin, fat;
         skinAndFat(*envelopeAfter, *muscleAfter, o.skinMm, skin, fat);
         res.grids = {muscleAfter, fat, skin};
@@ -144,7 +143,7 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
     }
     for (const auto& g : r.ufuGrids) res.grids.push_back(g);
     res.envelopeMesh = finalEnvelope;
-    phaseDone("layers");
+    phaseDone(&PostureTiming::layers);
 
     // The report.
     const Eigen::Matrix3d R =
@@ -153,7 +152,6 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
     const Eigen::Vector3d axis(io.rotationAxis[0], io.rotationAxis[1], io.rotationAxis[2]);
     const double about = aa.angle() * (aa.axis().dot(axis) >= 0.0 ? 1.0 : -1.0) * 180.0 / M_PI;
     const double deviation = std::acos(std::min(1.0, std::abs(aa.axis().dot(axis)))) * 180.0 / M_PI;
-    nlohmann::json fetus = nullptr;
     for (std::size_t i = 0; i < ufu.size(); ++i)
         if (tissueIdOf(*ufu[i]) == tissue::kFetalBody) {
             const auto fb = openvdb::gridPtrCast<openvdb::FloatGrid>(ufu[i]);
@@ -161,32 +159,59 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
             if (!fb || !fa) break;
             const double b = leastDistance(envelopeBefore, meshFromLevelSet(*fb));
             const double a = leastDistance(finalEnvelope, meshFromLevelSet(*fa));
-            fetus = {{"before", b}, {"after", a}, {"change", a - b}};
+            rep.fetusToSkinMm = PostureFetusToSkin{b, a};
             break;
         }
-    res.report = {{"angle_deg", o.angleDeg},
-                  {"axis", {io.rotationAxis[0], io.rotationAxis[1], io.rotationAxis[2]}},
-                  {"pivot", {io.rotationPivot[0], io.rotationPivot[1], io.rotationPivot[2]}},
-                  {"sign_convention",
-                   "right-handed about the axis from the right to the left femoral "
-                   "head: the fundus moves anteriorly and inferiorly"},
-                  {"ufu_rotation",
-                   {{"angle_deg", aa.angle() * 180.0 / M_PI},
-                    {"about_axis_deg", about},
-                    {"axis_deviation_deg", deviation}}},
-                  {"least_wall_margin_mm", r.report["least_wall_margin_mm"]},
-                  {"fetus_to_skin_mm", fetus},
-                  {"body_volume_ml",
-                   {{"before", enclosedVolume(envelopeBefore) * 1e-3},
-                    {"after", enclosedVolume(finalEnvelope) * 1e-3}}},
-                  {"envelope_closed", analyzeMesh(finalEnvelope).closed},
-                  {"layered", layered},
-                  {"fat_settling", fatReport},
-                  {"insertion", r.report}};
-    phaseDone("measurements");
-    res.report["timing_seconds"] = timing;
-    res.report["seconds"] = secondsSince(t0);
+    rep.angleDeg = o.angleDeg;
+    rep.axis = io.rotationAxis;
+    rep.pivot = io.rotationPivot;
+    rep.ufuRotation = {aa.angle() * 180.0 / M_PI, about, deviation};
+    rep.leastWallMarginMm = r.report.leastWallMarginMm;
+    rep.bodyVolumeBeforeMl = enclosedVolume(envelopeBefore) * 1e-3;
+    rep.bodyVolumeAfterMl = enclosedVolume(finalEnvelope) * 1e-3;
+    rep.envelopeClosed = analyzeMesh(finalEnvelope).closed;
+    rep.layered = layered;
+    rep.insertion = r.report;
+    phaseDone(&PostureTiming::measurements);
+    rep.seconds = secondsSince(t0);
     return res;
+}
+
+nlohmann::json toJson(const PostureReport& r) {
+    nlohmann::json fetus = nullptr, fat = nullptr;
+    if (const auto& f = r.fetusToSkinMm)
+        fetus = {
+            {"before", f->beforeMm}, {"after", f->afterMm}, {"change", f->afterMm - f->beforeMm}};
+    if (const auto& f = r.fatSettling) {
+        fat = toJson(f->layer);
+        fat["load_change_mm_s2"] = io::vec3Json(f->loadChangeMmS2);
+    }
+    const PostureTiming& t = r.timingSeconds;
+    nlohmann::json timing = {{"envelope", t.envelope},
+                             {"insertion", t.insertion},
+                             {"muscle_pull_back", t.musclePullBack},
+                             {"layers", t.layers},
+                             {"measurements", t.measurements}};
+    if (t.fatSettling) timing["fat_settling"] = *t.fatSettling;
+    return {{"angle_deg", r.angleDeg},
+            {"axis", io::vec3Json(r.axis)},
+            {"pivot", io::vec3Json(r.pivot)},
+            {"sign_convention",
+             "right-handed about the axis from the right to the left femoral "
+             "head: the fundus moves anteriorly and inferiorly"},
+            {"ufu_rotation",
+             {{"angle_deg", r.ufuRotation.angleDeg},
+              {"about_axis_deg", r.ufuRotation.aboutAxisDeg},
+              {"axis_deviation_deg", r.ufuRotation.axisDeviationDeg}}},
+            {"least_wall_margin_mm", r.leastWallMarginMm},
+            {"fetus_to_skin_mm", fetus},
+            {"body_volume_ml", {{"before", r.bodyVolumeBeforeMl}, {"after", r.bodyVolumeAfterMl}}},
+            {"envelope_closed", r.envelopeClosed},
+            {"layered", r.layered},
+            {"fat_settling", fat},
+            {"insertion", body::toJson(r.insertion)},
+            {"timing_seconds", timing},
+            {"seconds", r.seconds}};
 }
 
 }  // namespace femo::fat

@@ -25,6 +25,7 @@
 #include <openvdb/util/NullInterrupter.h>
 
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 
 #include "libfemo/body/insertion.h"
@@ -74,17 +75,68 @@ struct PostureOptions {
     std::string modelName = "model";  ///< for errors
 };
 
+/// The UFU's turn as measured on its grids (PostureReport::ufuRotation).
+struct PostureUfuRotation {
+    double angleDeg = 0.0;          ///< of the rotation that carried the UFU, degrees
+    double aboutAxisDeg = 0.0;      ///< signed about the femoral-head axis, degrees
+    double axisDeviationDeg = 0.0;  ///< between its axis and the femoral-head axis, degrees
+};
+
+/// The least distance from the fetal body to the skin (PostureReport::fetusToSkinMm).
+struct PostureFetusToSkin {
+    double beforeMm = 0.0;  ///< supine, mm
+    double afterMm = 0.0;   ///< standing, mm
+};
+
+/// The standing settling of the fat layer (PostureReport::fatSettling).
+struct PostureFatSettling {
+    LayerSettlingReport layer;           ///< stuffing and settling under the load change
+    openvdb::Vec3d loadChangeMmS2{0.0};  ///< g_standing - g_from, mm/s^2
+};
+
+/// Wall time of each phase of standingPosture(), s.
+struct PostureTiming {
+    double envelope = 0.0;              ///< the outer envelope and its mesh
+    double insertion = 0.0;             ///< the turn (body::insertUfu)
+    double musclePullBack = 0.0;        ///< the muscle through the FFD
+    std::optional<double> fatSettling;  ///< with a fat layer
+    double layers = 0.0;                ///< the skin and fat regions, the output grids
+    double measurements = 0.0;
+};
+
+/// What standingPosture() found (femo posture's report.json, through toJson()).
+struct PostureReport {
+    double angleDeg = 0.0;      ///< PostureOptions::angleDeg, degrees
+    openvdb::Vec3d axis{0.0};   ///< the turn's unit axis: right to left femoral head
+    openvdb::Vec3d pivot{0.0};  ///< its pivot: the femoral-head midpoint, mm
+    PostureUfuRotation ufuRotation;
+    double leastWallMarginMm = 0.0;                   ///< the insertion's, mm
+    std::optional<PostureFetusToSkin> fetusToSkinMm;  ///< with a fetal body (tissue 20)
+    double bodyVolumeBeforeMl = 0.0;                  ///< inside the envelope, ml
+    double bodyVolumeAfterMl = 0.0;                   ///< ml
+    bool envelopeClosed = false;                      ///< the standing envelope's mesh
+    bool layered = false;                             ///< the model has a fat layer and a skin
+    std::optional<PostureFatSettling> fatSettling;    ///< when layered
+    body::InsertReport insertion;  ///< the turn's (as PostureResult::insertion's)
+    PostureTiming timingSeconds;
+    double seconds = 0.0;  ///< the whole of standingPosture(), s
+};
+
+/// @brief @a report as femo posture's report.json holds it: {"angle_deg", "axis", "pivot",
+/// "sign_convention", "ufu_rotation" {angle_deg, about_axis_deg, axis_deviation_deg},
+/// "least_wall_margin_mm", "fetus_to_skin_mm" {before, after, change} or null,
+/// "body_volume_ml" {before, after}, "envelope_closed", "layered", "fat_settling" {stuffing,
+/// settling, load_change_mm_s2} or null, "insertion" (femo insert's report), "timing_seconds"
+/// {envelope, insertion, muscle_pull_back, fat_settling (when layered), layers, measurements},
+/// "seconds"}.
+nlohmann::json toJson(const PostureReport& report);
+
 /// What standingPosture() returns.
 struct PostureResult {
     openvdb::GridPtrVec grids;  ///< every level set of the model, moved (body layers first)
     TriangleMesh envelopeMesh;  ///< the standing envelope (body.ply)
     body::InsertResult insertion;
-    nlohmann::json report;  ///< {"angle_deg", "axis", "pivot", "ufu_rotation" {angle_deg,
-                            ///< about_axis_deg, axis_deviation_deg}, "least_wall_margin_mm",
-                            ///< "fetus_to_skin_mm" {before, after, change}, "body_volume_ml"
-                            ///< {before, after}, "insertion" (femo insert's report),
-                            ///< "fat_settling", "timing_seconds" {envelope, insertion,
-                            ///< muscle_pull_back, fat_settling, layers, measurements}, "seconds"}
+    PostureReport report;
 };
 
 /// @brief Check @a options before any work (standingPosture() calls it too).

@@ -297,61 +297,25 @@ Eigen::Isometry3d fitInside(const std::vector<openvdb::Vec3s>& points,
 
 namespace {
 
-/// The report's "bones" and "weights": each bone's dominant vertices and largest weight, and
-/// the bone-heat figures.
+/// The report's bones and weights: each bone's dominant vertices and largest weight, and the
+/// bone-heat figures.
 void reportWeights(const RepositionResult& res, const BoneHeatReport& heat,
-                   const RepositionOptions& options, nlohmann::json& rep) {
+                   const RepositionOptions& options, RepositionReport& rep) {
     const Armature& arm = res.armature;
-    nlohmann::json bones = nlohmann::json::array();
-    std::array<double, kBoneCount> maxW{}, area{};
+    std::array<double, kBoneCount> maxW{};
+    std::array<std::size_t, kBoneCount> dominant{};
     for (std::size_t v = 0; v < res.weights.size(); ++v)
         for (int s = 0; s < SkinWeights::kMaxInfluences; ++s) {
             const int j = res.weights.bones[v][s];
             maxW[j] = std::max(maxW[j], double(res.weights.weights[v][s]));
-            if (s == 0) area[j] += 1;
+            if (s == 0) ++dominant[j];
         }
     for (int j = 0; j < kBoneCount; ++j)
-        bones.push_back({{"name", kBones[j].name},
-                         {"parent", kBones[j].parent < 0 ? "" : kBones[kBones[j].parent].name},
-                         {"length_mm", arm.bones[j].length()},
-                         {"dominant_vertices", area[j]},
-                         {"max_weight", maxW[j]}});
-    rep["bones"] = bones;
-    rep["weights"] = {{"vertices", heat.vertices},
-                      {"components", heat.components},
-                      {"vertices_seeing_no_bone", heat.verticesSeeingNoBone},
-                      {"components_seeing_no_bone", heat.componentsSeeingNoBone},
-                      {"max_influences", options.heat.maxInfluences},
-                      {"pruned_below", options.heat.pruneBelow},
-                      {"solve_vertices", heat.solveVertices},
-                      {"solve_voxel_mm", options.heat.solveVoxelMm},
-                      {"solver", heat.backend},
-                      {"remesh_seconds", heat.remeshSeconds},
-                      {"transfer_seconds", heat.transferSeconds},
-                      {"visibility_seconds", heat.visibilitySeconds},
-                      {"laplacian_seconds", heat.laplacianSeconds},
-                      {"factor_seconds", heat.factorSeconds},
-                      {"solve_seconds", heat.solveSeconds}};
-}
-
-/// The report's "joint_limits_clamped" and "ik".
-void reportPoseRequest(const std::vector<ClampedJoint>& clamped, const std::vector<IkResult>& ik,
-                       nlohmann::json& rep) {
-    nlohmann::json clampedJson = nlohmann::json::array();
-    for (const auto& c : clamped)
-        clampedJson.push_back(
-            {{"bone", c.bone},
-             {"requested_deg", {c.requestedDeg[0], c.requestedDeg[1], c.requestedDeg[2]}},
-             {"applied_deg", {c.appliedDeg[0], c.appliedDeg[1], c.appliedDeg[2]}}});
-    rep["joint_limits_clamped"] = clampedJson;
-    nlohmann::json ikJson = nlohmann::json::array();
-    for (const auto& r : ik)
-        ikJson.push_back({{"effector", r.effector},
-                          {"target_mm", {r.target[0], r.target[1], r.target[2]}},
-                          {"reached_mm", {r.reached[0], r.reached[1], r.reached[2]}},
-                          {"residual_mm", r.residualMm},
-                          {"iterations", r.iterations}});
-    rep["ik"] = ikJson;
+        rep.bones.push_back({kBones[j].name,
+                             kBones[j].parent < 0 ? "" : kBones[kBones[j].parent].name,
+                             arm.bones[j].length(), dominant[j], maxW[j]});
+    rep.weights = {heat, options.heat.maxInfluences, options.heat.pruneBelow,
+                   options.heat.solveVoxelMm};
 }
 
 /// The cord's path from @a path (ends held): a polyline relaxed (Laplacian smoothing) away
@@ -421,8 +385,8 @@ struct RepositionRun {
     /// 6. Posed level sets: the envelope, the organs (rigid or skinned, reposition.h).
     void poseOrgans();
     /// 6, one organ: its posed level set (in posedGrids) and mesh; its report row.
-    nlohmann::json poseOrgan(int id, const openvdb::FloatGrid::Ptr& organ,
-                             const TriangleMesh& mesh);
+    PosedOrganReport poseOrgan(int id, const openvdb::FloatGrid::Ptr& organ,
+                               const TriangleMesh& mesh);
     /// 7. The UFU around the posed fetus: the cord re-routed, the fluid recomputed.
     void rebuildUfu();
     /// 7, the cord: re-routed from the placenta to the posed umbilicus.
@@ -440,8 +404,8 @@ struct RepositionRun {
     const openvdb::math::Transform& xform;
     const double voxel;
     RepositionResult res;
-    nlohmann::json& rep = res.report;
-    nlohmann::json timing;
+    RepositionReport& rep = res.report;
+    RepositionTiming& timing = rep.timing;
 
     // 2. The cavity.
     openvdb::FloatGrid::Ptr cavity, cavityWide;
@@ -461,14 +425,13 @@ void RepositionRun::armatureAndWeights() {
     res.restEnvelope = meshFromLevelSet(*envelope);
     res.armature = buildArmature(landmarks, envelope.get(), readJointLimits(options.jointLimits));
     const Armature& arm = res.armature;
-    timing["mesh_seconds"] = secondsSince(t0);
+    timing.mesh = secondsSince(t0);
     checkInterrupt(interrupter);
     BoneHeatReport heat;
     res.weights =
         boneHeatWeights(res.restEnvelope, arm, envelope.get(), options.heat, &heat, interrupter);
-    timing["weights_seconds"] = heat.remeshSeconds + heat.laplacianSeconds +
-                                heat.visibilitySeconds + heat.factorSeconds + heat.solveSeconds +
-                                heat.transferSeconds;
+    timing.weights = heat.remeshSeconds + heat.laplacianSeconds + heat.visibilitySeconds +
+                     heat.factorSeconds + heat.solveSeconds + heat.transferSeconds;
     reportWeights(res, heat, options, rep);
 }
 
@@ -489,12 +452,12 @@ void RepositionRun::buildCavity() {
             cavity->beginValueAll(),
             [half](const openvdb::FloatGrid::ValueAllIter& it) { it.setValue(*it + half); });
     }
-    timing["cavity_union_seconds"] = secondsSince(t0);
+    timing.cavityUnion = secondsSince(t0);
     cavityWide = widened(*cavity, options.cavityVoxelMm, options.maxFitTranslationMm + 5.0,
                          3.0 * options.cavityVoxelMm);
-    timing["cavity_wide_seconds"] = secondsSince(t0);
+    timing.cavityWide = secondsSince(t0);
     uAxis = uterusAxis(*cavityWide, landmarks);
-    timing["cavity_seconds"] = secondsSince(t0);
+    timing.cavity = secondsSince(t0);
 }
 
 void RepositionRun::choosePose() {
@@ -521,9 +484,8 @@ void RepositionRun::choosePose() {
         pose.root = user * presentationRoot(request.spec.presentation,
                                             posedCranialAxis(arm, requested), uAxis, centroid);
     }
-    std::vector<IkResult> ik;
-    if (!request.targets.empty()) ik = solveIk(arm, pose, request.targets, options.ik);
-    reportPoseRequest(clamped, ik, rep);
+    if (!request.targets.empty()) rep.ik = solveIk(arm, pose, request.targets, options.ik);
+    rep.jointLimitsClamped = clamped;
 }
 
 void RepositionRun::skinAndFit() {
@@ -550,25 +512,22 @@ void RepositionRun::skinAndFit() {
     const bool fits = finalClearance >= wanted - 0.5 * voxel;
     const Eigen::Vector3d centroidBefore = armatureCentroid(arm, &G);  // G includes the fit
     const Eigen::Vector3d fitShift = centroidBefore - fit.inverse() * centroidBefore;
-    {
-        const Eigen::AngleAxisd aa(fit.linear());
-        rep["cavity"] = {{"clearance_wanted_mm", options.clearanceMm},
-                         {"clearance_as_segmented_mm", restClearance},
-                         {"clearance_required_mm", wanted},
-                         {"least_clearance_mm", finalClearance},
-                         {"least_clearance_at", {where[0], where[1], where[2]}},
-                         {"fits", fits},
-                         {"fit_rotation_deg", aa.angle() * 180.0 / M_PI},
-                         {"fit_centroid_shift_mm", fitShift.norm()},
-                         {"uterus_axis", {uAxis[0], uAxis[1], uAxis[2]}}};
-    }
+    rep.cavity = {options.clearanceMm,
+                  restClearance,
+                  wanted,
+                  finalClearance,
+                  where,
+                  fits,
+                  Eigen::AngleAxisd(fit.linear()).angle() * 180.0 / M_PI,
+                  fitShift.norm(),
+                  uAxis};
     if (!fits && !options.allowOutside)
         throw InvalidInput(request.spec.name.empty() ? "pose" : request.spec.name,
                            "the posed fetus does not fit in the amniotic cavity (least "
                            "clearance " +
                                formatNumber(finalClearance) + " mm, needs " + formatNumber(wanted) +
                                " mm); --allow-outside keeps it");
-    timing["skin_fit_seconds"] = secondsSince(t0);
+    timing.skinFit = secondsSince(t0);
     res.pose = pose;
     res.bones = G;
 }
@@ -594,18 +553,17 @@ void RepositionRun::checkEnvelope() {
     }
     const SelfIntersectionReport si = findSelfIntersections(posed, &moved, 200000);
     const MeshReport posedTopology = analyzeMesh(posed);
-    rep["envelope"] = {{"vertices", posed.points.size()},
-                       {"faces", posed.triangles.size()},
-                       {"closed", posedTopology.closed},
-                       {"volume_rest_ml", volRest / 1000.0},
-                       {"volume_posed_ml", volPosed / 1000.0},
-                       {"volume_change_percent", 100.0 * (volPosed - volRest) / volRest},
-                       {"inverted_faces", inverted},
-                       {"self_intersecting_pairs", si.pairs},
-                       {"self_intersection_search_truncated", si.truncated},
-                       {"contact_area_mm2", si.intersectingAreaMm2},
-                       {"skinning", skinningMethodName(options.skinning)}};
-    timing["checks_seconds"] = secondsSince(t0);
+    PosedEnvelopeReport& e = rep.envelope;
+    e.vertices = posed.points.size();
+    e.faces = posed.triangles.size();
+    e.closed = posedTopology.closed;
+    e.volumeRestMl = volRest / 1000.0;
+    e.volumePosedMl = volPosed / 1000.0;
+    e.volumeChangePercent = 100.0 * (volPosed - volRest) / volRest;
+    e.invertedFaces = inverted;
+    e.selfIntersections = si;
+    e.skinning = options.skinning;
+    timing.checks = secondsSince(t0);
 }
 
 void RepositionRun::poseOrgans() {
@@ -613,7 +571,6 @@ void RepositionRun::poseOrgans() {
     unchanged = pose.isIdentity();
     posedEnvelope =
         unchanged ? envelope : stampedLike(levelSetFromMesh(posed, xform, 3.f), *envelope);
-    nlohmann::json organs = nlohmann::json::array();
     posedGrids = {{kFetalBody, posedEnvelope}};
     for (const auto& g : ufu) {
         const int id = tissueIdOf(*g);
@@ -622,23 +579,22 @@ void RepositionRun::poseOrgans() {
         if (!organ || organ->getGridClass() != openvdb::GRID_LEVEL_SET) continue;
         const TriangleMesh mesh = meshFromLevelSet(*organ);
         if (mesh.empty()) continue;
-        organs.push_back(poseOrgan(id, organ, mesh));
+        rep.organs.push_back(poseOrgan(id, organ, mesh));
         checkInterrupt(interrupter);
     }
-    rep["organs"] = organs;
     // The volume the model holds: the level set's (a self-overlapping skin counts once there,
     // twice in the mesh's signed volume).
     {
         const double before = levelSetVolume(*envelope), after = levelSetVolume(*posedEnvelope);
-        rep["envelope"]["level_set_volume_rest_ml"] = before / 1000.0;
-        rep["envelope"]["level_set_volume_posed_ml"] = after / 1000.0;
-        rep["envelope"]["level_set_volume_change_percent"] = 100.0 * (after - before) / before;
+        rep.envelope.levelSetVolumeRestMl = before / 1000.0;
+        rep.envelope.levelSetVolumePosedMl = after / 1000.0;
+        rep.envelope.levelSetVolumeChangePercent = 100.0 * (after - before) / before;
     }
-    timing["organs_seconds"] = secondsSince(t0);
+    timing.organs = secondsSince(t0);
 }
 
-nlohmann::json RepositionRun::poseOrgan(int id, const openvdb::FloatGrid::Ptr& organ,
-                                        const TriangleMesh& mesh) {
+PosedOrganReport RepositionRun::poseOrgan(int id, const openvdb::FloatGrid::Ptr& organ,
+                                          const TriangleMesh& mesh) {
     const SkinWeights w = axialBoneWeights(mesh.points, res.armature);
     // The bone nearest each vertex (its largest weight): an organ that spans three or more
     // bones (the spine) bends with them; a compact one moves with its own bone.
@@ -678,16 +634,9 @@ nlohmann::json RepositionRun::poseOrgan(int id, const openvdb::FloatGrid::Ptr& o
     const double vRest = enclosedVolume(mesh), vPosed = enclosedVolume(moved);
     posedGrids[id] = posedOrgan;
     res.posedOrgans[id] = std::move(moved);
-    return {
-        {"tissue_id", id},
-        {"name", organ->getName()},
-        {"follows", rigid ? std::string("rigid:") + kBones[dominant].name : std::string("skinned")},
-        {"dominant_share", share},
-        {"volume_rest_ml", vRest / 1000.0},
-        {"volume_posed_ml", vPosed / 1000.0},
-        {"voxels_crossing_envelope", crossed},
-        {"ml_clipped_to_envelope", clippedMl},
-        {"voxels_outside_envelope", outside}};
+    return {id,        organ->getName(), rigid,           rigid ? kBones[dominant].name : "",
+            share,     vRest / 1000.0,   vPosed / 1000.0, crossed,
+            clippedMl, outside};
 }
 
 void RepositionRun::rebuildUfu() {
@@ -697,8 +646,8 @@ void RepositionRun::rebuildUfu() {
     if (!unchanged && cord && placenta) {
         rerouteCord(cord, *placenta);
     } else {
-        rep["cord"] = {{"rerouted", false},
-                       {"why", unchanged ? "identity pose" : "the UFU has no cord or placenta"}};
+        rep.cord.rerouted = false;
+        rep.cord.why = unchanged ? "identity pose" : "the UFU has no cord or placenta";
     }
     if (!unchanged && fluid) {
         openvdb::FloatGrid::Ptr f = cavity->deepCopy();
@@ -706,7 +655,7 @@ void RepositionRun::rebuildUfu() {
         if (cord) openvdb::tools::csgDifference(*f, *onTransform(cord, xform)->deepCopy());
         posedGrids[kFluid] = stampedLike(f, *fluid);
     }
-    timing["ufu_seconds"] = secondsSince(t0);
+    timing.ufu = secondsSince(t0);
 }
 
 void RepositionRun::rerouteCord(openvdb::FloatGrid::Ptr& cord, const openvdb::FloatGrid& placenta) {
@@ -748,16 +697,17 @@ void RepositionRun::rerouteCord(openvdb::FloatGrid::Ptr& cord, const openvdb::Fl
     openvdb::tools::csgIntersection(*tubeGrid, *inCavity);
     const double cordBefore = levelSetVolume(*cord);
     cord = stampedLike(tubeGrid, *cord);
-    rep["cord"] = {{"rerouted", true},
-                   {"radius_mm", radius},
-                   {"length_mm", length},
-                   {"placental_insertion", {insertion[0], insertion[1], insertion[2]}},
-                   {"umbilicus_rest", {umbilicus[0], umbilicus[1], umbilicus[2]}},
-                   {"umbilicus_posed", {target[0], target[1], target[2]}},
-                   {"least_clearance_to_fetus_mm", least},
-                   // The relaxed path is about the shortest: a coiled cord loses length.
-                   {"volume_before_ml", cordBefore / 1000.0},
-                   {"volume_after_ml", levelSetVolume(*cord) / 1000.0}};
+    // The relaxed path is about the shortest: a coiled cord loses length.
+    rep.cord = {true,
+                "",
+                radius,
+                length,
+                insertion,
+                umbilicus,
+                target,
+                least,
+                cordBefore / 1000.0,
+                levelSetVolume(*cord) / 1000.0};
     posedGrids[kCord] = cord;
 }
 
@@ -800,10 +750,131 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
     run.poseOrgans();
     run.rebuildUfu();
     run.assemble();
-    run.timing["total_seconds"] = secondsSince(tStart);
-    run.rep["timing"] = run.timing;
-    run.rep["pose"] = poseToJson(run.res.pose);
+    run.timing.total = secondsSince(tStart);
+    run.rep.pose = run.res.pose;
     return std::move(run.res);
+}
+
+namespace {
+
+nlohmann::json vec3Json(const Eigen::Vector3d& v) {
+    return nlohmann::json::array({v[0], v[1], v[2]});
+}
+
+nlohmann::json cordJson(const CordReport& c) {
+    if (!c.rerouted) return {{"rerouted", false}, {"why", c.why}};
+    return {{"rerouted", true},
+            {"radius_mm", c.radiusMm},
+            {"length_mm", c.lengthMm},
+            {"placental_insertion", vec3Json(c.placentalInsertion)},
+            {"umbilicus_rest", vec3Json(c.umbilicusRest)},
+            {"umbilicus_posed", vec3Json(c.umbilicusPosed)},
+            {"least_clearance_to_fetus_mm", c.leastClearanceToFetusMm},
+            {"volume_before_ml", c.volumeBeforeMl},
+            {"volume_after_ml", c.volumeAfterMl}};
+}
+
+nlohmann::json envelopeJson(const PosedEnvelopeReport& e) {
+    return {{"vertices", e.vertices},
+            {"faces", e.faces},
+            {"closed", e.closed},
+            {"volume_rest_ml", e.volumeRestMl},
+            {"volume_posed_ml", e.volumePosedMl},
+            {"volume_change_percent", e.volumeChangePercent},
+            {"inverted_faces", e.invertedFaces},
+            {"self_intersecting_pairs", e.selfIntersections.pairs},
+            {"self_intersection_search_truncated", e.selfIntersections.truncated},
+            {"contact_area_mm2", e.selfIntersections.intersectingAreaMm2},
+            {"skinning", skinningMethodName(e.skinning)},
+            {"level_set_volume_rest_ml", e.levelSetVolumeRestMl},
+            {"level_set_volume_posed_ml", e.levelSetVolumePosedMl},
+            {"level_set_volume_change_percent", e.levelSetVolumeChangePercent}};
+}
+
+nlohmann::json weightsJson(const WeightsReport& w) {
+    const BoneHeatReport& h = w.heat;
+    return {{"vertices", h.vertices},
+            {"components", h.components},
+            {"vertices_seeing_no_bone", h.verticesSeeingNoBone},
+            {"components_seeing_no_bone", h.componentsSeeingNoBone},
+            {"max_influences", w.maxInfluences},
+            {"pruned_below", w.pruneBelow},
+            {"solve_vertices", h.solveVertices},
+            {"solve_voxel_mm", w.solveVoxelMm},
+            {"solver", h.backend},
+            {"remesh_seconds", h.remeshSeconds},
+            {"transfer_seconds", h.transferSeconds},
+            {"visibility_seconds", h.visibilitySeconds},
+            {"laplacian_seconds", h.laplacianSeconds},
+            {"factor_seconds", h.factorSeconds},
+            {"solve_seconds", h.solveSeconds}};
+}
+
+nlohmann::json timingJson(const RepositionTiming& t) {
+    return {{"mesh_seconds", t.mesh},
+            {"weights_seconds", t.weights},
+            {"cavity_union_seconds", t.cavityUnion},
+            {"cavity_wide_seconds", t.cavityWide},
+            {"cavity_seconds", t.cavity},
+            {"skin_fit_seconds", t.skinFit},
+            {"checks_seconds", t.checks},
+            {"organs_seconds", t.organs},
+            {"ufu_seconds", t.ufu},
+            {"total_seconds", t.total}};
+}
+
+}  // namespace
+
+nlohmann::json toJson(const RepositionReport& r) {
+    nlohmann::json bones = nlohmann::json::array(), clamped = nlohmann::json::array(),
+                   ik = nlohmann::json::array(), organs = nlohmann::json::array();
+    for (const auto& b : r.bones)
+        bones.push_back({{"name", b.name},
+                         {"parent", b.parent},
+                         {"length_mm", b.lengthMm},
+                         {"dominant_vertices", double(b.dominantVertices)},
+                         {"max_weight", b.maxWeight}});
+    for (const auto& c : r.jointLimitsClamped)
+        clamped.push_back({{"bone", c.bone},
+                           {"requested_deg", vec3Json(c.requestedDeg)},
+                           {"applied_deg", vec3Json(c.appliedDeg)}});
+    for (const auto& t : r.ik)
+        ik.push_back({{"effector", t.effector},
+                      {"target_mm", vec3Json(t.target)},
+                      {"reached_mm", vec3Json(t.reached)},
+                      {"residual_mm", t.residualMm},
+                      {"iterations", t.iterations}});
+    for (const auto& o : r.organs)
+        organs.push_back({{"tissue_id", o.tissueId},
+                          {"name", o.name},
+                          {"follows", o.rigid ? "rigid:" + o.bone : std::string("skinned")},
+                          {"dominant_share", o.dominantShare},
+                          {"volume_rest_ml", o.volumeRestMl},
+                          {"volume_posed_ml", o.volumePosedMl},
+                          {"voxels_crossing_envelope", o.voxelsCrossingEnvelope},
+                          {"ml_clipped_to_envelope", o.mlClippedToEnvelope},
+                          {"voxels_outside_envelope", o.voxelsOutsideEnvelope}});
+    const CavityReport& c = r.cavity;
+    const openvdb::Vec3d& at = c.leastClearanceAt;
+    return {{"bones", bones},
+            {"weights", weightsJson(r.weights)},
+            {"joint_limits_clamped", clamped},
+            {"ik", ik},
+            {"cavity",
+             {{"clearance_wanted_mm", c.clearanceWantedMm},
+              {"clearance_as_segmented_mm", c.clearanceAsSegmentedMm},
+              {"clearance_required_mm", c.clearanceRequiredMm},
+              {"least_clearance_mm", c.leastClearanceMm},
+              {"least_clearance_at", {at[0], at[1], at[2]}},
+              {"fits", c.fits},
+              {"fit_rotation_deg", c.fitRotationDeg},
+              {"fit_centroid_shift_mm", c.fitCentroidShiftMm},
+              {"uterus_axis", vec3Json(c.uterusAxis)}}},
+            {"envelope", envelopeJson(r.envelope)},
+            {"organs", organs},
+            {"cord", cordJson(r.cord)},
+            {"timing", timingJson(r.timing)},
+            {"pose", poseToJson(r.pose)}};
 }
 
 }  // namespace femo::fetus

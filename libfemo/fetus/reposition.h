@@ -24,11 +24,14 @@
 #include <openvdb/openvdb.h>
 #include <openvdb/util/NullInterrupter.h>
 
+#include <cstdint>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <string>
 #include <vector>
 
 #include "libfemo/core/mesh.h"
+#include "libfemo/core/mesh_quality.h"
 #include "libfemo/fetus/armature.h"
 #include "libfemo/fetus/bone_heat.h"
 #include "libfemo/fetus/pose.h"
@@ -60,6 +63,115 @@ struct RepositionOptions {
     int cordSegments = 48;   ///< polyline segments of the re-routed cord [48]
 };
 
+/// A bone of the armature and its skin weights (RepositionReport::bones).
+struct BoneWeightsReport {
+    std::string name;
+    std::string parent;                ///< "" for the root
+    double lengthMm = 0.0;             ///< mm
+    std::size_t dominantVertices = 0;  ///< envelope vertices whose largest weight is this bone's
+    double maxWeight = 0.0;            ///< its largest weight at any vertex
+};
+
+/// The bone-heat weights (RepositionReport::weights).
+struct WeightsReport {
+    BoneHeatReport heat;        ///< the solve's figures (times s)
+    int maxInfluences = 0;      ///< BoneHeatOptions::maxInfluences
+    float pruneBelow = 0.0f;    ///< BoneHeatOptions::pruneBelow
+    double solveVoxelMm = 0.0;  ///< BoneHeatOptions::solveVoxelMm, mm
+};
+
+/// The posed fetus in the amniotic cavity (RepositionReport::cavity).
+struct CavityReport {
+    double clearanceWantedMm = 0.0;        ///< RepositionOptions::clearanceMm, mm
+    double clearanceAsSegmentedMm = 0.0;   ///< of the fetus at rest, mm
+    double clearanceRequiredMm = 0.0;      ///< the smaller of the two, mm
+    double leastClearanceMm = 0.0;         ///< of the posed fetus, mm (negative: outside)
+    openvdb::Vec3d leastClearanceAt{0.0};  ///< the envelope vertex where it is reached, mm
+    bool fits = false;                     ///< within half a voxel of the required clearance
+    double fitRotationDeg = 0.0;           ///< the rigid correction's rotation, degrees
+    double fitCentroidShiftMm = 0.0;       ///< and its shift of the armature's centroid, mm
+    Eigen::Vector3d uterusAxis = Eigen::Vector3d::Zero();  ///< uterusAxis(), unit
+};
+
+/// The checks of the posed envelope (RepositionReport::envelope).
+struct PosedEnvelopeReport {
+    std::size_t vertices = 0;
+    std::size_t faces = 0;
+    bool closed = false;
+    double volumeRestMl = 0.0;                 ///< of the mesh, ml
+    double volumePosedMl = 0.0;                ///< ml
+    double volumeChangePercent = 0.0;          ///< %
+    std::size_t invertedFaces = 0;             ///< faces turned against their bone's rotation
+    SelfIntersectionReport selfIntersections;  ///< of the faces whose shape changed (area mm^2)
+    SkinningMethod skinning = SkinningMethod::DualQuaternion;
+    double levelSetVolumeRestMl = 0.0;         ///< of the level set (a self-overlap once), ml
+    double levelSetVolumePosedMl = 0.0;        ///< ml
+    double levelSetVolumeChangePercent = 0.0;  ///< %
+};
+
+/// One posed organ (RepositionReport::organs).
+struct PosedOrganReport {
+    int tissueId = 0;
+    std::string name;
+    bool rigid = false;          ///< moved with one bone; false: skinned (it spans three or more)
+    std::string bone;            ///< the bone it moves with, when rigid
+    double dominantShare = 0.0;  ///< the share of its vertices nearest to that bone
+    double volumeRestMl = 0.0;   ///< ml
+    double volumePosedMl = 0.0;  ///< ml
+    std::int64_t voxelsCrossingEnvelope = 0;  ///< before the clipping
+    double mlClippedToEnvelope = 0.0;         ///< ml
+    std::int64_t voxelsOutsideEnvelope = 0;   ///< after the clipping
+};
+
+/// The umbilical cord (RepositionReport::cord).
+struct CordReport {
+    bool rerouted = false;
+    std::string why;        ///< why not, when not rerouted; the other members are set when it was
+    double radiusMm = 0.0;  ///< of the tube, from the segmented cord's volume and area, mm
+    double lengthMm = 0.0;  ///< mm
+    Eigen::Vector3d placentalInsertion = Eigen::Vector3d::Zero();  ///< mm
+    Eigen::Vector3d umbilicusRest = Eigen::Vector3d::Zero();       ///< mm
+    Eigen::Vector3d umbilicusPosed = Eigen::Vector3d::Zero();      ///< mm
+    double leastClearanceToFetusMm = 0.0;                          ///< away from the umbilicus, mm
+    double volumeBeforeMl = 0.0;                                   ///< ml
+    double volumeAfterMl = 0.0;                                    ///< ml
+};
+
+/// Wall time of each step of repositionFetus(), s.
+struct RepositionTiming {
+    double mesh = 0.0;         ///< the envelope's mesh and the armature
+    double weights = 0.0;      ///< the bone-heat weights
+    double cavityUnion = 0.0;  ///< the cavity at the UFU's voxel
+    double cavityWide = 0.0;   ///< and its wide-band copy (since the cavity's start)
+    double cavity = 0.0;       ///< and the uterus axis (likewise)
+    double skinFit = 0.0;
+    double checks = 0.0;  ///< the envelope checks
+    double organs = 0.0;
+    double ufu = 0.0;  ///< the cord and the fluid
+    double total = 0.0;
+};
+
+/// What repositionFetus() found (femo pose's report.json, through toJson()).
+struct RepositionReport {
+    std::vector<BoneWeightsReport> bones;  ///< in kBones order
+    WeightsReport weights;
+    std::vector<ClampedJoint> jointLimitsClamped;
+    std::vector<IkResult> ik;
+    CavityReport cavity;
+    PosedEnvelopeReport envelope;
+    std::vector<PosedOrganReport> organs;
+    CordReport cord;
+    RepositionTiming timing;
+    Pose pose;  ///< as RepositionResult::pose
+};
+
+/// @brief @a report as femo pose's report.json holds it: {"bones" [{name, parent, length_mm,
+/// dominant_vertices, max_weight}], "weights", "joint_limits_clamped" [{bone, requested_deg,
+/// applied_deg}], "ik" [{effector, target_mm, reached_mm, residual_mm, iterations}], "cavity",
+/// "envelope", "organs" [{tissue_id, name, follows ("rigid:<bone>" or "skinned"), ...}],
+/// "cord", "timing" {<step>_seconds}, "pose" (poseToJson)}, the members' names in snake case.
+nlohmann::json toJson(const RepositionReport& report);
+
 /// The posed UFU.
 struct RepositionResult {
     Armature armature;
@@ -69,7 +181,7 @@ struct RepositionResult {
     TriangleMesh restEnvelope, posedEnvelope;
     std::map<int, TriangleMesh> posedOrgans;  ///< by tissue id (21-28)
     openvdb::GridPtrVec grids;                ///< the whole UFU, posed, same names/metadata
-    nlohmann::json report;
+    RepositionReport report;
 };
 
 /// @brief Pose the fetus of the UFU @a ufu (level sets as `femo mesh` writes them, with

@@ -205,8 +205,7 @@ nlohmann::json assembleModel(const ModelInputs& in, const std::string& dir,
             "least distance from the surface of each region to the maternal skin (the outer "
             "envelope), with the points where it is reached (LPS mm)";
     }
-    if (in.insertion.contains("least_wall_margin_mm"))
-        report["least_wall_margin_mm"] = in.insertion["least_wall_margin_mm"];
+    if (in.leastWallMarginMm) report["least_wall_margin_mm"] = *in.leastWallMarginMm;
     report["files"] = files;
     return report;
 }

@@ -7,6 +7,7 @@
 #include <openvdb/util/NullInterrupter.h>
 
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -20,7 +21,8 @@ struct ModelInputs {
     std::string raster;         ///< labels.vdb of rasterize (labels and fractions)
     std::string envelope;       ///< the outer surface of the body (for the skin distances)
     std::string phantomReport;  ///< phantom.json (the biometry of a phantom input)
-    nlohmann::json insertion;   ///< the last insert or posture report (its wall margin)
+    /// The least wall margin of the last insert or posture step, mm.
+    std::optional<double> leastWallMarginMm;
     std::vector<std::string> exports;  ///< the solver files, copied next to the model
 };
 

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <set>
 
 #include "html_report.h"
@@ -35,7 +36,7 @@ struct State {
     std::string raster;         ///< labels.vdb (rasterize)
     std::string phantomReport;  ///< phantom.json
     std::vector<std::string> exports;
-    nlohmann::json lastInsertion;  ///< the report of the last insert or posture
+    std::optional<double> leastWallMarginMm;  ///< of the last insert or posture
 };
 
 /// The file name an export of @a format gets inside its step folder.
@@ -106,6 +107,14 @@ std::string setOutput(Step& step, const std::string& dir) {
     return out;
 }
 
+/// The least wall margin in an insert or posture step's report (fresh, or read back from its
+/// record), mm.
+std::optional<double> wallMargin(const nlohmann::json& report) {
+    const auto it = report.find("least_wall_margin_mm");
+    if (it == report.end() || !it->is_number()) return std::nullopt;
+    return it->get<double>();
+}
+
 /// After @a step ran (or was found done) into @a dir: what it made.
 void advance(State& s, const Step& step, const std::string& dir, const nlohmann::json& report) {
     const std::string n = step.name();
@@ -122,14 +131,14 @@ void advance(State& s, const Step& step, const std::string& dir, const nlohmann:
     } else if (n == "insert") {
         s.model = dir + "/model.vdb";
         s.envelope = dir + "/body.ply";
-        s.lastInsertion = report;
+        s.leastWallMarginMm = wallMargin(report);
     } else if (n == "fat") {
         s.model = dir + "/model.vdb";
         s.envelope = dir + "/envelope.ply";
     } else if (n == "posture") {
         s.model = dir + "/model.vdb";
         s.envelope = dir + "/body.ply";
-        s.lastInsertion = report;
+        s.leastWallMarginMm = wallMargin(report);
     } else if (n == "rasterize") {
         s.raster = dir + "/labels.vdb";
     } else if (n == "export") {
@@ -501,7 +510,7 @@ RunResult runPipeline(const Pipeline& pipeline, const RunOptions& options,
     mi.raster = state.raster;
     mi.envelope = state.envelope;
     mi.phantomReport = state.phantomReport;
-    mi.insertion = state.lastInsertion;
+    mi.leastWallMarginMm = state.leastWallMarginMm;
     mi.exports = state.exports;
     nlohmann::json steps = nlohmann::json::array();
     for (const auto& r : result.steps)

@@ -102,7 +102,7 @@ class FatStep final : public Step {
         fat::FatResult r = fat::buildFatLayer(*body, lm, strokes, o, intr);
         if (intr) intr->end();
 
-        nlohmann::json report = r.report;
+        nlohmann::json report = fat::toJson(r.report);
         report["command"] = "fat";
         report["femo_version"] = version();
         report["inputs"] = {{"model", model},
@@ -128,15 +128,16 @@ class FatStep final : public Step {
         io::writeMesh(out_ + "/envelope.ply", r.envelopeMesh);
         sim::writeTetVtu(out_ + "/fat.vtu", r.tets, r.settled, r.fixed);
         report["peak_memory_mb"] = peakMemoryMb();
-        report["seconds_total"] = secondsSince(t0);
+        const double secondsTotal = secondsSince(t0);
+        report["seconds_total"] = secondsTotal;
         io::writeJson(out_ + "/report.json", report);
-        return {report,
-                formatted("femo fat: %s, layer %.0f ml (abdomen median %.1f mm), %zu tetrahedra "
-                          "(min dihedral %.1f deg), %.1f s -> %s",
-                          strokes.name.c_str(), report["volumes_ml"]["layer"].get<double>(),
-                          report["thickness_mm"]["abdomen"].value("median", 0.0),
-                          r.tets.tets.size(), report["stuffing"]["min_dihedral_deg"].get<double>(),
-                          report["seconds_total"].get<double>(), out_.c_str())};
+        return {
+            report,
+            formatted("femo fat: %s, layer %.0f ml (abdomen median %.1f mm), %zu tetrahedra "
+                      "(min dihedral %.1f deg), %.1f s -> %s",
+                      strokes.name.c_str(), r.report.volumesMl.layer,
+                      r.report.thicknessMm.at("abdomen").median, r.tets.tets.size(),
+                      r.report.layer.stuffing.quality.minDihedralDeg, secondsTotal, out_.c_str())};
     }
 
   private:

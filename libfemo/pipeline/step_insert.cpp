@@ -183,7 +183,7 @@ class InsertStep final : public Step {
                                                o, maternal_.empty() ? nullptr : &maternal, intr);
         if (intr) intr->end();
 
-        nlohmann::json report = r.report;
+        nlohmann::json report = body::toJson(r.report);
         report["command"] = "insert";
         report["femo_version"] = version();
         report["inputs"] = {{"body", meshPath},
@@ -192,21 +192,21 @@ class InsertStep final : public Step {
                             {"ufu_landmarks", ufuLandmarks_},
                             {"maternal", maternal_}};
         report["peak_memory_mb"] = peakMemoryMb();
-        report["seconds_total"] = secondsSince(t0);
-        if (!r.converged) {
+        const double secondsTotal = secondsSince(t0);
+        report["seconds_total"] = secondsTotal;
+        if (!r.report.converged) {
             const std::string dir = out_ + "/unconverged";
             writeOutputs(dir, r, b.landmarks, report);
-            throw SolverError(ufu_, "the abdomen enlargement did not converge in " +
-                                        std::to_string(o.maxSteps) +
-                                        " iterations (Y = " + report["final_y_mm3"].dump() +
-                                        " mm^3); the last state is in " + dir);
+            throw SolverError(
+                ufu_, "the abdomen enlargement did not converge in " + std::to_string(o.maxSteps) +
+                          " iterations (Y = " + nlohmann::json(r.report.finalYMm3).dump() +
+                          " mm^3); the last state is in " + dir);
         }
         writeOutputs(out_, r, b.landmarks, report);
         return {report, formatted("femo insert: %zu iterations, Y %.3g mm^3, least wall margin "
                                   "%.1f mm, %.1f s -> %s",
-                                  r.iterations.size(), report["final_y_mm3"].get<double>(),
-                                  report["least_wall_margin_mm"].get<double>(),
-                                  report["seconds_total"].get<double>(), out_.c_str())};
+                                  r.report.iterations.size(), r.report.finalYMm3,
+                                  r.report.leastWallMarginMm, secondsTotal, out_.c_str())};
     }
 
   private:

@@ -96,7 +96,7 @@ class PoseStep final : public Step {
         fetus::RepositionResult r = fetus::repositionFetus(ufu, lm, request, options, intr);
         if (intr) intr->end();
 
-        nlohmann::json report = r.report;
+        nlohmann::json report = fetus::toJson(r.report);
         report["command"] = "pose";
         report["femo_version"] = version();
         report["inputs"] = {{"ufu", surfaces},
@@ -109,8 +109,8 @@ class PoseStep final : public Step {
                              {"strict", options.strict},
                              {"allow_outside", options.allowOutside}};
         bool ikShort = false;
-        for (const auto& t : report["ik"])
-            if (t["residual_mm"].get<double>() > 1.0) ikShort = true;
+        for (const auto& t : r.report.ik)
+            if (t.residualMm > 1.0) ikShort = true;
 
         // Everything is computed: write (each file atomically).
         io::makeDirectories(out_);
@@ -128,9 +128,10 @@ class PoseStep final : public Step {
         }
         report["meshes"] = meshes;
         fetus::writeRiggedGltf(out_ + "/fetus.gltf", r.restEnvelope, r.weights, r.armature, r.pose);
-        io::writeJson(out_ + "/pose.json", r.report["pose"]);
+        io::writeJson(out_ + "/pose.json", report["pose"]);
         report["peak_memory_mb"] = peakMemoryMb();
-        report["seconds_total"] = secondsSince(t0);
+        const double secondsTotal = secondsSince(t0);
+        report["seconds_total"] = secondsTotal;
         io::writeJson(out_ + "/report.json", report);
         if (ikShort)
             ctx.tell("femo: warning: " + ik_ +
@@ -138,10 +139,8 @@ class PoseStep final : public Step {
         return {report,
                 formatted("femo pose: volume %+.2f %%, least clearance %.2f mm, %zu clamped "
                           "joints, %.1f s -> %s",
-                          report["envelope"]["volume_change_percent"].get<double>(),
-                          report["cavity"]["least_clearance_mm"].get<double>(),
-                          report["joint_limits_clamped"].size(),
-                          report["seconds_total"].get<double>(), out_.c_str())};
+                          r.report.envelope.volumeChangePercent, r.report.cavity.leastClearanceMm,
+                          r.report.jointLimitsClamped.size(), secondsTotal, out_.c_str())};
     }
 
   private:

@@ -88,7 +88,7 @@ class PostureStep final : public Step {
         fat::PostureResult r = fat::standingPosture(grids, lm, o, intr);
         if (intr) intr->end();
 
-        nlohmann::json report = r.report;
+        nlohmann::json report = fat::toJson(r.report);
         report["command"] = "posture";
         report["femo_version"] = version();
         report["inputs"] = {{"model", model}, {"landmarks", landmarks_}};
@@ -103,14 +103,14 @@ class PostureStep final : public Step {
                            {{"source", "femo posture (the maternal landmarks, unchanged)"}});
         sim::writeVtu(out_ + "/lattice.vtu", r.insertion.lattice, r.insertion.nodePositions);
         report["peak_memory_mb"] = peakMemoryMb();
-        report["seconds_total"] = secondsSince(t0);
+        const double secondsTotal = secondsSince(t0);
+        report["seconds_total"] = secondsTotal;
         io::writeJson(out_ + "/report.json", report);
         return {report,
                 formatted("femo posture: UFU turned %.1f deg, least wall margin %.1f mm, %.1f s "
                           "-> %s",
-                          report["ufu_rotation"]["about_axis_deg"].get<double>(),
-                          report["least_wall_margin_mm"].get<double>(),
-                          report["seconds_total"].get<double>(), out_.c_str())};
+                          r.report.ufuRotation.aboutAxisDeg, r.report.leastWallMarginMm,
+                          secondsTotal, out_.c_str())};
     }
 
   private:
