@@ -227,12 +227,12 @@ InsertMaternal warpMaternal(const MaternalTissues& maternal, const sim::HexLatti
     InsertMaternal out;
     out.source = maternal.name;
     for (const auto& [label, t] : tally)
-        out.tissues[label] = {double(t.before) * voxelMl,
-                              double(t.warped) * voxelMl,
-                              double(t.overwritten) * voxelMl,
-                              double(t.warped - t.overwritten) * voxelMl,
-                              t.before ? t.motionSum / double(t.before) : 0.0,
-                              t.motionMax};
+        out.tissues[label] = {.volumeBeforeMl = double(t.before) * voxelMl,
+                              .volumeWarpedMl = double(t.warped) * voxelMl,
+                              .overwrittenByUfuMl = double(t.overwritten) * voxelMl,
+                              .volumeAfterMl = double(t.warped - t.overwritten) * voxelMl,
+                              .meanDisplacementMm = t.before ? t.motionSum / double(t.before) : 0.0,
+                              .maxDisplacementMm = t.motionMax};
     warped->setName(rest.getName());
     warped->insertMeta(rest);
     res.maternalLabels = warped;
@@ -571,8 +571,10 @@ void InsertionRun::buildLattice() {
         if (count == 0 || sum / double(count) <= o.refineEdgeMm) break;
         mesh = subdivideMidpoint(mesh);
     }
-    rep.bodyMesh = {inputMesh.points.size(), inputMesh.triangles.size(), refinements,
-                    mesh.triangles.size()};
+    rep.bodyMesh = {.inputVertices = inputMesh.points.size(),
+                    .inputFaces = inputMesh.triangles.size(),
+                    .midpointSubdivisions = refinements,
+                    .faces = mesh.triangles.size()};
     lattice = sim::HexLattice::fromLevelSet(*restBody, region, o.cellMm, interrupter);
     if (lattice.empty()) throw InvalidInput(o.registration.bodyName, "no body in the trunk region");
     const double tol = 1e-6 * o.cellMm;
@@ -604,33 +606,33 @@ void InsertionRun::buildLattice() {
 }
 
 void InsertionRun::reportSetup() {
-    rep.parameters = {o.marginMm,
-                      o.marginSafetyMm,
-                      o.cellMm,
-                      o.trunkBelowMm,
-                      o.shoulderFraction,
-                      halfWidth,
-                      o.spineOffsetMm,
-                      o.posteriorStiffness,
-                      o.youngKPa,
-                      o.poisson,
-                      o.growthSteps,
-                      o.maxSteps,
-                      o.yToleranceMm3,
-                      o.motionToleranceMm,
-                      o.relaxation,
-                      o.levelSetVoxelMm,
-                      cv,
-                      o.newtonIterations,
-                      o.linearSolver};
+    rep.parameters = {.marginMm = o.marginMm,
+                      .marginSafetyMm = o.marginSafetyMm,
+                      .cellMm = o.cellMm,
+                      .trunkBelowMm = o.trunkBelowMm,
+                      .shoulderFraction = o.shoulderFraction,
+                      .trunkHalfWidthMm = halfWidth,
+                      .spineOffsetMm = o.spineOffsetMm,
+                      .posteriorStiffness = o.posteriorStiffness,
+                      .youngKPa = o.youngKPa,
+                      .poisson = o.poisson,
+                      .growthSteps = o.growthSteps,
+                      .maxSteps = o.maxSteps,
+                      .yToleranceMm3 = o.yToleranceMm3,
+                      .motionToleranceMm = o.motionToleranceMm,
+                      .relaxation = o.relaxation,
+                      .levelSetVoxelMm = o.levelSetVoxelMm,
+                      .contactVoxelMm = cv,
+                      .newtonIterations = o.newtonIterations,
+                      .linearSolver = o.linearSolver};
     rep.trunkRegion = openvdb::BBoxd(rmin, rmax);
-    rep.lattice = {lattice.elementCount(),
-                   lattice.nodeCount(),
-                   faceNodes,
-                   posteriorNodes,
-                   stiff,
-                   inside.size() - embedding.outside,
-                   embedding.outside};
+    rep.lattice = {.elements = lattice.elementCount(),
+                   .nodes = lattice.nodeCount(),
+                   .fixedFaceNodes = faceNodes,
+                   .fixedPosteriorNodes = posteriorNodes,
+                   .stiffElements = stiff,
+                   .embeddedVertices = inside.size() - embedding.outside,
+                   .verticesInNoElement = embedding.outside};
     rep.ufuCentre = centre;
 }
 
@@ -947,7 +949,10 @@ void InsertionRun::measurements(const MaternalTissues* maternal) {
                 outsideMove =
                     std::max(outsideMove, double((current.points[i] - mesh.points[i]).length()));
     }
-    rep.ufuPose = {o.freeUfu, o.tetherNPerMm, ufuPose, ufuPose.apply(centre) - centre};
+    rep.ufuPose = {.free = o.freeUfu,
+                   .tetherNPerMm = o.tetherNPerMm,
+                   .motion = ufuPose,
+                   .centreMotionMm = ufuPose.apply(centre) - centre};
     rep.note = note;
     rep.finalYMm3 = finalY;
     rep.finalYExactMm3 = finalExactY;
@@ -960,13 +965,14 @@ void InsertionRun::measurements(const MaternalTissues* maternal) {
     for (std::size_t n = 0; n < nodes.size(); ++n)
         maxDisp = std::max(maxDisp, (nodes[n] - lattice.restPositions()[n]).length());
     rep.maxNodeDisplacementMm = maxDisp;
-    rep.deformedMesh = {after.closed,
-                        after.components,
-                        std::size_t(std::count(movedFaces.begin(), movedFaces.end(), 1)),
-                        selfX,
-                        selfXBefore.pairs,
-                        bendAfter,
-                        bendBefore.maxBendDegrees};
+    rep.deformedMesh = {
+        .closed = after.closed,
+        .components = after.components,
+        .movedFaces = std::size_t(std::count(movedFaces.begin(), movedFaces.end(), 1)),
+        .selfIntersections = selfX,
+        .selfIntersectingPairsBefore = selfXBefore.pairs,
+        .largestBend = bendAfter,
+        .largestBendBeforeDeg = bendBefore.maxBendDegrees};
     if (maternal && maternal->labels)
         rep.maternal = warpMaternal(*maternal, lattice, nodes, *posedUfu, res);
 }

@@ -147,14 +147,14 @@ LayerSettling settleLayer(const openvdb::FloatGrid& muscle, const openvdb::Float
     // 2007, table 1).
     const sim::TetQuality q = sim::tetQuality(out.tets, 10.7, 164.8, 5.0);
     const std::size_t nn = out.tets.points.size();
-    out.report.stuffing = {stuffed.cells,
-                           stuffed.latticeNodes,
-                           stuffed.warpedNodes,
-                           stuffed.cutPoints,
-                           stuffed.degenerate,
-                           nn,
-                           q,
-                           secondsSince(tPhase)};
+    out.report.stuffing = {.cells = stuffed.cells,
+                           .latticeNodes = stuffed.latticeNodes,
+                           .warpedNodes = stuffed.warpedNodes,
+                           .cutPoints = stuffed.cutPoints,
+                           .degenerateDropped = stuffed.degenerate,
+                           .vertices = nn,
+                           .quality = q,
+                           .seconds = secondsSince(tPhase)};
     checkInterrupt(interrupter);
     // The muscle side and the anchors fixed.
     out.fixed.assign(nn, 0);
@@ -184,12 +184,16 @@ LayerSettling settleLayer(const openvdb::FloatGrid& muscle, const openvdb::Float
         sumD += d;
         out.outer.points[i] = openvdb::Vec3s(moved[i]);
     }
-    out.report.settling =
-        SettlingReport{gravity,       o.fem.youngKPa,
-                       o.fem.poisson, o.fem.densityKgM3,
-                       fem,           nn - fem.freeNodes,
-                       maxD,          moved.empty() ? 0.0 : sumD / double(moved.size()),
-                       loc.outside};
+    out.report.settling = SettlingReport{
+        .gravityMmS2 = gravity,
+        .youngKPa = o.fem.youngKPa,
+        .poisson = o.fem.poisson,
+        .densityKgM3 = o.fem.densityKgM3,
+        .fem = fem,
+        .fixedNodes = nn - fem.freeNodes,
+        .envelopeMaxDisplacementMm = maxD,
+        .envelopeMeanDisplacementMm = moved.empty() ? 0.0 : sumD / double(moved.size()),
+        .envelopeVerticesOutsideTets = loc.outside};
     return out;
 }
 
@@ -278,14 +282,14 @@ FatResult buildFatLayer(const openvdb::FloatGrid& body, const io::Landmarks& lan
         strokeCentres.push_back(resolveCentre(s.centre, s.radiusMm, landmarks, restOuter, file,
                                               "strokes[" + std::to_string(i) + "]"));
         const Vec3d& p = strokeCentres.back();
-        rep.strokes.strokes.push_back({p, s.radiusMm, s.alphaMm});
+        rep.strokes.strokes.push_back({.centre = p, .radiusMm = s.radiusMm, .alphaMm = s.alphaMm});
     }
     for (std::size_t i = 0; i < strokes.anchors.size(); ++i) {
         const auto& a = strokes.anchors[i];
         anchorCentres.push_back(resolveCentre(a.centre, a.radiusMm, landmarks, restOuter, file,
                                               "anchors[" + std::to_string(i) + "]"));
         const Vec3d& p = anchorCentres.back();
-        rep.strokes.anchors.push_back({p, a.radiusMm});
+        rep.strokes.anchors.push_back({.centre = p, .radiusMm = a.radiusMm});
     }
     const auto anchorMask = [&](const Vec3d& q) {
         double m = 1.0;
@@ -374,19 +378,22 @@ FatResult buildFatLayer(const openvdb::FloatGrid& body, const io::Landmarks& lan
     rep.strokes.baseThicknessMm = base;
     rep.strokes.aimsMm = strokes.aims;
     rep.strokes.sources = strokes.sources;
-    rep.parameters = {
-        o.skinMm, voxel, o.stuffing.latticeMm, o.stuffing.alphaLong, o.stuffing.alphaShort,
-        o.posture};
-    rep.volumesMl = {vMuscle * ml,
-                     vSculpted * ml,
-                     vEnvelope * ml,
-                     (vSculpted - vMuscle) * ml,
-                     (vEnvelope - vMuscle) * ml,
-                     (vEnvelope - vEroded) * ml,
-                     (vEroded - vMuscle) * ml,
-                     firstOrder * ml,
-                     100.0 * ((vEnvelope - vMuscle) - (vSculpted - vMuscle)) /
-                         std::max(1e-9, vSculpted - vMuscle)};
+    rep.parameters = {.skinMm = o.skinMm,
+                      .voxelMm = voxel,
+                      .latticeMm = o.stuffing.latticeMm,
+                      .alphaLong = o.stuffing.alphaLong,
+                      .alphaShort = o.stuffing.alphaShort,
+                      .posture = o.posture};
+    rep.volumesMl = {.muscle = vMuscle * ml,
+                     .sculptedEnvelope = vSculpted * ml,
+                     .envelope = vEnvelope * ml,
+                     .layerSculpted = (vSculpted - vMuscle) * ml,
+                     .layer = (vEnvelope - vMuscle) * ml,
+                     .skin = (vEnvelope - vEroded) * ml,
+                     .fat = (vEroded - vMuscle) * ml,
+                     .firstOrderTarget = firstOrder * ml,
+                     .changePercent = 100.0 * ((vEnvelope - vMuscle) - (vSculpted - vMuscle)) /
+                                      std::max(1e-9, vSculpted - vMuscle)};
     timing.report = secondsSince(tPhase);
     rep.seconds = secondsSince(t0);
     return res;

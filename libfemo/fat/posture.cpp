@@ -131,7 +131,7 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
         finalEnvelope = s.outer;
         envelopeAfter = openvdb::tools::csgUnionCopy(
             *levelSetFromMesh(s.outer, muscleAfter->transform(), 3.0f), *muscleAfter);
-        rep.fatSettling = PostureFatSettling{s.report, dg};
+        rep.fatSettling = PostureFatSettling{.layer = s.report, .loadChangeMmS2 = dg};
         openvdb::FloatGrid::Ptr skin, fat;
         skinAndFat(*envelopeAfter, *muscleAfter, o.skinMm, skin, fat);
         res.grids = {muscleAfter, fat, skin};
@@ -159,13 +159,15 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
             if (!fb || !fa) break;
             const double b = leastDistance(envelopeBefore, meshFromLevelSet(*fb));
             const double a = leastDistance(finalEnvelope, meshFromLevelSet(*fa));
-            rep.fetusToSkinMm = PostureFetusToSkin{b, a};
+            rep.fetusToSkinMm = PostureFetusToSkin{.beforeMm = b, .afterMm = a};
             break;
         }
     rep.angleDeg = o.angleDeg;
     rep.axis = io.rotationAxis;
     rep.pivot = io.rotationPivot;
-    rep.ufuRotation = {aa.angle() * 180.0 / M_PI, about, deviation};
+    rep.ufuRotation = {.angleDeg = aa.angle() * 180.0 / M_PI,
+                       .aboutAxisDeg = about,
+                       .axisDeviationDeg = deviation};
     rep.leastWallMarginMm = r.report.leastWallMarginMm;
     rep.bodyVolumeBeforeMl = enclosedVolume(envelopeBefore) * 1e-3;
     rep.bodyVolumeAfterMl = enclosedVolume(finalEnvelope) * 1e-3;

@@ -311,11 +311,15 @@ void reportWeights(const RepositionResult& res, const BoneHeatReport& heat,
             if (s == 0) ++dominant[j];
         }
     for (int j = 0; j < kBoneCount; ++j)
-        rep.bones.push_back({kBones[j].name,
-                             kBones[j].parent < 0 ? "" : kBones[kBones[j].parent].name,
-                             arm.bones[j].length(), dominant[j], maxW[j]});
-    rep.weights = {heat, options.heat.maxInfluences, options.heat.pruneBelow,
-                   options.heat.solveVoxelMm};
+        rep.bones.push_back({.name = kBones[j].name,
+                             .parent = kBones[j].parent < 0 ? "" : kBones[kBones[j].parent].name,
+                             .lengthMm = arm.bones[j].length(),
+                             .dominantVertices = dominant[j],
+                             .maxWeight = maxW[j]});
+    rep.weights = {.heat = heat,
+                   .maxInfluences = options.heat.maxInfluences,
+                   .pruneBelow = options.heat.pruneBelow,
+                   .solveVoxelMm = options.heat.solveVoxelMm};
 }
 
 /// The cord's path from @a path (ends held): a polyline relaxed (Laplacian smoothing) away
@@ -512,15 +516,15 @@ void RepositionRun::skinAndFit() {
     const bool fits = finalClearance >= wanted - 0.5 * voxel;
     const Eigen::Vector3d centroidBefore = armatureCentroid(arm, &G);  // G includes the fit
     const Eigen::Vector3d fitShift = centroidBefore - fit.inverse() * centroidBefore;
-    rep.cavity = {options.clearanceMm,
-                  restClearance,
-                  wanted,
-                  finalClearance,
-                  where,
-                  fits,
-                  Eigen::AngleAxisd(fit.linear()).angle() * 180.0 / M_PI,
-                  fitShift.norm(),
-                  uAxis};
+    rep.cavity = {.clearanceWantedMm = options.clearanceMm,
+                  .clearanceAsSegmentedMm = restClearance,
+                  .clearanceRequiredMm = wanted,
+                  .leastClearanceMm = finalClearance,
+                  .leastClearanceAt = where,
+                  .fits = fits,
+                  .fitRotationDeg = Eigen::AngleAxisd(fit.linear()).angle() * 180.0 / M_PI,
+                  .fitCentroidShiftMm = fitShift.norm(),
+                  .uterusAxis = uAxis};
     if (!fits && !options.allowOutside)
         throw InvalidInput(request.spec.name.empty() ? "pose" : request.spec.name,
                            "the posed fetus does not fit in the amniotic cavity (least "
@@ -634,9 +638,16 @@ PosedOrganReport RepositionRun::poseOrgan(int id, const openvdb::FloatGrid::Ptr&
     const double vRest = enclosedVolume(mesh), vPosed = enclosedVolume(moved);
     posedGrids[id] = posedOrgan;
     res.posedOrgans[id] = std::move(moved);
-    return {id,        organ->getName(), rigid,           rigid ? kBones[dominant].name : "",
-            share,     vRest / 1000.0,   vPosed / 1000.0, crossed,
-            clippedMl, outside};
+    return {.tissueId = id,
+            .name = organ->getName(),
+            .rigid = rigid,
+            .bone = rigid ? kBones[dominant].name : "",
+            .dominantShare = share,
+            .volumeRestMl = vRest / 1000.0,
+            .volumePosedMl = vPosed / 1000.0,
+            .voxelsCrossingEnvelope = crossed,
+            .mlClippedToEnvelope = clippedMl,
+            .voxelsOutsideEnvelope = outside};
 }
 
 void RepositionRun::rebuildUfu() {
@@ -698,16 +709,16 @@ void RepositionRun::rerouteCord(openvdb::FloatGrid::Ptr& cord, const openvdb::Fl
     const double cordBefore = levelSetVolume(*cord);
     cord = stampedLike(tubeGrid, *cord);
     // The relaxed path is about the shortest: a coiled cord loses length.
-    rep.cord = {true,
-                "",
-                radius,
-                length,
-                insertion,
-                umbilicus,
-                target,
-                least,
-                cordBefore / 1000.0,
-                levelSetVolume(*cord) / 1000.0};
+    rep.cord = {.rerouted = true,
+                .why = "",
+                .radiusMm = radius,
+                .lengthMm = length,
+                .placentalInsertion = insertion,
+                .umbilicusRest = umbilicus,
+                .umbilicusPosed = target,
+                .leastClearanceToFetusMm = least,
+                .volumeBeforeMl = cordBefore / 1000.0,
+                .volumeAfterMl = levelSetVolume(*cord) / 1000.0};
     posedGrids[kCord] = cord;
 }
 
