@@ -1,6 +1,7 @@
 // Insertion of the UFU and enlargement of the abdomen (Bibin et al., IEEE TBME 2010, sec. V.A);
 // the algorithm is described in insertion.h.
 #include "libfemo/body/insertion.h"
+#include "libfemo/core/level_set_check.h"
 
 #include <openvdb/tools/Composite.h>
 #include <openvdb/tools/Interpolation.h>
@@ -448,7 +449,7 @@ void InsertionRun::registerUfu(const openvdb::GridPtrVec& ufuGrids,
         }
         copies.push_back(g->deepCopyGrid());
         auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(copies.back());
-        if (!f || f->getGridClass() != openvdb::GRID_LEVEL_SET || f->empty()) continue;
+        if (!f || !isLevelSet(*f, {.nonEmpty = true})) continue;
         levelSets.push_back(f);
         if (tissueIdOf(*f) == tissue::kUterineWall) wall = f;
     }
@@ -514,8 +515,7 @@ void InsertionRun::trunkRegionAndLevelSet() {
 
     restBody = o.bodyLevelSet;
     const bool reuseLevelSet =
-        restBody && restBody->getGridClass() == openvdb::GRID_LEVEL_SET &&
-        restBody->hasUniformVoxels() &&
+        restBody && isLevelSet(*restBody, {.nonEmpty = true, .linear = true}) &&
         std::abs(restBody->voxelSize()[0] - o.levelSetVoxelMm) < 1e-6 * o.levelSetVoxelMm;
     if (!reuseLevelSet) restBody = levelSetFromMesh(mesh, o.levelSetVoxelMm, 3.0f);
     rep.bodyLevelSetGiven = reuseLevelSet;

@@ -1,6 +1,9 @@
 #include "process.h"
 
 #include <sys/resource.h>
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 
 #include <cstdio>
 #include <cstring>
@@ -30,6 +33,12 @@ void resetPeakMemory() {
         std::fputs("5", f);
         std::fclose(f);
     }
+}
+
+void releaseFreeMemory() {
+#if defined(__GLIBC__)
+    malloc_trim(0);
+#endif
 }
 
 }  // namespace femo

@@ -13,4 +13,10 @@ double peakMemoryMb();
 /// (Linux: writes 5 to /proc/self/clear_refs); does nothing where that is not possible.
 void resetPeakMemory();
 
+/// @brief Give the heap's free pages back to the kernel (glibc: malloc_trim). femo keeps freed
+/// memory in the process while a stage works (tools/main.cpp's mallopt), so between the steps of
+/// a pipeline each step would otherwise start on the heap the earlier ones left, and the
+/// process's peak would grow with their fragments; does nothing where there is no such call.
+void releaseFreeMemory();
+
 }  // namespace femo

@@ -50,7 +50,7 @@ namespace femo::fat {
 
 /// The posture a model is in: it sets the direction of gravity.
 enum class Posture { Supine, Standing };
-/// @throw femo::InvalidInput (file = "posture") for a name other than supine or standing
+/// @throw femo::InvalidInput (parameter "posture") for a name other than supine or standing
 Posture postureFromName(const std::string& name);
 const char* postureName(Posture p);
 /// Gravity in LPS, mm/s^2: supine (0, +9810, 0) (posterior), standing (0, 0, -9810).
@@ -238,7 +238,7 @@ LayerSettling settleLayer(const openvdb::FloatGrid& muscle, const openvdb::Float
 /// values shifted by @a skinMm when the band keeps two voxels inside, which is exact where they
 /// are distances to the skin (@a envelope the union of the outer surface's levelSetFromMesh band
 /// with the muscle, as buildFatLayer() and the standing posture make it); else rebuilt.
-/// @throw femo::InvalidInput (file = "skinMm") if @a skinMm is not positive
+/// @throw femo::InvalidInput (parameter "skinMm") if @a skinMm is not positive
 openvdb::FloatGrid::Ptr skinAndFat(const openvdb::FloatGrid& envelope,
                                    const openvdb::FloatGrid& muscle, double skinMm,
                                    openvdb::FloatGrid::Ptr& skin, openvdb::FloatGrid::Ptr& fat);
@@ -247,7 +247,7 @@ openvdb::FloatGrid::Ptr skinAndFat(const openvdb::FloatGrid& envelope,
 /// @param body the body's level set (tissue 1: the muscle layer), LPS mm, uniform voxels
 /// @param landmarks the maternal landmarks (femoral heads, L3/L4 disc), for the stroke centres
 /// and the region breakdown
-/// @throw femo::InvalidInput naming the option or (file = the stroke set's name) the stroke:
+/// @throw femo::InvalidInput naming the option (a parameter) or the stroke (the stroke set's file):
 /// a negative thickness, a skin that is not positive, a stroke centre off the body by more
 /// than its radius or a ray that never leaves it, a missing landmark, anchors that leave no
 /// free region; femo::SolverError from the settling; femo::Interrupted

@@ -1,4 +1,5 @@
 #include "libfemo/fat/posture.h"
+#include "libfemo/core/level_set_check.h"
 
 #include <openvdb/tools/Composite.h>
 
@@ -75,7 +76,7 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
     openvdb::GridPtrVec ufu;
     for (const auto& g : grids) {
         auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
-        if (!f || f->getGridClass() != openvdb::GRID_LEVEL_SET || f->empty()) continue;
+        if (!f || !isLevelSet(*f, {.nonEmpty = true})) continue;
         const int id = tissueIdOf(*f, f->getName() == "body" ? tissue::kMaternalBody : -1);
         if (id == tissue::kMaternalBody)
             muscle = f;

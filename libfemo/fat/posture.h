@@ -140,13 +140,13 @@ struct PostureResult {
 };
 
 /// @brief Check @a options before any work (standingPosture() calls it too).
-/// @throw femo::InvalidInput (file = "angleDeg") for an angle outside [0, 50]
+/// @throw femo::InvalidInput (parameter "angleDeg") for an angle outside [0, 50]
 void validate(const PostureOptions& options);
 
 /// @brief The standing posture of a model (see the file comment).
 /// @param grids the model's level sets (model.vdb of femo insert or femo fat)
 /// @param landmarks its maternal landmarks (the femoral heads are required)
-/// @throw femo::InvalidInput (file = "angleDeg") for an angle outside [0, 50]; (file =
+/// @throw femo::InvalidInput (parameter "angleDeg") for an angle outside [0, 50]; (the file
 /// options.modelName) for a missing femoral-head landmark, no body level set or no UFU;
 /// femo::SolverError if the wall does not reach equilibrium; as body::insertUfu and
 /// settleLayer

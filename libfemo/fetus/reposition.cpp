@@ -1,4 +1,5 @@
 #include "libfemo/fetus/reposition.h"
+#include "libfemo/core/level_set_check.h"
 
 #include <openvdb/tools/Composite.h>
 #include <openvdb/tools/FastSweeping.h>
@@ -37,7 +38,7 @@ openvdb::FloatGrid::Ptr levelSetOf(const openvdb::GridPtrVec& grids, int tissue)
     for (const auto& g : grids)
         if (tissueIdOf(*g) == tissue)
             if (auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
-                f && f->getGridClass() == openvdb::GRID_LEVEL_SET)
+                f && isLevelSet(*f))
                 return f;
     return nullptr;
 }
@@ -583,7 +584,7 @@ void RepositionRun::poseOrgans() {
         const int id = tissueIdOf(*g);
         if (id <= kFetalBody || id > 28) continue;
         auto organ = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
-        if (!organ || organ->getGridClass() != openvdb::GRID_LEVEL_SET) continue;
+        if (!organ || !isLevelSet(*organ)) continue;
         const TriangleMesh mesh = meshFromLevelSet(*organ);
         if (mesh.empty()) continue;
         rep.organs.push_back(poseOrgan(id, organ, mesh));

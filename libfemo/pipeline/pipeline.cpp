@@ -478,6 +478,7 @@ RunResult runPipeline(const Pipeline& pipeline, const RunOptions& options,
             std::error_code ec;
             fs::remove_all(dir, ec);
             io::makeDirectories(dir);
+            releaseFreeMemory();
             resetPeakMemory();
             const auto ts = std::chrono::steady_clock::now();
             const std::string task =
