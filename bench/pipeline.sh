@@ -11,8 +11,7 @@ mkdir -p "$work"
 rm -rf "$work/model"
 seconds() { python3 -c "import sys; print(float(sys.argv[2]) - float(sys.argv[1]))" "$@"; }
 t0=$(date +%s.%N)
-/usr/bin/time -f "%M" -o "$work/first.rss" "$femo" -q run "$root/pipelines/default.json" \
-  --out "$work/model"
+"$femo" -q run "$root/pipelines/default.json" --out "$work/model"
 t1=$(date +%s.%N)
 "$femo" -q run "$root/pipelines/default.json" --out "$work/model"
 t2=$(date +%s.%N)
@@ -34,7 +33,9 @@ steps = {s["dir"]: {"seconds": round(s["seconds"], 2), "peak_mb": round(s["peak_
                     "rerun_after_frequency_change": not s["cached"]} for s in r["steps"]}
 print(json.dumps({
     "first_run_s": round(first, 2),
-    "first_run_peak_rss_mb": round(int(open(work + "/first.rss").read().split()[-1]) / 1024),
+    # femo run resets the peak at each step (VmHWM, which getrusage's maxrss follows): the
+    # process's peak is the largest step's, each counted from what was resident at its start.
+    "first_run_peak_mb": max(s["peak_mb"] for s in steps.values()),
     "second_run_s": round(second, 2),
     "frequency_change_run_s": round(third, 2),
     "steps": steps,

@@ -68,14 +68,15 @@ std::vector<CommandEntry>& commandRegistry() {
 }  // namespace femo::tools
 
 namespace {
-/// @brief Re-executes the program once with glibc's malloc on transparent huge pages
-/// (GLIBC_TUNABLES=glibc.malloc.hugetlb=1, glibc >= 2.35), unless the environment already
-/// sets that tunable or FEMO_NO_HUGEPAGES is set. Why: sparse grids, meshes and neighbour lists
-/// fault in hundreds of MB of fresh heap, and 2 MB pages cut those page faults about 500-fold.
-/// A tunable is read only at process start, hence the exec; if it fails, femo goes on with
-/// 4 kB pages.
+/// @brief With FEMO_HUGEPAGES=1, re-executes the program once with glibc's malloc on
+/// transparent huge pages (GLIBC_TUNABLES=glibc.malloc.hugetlb=1, glibc >= 2.35), unless the
+/// environment already sets that tunable. Off by default: with the heap kept in the process
+/// (the mallopt calls in main), 2 MB pages only add the kernel's zeroing of whole pages (femo
+/// insert and femo mesh run 5-10 % slower with them; docs/performance.md). A tunable is read only
+/// at process start, hence the exec; if it fails, femo goes on with 4 kB pages.
 void useHugePages(char** argv) {
-    if (std::getenv("FEMO_NO_HUGEPAGES")) return;
+    const char* wanted = std::getenv("FEMO_HUGEPAGES");
+    if (!wanted || std::strcmp(wanted, "1") != 0) return;
     const char* current = std::getenv("GLIBC_TUNABLES");
     if (current && std::strstr(current, "glibc.malloc.hugetlb")) return;
     const bool had = current != nullptr;
