@@ -1,7 +1,6 @@
 // Insertion of the UFU and enlargement of the abdomen (Bibin et al., IEEE TBME 2010, sec. V.A);
 // the algorithm is described in insertion.h.
 #include "libfemo/body/insertion.h"
-#include "libfemo/core/level_set_check.h"
 
 #include <openvdb/tools/Composite.h>
 #include <openvdb/tools/Interpolation.h>
@@ -22,6 +21,7 @@
 #include <sstream>
 
 #include "libfemo/core/error.h"
+#include "libfemo/core/level_set_check.h"
 #include "libfemo/core/mesh.h"
 #include "libfemo/core/mesh_quality.h"
 #include "libfemo/core/metadata.h"

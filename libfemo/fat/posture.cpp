@@ -1,13 +1,14 @@
 #include "libfemo/fat/posture.h"
-#include "libfemo/core/level_set_check.h"
 
 #include <openvdb/tools/Composite.h>
+#include <tbb/parallel_for.h>
 
 #include <Eigen/Dense>
 #include <chrono>
 #include <cmath>
 
 #include "libfemo/core/error.h"
+#include "libfemo/core/level_set_check.h"
 #include "libfemo/core/mesh.h"
 #include "libfemo/core/mesh_quality.h"
 #include "libfemo/core/metadata.h"
@@ -162,8 +163,16 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
             const auto fb = openvdb::gridPtrCast<openvdb::FloatGrid>(ufu[i]);
             const auto fa = openvdb::gridPtrCast<openvdb::FloatGrid>(r.ufuGrids[i]);
             if (!fb || !fa) break;
-            const double b = leastDistance(envelopeBefore, meshFromLevelSet(*fb));
-            const double a = leastDistance(finalEnvelope, meshFromLevelSet(*fa));
+            // The turned fetus is the same tree under the turned transform: its surface is the
+            // supine one mapped through both transforms, not meshed again.
+            const TriangleMesh supine = meshFromLevelSet(*fb);
+            TriangleMesh standing = supine;
+            tbb::parallel_for(std::size_t(0), standing.points.size(), [&](std::size_t k) {
+                standing.points[k] = openvdb::Vec3s(
+                    fa->indexToWorld(fb->worldToIndex(openvdb::Vec3d(supine.points[k]))));
+            });
+            const double b = leastDistance(envelopeBefore, supine);
+            const double a = leastDistance(finalEnvelope, standing);
             rep.fetusToSkinMm = PostureFetusToSkin{.beforeMm = b, .afterMm = a};
             break;
         }

@@ -1,5 +1,4 @@
 #include "libfemo/fetus/reposition.h"
-#include "libfemo/core/level_set_check.h"
 
 #include <openvdb/tools/Composite.h>
 #include <openvdb/tools/FastSweeping.h>
@@ -19,6 +18,7 @@
 
 #include "libfemo/core/error.h"
 #include "libfemo/core/labels.h"
+#include "libfemo/core/level_set_check.h"
 #include "libfemo/core/mesh_quality.h"
 #include "libfemo/core/metadata.h"
 #include "libfemo/core/progress.h"
@@ -37,9 +37,7 @@ constexpr int kAxialBones = 5;  // pelvis, abdomen, thorax, neck, head: kBones[0
 openvdb::FloatGrid::Ptr levelSetOf(const openvdb::GridPtrVec& grids, int tissue) {
     for (const auto& g : grids)
         if (tissueIdOf(*g) == tissue)
-            if (auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
-                f && isLevelSet(*f))
-                return f;
+            if (auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g); f && isLevelSet(*f)) return f;
     return nullptr;
 }
 
