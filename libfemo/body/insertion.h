@@ -349,9 +349,9 @@ struct InsertResult {
 /// @param interrupter polled between iterations and inside the contact evaluation, may be null
 /// @return the result (its report: see InsertReport)
 /// @throw femo::InvalidInput (its subject the option, a parameter) for an option out of range;
-/// (its subject the file options.ufuName) for no usable UFU grid, a default-placed UFU that does not fit, or "the UFU
-/// cannot fit: ..." when the dilated UFU reaches beyond the trunk region's fixed faces or the
-/// solver inverts an element even with halved steps; as registerLandmarks();
+/// (its subject the file options.ufuName) for no usable UFU grid, a default-placed UFU that does
+/// not fit, or "the UFU cannot fit: ..." when the dilated UFU reaches beyond the trunk region's
+/// fixed faces or the solver inverts an element even with halved steps; as registerLandmarks();
 /// femo::TopologyError if the body mesh is not closed; femo::SolverError from the FEM;
 /// femo::Interrupted
 InsertResult insertUfu(const TriangleMesh& mesh, const io::Landmarks& bodyLandmarks,

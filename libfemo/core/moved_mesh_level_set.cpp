@@ -154,13 +154,15 @@ openvdb::FloatGrid::Ptr levelSetOfMovedMesh(const openvdb::FloatGrid& levelSet,
                                             const TriangleMesh& before, const TriangleMesh& after,
                                             const MovedMeshLevelSetOptions& options,
                                             MovedMeshLevelSetReport* report) {
-    requireLevelSet(levelSet, Subject::object(levelSet.getName()), {.nonEmpty = false, .linear = true});
+    requireLevelSet(levelSet, Subject::object(levelSet.getName()),
+                    {.nonEmpty = false, .linear = true});
     if (before.points.size() != after.points.size() ||
         before.triangles.size() != after.triangles.size() ||
         !std::equal(before.triangles.begin(), before.triangles.end(), after.triangles.begin()))
-        throw InvalidInput(Subject::object("moved mesh"), "the moved mesh's faces differ from the mesh's (" +
-                                       std::to_string(after.triangles.size()) + " against " +
-                                       std::to_string(before.triangles.size()) + ")");
+        throw InvalidInput(Subject::object("moved mesh"),
+                           "the moved mesh's faces differ from the mesh's (" +
+                               std::to_string(after.triangles.size()) + " against " +
+                               std::to_string(before.triangles.size()) + ")");
     MovedMeshLevelSetReport rep;
     const openvdb::math::Transform& xf = levelSet.transform();
     const double h = levelSet.voxelSize()[0];

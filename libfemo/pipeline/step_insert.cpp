@@ -201,8 +201,8 @@ class InsertStep final : public Step {
             writeOutputs(dir, r, b.landmarks, report);
             throw SolverError(Subject::file(ufu_),
                               "the abdomen enlargement did not converge in " +
-                                  std::to_string(o.maxSteps) + " iterations (Y = " +
-                                  nlohmann::json(r.report.finalYMm3).dump() +
+                                  std::to_string(o.maxSteps) +
+                                  " iterations (Y = " + nlohmann::json(r.report.finalYMm3).dump() +
                                   " mm^3); the last state is in " + dir);
         }
         writeOutputs(out_, r, b.landmarks, report);

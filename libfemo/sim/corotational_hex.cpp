@@ -247,7 +247,8 @@ std::vector<openvdb::Vec3d> CorotationalSolver::gravity(const openvdb::Vec3d& g)
 std::unique_ptr<SparsePattern> CorotationalSolver::makePattern(
     const std::vector<std::uint8_t>& fixed) const {
     DofMap dofs(fixed);
-    if (dofs.freeCount() == 0) throw InvalidInput(Subject::none(), "every node is fixed: nothing to solve");
+    if (dofs.freeCount() == 0)
+        throw InvalidInput(Subject::none(), "every node is fixed: nothing to solve");
     return std::make_unique<SparsePattern>(adjacency_, std::move(dofs));
 }
 

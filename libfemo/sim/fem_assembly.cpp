@@ -64,8 +64,9 @@ NodeAdjacency::NodeAdjacency(const std::vector<std::array<std::int32_t, N>>& ele
     for (std::size_t e = 0; e < ne; ++e)
         for (const std::int32_t v : elements[e])
             if (v < 0 || std::size_t(v) >= nn)
-                throw InvalidInput(Subject::none(), "element " + std::to_string(e) + " names node " +
-                                           std::to_string(v) + " of " + std::to_string(nn));
+                throw InvalidInput(Subject::none(), "element " + std::to_string(e) +
+                                                        " names node " + std::to_string(v) +
+                                                        " of " + std::to_string(nn));
     // Incidences, by a counting sort on the node: ascending element order per node.
     incStart_.assign(nn + 1, 0);
     for (const auto& el : elements)
@@ -107,8 +108,8 @@ NodeAdjacency::NodeAdjacency(const std::vector<std::array<std::int32_t, N>>& ele
         nbrStart_[n + 1] += nbrStart_[n];
     }
     if (maxNeighbours_ > std::numeric_limits<std::uint16_t>::max())
-        throw InvalidInput(
-            Subject::none(), "a node has " + std::to_string(maxNeighbours_) + " neighbours (at most 65535)");
+        throw InvalidInput(Subject::none(), "a node has " + std::to_string(maxNeighbours_) +
+                                                " neighbours (at most 65535)");
     nbr_.resize(std::size_t(nbrStart_[nn]));
     slot_.resize(N * incElem_.size());
     selfSlot_.resize(nn);
@@ -138,8 +139,9 @@ template NodeAdjacency::NodeAdjacency(const std::vector<std::array<std::int32_t,
 SparsePattern::SparsePattern(const NodeAdjacency& adjacency, DofMap dofs) : dofs_(std::move(dofs)) {
     const std::size_t nn = dofs_.nodeCount();
     if (adjacency.nodeCount() != nn)
-        throw InvalidInput(Subject::none(), "the dof map has " + std::to_string(nn) + " nodes, the adjacency " +
-                                   std::to_string(adjacency.nodeCount()));
+        throw InvalidInput(Subject::none(), "the dof map has " + std::to_string(nn) +
+                                                " nodes, the adjacency " +
+                                                std::to_string(adjacency.nodeCount()));
     base_.assign(nn, 0);
     rows_.assign(nn, 0);
     std::int64_t nnz = 0;

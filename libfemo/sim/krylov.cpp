@@ -141,7 +141,8 @@ void BlockRowMatrix<Value>::assign(const Eigen::SparseMatrix<double>& A,
         ordered = size >= 1 && size <= 3;
     }
     if (!ordered)
-        throw SolverError(Subject::object(what), "node blocks that do not cover the matrix's rows in order");
+        throw SolverError(Subject::object(what),
+                          "node blocks that do not cover the matrix's rows in order");
     rows_ = A.rows();
     blockStart_ = blockStart;
     const int* outer = A.outerIndexPtr();
