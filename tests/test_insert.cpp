@@ -339,6 +339,16 @@ TEST(Insert, CommandBadInputWritesNothing) {
         EXPECT_EQ(std::count(run.err.begin(), run.err.end(), '\n'), 1) << run.err;
         EXPECT_FALSE(std::filesystem::exists(out)) << k.args;
     }
+    // Without -q too: a bad flag is refused before any progress line, and before the inputs are
+    // read (a missing body is not what is reported).
+    for (const std::string& bodyPath : {dir.file("body.ply"), dir.file("missing.ply")}) {
+        const auto run = test::runFemo(
+            "insert --body " + bodyPath + " --landmarks " + dir.file("body_landmarks.json") +
+            " --ufu " + dir.file("surfaces.vdb") + " --margin -3 --out " + dir.file("out"));
+        EXPECT_EQ(run.status, 1);
+        EXPECT_EQ(run.err, "femo: error: --margin: must be >= 0 mm\n");
+        EXPECT_EQ(run.out, "");
+    }
 }
 
 // --maternal: a tissue in the anterior wall that the abdomen carries out is displaced, one in

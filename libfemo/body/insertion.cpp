@@ -45,7 +45,9 @@ void require(bool ok, const std::string& name, const std::string& reason) {
     if (!ok) throw InvalidInput(Subject::parameter(name), reason);
 }
 
-void checkOptions(const InsertOptions& o) {
+}  // namespace
+
+void validate(const InsertOptions& o) {
     require(std::isfinite(o.marginMm) && o.marginMm >= 0.0, "marginMm", "must be >= 0 mm");
     require(std::isfinite(o.cellMm) && o.cellMm >= 2.0 && o.cellMm <= 100.0, "cellMm",
             "must be in [2, 100] mm");
@@ -78,6 +80,8 @@ void checkOptions(const InsertOptions& o) {
     require(o.rotationDeg == 0.0 || o.rotationAxis.length() > 0.0, "rotationAxis",
             "must not be zero");
 }
+
+namespace {
 
 /// World box of a grid's active voxel centres.
 openvdb::BBoxd activeWorldBounds(const openvdb::GridBase& g) {
@@ -1024,7 +1028,7 @@ InsertResult insertUfu(const TriangleMesh& inputMesh, const io::Landmarks& bodyL
                        const InsertOptions& o, const MaternalTissues* maternal,
                        openvdb::util::NullInterrupter* interrupter) {
     const auto t0 = Clock::now();
-    checkOptions(o);
+    validate(o);
     InsertionRun run(inputMesh, bodyLandmarks, o, interrupter);
     // The phases, timed as the report's timingSeconds.
     run.registerUfu(ufuGrids, ufuLandmarks);

@@ -337,6 +337,11 @@ struct InsertResult {
     InsertReport report;  ///< the registration, the iterations, convergence and the checks
 };
 
+/// @brief Check @a options before any work (insertUfu() calls it too), so that a command can
+/// refuse a bad flag before it reads its inputs or draws a progress bar.
+/// @throw femo::InvalidInput (its subject the option, a parameter) for an option out of range
+void validate(const InsertOptions& options);
+
 /// @brief Register the UFU into the body and enlarge the abdomen until it holds it (see the file
 /// comment).
 /// @param mesh the body, closed and outward, LPS mm

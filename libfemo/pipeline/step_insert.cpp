@@ -146,6 +146,7 @@ class InsertStep final : public Step {
                 Subject::parameter("solver"),
                 "must be multigrid, cholmod-cg, cholmod, ldlt or cg, not '" + solver_ + "'");
         }
+        body::validate(o);  // a bad flag is refused before the inputs are read or a bar drawn
         // The body: a `femo body` folder or a mesh with its frame and landmarks.
         std::string meshPath = body_, lmPath = landmarks_;
         if (std::filesystem::is_directory(body_)) {
