@@ -72,7 +72,7 @@ namespace {
 /// transparent huge pages (GLIBC_TUNABLES=glibc.malloc.hugetlb=1, glibc >= 2.35), unless the
 /// environment already sets that tunable. Off by default: with the heap kept in the process
 /// (the mallopt calls in main), 2 MB pages only add the kernel's zeroing of whole pages (femo
-/// insert and femo mesh run 5-10 % slower with them; docs/performance.md). A tunable is read only
+/// insert and femo mesh run 5-15 % slower with them; docs/performance.md). A tunable is read only
 /// at process start, hence the exec; if it fails, femo goes on with 4 kB pages.
 void useHugePages(char** argv) {
     const char* wanted = std::getenv("FEMO_HUGEPAGES");

@@ -818,8 +818,9 @@ ContactAtScale InsertionRun::contactAt(double scale) {
     sim::ContactOptions co;
     co.marginMm = simMargin / scale;
     const auto scaled = scaledAbout(*contactUfu, centre, scale, turnedBy(o, turn, ufuPose));
-    if (pulled && !pulledRegion.isInside(contactRegion(scale))) {
-        pulledRegion.expand(contactRegion(scale));
+    if (const openvdb::BBoxd reads = contactRegion(scale);
+        pulled && !pulledRegion.isInside(reads)) {
+        pulledRegion.expand(reads);
         pulledRegion.expand(o.cellMm);
         updatePulled();
     }
