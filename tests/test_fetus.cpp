@@ -562,6 +562,28 @@ TEST(Reposition, BreechTurnsTheFetusKeepsItsVolumeAndTheUfuConsistent) {
     EXPECT_NEAR(fluid + fetus + cord + placenta, cavity, 0.02 * cavity);
 }
 
+// The posed envelope's self-intersections are counted over every pair that can cross anew: a
+// limb that turns rigidly into the trunk included, not only the skinned blends at the joints.
+TEST(Reposition, SelfIntersectionsCountEveryPairThatMovedApart) {
+    const openvdb::GridPtrVec ufu = stickUfu(stickLandmarks());
+    ASSERT_EQ(
+        findSelfIntersections(meshFromLevelSet(*openvdb::gridPtrCast<openvdb::FloatGrid>(ufu[4])))
+            .pairs,
+        0u);
+    PoseRequest req;
+    req.spec = readPreset("original");
+    // The left arm swung across the chest and the left thigh into the belly, beyond what
+    // skinning can keep apart.
+    req.spec.pose.eulerDeg[boneIndex("arm_l")] = Eigen::Vector3d(0, 0, -120);
+    req.spec.pose.eulerDeg[boneIndex("thigh_l")] = Eigen::Vector3d(120, 0, 0);
+    RepositionOptions o;
+    o.allowOutside = true;
+    const RepositionResult r = repositionFetus(ufu, stickLandmarks(), req, o);
+    const SelfIntersectionReport whole = findSelfIntersections(r.posedEnvelope);
+    EXPECT_GT(whole.pairs, 0u);
+    EXPECT_EQ(r.report.envelope.selfIntersections.pairs, whole.pairs);
+}
+
 TEST(PoseCli, WritesTheModelAndRefusesBadInput) {
     const UfuFiles& f = ufuFiles();
     test::ScratchDir out("pose_cli");

@@ -553,8 +553,10 @@ void RepositionRun::checkEnvelope() {
         const Eigen::Vector3d n = (b - a).cross(c - a), n2 = (b2 - a2).cross(c2 - a2);
         const Eigen::Vector3d nr = G[res.weights.dominant(t[0])].linear() * n;
         if (n.norm() > 1e-12 && nr.dot(n2) < 0) ++inverted;
-        // Faces whose shape changed (not a rigid copy of the rest) are checked for contact.
-        const Eigen::Isometry3d& g = G[res.weights.dominant(t[0])];
+        // Two faces moved by one rigid motion keep their rest relation, so only pairs with a
+        // face that did not move with the pelvis (the root) can cross anew: the skinned blends
+        // and every bone region that turned against the trunk.
+        const Eigen::Isometry3d& g = G[0];
         if ((g * a - a2).norm() + (g * b - b2).norm() + (g * c - c2).norm() > 1e-4) moved[f] = 1;
     }
     const SelfIntersectionReport si = findSelfIntersections(posed, &moved, 200000);
