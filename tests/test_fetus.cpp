@@ -634,6 +634,15 @@ TEST(PoseCli, WritesTheModelAndRefusesBadInput) {
     EXPECT_EQ(r.status, 1);
     EXPECT_NE(r.err.find("leg_l"), std::string::npos) << r.err;
     EXPECT_FALSE(std::filesystem::exists(none));
+    // Without --strict the same pose is clamped, with one warning line naming the joint.
+    const std::string clamped = out.file("clamped");
+    r = test::runFemo("-q pose " + f.vdb + " --landmarks " + f.landmarks + " --pose " + limits +
+                      " --allow-outside --out " + clamped);
+    EXPECT_EQ(r.status, 0) << r.err;
+    EXPECT_NE(r.err.find("femo: warning: " + limits + ": 1 joint beyond the limits clamped (leg_l"),
+              std::string::npos)
+        << r.err;
+    EXPECT_EQ(io::readJson(clamped + "/report.json")["joint_limits_clamped"].size(), 1u);
     // A turn that cannot fit: the cavity of this UFU is long, a transverse stick is longer
     // than it is wide.
     r = test::runFemo("-q pose " + f.vdb + " --landmarks " + f.landmarks +
@@ -651,7 +660,7 @@ TEST(PoseCli, WritesTheModelAndRefusesBadInput) {
     r = test::runFemo("-q pose " + f.vdb + " --landmarks " + f.landmarks + " --ik " + ik +
                       " --allow-outside --out " + ikDir);
     EXPECT_EQ(r.status, 0) << r.err;
-    EXPECT_NE(r.err.find("warning"), std::string::npos);
+    EXPECT_NE(r.err.find("femo: warning: " + ik + ": hand_l ends "), std::string::npos) << r.err;
     EXPECT_GT(io::readJson(ikDir + "/report.json")["ik"][0]["residual_mm"].get<double>(), 100.0);
 }
 

@@ -111,9 +111,11 @@ class PoseStep final : public Step {
                              {"clearance_mm", options.clearanceMm},
                              {"strict", options.strict},
                              {"allow_outside", options.allowOutside}};
-        bool ikShort = false;
+        // The IK target furthest from its effector, when one is further than 1 mm.
+        const fetus::IkResult* ikShort = nullptr;
         for (const auto& t : r.report.ik)
-            if (t.residualMm > 1.0) ikShort = true;
+            if (t.residualMm > 1.0 && (!ikShort || t.residualMm > ikShort->residualMm))
+                ikShort = &t;
 
         // Everything is computed: write (each file atomically).
         io::makeDirectories(out_);
@@ -137,8 +139,19 @@ class PoseStep final : public Step {
         report["seconds_total"] = secondsTotal;
         io::writeJson(out_ + "/report.json", report);
         if (ikShort)
-            ctx.tell("femo: warning: " + ik_ +
-                     ": an IK target was not reached within 1 mm (see report.json, ik)");
+            ctx.tell("femo: warning: " + ik_ + ": " + ikShort->effector +
+                     formatted(" ends %.1f mm from its target (unreachable within the joint "
+                               "limits; report.json, ik)",
+                               ikShort->residualMm));
+        if (const auto& c = r.report.jointLimitsClamped; !c.empty())
+            ctx.tell("femo: warning: " + (pose_.empty() ? preset_ : pose_) + ": " +
+                     std::to_string(c.size()) + " joint" + (c.size() > 1 ? "s" : "") +
+                     " beyond the limits clamped (" + c.front().bone +
+                     formatted(" [%.0f, %.0f, %.0f] -> [%.0f, %.0f, %.0f] deg",
+                               c.front().requestedDeg[0], c.front().requestedDeg[1],
+                               c.front().requestedDeg[2], c.front().appliedDeg[0],
+                               c.front().appliedDeg[1], c.front().appliedDeg[2]) +
+                     (c.size() > 1 ? ", ..." : "") + "; --strict refuses it)");
         return {report,
                 formatted("femo pose: volume %+.2f %%, least clearance %.2f mm, %zu clamped "
                           "joints, %.1f s -> %s",
