@@ -52,6 +52,8 @@ void validate(const InsertOptions& o) {
     require(std::isfinite(o.cellMm) && o.cellMm >= 2.0 && o.cellMm <= 100.0, "cellMm",
             "must be in [2, 100] mm");
     require(o.trunkBelowMm >= 0.0, "trunkBelowMm", "must be >= 0 mm");
+    require(std::isfinite(o.bottomClearanceMm) && o.bottomClearanceMm >= 0.0, "bottomClearanceMm",
+            "must be >= 0 mm (0 = never lowered)");
     require(o.shoulderFraction > 0.0 && o.shoulderFraction <= 1.0, "shoulderFraction",
             "must be in (0, 1]");
     require(o.trunkHalfWidthMm >= 0.0, "trunkHalfWidthMm", "must be >= 0 mm (0 = auto)");
@@ -118,6 +120,21 @@ openvdb::FloatGrid::ConstPtr scaledAbout(const openvdb::FloatGrid& g, const Vec3
     m.setTranslation(origin);
     return g.copyReplacingMetadataAndTransform(g,
                                                openvdb::math::Transform::createLinearTransform(m));
+}
+
+/// World box of the surface voxels (|phi| at most a voxel) of @a parts, each moved by @a pose:
+/// the extent of the posed surface itself, where the posed box's corners would overstate it by
+/// up to sin(angle) times the box's size.
+openvdb::BBoxd posedSurfaceBounds(const std::vector<openvdb::FloatGrid::Ptr>& parts,
+                                  const shape::Rigid& pose) {
+    openvdb::BBoxd box;
+    for (const auto& g : parts) {
+        const float band = float(g->voxelSize()[0]);
+        for (auto v = g->cbeginValueOn(); v; ++v)
+            if (v.isVoxelValue() && std::abs(*v) <= band)
+                box.expand(pose.apply(g->indexToWorld(v.getCoord())));
+    }
+    return box;
 }
 
 /// The pose of the posture's rotation at the fraction @a p of its angle, followed by @a then.
@@ -365,13 +382,14 @@ struct InsertionRun {
 
     // Steps 1-2: the UFU.
     openvdb::BBoxd ufuBox;
-    Vec3d centre{0.0};  // the scaling centre (bounding-box centre)
+    openvdb::BBoxd turnedBox;  // the outer surface's box fully turned (ufuBox without a turn)
+    Vec3d centre{0.0};         // the scaling centre (bounding-box centre)
     double cv = 0.0, simMargin = 0.0;
     openvdb::FloatGrid::Ptr contactUfu;
 
     // Step 3: the trunk region, the body and the lattice.
     Vec3d fl{0.0}, fr{0.0}, disc{0.0};  // femoral heads and L3/L4 disc
-    double halfWidth = 0.0;
+    double halfWidth = 0.0, trunkBelow = 0.0;
     Vec3d rmin{0.0}, rmax{0.0};
     openvdb::BBoxd region;
     TriangleMesh mesh;
@@ -478,6 +496,8 @@ void InsertionRun::registerUfu(const openvdb::GridPtrVec& ufuGrids,
     res.ufuGrids.assign(copies.begin(), copies.end());
     for (const auto& g : outerParts) ufuBox.expand(activeWorldBounds(*g));
     centre = ufuBox.getCenter();
+    turnedBox =
+        o.rotationDeg != 0.0 ? posedSurfaceBounds(outerParts, turnedBy(o, 1.0, {})) : ufuBox;
 
     // The contact grid: the outer surface resampled axis-aligned at the contact spacing (a
     // multiple of the first part's voxel), its exterior band then extended to the largest
@@ -509,6 +529,11 @@ void InsertionRun::trunkRegionAndLevelSet() {
         Vec3d(mid[0] - halfWidth, bb.min()[1] - o.cellMm, std::min(fl[2], fr[2]) - o.trunkBelowMm);
     rmax = Vec3d(mid[0] + halfWidth, bb.max()[1] + o.cellMm,
                  bb.min()[2] + o.shoulderFraction * stature);
+    // The bottom face is held fixed: lowered so that the UFU pressing the wall (turned, for the
+    // posture) leaves the elements above it room (InsertOptions::bottomClearanceMm).
+    if (o.bottomClearanceMm > 0.0)
+        rmin[2] = std::min(rmin[2], turnedBox.min()[2] - simMargin - o.bottomClearanceMm);
+    trunkBelow = std::min(fl[2], fr[2]) - rmin[2];
     require(rmax[2] > rmin[2] + 2.0 * o.cellMm, "shoulderFraction",
             "the trunk region's top is not above its bottom (femoral heads minus trunkBelowMm)");
     for (int k = 0; k < 3; ++k)  // whole cells, so that the faces are lattice planes
@@ -550,19 +575,23 @@ void InsertionRun::checkCanFit(bool registered) const {
             << " mm margin, but " << y1 << " mm^3 of it does not: give --ufu-landmarks";
         throw InvalidInput(Subject::file(o.ufuName), msg.str());
     }
-    // A UFU whose dilated outer surface crosses a fixed face (lateral or top) cannot be held.
+    // A UFU whose dilated outer surface crosses a fixed face (lateral, top or bottom) cannot be
+    // held; the posture's UFU at its full turn.
     if (y1 > o.yToleranceMm3) {
-        const openvdb::BBoxd& u = ufuBox;
+        const openvdb::BBoxd& u = turnedBox;
         const double m = simMargin;
         if (u.min()[0] - m <= rmin[0] || u.max()[0] + m >= rmax[0] || u.max()[2] + m >= rmax[2] ||
             u.min()[2] - m <= rmin[2]) {
             std::ostringstream msg;
             msg.precision(1);
-            msg << std::fixed << "the UFU cannot fit: its outer surface plus the " << m
-                << " mm margin spans x [" << u.min()[0] - m << ", " << u.max()[0] + m << "], z ["
-                << u.min()[2] - m << ", " << u.max()[2] + m << "] mm, beyond the trunk region x ["
-                << rmin[0] << ", " << rmax[0] << "], z [" << rmin[2] << ", " << rmax[2]
-                << "] mm whose faces are held fixed";
+            msg << std::fixed << "the UFU cannot fit: its outer surface"
+                << (turning ? " turned by " + std::to_string(int(std::lround(o.rotationDeg))) +
+                                  " degrees"
+                            : std::string())
+                << " plus the " << m << " mm margin spans x [" << u.min()[0] - m << ", "
+                << u.max()[0] + m << "], z [" << u.min()[2] - m << ", " << u.max()[2] + m
+                << "] mm, beyond the trunk region x [" << rmin[0] << ", " << rmax[0] << "], z ["
+                << rmin[2] << ", " << rmax[2] << "] mm whose faces are held fixed";
             throw InvalidInput(Subject::file(o.ufuName), msg.str());
         }
     }
@@ -625,7 +654,8 @@ void InsertionRun::reportSetup() {
     rep.parameters = {.marginMm = o.marginMm,
                       .marginSafetyMm = o.marginSafetyMm,
                       .cellMm = o.cellMm,
-                      .trunkBelowMm = o.trunkBelowMm,
+                      .trunkBelowMm = trunkBelow,
+                      .bottomClearanceMm = o.bottomClearanceMm,
                       .shoulderFraction = o.shoulderFraction,
                       .trunkHalfWidthMm = halfWidth,
                       .spineOffsetMm = o.spineOffsetMm,
@@ -871,8 +901,18 @@ sim::StepReport InsertionRun::solveStep(double& dp, const std::vector<Vec3d>& lo
             nodeForce = std::move(f);
             return step;
         } catch (const TopologyError& e) {
-            if (attempt == 4 || dp == 0.0)
-                throw InvalidInput(Subject::file(o.ufuName), "the UFU cannot fit: " + e.reason());
+            if (attempt == 4 || dp == 0.0) {
+                // Where the growth or the turn stopped, so that the one line names the step.
+                std::ostringstream at;
+                at.precision(2);
+                if (turning)
+                    at << std::fixed << "turned " << turn * o.rotationDeg << " of " << o.rotationDeg
+                       << " degrees, ";
+                else
+                    at << std::fixed << "at scale " << s << ", ";
+                throw InvalidInput(Subject::file(o.ufuName),
+                                   "the UFU cannot fit: " + at.str() + e.reason());
+            }
             dp *= 0.5;
         }
     }
@@ -1086,6 +1126,7 @@ nlohmann::json parametersJson(const InsertParameters& p) {
             {"margin_safety_mm", p.marginSafetyMm},
             {"cell_mm", p.cellMm},
             {"trunk_below_mm", p.trunkBelowMm},
+            {"bottom_clearance_mm", p.bottomClearanceMm},
             {"shoulder_fraction", p.shoulderFraction},
             {"trunk_half_width_mm", p.trunkHalfWidthMm},
             {"spine_offset_mm", p.spineOffsetMm},

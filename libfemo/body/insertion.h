@@ -17,14 +17,15 @@
 ///     spacing with an exterior band that covers the largest margin of the growth
 ///     (sim::widenedForMargin()).
 ///  3. The lattice (sim::HexLattice::fromLevelSet) over the trunk region of the body's rest level
-///     set: from the femoral heads' height minus trunkBelowMm up to shoulderFraction x stature
-///     above the soles, |x - x_mid| <= trunkHalfWidthMm, the whole depth of the body; rounded up to
-///     whole cells so that its faces are lattice planes. The nodes on its top, bottom and lateral
-///     faces are fixed (the head and limbs cannot move). The posterior region (node or element
-///     centre behind, LPS +y, the L3/L4 disc's y minus spineOffsetMm) is held fixed by default
-///     (posteriorStiffness = 0: the limit of a stiff spine and back), or has its Young's modulus
-///     scaled by posteriorStiffness. The body's vertices inside the region are embedded
-///     (trilinear FFD); the others are never touched (bit-identical on output).
+///     set: from the femoral heads' height minus trunkBelowMm (lower where bottomClearanceMm
+///     asks it) up to shoulderFraction x stature above the soles, |x - x_mid| <= trunkHalfWidthMm,
+///     the whole depth of the body; rounded up to whole cells so that its faces are lattice planes.
+///     The nodes on its top, bottom and lateral faces are fixed (the head and limbs cannot move).
+///     The posterior region (node or element centre behind, LPS +y, the L3/L4 disc's y minus
+///     spineOffsetMm) is held fixed by default (posteriorStiffness = 0: the limit of a stiff spine
+///     and back), or has its Young's modulus scaled by posteriorStiffness. The body's vertices
+///     inside the region are embedded (trilinear FFD); the others are never touched (bit-identical
+///     on output).
 ///  4. The UFU scale s: startScale, or (0 = auto) the largest s in [0.3, 1] at which the UFU,
 ///     scaled by s about its bounding-box centre c, has Y = 0 at rest (bisection). It grows
 ///     linearly to 1 over growthSteps iterations. Scaling costs no copy: the contact grid's
@@ -86,6 +87,12 @@ struct InsertOptions {
     double cellMm = 10.0;
     /// The trunk region starts this far below the lower femoral head, mm.
     double trunkBelowMm = 60.0;
+    /// The trunk region's bottom is lowered, where needed, so that the outer UFU surface at full
+    /// size (with rotationDeg, fully turned) plus the margin lies at least this far above it,
+    /// mm; 0 = never lowered (the region is as trunkBelowMm gives it; femo insert's default).
+    /// The bottom face is held fixed, so a UFU pressing the wall within a cell of it crushes
+    /// the elements between (femo posture sets two cells: fat/posture.h).
+    double bottomClearanceMm = 0.0;
     /// Its top: this fraction of the stature above the soles (the shoulders), in (0, 1].
     double shoulderFraction = 0.80;
     /// Half its width about the femoral-head midpoint, mm; 0 = 1.8 x half the inter-femoral-head
@@ -194,7 +201,8 @@ struct InsertParameters {
     double marginMm = 0.0;            ///< InsertOptions::marginMm, mm
     double marginSafetyMm = 0.0;      ///< mm
     double cellMm = 0.0;              ///< mm
-    double trunkBelowMm = 0.0;        ///< mm
+    double trunkBelowMm = 0.0;        ///< as used (lowered for bottomClearanceMm), mm
+    double bottomClearanceMm = 0.0;   ///< mm
     double shoulderFraction = 0.0;    ///< of the stature
     double trunkHalfWidthMm = 0.0;    ///< as used (0 in the options = 1.8 x half the hip span), mm
     double spineOffsetMm = 0.0;       ///< mm
@@ -355,8 +363,9 @@ void validate(const InsertOptions& options);
 /// @return the result (its report: see InsertReport)
 /// @throw femo::InvalidInput (its subject the option, a parameter) for an option out of range;
 /// (its subject the file options.ufuName) for no usable UFU grid, a default-placed UFU that does
-/// not fit, or "the UFU cannot fit: ..." when the dilated UFU reaches beyond the trunk region's
-/// fixed faces or the solver inverts an element even with halved steps; as registerLandmarks();
+/// not fit, or "the UFU cannot fit: ..." when the dilated UFU (fully turned, with rotationDeg)
+/// reaches beyond the trunk region's fixed faces or the solver inverts an element even with
+/// halved steps (the message then says the scale or the turn reached); as registerLandmarks();
 /// femo::TopologyError if the body mesh is not closed; femo::SolverError from the FEM;
 /// femo::Interrupted
 InsertResult insertUfu(const TriangleMesh& mesh, const io::Landmarks& bodyLandmarks,

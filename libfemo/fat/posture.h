@@ -13,7 +13,8 @@
 ///     contact model of femo insert (body::insertUfu with InsertOptions::rotationDeg, the
 ///     registration the identity): the outer envelope (the skin if the model has a fat layer,
 ///     else the body) is the deformed surface; the muscle and the other body layers follow the
-///     same FFD (sim::pullBackLevelSet).
+///     same FFD (sim::pullBackLevelSet). The trunk region's fixed bottom face is lowered where
+///     the turned UFU plus the margin would come within bottomClearanceCells of it.
 ///  3. With a fat layer, the fat settles again under gravity along the standing axis: the load
 ///     change from the model's posture (femo:posture, supine by default) to standing,
 ///     rho (g_standing - g_supine), on the deformed layer (linear superposition of the two
@@ -63,6 +64,15 @@ struct PostureOptions {
     ///    crush an element beside the turning fundus (docs/performance.md, "The whole model in one
     ///    command").
     body::InsertOptions insert = postureInsertDefaults();
+    /// The trunk region's bottom (a fixed face) is lowered, where needed, so that the turned UFU
+    /// plus the margin stays this many cells above it (insert.bottomClearanceMm = this x
+    /// insert.cellMm; 0 = the region as insert.trunkBelowMm gives it). The turn carries what
+    /// lies anterior to the femoral heads inferiorly: a maternal bladder meshed with the UFU
+    /// (`femo mesh --labels 4,10-28`) goes from about 35 to 63 mm below them at 30 WG, so with
+    /// the margin beyond the 60 mm of the default region, and the wall's lowest elements,
+    /// pressed against the fixed face, were crushed (docs/performance.md, "The standing posture
+    /// over the phantom set").
+    double bottomClearanceCells = 2.0;
     /// The standing settling of the fat layer (adipose material as femo fat). Its lattice is
     /// 10 mm: the settling is a load change on an already settled layer, and on the 30 WG model
     /// its largest envelope displacement differs by 1 % from the 8 mm lattice's (3.56 against
@@ -140,7 +150,8 @@ struct PostureResult {
 };
 
 /// @brief Check @a options before any work (standingPosture() calls it too).
-/// @throw femo::InvalidInput (parameter "angleDeg") for an angle outside [0, 50]
+/// @throw femo::InvalidInput (parameter "angleDeg") for an angle outside [0, 50]; (parameter
+/// "bottomClearanceCells") for a clearance outside [0, 10] cells
 void validate(const PostureOptions& options);
 
 /// @brief The standing posture of a model (see the file comment).
@@ -148,8 +159,8 @@ void validate(const PostureOptions& options);
 /// @param landmarks its maternal landmarks (the femoral heads are required)
 /// @throw femo::InvalidInput (parameter "angleDeg") for an angle outside [0, 50]; (the file
 /// options.modelName) for a missing femoral-head landmark, no body level set or no UFU;
-/// femo::SolverError if the wall does not reach equilibrium; as body::insertUfu and
-/// settleLayer
+/// femo::SolverError if the wall does not reach equilibrium; as body::insertUfu (its "the UFU
+/// cannot fit: turned A of B degrees, ..." names how far the turn got) and settleLayer
 PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landmarks& landmarks,
                               const PostureOptions& options = {},
                               openvdb::util::NullInterrupter* interrupter = nullptr);

@@ -75,6 +75,10 @@ class InsertStep final : public Step {
         param("trunk-below", &o.trunkBelowMm,
               "Trunk region starts this far below the femoral heads, mm (default 60)")
             .field("trunkBelowMm");
+        param("bottom-clearance", &o.bottomClearanceMm,
+              "Lower the trunk region's bottom, where needed, to this far below the UFU plus the "
+              "margin, mm (default 0: never; e.g. a full maternal bladder meshed with the UFU)")
+            .field("bottomClearanceMm");
         param("shoulder-fraction", &o.shoulderFraction,
               "Trunk region top, as a fraction of the stature (default 0.80)")
             .field("shoulderFraction");

@@ -1,5 +1,6 @@
 // femo posture MODEL.vdb|DIR [--angle DEG] [--landmarks JSON] [--margin MM] [--cell MM]
-//     [--trunk-below MM] [--shoulder-fraction F] [--trunk-half-width MM] --out DIR
+//     [--trunk-below MM] [--bottom-clearance CELLS] [--shoulder-fraction F]
+//     [--trunk-half-width MM] --out DIR
 // -> DIR/model.vdb (the standing model), DIR/body.ply (its envelope), DIR/landmarks.json,
 //    DIR/lattice.vtu, DIR/report.json
 // (Bibin et al., IEEE TBME 2010, sec. V.B; the algorithm is in libfemo/fat/posture.h)
@@ -41,9 +42,13 @@ class PostureStep final : public Step {
         // The trunk region as femo insert's: a model inserted with a widened region (the twins)
         // needs the same region to turn.
         param("trunk-below", &o.insert.trunkBelowMm,
-              "Trunk region starts this far below the femoral heads, mm (default 60; as given "
-              "to femo insert)")
+              "Trunk region starts this far below the femoral heads, mm (default 60; lower "
+              "where the turned UFU needs it, see --bottom-clearance)")
             .field("trunkBelowMm");
+        param("bottom-clearance", &o.bottomClearanceCells,
+              "Least room between the turned UFU plus the margin and the trunk region's fixed "
+              "bottom face, in cells (default 2; 0 = the region as --trunk-below gives it)")
+            .field("bottomClearanceCells");
         param("shoulder-fraction", &o.insert.shoulderFraction,
               "Trunk region top, as a fraction of the stature (default 0.80)")
             .field("shoulderFraction");
