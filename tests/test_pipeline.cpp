@@ -85,6 +85,9 @@ TEST(PipelineParams, JsonSetsTheStepsOwnParametersByTheirFlagNames) {
     // The lattice is the posture's own: 15 mm cells against the insertion's 10 (posture.h).
     EXPECT_DOUBLE_EQ(postureValues["cell"].get<double>(), 15.0);
     EXPECT_DOUBLE_EQ(insertValues["cell"].get<double>(), 10.0);
+    // The region's bottom is lowered under the turned UFU by the posture only (posture.h).
+    EXPECT_DOUBLE_EQ(postureValues["bottom-clearance"].get<double>(), 30.0);
+    EXPECT_DOUBLE_EQ(insertValues["bottom-clearance"].get<double>(), 0.0);
 }
 
 TEST(PipelineParams, UnknownKeysAndWrongTypesNameTheKey) {

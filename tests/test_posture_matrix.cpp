@@ -86,19 +86,23 @@ void standAndCheck(const std::string& model, bool layered) {
     EXPECT_GE(rep.leastWallMarginMm, 9.5);
     EXPECT_TRUE(rep.envelopeClosed);
     EXPECT_EQ(turn.deformedMesh.selfIntersections.pairs, 0u);
-    // The fetus comes forward, toward the anterior wall.
+    // The fetus, inside the UFU, stays at least the margin from the skin. With the fat layer it
+    // comes forward: the supine UFU lies the layer deeper than the margin, and standing it may
+    // reach into the fat (posture.h); without it the supine wall already holds it at the
+    // margin, and the turn keeps it there (the distance changes by about a millimetre).
     ASSERT_TRUE(rep.fetusToSkinMm);
-    EXPECT_LT(rep.fetusToSkinMm->afterMm, rep.fetusToSkinMm->beforeMm);
+    EXPECT_GE(rep.fetusToSkinMm->afterMm, rep.leastWallMarginMm - 0.5);
+    if (layered) EXPECT_LT(rep.fetusToSkinMm->afterMm, rep.fetusToSkinMm->beforeMm - 3.0);
     // No element of the final lattice is inverted or crushed: the corotational forces of the
     // final node positions evaluate (they throw at det F <= 0.01 at a Gauss point).
     sim::CorotationalSolver solver(r.insertion.lattice);
     solver.setPositions(r.insertion.nodePositions);
     EXPECT_NO_THROW(solver.internalForces());
-    // The fixed bottom face of the lattice lies at least the posture's clearance (two cells)
+    // The fixed bottom face of the lattice lies at least the posture's clearance (30 mm)
     // below the turned UFU's lowest point less the margin and its safety.
     const double margin = o.insert.marginMm + o.insert.marginSafetyMm;
     EXPECT_LE(turn.trunkRegion.min()[2], lowestOuterSurfaceZ(r.insertion.ufuGrids) - margin -
-                                             o.bottomClearanceCells * o.insert.cellMm + 1e-6);
+                                             o.insert.bottomClearanceMm + 1e-6);
 }
 
 class PostureMatrix : public ::testing::TestWithParam<MatrixCase> {};

@@ -52,8 +52,6 @@ void validate(const PostureOptions& o) {
     if (!(o.angleDeg >= 0.0 && o.angleDeg <= 50.0))
         throw InvalidInput(Subject::parameter("angleDeg"),
                            "the standing rotation must be in [0, 50] degrees");
-    if (!(o.bottomClearanceCells >= 0.0 && o.bottomClearanceCells <= 10.0))
-        throw InvalidInput(Subject::parameter("bottomClearanceCells"), "must be in [0, 10] cells");
 }
 
 PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landmarks& lm,
@@ -108,7 +106,6 @@ PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landma
     io.rotationDeg = o.angleDeg;
     io.rotationPivot = 0.5 * (fl + fr);
     io.rotationAxis = (fl - fr) / (fl - fr).length();
-    io.bottomClearanceMm = o.bottomClearanceCells * io.cellMm;
     io.levelSetVoxelMm = envelope->voxelSize()[0];
     io.bodyLevelSet = envelope;
     io.ufuName = o.modelName;

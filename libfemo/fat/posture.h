@@ -14,7 +14,7 @@
 ///     registration the identity): the outer envelope (the skin if the model has a fat layer,
 ///     else the body) is the deformed surface; the muscle and the other body layers follow the
 ///     same FFD (sim::pullBackLevelSet). The trunk region's fixed bottom face is lowered where
-///     the turned UFU plus the margin would come within bottomClearanceCells of it.
+///     the turned UFU plus the margin would come within insert.bottomClearanceMm of it.
 ///  3. With a fat layer, the fat settles again under gravity along the standing axis: the load
 ///     change from the model's posture (femo:posture, supine by default) to standing,
 ///     rho (g_standing - g_supine), on the deformed layer (linear superposition of the two
@@ -41,6 +41,7 @@ inline body::InsertOptions postureInsertDefaults() {
     body::InsertOptions o;
     o.motionToleranceMm = 0.25;
     o.cellMm = 15.0;
+    o.bottomClearanceMm = 30.0;
     return o;
 }
 /// femo fat's options with the posture's lattice (see PostureOptions::fat).
@@ -57,6 +58,13 @@ struct PostureOptions {
     /// Lattice, contact and margin (femo insert's defaults: 10 mm margin), except
     ///  - the stop on node motion: 0.25 mm (a tenth of the envelope's 2.5 mm voxel) instead of
     ///    0.05 mm, as the tail of a turn's equilibrium creeps at a few hundredths of a mm per step;
+    ///  - the trunk region's bottom (a fixed face) lowered, where needed, so that the turned UFU
+    ///    plus the margin stays 30 mm (two cells) above it (bottomClearanceMm; 0 = the region as
+    ///    trunkBelowMm gives it). The turn carries what lies anterior to the femoral heads
+    ///    inferiorly: a maternal bladder meshed with the UFU (`femo mesh --labels 4,10-28`)
+    ///    goes from about 35 to 63 mm below them at 30 WG, so with the margin beyond the 60 mm
+    ///    of the default region, and the wall's lowest elements, pressed against the fixed
+    ///    face, were crushed (docs/performance.md, "The standing posture over the phantom set");
     ///  - 15 mm cells instead of 10: the turn moves a wall the insertion has already shaped, in
     ///    one smooth bulge, with a third of the nodes. On the 30 WG model the
     ///    two give the same margin (10.10 against 10.02 mm), fetus-to-skin change (-10.4 against
@@ -64,15 +72,6 @@ struct PostureOptions {
     ///    crush an element beside the turning fundus (docs/performance.md, "The whole model in one
     ///    command").
     body::InsertOptions insert = postureInsertDefaults();
-    /// The trunk region's bottom (a fixed face) is lowered, where needed, so that the turned UFU
-    /// plus the margin stays this many cells above it (insert.bottomClearanceMm = this x
-    /// insert.cellMm; 0 = the region as insert.trunkBelowMm gives it). The turn carries what
-    /// lies anterior to the femoral heads inferiorly: a maternal bladder meshed with the UFU
-    /// (`femo mesh --labels 4,10-28`) goes from about 35 to 63 mm below them at 30 WG, so with
-    /// the margin beyond the 60 mm of the default region, and the wall's lowest elements,
-    /// pressed against the fixed face, were crushed (docs/performance.md, "The standing posture
-    /// over the phantom set").
-    double bottomClearanceCells = 2.0;
     /// The standing settling of the fat layer (adipose material as femo fat). Its lattice is
     /// 10 mm: the settling is a load change on an already settled layer, and on the 30 WG model
     /// its largest envelope displacement differs by 1 % from the 8 mm lattice's (3.56 against
@@ -150,8 +149,7 @@ struct PostureResult {
 };
 
 /// @brief Check @a options before any work (standingPosture() calls it too).
-/// @throw femo::InvalidInput (parameter "angleDeg") for an angle outside [0, 50]; (parameter
-/// "bottomClearanceCells") for a clearance outside [0, 10] cells
+/// @throw femo::InvalidInput (parameter "angleDeg") for an angle outside [0, 50]
 void validate(const PostureOptions& options);
 
 /// @brief The standing posture of a model (see the file comment).

@@ -1,5 +1,5 @@
 // femo posture MODEL.vdb|DIR [--angle DEG] [--landmarks JSON] [--margin MM] [--cell MM]
-//     [--trunk-below MM] [--bottom-clearance CELLS] [--shoulder-fraction F]
+//     [--trunk-below MM] [--bottom-clearance MM] [--shoulder-fraction F]
 //     [--trunk-half-width MM] --out DIR
 // -> DIR/model.vdb (the standing model), DIR/body.ply (its envelope), DIR/landmarks.json,
 //    DIR/lattice.vtu, DIR/report.json
@@ -45,10 +45,10 @@ class PostureStep final : public Step {
               "Trunk region starts this far below the femoral heads, mm (default 60; lower "
               "where the turned UFU needs it, see --bottom-clearance)")
             .field("trunkBelowMm");
-        param("bottom-clearance", &o.bottomClearanceCells,
+        param("bottom-clearance", &o.insert.bottomClearanceMm,
               "Least room between the turned UFU plus the margin and the trunk region's fixed "
-              "bottom face, in cells (default 2; 0 = the region as --trunk-below gives it)")
-            .field("bottomClearanceCells");
+              "bottom face, mm (default 30, two cells; 0 = the region as --trunk-below gives it)")
+            .field("bottomClearanceMm");
         param("shoulder-fraction", &o.insert.shoulderFraction,
               "Trunk region top, as a fraction of the stature (default 0.80)")
             .field("shoulderFraction");
