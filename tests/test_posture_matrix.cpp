@@ -92,7 +92,9 @@ void standAndCheck(const std::string& model, bool layered) {
     // margin, and the turn keeps it there (the distance changes by about a millimetre).
     ASSERT_TRUE(rep.fetusToSkinMm);
     EXPECT_GE(rep.fetusToSkinMm->afterMm, rep.leastWallMarginMm - 0.5);
-    if (layered) EXPECT_LT(rep.fetusToSkinMm->afterMm, rep.fetusToSkinMm->beforeMm - 3.0);
+    if (layered) {
+        EXPECT_LT(rep.fetusToSkinMm->afterMm, rep.fetusToSkinMm->beforeMm - 3.0);
+    }
     // No element of the final lattice is inverted or crushed: the corotational forces of the
     // final node positions evaluate (they throw at det F <= 0.01 at a Gauss point).
     sim::CorotationalSolver solver(r.insertion.lattice);
