@@ -13,7 +13,8 @@
 ///     contact model of femo insert (body::insertUfu with InsertOptions::rotationDeg, the
 ///     registration the identity): the outer envelope (the skin if the model has a fat layer,
 ///     else the body) is the deformed surface; the muscle and the other body layers follow the
-///     same FFD (sim::pullBackLevelSet).
+///     same FFD (sim::pullBackLevelSet). The trunk region's fixed bottom face is lowered where
+///     the turned UFU plus the margin would come within insert.bottomClearanceMm of it.
 ///  3. With a fat layer, the fat settles again under gravity along the standing axis: the load
 ///     change from the model's posture (femo:posture, supine by default) to standing,
 ///     rho (g_standing - g_supine), on the deformed layer (linear superposition of the two
@@ -40,6 +41,7 @@ inline body::InsertOptions postureInsertDefaults() {
     body::InsertOptions o;
     o.motionToleranceMm = 0.25;
     o.cellMm = 15.0;
+    o.bottomClearanceMm = 30.0;
     return o;
 }
 /// femo fat's options with the posture's lattice (see PostureOptions::fat).
@@ -56,6 +58,13 @@ struct PostureOptions {
     /// Lattice, contact and margin (femo insert's defaults: 10 mm margin), except
     ///  - the stop on node motion: 0.25 mm (a tenth of the envelope's 2.5 mm voxel) instead of
     ///    0.05 mm, as the tail of a turn's equilibrium creeps at a few hundredths of a mm per step;
+    ///  - the trunk region's bottom (a fixed face) lowered, where needed, so that the turned UFU
+    ///    plus the margin stays 30 mm (two cells) above it (bottomClearanceMm; 0 = the region as
+    ///    trunkBelowMm gives it). The turn carries what lies anterior to the femoral heads
+    ///    inferiorly: a maternal bladder meshed with the UFU (`femo mesh --labels 4,10-28`)
+    ///    goes from about 35 to 63 mm below them at 30 WG, so with the margin beyond the 60 mm
+    ///    of the default region, and the wall's lowest elements, pressed against the fixed
+    ///    face, were crushed (docs/performance.md, "The standing posture over the phantom set");
     ///  - 15 mm cells instead of 10: the turn moves a wall the insertion has already shaped, in
     ///    one smooth bulge, with a third of the nodes. On the 30 WG model the
     ///    two give the same margin (10.10 against 10.02 mm), fetus-to-skin change (-10.4 against
@@ -148,8 +157,8 @@ void validate(const PostureOptions& options);
 /// @param landmarks its maternal landmarks (the femoral heads are required)
 /// @throw femo::InvalidInput (parameter "angleDeg") for an angle outside [0, 50]; (the file
 /// options.modelName) for a missing femoral-head landmark, no body level set or no UFU;
-/// femo::SolverError if the wall does not reach equilibrium; as body::insertUfu and
-/// settleLayer
+/// femo::SolverError if the wall does not reach equilibrium; as body::insertUfu (its "the UFU
+/// cannot fit: turned A of B degrees, ..." names how far the turn got) and settleLayer
 PostureResult standingPosture(const openvdb::GridPtrVec& grids, const io::Landmarks& landmarks,
                               const PostureOptions& options = {},
                               openvdb::util::NullInterrupter* interrupter = nullptr);
