@@ -644,12 +644,21 @@ TEST(PoseCli, WritesTheModelAndRefusesBadInput) {
         << r.err;
     EXPECT_EQ(io::readJson(clamped + "/report.json")["joint_limits_clamped"].size(), 1u);
     // A turn that cannot fit: the cavity of this UFU is long, a transverse stick is longer
-    // than it is wide.
+    // than it is wide. A rigid uterus refuses it; by default the uterus yields.
     r = test::runFemo("-q pose " + f.vdb + " --landmarks " + f.landmarks +
-                      " --preset transverse --out " + none);
+                      " --preset transverse --rigid-uterus --out " + none);
     EXPECT_EQ(r.status, 1);
     EXPECT_NE(r.err.find("does not fit"), std::string::npos) << r.err;
     EXPECT_FALSE(std::filesystem::exists(none));
+    const std::string yielded = out.file("yielded");
+    r = test::runFemo("-q pose " + f.vdb + " --landmarks " + f.landmarks +
+                      " --preset transverse --out " + yielded);
+    ASSERT_EQ(r.status, 0) << r.err;
+    const nlohmann::json y = io::readJson(yielded + "/report.json");
+    EXPECT_TRUE(y["cavity"]["fits"].get<bool>());
+    EXPECT_TRUE(y["uterus"]["deformed"].get<bool>());
+    EXPECT_TRUE(y["uterus"]["fitted"].get<bool>());
+    EXPECT_NEAR(y["uterus"]["cavity_volume_change_percent"].get<double>(), 0.0, 3.0);
     r = test::runFemo("-q pose " + f.vdb + " --landmarks " + f.landmarks +
                       " --preset transverse --allow-outside --out " + none);
     EXPECT_EQ(r.status, 0) << r.err;

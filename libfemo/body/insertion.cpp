@@ -265,25 +265,6 @@ InsertMaternal warpMaternal(const MaternalTissues& maternal, const sim::HexLatti
 
 }  // namespace
 
-void vertexNormalsAndAreas(const TriangleMesh& mesh, const std::vector<Vec3d>& points,
-                           std::vector<Vec3d>& normals, std::vector<double>& areas) {
-    normals.assign(points.size(), Vec3d(0.0));
-    areas.assign(points.size(), 0.0);
-    for (const auto& t : mesh.triangles) {
-        const Vec3d a = points[t[0]], b = points[t[1]], c = points[t[2]];
-        const Vec3d n2 = (b - a).cross(c - a);  // twice the area times the unit normal
-        const double area = 0.5 * n2.length();
-        for (int k = 0; k < 3; ++k) {
-            normals[t[k]] += n2;  // area weighting
-            areas[t[k]] += area / 3.0;
-        }
-    }
-    for (auto& n : normals) {
-        const double l = n.length();
-        n = l > 0.0 ? n / l : Vec3d(0.0);
-    }
-}
-
 namespace {
 
 /// One evaluation of the contact at a UFU scale (InsertionRun::contactAt): Y and g, and the

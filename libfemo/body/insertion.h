@@ -373,9 +373,4 @@ InsertResult insertUfu(const TriangleMesh& mesh, const io::Landmarks& bodyLandma
                        const InsertOptions& options = {}, const MaternalTissues* maternal = nullptr,
                        openvdb::util::NullInterrupter* interrupter = nullptr);
 
-/// @brief Area-weighted vertex normals (unit, outward for an outward mesh) and dual areas (a
-/// third of the incident triangles' areas) of @a mesh at @a points (one per mesh vertex).
-void vertexNormalsAndAreas(const TriangleMesh& mesh, const std::vector<openvdb::Vec3d>& points,
-                           std::vector<openvdb::Vec3d>& normals, std::vector<double>& areas);
-
 }  // namespace femo::body

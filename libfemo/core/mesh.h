@@ -71,4 +71,9 @@ openvdb::FloatGrid::Ptr levelSetFromMesh(const TriangleMesh& mesh,
                                          const openvdb::math::Transform& transform,
                                          float halfWidthVoxels = 3.0f);
 
+/// @brief Area-weighted vertex normals (unit, outward for an outward mesh) and dual areas (a
+/// third of the incident triangles' areas) of @a mesh at @a points (one per mesh vertex).
+void vertexNormalsAndAreas(const TriangleMesh& mesh, const std::vector<openvdb::Vec3d>& points,
+                           std::vector<openvdb::Vec3d>& normals, std::vector<double>& areas);
+
 }  // namespace femo

@@ -317,7 +317,7 @@ FatResult buildFatLayer(const openvdb::FloatGrid& body, const io::Landmarks& lan
         const std::vector<Vec3d> pts = toVec3d(outer.points);
         std::vector<Vec3d> normals;
         std::vector<double> areas;
-        body::vertexNormalsAndAreas(outer, pts, normals, areas);
+        vertexNormalsAndAreas(outer, pts, normals, areas);
         std::vector<double> mask(pts.size());
         tbb::parallel_for(std::size_t(0), pts.size(), [&](std::size_t i) {
             mask[i] = anchorMask(pts[i]);
@@ -365,7 +365,7 @@ FatResult buildFatLayer(const openvdb::FloatGrid& body, const io::Landmarks& lan
     double firstOrder = 0.0;
     std::vector<Vec3d> mpts = toVec3d(muscleMesh.points), mNormals;
     std::vector<double> mAreas;
-    body::vertexNormalsAndAreas(muscleMesh, mpts, mNormals, mAreas);
+    vertexNormalsAndAreas(muscleMesh, mpts, mNormals, mAreas);
     for (std::size_t i = 0; i < mpts.size(); ++i) {
         const Vec3d q = mpts[i] + base * mNormals[i];
         firstOrder += mAreas[i] * std::max(0.0, base + anchorMask(q) * strokeDisplacement(q));

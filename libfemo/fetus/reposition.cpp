@@ -31,7 +31,8 @@ namespace femo::fetus {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-constexpr int kFetalBody = 20, kFluid = 12, kCord = 13, kPlacenta = 11, kSecondFetus = 40;
+constexpr int kFetalBody = 20, kFluid = 12, kCord = 13, kPlacenta = 11, kWall = 10,
+              kSecondFetus = 40;
 constexpr int kAxialBones = 5;  // pelvis, abdomen, thorax, neck, head: kBones[0..4]
 
 openvdb::FloatGrid::Ptr levelSetOf(const openvdb::GridPtrVec& grids, int tissue) {
@@ -72,25 +73,9 @@ openvdb::FloatGrid::Ptr onTransform(const openvdb::FloatGrid::Ptr& g,
     return openvdb::tools::levelSetRebuild(*g, 0.f, 3.f, 3.f, &xform);
 }
 
-/// @a g resampled on voxels of @a v mm with its band widened by fast sweeping (Zhao 2004, as
-/// OpenVDB's dilateSdf) to @a outsideMm outside and @a insideMm inside.
 openvdb::FloatGrid::Ptr widened(const openvdb::FloatGrid& g, double v, double outsideMm,
                                 double insideMm) {
-    // The band resampled (trilinear) and widened by sweeping: levelSetRebuild would mesh the
-    // fine grid first, several times slower on a 0.5 mm UFU.
-    openvdb::FloatGrid::Ptr out = shape::resampledLevelSet(g, v);
-    if (outsideMm > 3 * v)
-        out = openvdb::tools::dilateSdf(
-            *out, int(std::ceil(outsideMm / v)) - 3, openvdb::tools::NN_FACE_EDGE, 1,
-            openvdb::tools::FastSweepingDomain::SWEEP_GREATER_THAN_ISOVALUE);
-    if (insideMm > 3 * v)
-        out = openvdb::tools::dilateSdf(
-            *out, int(std::ceil(insideMm / v)) - 3, openvdb::tools::NN_FACE_EDGE, 1,
-            openvdb::tools::FastSweepingDomain::SWEEP_LESS_THAN_ISOVALUE);
-    // The sweeping leaves the inactive values at +background: the interior is signed again.
-    openvdb::tools::signedFloodFill(out->tree());
-    out->setGridClass(openvdb::GRID_LEVEL_SET);
-    return out;
+    return shape::widenedLevelSet(g, v, outsideMm, insideMm);
 }
 
 /// A level set copy that keeps @a like's name, class and metadata.
@@ -376,7 +361,9 @@ struct RepositionRun {
           interrupter(interrupter),
           envelope(envelope),
           xform(envelope->transform()),
-          voxel(envelope->voxelSize()[0]) {}
+          voxel(envelope->voxelSize()[0]) {
+        if (const auto p = levelSetOf(ufu, kPlacenta)) placenta = onTransform(p, xform);
+    }
 
     /// 1. Armature and weights on the envelope as segmented.
     void armatureAndWeights();
@@ -384,8 +371,14 @@ struct RepositionRun {
     void buildCavity();
     /// 3. The pose: bones (limits), presentation, the user's root motion, IK.
     void choosePose();
-    /// 4. Skin the envelope; fit it into the cavity (the correction becomes part of the root).
+    /// 4. Skin the envelope; fit it into the cavity (the correction becomes part of the root);
+    /// where it still does not fit, the uterus yields.
     void skinAndFit();
+    /// 4, the yielding uterus: the wall, the placenta and the cavity deformed around the posed
+    /// fetus (uterus_yield.h).
+    void yieldToFetus();
+    /// The posed envelope's level set at the UFU's voxels, and its wide-band copy.
+    void posedLevelSets();
     /// 5. Envelope checks: volume, inverted faces, self-intersections.
     void checkEnvelope();
     /// 6. Posed level sets: the envelope, the organs (rigid or skinned, reposition.h).
@@ -420,9 +413,11 @@ struct RepositionRun {
     Pose pose;
     std::array<Eigen::Isometry3d, kBoneCount> G;
     TriangleMesh posed;
-    // 6. The posed level sets.
+    // 4-6. The posed level sets.
     bool unchanged = false;
-    openvdb::FloatGrid::Ptr posedEnvelope;
+    openvdb::FloatGrid::Ptr posedEnvelope, fetusWide;
+    openvdb::FloatGrid::Ptr placenta;  ///< as segmented, or yielded
+    double segmentedCavityMl = 0.0;    ///< the cavity's volume as segmented
     std::map<int, openvdb::FloatGrid::Ptr> posedGrids;
 };
 
@@ -459,6 +454,7 @@ void RepositionRun::buildCavity() {
             [half](const openvdb::FloatGrid::ValueAllIter& it) { it.setValue(*it + half); });
     }
     timing.cavityUnion = secondsSince(t0);
+    segmentedCavityMl = levelSetVolume(*cavity) / 1000.0;
     cavityWide = widened(*cavity, options.cavityVoxelMm, options.maxFitTranslationMm + 5.0,
                          3.0 * options.cavityVoxelMm);
     timing.cavityWide = secondsSince(t0);
@@ -501,8 +497,12 @@ void RepositionRun::skinAndFit() {
     posed = skinMesh(res.restEnvelope, res.weights, G, options.skinning);
     // The check is on the UFU's own voxels, to within half of one (the resolution of the
     // segmentation); the fit samples the coarser wide grid and aims a quarter voxel beyond.
+    // A uterus that yields gives the whole clearance; a rigid one (or the identity pose, which
+    // leaves the UFU as segmented) no more than the fetus had as segmented.
     const double restClearance = leastClearance(res.restEnvelope.points, *cavity);
-    const double wanted = std::min(options.clearanceMm, restClearance);
+    const bool mayYield = !options.rigidUterus && !pose.isIdentity();
+    const double wanted =
+        mayYield ? options.clearanceMm : std::min(options.clearanceMm, restClearance);
     openvdb::Vec3d where;
     double finalClearance = leastClearance(posed.points, *cavity, &where);
     Eigen::Isometry3d fit = Eigen::Isometry3d::Identity();
@@ -513,6 +513,11 @@ void RepositionRun::skinAndFit() {
         pose.root = fit * pose.root;
         G = forwardKinematics(arm, pose);
         posed = skinMesh(res.restEnvelope, res.weights, G, options.skinning);
+        finalClearance = leastClearance(posed.points, *cavity, &where);
+    }
+    timing.skinFit = secondsSince(t0);
+    if (mayYield && finalClearance < wanted - 0.5 * voxel) {
+        yieldToFetus();
         finalClearance = leastClearance(posed.points, *cavity, &where);
     }
     const bool fits = finalClearance >= wanted - 0.5 * voxel;
@@ -527,15 +532,57 @@ void RepositionRun::skinAndFit() {
                   .fitRotationDeg = Eigen::AngleAxisd(fit.linear()).angle() * 180.0 / M_PI,
                   .fitCentroidShiftMm = fitShift.norm(),
                   .uterusAxis = uAxis};
-    if (!fits && !options.allowOutside)
+    if (!fits && !options.allowOutside) {
+        const std::string why = rep.uterus.deformed
+                                    ? " after the uterus yielded (" +
+                                          std::string("its least clearance ") +
+                                          formatNumber(rep.uterus.leastClearanceMm) + " mm)"
+                                    : "";
         throw InvalidInput(Subject::object(request.spec.name.empty() ? "pose" : request.spec.name),
                            "the posed fetus does not fit in the amniotic cavity (least "
                            "clearance " +
                                formatNumber(finalClearance) + " mm, needs " + formatNumber(wanted) +
-                               " mm); --allow-outside keeps it");
-    timing.skinFit = secondsSince(t0);
+                               " mm)" + why + "; --allow-outside keeps it");
+    }
     res.pose = pose;
     res.bones = G;
+}
+
+void RepositionRun::posedLevelSets() {
+    if (!posedEnvelope)
+        posedEnvelope =
+            unchanged ? envelope : stampedLike(levelSetFromMesh(posed, xform, 3.f), *envelope);
+    // Deep inside (the cord's path keeps away from the fetus; the uterus's load path reaches
+    // as deep as the fetus pokes out of the cavity).
+    if (!fetusWide) fetusWide = widened(*posedEnvelope, options.cavityVoxelMm, 10.0, 80.0);
+}
+
+void RepositionRun::yieldToFetus() {
+    const auto t0 = Clock::now();
+    const openvdb::FloatGrid::Ptr wall = levelSetOf(ufu, kWall);
+    if (!wall) return;  // no wall to yield: the check reports the clearance as it is
+    posedLevelSets();
+    UterusYieldOptions yo = options.uterus;
+    yo.clearanceMm = options.clearanceMm;
+    UterusYieldInputs in;
+    const openvdb::FloatGrid::Ptr wallHere = onTransform(wall, xform);
+    in.wall = wallHere.get();
+    in.placenta = placenta ? placenta.get() : nullptr;
+    in.cavity = cavity.get();
+    in.fetusWide = fetusWide.get();
+    YieldedUterus y = yieldUterus(in, yo, interrupter);
+    rep.uterus = y.report;
+    if (y.report.deformed) {
+        posedGrids[kWall] = stampedLike(y.wall, *wall);
+        if (placenta && y.placenta) {
+            placenta = stampedLike(y.placenta, *placenta);
+            posedGrids[kPlacenta] = placenta;
+        }
+        cavity = y.cavity;
+        cavityWide = widened(*cavity, options.cavityVoxelMm, options.maxFitTranslationMm + 5.0,
+                             3.0 * options.cavityVoxelMm);
+    }
+    timing.uterus = secondsSince(t0);
 }
 
 void RepositionRun::checkEnvelope() {
@@ -577,9 +624,10 @@ void RepositionRun::checkEnvelope() {
 void RepositionRun::poseOrgans() {
     const auto t0 = Clock::now();
     unchanged = pose.isIdentity();
-    posedEnvelope =
-        unchanged ? envelope : stampedLike(levelSetFromMesh(posed, xform, 3.f), *envelope);
-    posedGrids = {{kFetalBody, posedEnvelope}};
+    if (!posedEnvelope)
+        posedEnvelope =
+            unchanged ? envelope : stampedLike(levelSetFromMesh(posed, xform, 3.f), *envelope);
+    posedGrids[kFetalBody] = posedEnvelope;
     for (const auto& g : ufu) {
         const int id = tissueIdOf(*g);
         if (id <= kFetalBody || id > 28) continue;
@@ -657,7 +705,10 @@ PosedOrganReport RepositionRun::poseOrgan(int id, const openvdb::FloatGrid::Ptr&
 void RepositionRun::rebuildUfu() {
     const auto t0 = Clock::now();
     openvdb::FloatGrid::Ptr cord = levelSetOf(ufu, kCord), fluid = levelSetOf(ufu, kFluid);
-    const openvdb::FloatGrid::Ptr placenta = levelSetOf(ufu, kPlacenta);
+    // The fluid's own volume as segmented: the cavity less the fetus and the cord (the fluid's
+    // level set holds them, by the UFU's nesting).
+    const double fluidBefore = segmentedCavityMl - levelSetVolume(*envelope) / 1000.0 -
+                               (cord ? levelSetVolume(*cord) / 1000.0 : 0.0);
     if (!unchanged && cord && placenta) {
         rerouteCord(cord, *placenta);
     } else {
@@ -669,6 +720,11 @@ void RepositionRun::rebuildUfu() {
         openvdb::tools::csgDifference(*f, *posedEnvelope->deepCopy());
         if (cord) openvdb::tools::csgDifference(*f, *onTransform(cord, xform)->deepCopy());
         posedGrids[kFluid] = stampedLike(f, *fluid);
+    }
+    if (fluid) {
+        rep.cavity.fluidBeforeMl = fluidBefore;
+        rep.cavity.fluidAfterMl =
+            unchanged ? fluidBefore : levelSetVolume(*posedGrids.at(kFluid)) / 1000.0;
     }
     timing.ufu = secondsSince(t0);
 }
@@ -691,8 +747,7 @@ void RepositionRun::rerouteCord(openvdb::FloatGrid::Ptr& cord, const openvdb::Fl
     const double radius = std::clamp(2.0 * std::abs(cm.volumeMm3) / cm.areaMm2, voxel, 20.0);
     const Eigen::Vector3d target = G[1] * umbilicus;  // the abdomen bone carries it
     // The path: a polyline relaxed away from the posed fetus and inside the cavity.
-    const openvdb::FloatGrid::Ptr fetusWide =
-        widened(*posedEnvelope, options.cavityVoxelMm, 10.0, 80.0);
+    posedLevelSets();
     Probe fp(*fetusWide), cp(*cavityWide);
     const int n = options.cordSegments;
     std::vector<Eigen::Vector3d> path(std::size_t(n) + 1);
@@ -837,6 +892,7 @@ nlohmann::json timingJson(const RepositionTiming& t) {
             {"cavity_wide_seconds", t.cavityWide},
             {"cavity_seconds", t.cavity},
             {"skin_fit_seconds", t.skinFit},
+            {"uterus_seconds", t.uterus},
             {"checks_seconds", t.checks},
             {"organs_seconds", t.organs},
             {"ufu_seconds", t.ufu},
@@ -889,7 +945,10 @@ nlohmann::json toJson(const RepositionReport& r) {
               {"fits", c.fits},
               {"fit_rotation_deg", c.fitRotationDeg},
               {"fit_centroid_shift_mm", c.fitCentroidShiftMm},
-              {"uterus_axis", vec3Json(c.uterusAxis)}}},
+              {"uterus_axis", vec3Json(c.uterusAxis)},
+              {"fluid_before_ml", c.fluidBeforeMl},
+              {"fluid_after_ml", c.fluidAfterMl}}},
+            {"uterus", toJson(r.uterus)},
             {"envelope", envelopeJson(r.envelope)},
             {"organs", organs},
             {"cord", cordJson(r.cord)},

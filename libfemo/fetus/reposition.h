@@ -36,6 +36,7 @@
 #include "libfemo/fetus/bone_heat.h"
 #include "libfemo/fetus/pose.h"
 #include "libfemo/fetus/skinning.h"
+#include "libfemo/fetus/uterus_yield.h"
 #include "libfemo/io/landmarks.h"
 
 namespace femo::fetus {
@@ -51,9 +52,14 @@ struct RepositionOptions {
     SkinningMethod skinning = SkinningMethod::DualQuaternion;  ///< [dqs]
     BoneHeatOptions heat;
     IkOptions ik;
-    std::string jointLimits;            ///< joint-limit file ["" = femo's data/joint_limits.json]
-    bool strict = false;                ///< a pose outside the joint limits is an error [clamped]
-    double clearanceMm = 1.0;           ///< least distance of the fetus to the cavity wall [1]
+    std::string jointLimits;   ///< joint-limit file ["" = femo's data/joint_limits.json]
+    bool strict = false;       ///< a pose outside the joint limits is an error [clamped]
+    double clearanceMm = 1.0;  ///< least distance of the fetus to the cavity wall [1]
+    /// The wall and the placenta as segmented: the posed fetus must fit the cavity as it is,
+    /// within the clearance of the fetus as segmented where that was smaller [false: the uterus
+    /// yields to a posed fetus that does not fit (uterus_yield.h)]
+    bool rigidUterus = false;
+    UterusYieldOptions uterus;          ///< the yielding uterus (its clearanceMm is clearanceMm)
     bool allowOutside = false;          ///< a pose that cannot be fitted is kept, not an error
     double cavityVoxelMm = 1.0;         ///< voxel of the cavity's fitting level set [1]
     double maxFitTranslationMm = 20.0;  ///< the rigid correction's reach: centroid shift [20]
@@ -91,6 +97,9 @@ struct CavityReport {
     double fitRotationDeg = 0.0;           ///< the rigid correction's rotation, degrees
     double fitCentroidShiftMm = 0.0;       ///< and its shift of the armature's centroid, mm
     Eigen::Vector3d uterusAxis = Eigen::Vector3d::Zero();  ///< uterusAxis(), unit
+    /// The amniotic fluid's own volume as segmented (the cavity less the fetus and the cord), ml
+    double fluidBeforeMl = 0.0;
+    double fluidAfterMl = 0.0;  ///< and around the posed fetus in the (yielded) cavity, ml
 };
 
 /// The checks of the posed envelope (RepositionReport::envelope).
@@ -145,6 +154,7 @@ struct RepositionTiming {
     double cavityWide = 0.0;   ///< and its wide-band copy (since the cavity's start)
     double cavity = 0.0;       ///< and the uterus axis (likewise)
     double skinFit = 0.0;
+    double uterus = 0.0;  ///< the yielding uterus (with the posed fetus's level set it needs)
     double checks = 0.0;  ///< the envelope checks
     double organs = 0.0;
     double ufu = 0.0;  ///< the cord and the fluid
@@ -161,6 +171,7 @@ struct RepositionReport {
     PosedEnvelopeReport envelope;
     std::vector<PosedOrganReport> organs;
     CordReport cord;
+    UterusYieldReport uterus;  ///< deformed = false when the fetus fitted the cavity as it was
     RepositionTiming timing;
     Pose pose;  ///< as RepositionResult::pose
 };
@@ -185,7 +196,10 @@ struct RepositionResult {
 };
 
 /// @brief Pose the fetus of the UFU @a ufu (level sets as `femo mesh` writes them, with
-/// femo:tissue_id) by @a request, using the fetal landmarks @a landmarks.
+/// femo:tissue_id) by @a request, using the fetal landmarks @a landmarks. A posed fetus that
+/// the rigid correction cannot bring to options.clearanceMm inside the cavity makes the uterus
+/// yield (yieldUterus) unless options.rigidUterus; the requested identity pose leaves the UFU as
+/// it is.
 /// @throw femo::InvalidInput no fetal body, twins, missing landmarks, a zero-length bone, a pose
 ///        outside the joint limits with options.strict, a pose that does not fit in the cavity
 ///        (without options.allowOutside)

@@ -1,5 +1,6 @@
 // femo pose SURFACES.vdb|DIR --landmarks JSON (--pose FILE | --preset NAME | --ik TARGETS.json)
-//           [--skinning lbs|dqs] [--clearance MM] [--strict] [--allow-outside] --out DIR
+//           [--skinning lbs|dqs] [--clearance MM] [--strict] [--rigid-uterus] [--allow-outside]
+//           --out DIR
 // -> DIR/model.vdb (the whole UFU, posed), DIR/<tissue>.ply (the posed fetus and organs),
 //    DIR/fetus.gltf (rigged, posed), DIR/pose.json (the pose applied), DIR/report.json
 // (Bibin et al., IEEE TBME 2010, sec. VI; the algorithm is in libfemo/fetus/reposition.h)
@@ -42,6 +43,9 @@ class PoseStep final : public Step {
             .field("clearanceMm");
         param("joint-limits", &jointLimits_, "Joint-limit file (default femo's)").input();
         param("strict", &options_.strict, "A pose outside the joint limits is an error");
+        param("rigid-uterus", &options_.rigidUterus,
+              "The uterus as segmented: a posed fetus that does not fit is refused (default: "
+              "the uterus yields)");
         param("allow-outside", &options_.allowOutside,
               "Keep a pose that cannot be fitted in the cavity");
         param("out", &out_, "Output folder").need().outputFolder();
@@ -110,6 +114,7 @@ class PoseStep final : public Step {
         report["options"] = {{"skinning", skinning_},
                              {"clearance_mm", options.clearanceMm},
                              {"strict", options.strict},
+                             {"rigid_uterus", options.rigidUterus},
                              {"allow_outside", options.allowOutside}};
         // The IK target furthest from its effector, when one is further than 1 mm.
         const fetus::IkResult* ikShort = nullptr;

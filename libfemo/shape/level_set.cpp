@@ -1,6 +1,8 @@
 #include "libfemo/shape/level_set.h"
 
+#include <openvdb/tools/FastSweeping.h>
 #include <openvdb/tools/Interpolation.h>
+#include <openvdb/tools/Morphology.h>
 #include <openvdb/tools/SignedFloodFill.h>
 #include <openvdb/tree/LeafManager.h>
 #include <tbb/blocked_range.h>
@@ -142,6 +144,14 @@ openvdb::FloatGrid::Ptr resampledLevelSet(const openvdb::FloatGrid& fine, double
                            0.0f);
         }
     }
+    // Finer voxels than the input's: each input voxel marks one of several, so the band is
+    // dilated to close it (else the flood fill below leaks through the gaps).
+    const double ratio = fine.voxelSize()[0] / voxelMm;
+    if (ratio > 1.0 + 1e-9) {
+        openvdb::tools::dilateActiveValues(out->tree(), int(std::ceil(ratio)),
+                                           openvdb::tools::NN_FACE_EDGE_VERTEX);
+        out->tree().voxelizeActiveTiles();  // the dilation collapses full leaves into tiles
+    }
     tbb::parallel_for(
         openvdb::tree::IteratorRange<openvdb::FloatTree::LeafIter>(out->tree().beginLeaf()),
         [&](auto& range) {
@@ -159,6 +169,25 @@ openvdb::FloatGrid::Ptr resampledLevelSet(const openvdb::FloatGrid& fine, double
     openvdb::tools::signedFloodFill(out->tree());
     out->insertMeta(fine);
     out->setName(fine.getName());
+    return out;
+}
+
+openvdb::FloatGrid::Ptr widenedLevelSet(const openvdb::FloatGrid& g, double voxelMm,
+                                        double outsideMm, double insideMm) {
+    // The band resampled (trilinear) and widened by sweeping: levelSetRebuild would mesh the
+    // fine grid first, several times slower on a 0.5 mm UFU.
+    openvdb::FloatGrid::Ptr out = resampledLevelSet(g, voxelMm);
+    if (outsideMm > 3 * voxelMm)
+        out = openvdb::tools::dilateSdf(
+            *out, int(std::ceil(outsideMm / voxelMm)) - 3, openvdb::tools::NN_FACE_EDGE, 1,
+            openvdb::tools::FastSweepingDomain::SWEEP_GREATER_THAN_ISOVALUE);
+    if (insideMm > 3 * voxelMm)
+        out = openvdb::tools::dilateSdf(
+            *out, int(std::ceil(insideMm / voxelMm)) - 3, openvdb::tools::NN_FACE_EDGE, 1,
+            openvdb::tools::FastSweepingDomain::SWEEP_LESS_THAN_ISOVALUE);
+    // The sweeping leaves the inactive values at +background: the interior is signed again.
+    openvdb::tools::signedFloodFill(out->tree());
+    out->setGridClass(openvdb::GRID_LEVEL_SET);
     return out;
 }
 

@@ -22,13 +22,19 @@ namespace femo::shape {
 openvdb::FloatGrid::Ptr levelSetOfShape(const Shape& shape, double voxelMm, float halfWidthVoxels,
                                         openvdb::util::NullInterrupter* interrupter = nullptr);
 
-/// @brief The level set @a fine resampled on an axis-aligned grid of voxel @a voxelMm (coarser):
-/// every coarse voxel that holds an active fine voxel takes the fine distance at its centre
-/// (trilinear), the interior is signed by flood fill. The band is the fine band's width, which
-/// the contact's fast-sweeping extension widens; openvdb::tools::levelSetRebuild gives the same
-/// surface through a mesh at several times the cost on a fine UFU grid.
-/// Metadata and name are copied from @a fine. TBB-parallel; deterministic.
+/// @brief The level set @a fine resampled on an axis-aligned grid of voxel @a voxelMm (coarser or
+/// finer): every voxel that holds an active input voxel (dilated to close the band when finer)
+/// takes the input's distance at its centre (trilinear), the interior is signed by flood fill. The
+/// band is the fine band's width, which the contact's fast-sweeping extension widens;
+/// openvdb::tools::levelSetRebuild gives the same surface through a mesh at several times the cost
+/// on a fine UFU grid. Metadata and name are copied from @a fine. TBB-parallel; deterministic.
 openvdb::FloatGrid::Ptr resampledLevelSet(const openvdb::FloatGrid& fine, double voxelMm);
+
+/// @brief @a g resampled (resampledLevelSet) on voxels of @a voxelMm with its band widened by
+/// fast sweeping (Zhao 2004, as OpenVDB's dilateSdf) to @a outsideMm outside and @a insideMm
+/// inside (each at least the resampled band), the interior signed again by flood fill.
+openvdb::FloatGrid::Ptr widenedLevelSet(const openvdb::FloatGrid& g, double voxelMm,
+                                        double outsideMm, double insideMm);
 
 /// @brief Number of 8^3 blocks the narrow band of @a shape touches at @a voxelMm (cheap).
 std::int64_t narrowBandBlocks(const Shape& shape, double voxelMm, float halfWidthVoxels);
