@@ -1,4 +1,4 @@
-// femo run PIPELINE.json --out DIR [--only STEP] [--force]
+// femo run PIPELINE.json --out DIR [--only STEP]... [--force] [--store STORE]
 // -> DIR/steps/NN-name/ (each step's outputs and its record), DIR/model.vdb, DIR/labels.nii.gz,
 //    the exports, DIR/report.json (libfemo/pipeline/pipeline.h)
 #include <cstdio>
@@ -10,7 +10,8 @@ namespace femo::tools {
 namespace {
 
 struct RunArgs {
-    std::string pipeline, out, only;
+    std::string pipeline, out, store;
+    std::vector<std::string> only;
     bool force = false;
 };
 
@@ -18,7 +19,7 @@ void run(const RunArgs& a) {
     const pipeline::Pipeline p = pipeline::readPipeline(a.pipeline);
     femo::Progress progress = makeProgress();
     const pipeline::StepContext ctx = stepContext(progress);
-    const pipeline::RunResult r = pipeline::runPipeline(p, {a.out, a.only, a.force}, ctx);
+    const pipeline::RunResult r = pipeline::runPipeline(p, {a.out, a.only, a.force, a.store}, ctx);
     if (!ctx.quiet) {
         int ran = 0;
         for (const auto& s : r.steps) ran += s.cached ? 0 : 1;
@@ -37,9 +38,14 @@ void setupRun(CLI::App& parent) {
         ->required();
     cmd->add_option("--out", a->out, "Output folder")->required();
     cmd->add_option("--only", a->only,
-                    "Run only this step (a name, or NN-name); the steps before it must be done");
+                    "Run only this step (a name, or NN-name; repeatable), not the model: the "
+                    "steps it reads must be done")
+        ->allow_extra_args(false);
     cmd->add_flag("--force", a->force, "Re-run the steps even if they are up to date");
-    nameFlags(cmd, {{"out", "--out"}, {"only", "--only"}});
+    cmd->add_option("--store", a->store,
+                    "A store of finished steps shared between runs: a step found there by its "
+                    "key is linked, not run; a finished step is added");
+    nameFlags(cmd, {{"out", "--out"}, {"only", "--only"}, {"store", "--store"}});
     cmd->callback([a] { run(*a); });
 }
 

@@ -1,5 +1,7 @@
 #include "pipeline.h"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
@@ -299,6 +301,14 @@ Pipeline readPipeline(const std::string& path) {
                             [&](const nlohmann::json& j) { return pipelineFromJson(j, path); });
 }
 
+Pipeline parsePipeline(const nlohmann::json& pipeline, const std::string& path) {
+    try {
+        return pipelineFromJson(pipeline, path);
+    } catch (const nlohmann::json::exception& e) {
+        io::throwMalformedJson(path, e);  // as readJsonWith: JSON of the wrong shape
+    }
+}
+
 namespace {
 
 /// The record a finished step leaves in its folder (written last: no record, not done).
@@ -410,6 +420,118 @@ void removeFailedStep(const std::string& dir, const fs::path& created) {
 
 }  // namespace
 
+namespace {
+
+/// One step of a run, wired and keyed before anything runs.
+struct Prepared {
+    std::unique_ptr<Step> step;
+    std::string folder, dir, key;
+    std::vector<std::size_t> reads;  ///< the earlier steps it reads
+};
+
+/// @brief Every step of @a pipeline wired to the outputs of the steps before it under
+/// @a stepsDir ("DIR/steps/"), with its key and the steps it reads.
+std::vector<Prepared> prepareSteps(const Pipeline& pipeline, const std::string& stepsDir,
+                                   const TissueTable& tissues) {
+    std::vector<Prepared> steps;
+    State state;
+    state.labels = pipeline.labels;
+    state.landmarks = pipeline.landmarks;
+    std::map<std::string, std::string> producedKeys;
+    std::map<std::string, std::size_t> index;
+    for (std::size_t i = 0; i < pipeline.steps.size(); ++i) {
+        const StepSpec& spec = pipeline.steps[i];
+        Prepared p;
+        p.folder = formatted("%02zu-%s", i + 1, spec.name.c_str());
+        p.dir = stepsDir + p.folder;
+        p.step = makeStep(spec.name);
+        wire(*p.step, state);
+        applyJson(p.step->params(), spec.options, where(pipeline, spec));
+        setOutput(*p.step, p.dir);
+        p.key = stepKey(*p.step, stepsDir, producedKeys, tissues);
+        const nlohmann::json values = valuesJson(p.step->params());
+        for (const auto& param : p.step->params()) {
+            if (!param.isInput || !values[param.key].is_string()) continue;
+            const std::string v = values[param.key].get<std::string>();
+            if (v.rfind(stepsDir, 0) != 0) continue;
+            const std::string rel = v.substr(stepsDir.size());
+            const auto read = index.find(rel.substr(0, rel.find('/')));
+            if (read != index.end() &&
+                std::find(p.reads.begin(), p.reads.end(), read->second) == p.reads.end())
+                p.reads.push_back(read->second);
+        }
+        std::sort(p.reads.begin(), p.reads.end());
+        producedKeys[p.folder] = p.key;
+        index[p.folder] = i;
+        // Only the wiring matters here: a report adds the exports and the margin, which the
+        // assembly reads, not a later step.
+        advance(state, *p.step, p.dir, {{"files", nlohmann::json::array()}});
+        steps.push_back(std::move(p));
+    }
+    return steps;
+}
+
+/// @brief Make the new folder @a to hold the files of @a from: hard links where the file system
+/// allows, copies elsewhere; the record (step.json) last, so that an interrupted link leaves a
+/// folder without a record, i.e. not done.
+void linkStepFolder(const fs::path& from, const fs::path& to) {
+    std::error_code ec;
+    fs::create_directories(to, ec);
+    if (ec) throw IoError(Subject::file(to.string()), "cannot create it: " + ec.message());
+    auto link = [&](const fs::path& f) {
+        const fs::path t = to / fs::relative(f, from);
+        std::error_code lec;
+        fs::create_directories(t.parent_path(), lec);
+        fs::create_hard_link(f, t, lec);
+        if (lec && !fs::copy_file(f, t, fs::copy_options::overwrite_existing, lec))
+            throw IoError(Subject::file(t.string()),
+                          "cannot link or copy " + f.string() + ": " + lec.message());
+    };
+    std::vector<fs::path> files;
+    for (const auto& e : fs::recursive_directory_iterator(from))
+        if (e.is_regular_file() && e.path().filename() != kRecord) files.push_back(e.path());
+    std::sort(files.begin(), files.end());
+    for (const auto& f : files) link(f);
+    link(from / kRecord);
+}
+
+/// @brief If the store @a store holds the step of key @a key whole, link it into @a dir (which
+/// is emptied first). @return whether it did
+bool takeFromStore(const std::string& store, const std::string& key, const std::string& dir) {
+    const std::string entry = store + "/" + key;
+    if (!validRecord(entry, key)) return false;
+    std::error_code ec;
+    fs::remove_all(dir, ec);
+    linkStepFolder(entry, dir);
+    return true;
+}
+
+/// @brief Add the finished step in @a dir (key @a key) to the store @a store, unless it is
+/// there: linked into a temporary folder of the store, then renamed to STORE/<key>.
+void addToStore(const std::string& store, const std::string& key, const std::string& dir) {
+    const std::string entry = store + "/" + key;
+    if (validRecord(entry, key)) return;
+    std::error_code ec;
+    const std::string temp =
+        store + "/.tmp-" + key + "-" + std::to_string(std::uintmax_t(::getpid()));
+    fs::remove_all(temp, ec);
+    linkStepFolder(dir, temp);
+    if (fs::exists(entry, ec)) fs::remove_all(entry, ec);  // a broken entry (checked above)
+    fs::rename(temp, entry, ec);
+    // Another run may have added the same step meanwhile: its entry stands, this one goes.
+    if (ec) fs::remove_all(temp, ec);
+}
+
+}  // namespace
+
+std::vector<PlannedStep> planPipeline(const Pipeline& pipeline, const TissueTable& tissues) {
+    // Any folder name serves: the keys name earlier steps relative to it.
+    const std::vector<Prepared> prepared = prepareSteps(pipeline, "/<plan>/steps/", tissues);
+    std::vector<PlannedStep> plan;
+    for (const auto& p : prepared) plan.push_back({p.step->name(), p.folder, p.key, p.reads});
+    return plan;
+}
+
 RunResult runPipeline(const Pipeline& pipeline, const RunOptions& options,
                       const StepContext& context) {
     const auto t0 = std::chrono::steady_clock::now();
@@ -417,6 +539,9 @@ RunResult runPipeline(const Pipeline& pipeline, const RunOptions& options,
         throw ParameterError(Subject::parameter("out"), "an output folder is required");
     const std::string out = fs::absolute(options.out).lexically_normal().string();
     io::requireWritableOutput(options.out, true);
+    const std::string store =
+        options.store.empty() ? "" : fs::absolute(options.store).lexically_normal().string();
+    if (!store.empty()) io::requireWritableOutput(options.store, true);
     // The highest folder of DIR/steps that does not exist yet: a failed run removes the folders
     // it created, and never one that was there before.
     std::error_code existsEc;
@@ -425,55 +550,73 @@ RunResult runPipeline(const Pipeline& pipeline, const RunOptions& options,
          f = f.parent_path())
         created = f;
     const std::string stepsDir = out + "/steps/";  // made by the first step that runs
-    // --only: the step's index; the steps before it must be done.
-    std::size_t only = pipeline.steps.size();
-    if (!options.only.empty()) {
-        for (std::size_t i = 0; i < pipeline.steps.size(); ++i) {
-            const std::string label = formatted("%02zu-%s", i + 1, pipeline.steps[i].name.c_str());
-            if (options.only == label || options.only == pipeline.steps[i].name) {
-                if (only != pipeline.steps.size())
-                    throw ParameterError(
-                        Subject::parameter("only"),
-                        "'" + options.only + "' names several steps: give NN-name");
-                only = i;
+    const std::vector<Prepared> prepared = prepareSteps(pipeline, stepsDir, *context.tissues);
+
+    // --only: the steps named, and the steps they read (directly or not), which must be done.
+    std::vector<bool> selected(prepared.size(), options.only.empty());
+    for (const std::string& name : options.only) {
+        std::size_t found = prepared.size();
+        for (std::size_t i = 0; i < prepared.size(); ++i) {
+            if (name == prepared[i].folder || name == pipeline.steps[i].name) {
+                if (found != prepared.size())
+                    throw ParameterError(Subject::parameter("only"),
+                                         "'" + name + "' names several steps: give NN-name");
+                found = i;
             }
         }
-        if (only == pipeline.steps.size())
+        if (found == prepared.size())
             throw ParameterError(Subject::parameter("only"),
-                                 "the pipeline has no step '" + options.only + "'");
+                                 "the pipeline has no step '" + name + "'");
+        selected[found] = true;
     }
+    std::vector<bool> needed = selected;
+    for (std::size_t i = prepared.size(); i-- > 0;)
+        if (needed[i])
+            for (std::size_t r : prepared[i].reads) needed[r] = true;
 
     RunResult result;
     State state;
     state.labels = pipeline.labels;
     state.landmarks = pipeline.landmarks;
     std::map<std::string, std::string> producedKeys;
-    const std::size_t last = options.only.empty() ? pipeline.steps.size() : only + 1;
-    for (std::size_t i = 0; i < last; ++i) {
+    for (std::size_t i = 0; i < prepared.size(); ++i) {
+        if (!needed[i]) continue;
         const StepSpec& spec = pipeline.steps[i];
-        const std::string folder = formatted("%02zu-%s", i + 1, spec.name.c_str());
-        const std::string dir = stepsDir + folder;
-        std::unique_ptr<Step> step = makeStep(spec.name);
-        wire(*step, state);
-        applyJson(step->params(), spec.options, where(pipeline, spec));
-        setOutput(*step, dir);
-        const std::string key = stepKey(*step, stepsDir, producedKeys, *context.tissues);
+        const Prepared& prep = prepared[i];
+        Step& step = *prep.step;
+        const std::string& folder = prep.folder;
+        const std::string& dir = prep.dir;
+        const std::string& key = prep.key;
 
         StepRecord rec;
         rec.name = spec.name;
         rec.dir = dir;
-        const bool forced = options.force && (options.only.empty() || i == only);
+        const bool forced = options.force && selected[i];
         std::optional<nlohmann::json> done = forced ? std::nullopt : validRecord(dir, key);
-        if (!done && !options.only.empty() && i < only)
-            throw InvalidInput(Subject::file(out), "steps/" + folder +
-                                                       " is not done or is out of date: run "
-                                                       "the pipeline without --only first");
+        if (!done && !forced && !store.empty()) {
+            try {
+                if (takeFromStore(store, key, dir)) {
+                    done = validRecord(dir, key);
+                    rec.fromStore = done.has_value();
+                }
+            } catch (const std::exception& e) {
+                throw IoError(Subject::file(pipeline.path + ": steps/" + folder),
+                              std::string("taking it from the store: ") + e.what());
+            }
+        }
+        if (!done && !selected[i])
+            throw InvalidInput(Subject::file(out),
+                               "steps/" + folder +
+                                   " is not done or is out of date: run the pipeline without "
+                                   "--only first");
         if (done) {
             rec.cached = true;
             rec.seconds = done->value("seconds", 0.0);
             rec.peakMemoryMb = done->value("peak_memory_mb", 0.0);
             rec.report = done->value("report", nlohmann::json::object());
-            if (!context.quiet) context.tell("femo: run: steps/" + folder + " is up to date");
+            if (!context.quiet)
+                context.tell("femo: run: steps/" + folder + " is up to date" +
+                             (rec.fromStore ? " (from the store)" : ""));
         } else {
             std::error_code ec;
             fs::remove_all(dir, ec);
@@ -486,11 +629,11 @@ RunResult runPipeline(const Pipeline& pipeline, const RunOptions& options,
             StepOutcome outcome;
             if (auto* bar = context.bar()) bar->start(task.c_str());
             try {
-                outcome = step->run(context);
+                outcome = step.run(context);
             } catch (...) {
                 if (auto* bar = context.bar()) bar->end();
                 removeFailedStep(dir, created);
-                rethrowFromStep(*step, pipeline.path + ": steps/" + folder);
+                rethrowFromStep(step, pipeline.path + ": steps/" + folder);
             }
             if (auto* bar = context.bar()) bar->end();
             rec.seconds = secondsSince(ts);
@@ -500,17 +643,25 @@ RunResult runPipeline(const Pipeline& pipeline, const RunOptions& options,
             io::writeJson(dir + "/" + kRecord, {{"step", spec.name},
                                                 {"key", key},
                                                 {"femo_version", version()},
-                                                {"options", valuesJson(step->params())},
+                                                {"options", valuesJson(step.params())},
                                                 {"seconds", rec.seconds},
                                                 {"peak_memory_mb", rec.peakMemoryMb},
                                                 {"files", fileList(dir)},
                                                 {"report", rec.report}});
         }
+        if (!store.empty() && !rec.fromStore) {
+            try {
+                addToStore(store, key, dir);
+            } catch (const std::exception& e) {
+                throw IoError(Subject::file(pipeline.path + ": steps/" + folder),
+                              std::string("adding it to the store: ") + e.what());
+            }
+        }
         producedKeys[folder] = key;
-        advance(state, *step, dir, rec.report);
+        advance(state, step, dir, rec.report);
         result.steps.push_back(std::move(rec));
     }
-    if (!options.only.empty() && last < pipeline.steps.size()) {
+    if (!options.only.empty()) {
         result.report = {{"only", options.only}};
         return result;
     }
@@ -531,6 +682,7 @@ RunResult runPipeline(const Pipeline& pipeline, const RunOptions& options,
         steps.push_back({{"step", r.name},
                          {"dir", fs::relative(r.dir, out).generic_string()},
                          {"cached", r.cached},
+                         {"from_store", r.fromStore},
                          {"seconds", r.seconds},
                          {"peak_memory_mb", r.peakMemoryMb}});
     const std::string reportPath = out + "/report.json";

@@ -48,18 +48,49 @@ struct Pipeline {
 ///        missing input file, an unknown step); femo::IoError if it cannot be read or parsed
 Pipeline readPipeline(const std::string& path);
 
+/// @brief Check a pipeline given as JSON, as readPipeline checks a file: @a path names it in
+/// messages and its folder is the base of relative paths (the file need not exist; femo sweep
+/// checks each model's pipeline this way before it writes anything).
+/// @throw femo::InvalidInput naming @a path and the key
+Pipeline parsePipeline(const nlohmann::json& pipeline, const std::string& path);
+
+/// One step of a pipeline as a run into a given folder would see it, before anything runs.
+struct PlannedStep {
+    std::string name;                ///< "insert"
+    std::string folder;              ///< "04-insert" (under DIR/steps/)
+    std::string key;                 ///< its content key (step.json's "key")
+    std::vector<std::size_t> reads;  ///< the earlier steps whose outputs it reads (indices)
+};
+
+/// @brief The steps of @a pipeline with their content keys: femo's version, the step, its
+/// options, the tissue table and its inputs (an earlier step's output by that step's key, any
+/// other file by its bytes). The keys do not depend on the output folder, so two pipelines
+/// whose steps agree get the same keys (femo sweep computes a shared step once by them).
+/// @throw femo::IoError if an input file cannot be read
+std::vector<PlannedStep> planPipeline(const Pipeline& pipeline, const TissueTable& tissues);
+
 /// How to run.
 struct RunOptions {
-    std::string out;     ///< the output folder
-    std::string only;    ///< run only this step (its name, or NN-name); earlier ones must be done
+    std::string out;  ///< the output folder
+    /// Run only these steps (each a name, or NN-name), not the model's assembly; the steps they
+    /// read, directly or through others, must be done (in the folder or in the store). Empty:
+    /// every step, then the model.
+    std::vector<std::string> only;
     bool force = false;  ///< re-run the steps run even if their records match
+    /// A store of finished steps shared between runs (femo sweep's DIR/store), or empty: a step
+    /// whose key is in it is linked from it (hard links, copies across file systems) instead of
+    /// run, and a step that ran, or was found done, is added to it (STORE/<key>/, the step's
+    /// folder with its record; added under a temporary name and renamed, so concurrent runs
+    /// never see half a step).
+    std::string store;
 };
 
 /// One step of a run.
 struct StepRecord {
-    std::string name, dir;  ///< "insert", DIR/steps/04-insert
-    bool cached = false;    ///< its record matched: not re-run
-    double seconds = 0.0;   ///< its time when it ran (a cached step: the recorded time)
+    std::string name, dir;   ///< "insert", DIR/steps/04-insert
+    bool cached = false;     ///< its record matched: not re-run
+    bool fromStore = false;  ///< linked from the store (then cached too)
+    double seconds = 0.0;    ///< its time when it ran (a cached step: the recorded time)
     double peakMemoryMb = 0.0;
     nlohmann::json report;  ///< its report
 };
