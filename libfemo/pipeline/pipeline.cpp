@@ -528,7 +528,8 @@ std::vector<PlannedStep> planPipeline(const Pipeline& pipeline, const TissueTabl
     // Any folder name serves: the keys name earlier steps relative to it.
     const std::vector<Prepared> prepared = prepareSteps(pipeline, "/<plan>/steps/", tissues);
     std::vector<PlannedStep> plan;
-    for (const auto& p : prepared) plan.push_back({p.step->name(), p.folder, p.key, p.reads});
+    for (const auto& p : prepared)
+        plan.push_back({p.step->name(), p.folder, p.key, p.reads, valuesJson(p.step->params())});
     return plan;
 }
 
@@ -662,7 +663,7 @@ RunResult runPipeline(const Pipeline& pipeline, const RunOptions& options,
         result.steps.push_back(std::move(rec));
     }
     if (!options.only.empty()) {
-        result.report = {{"only", options.only}};
+        result.report = {{"only", options.only}, {"seconds_this_run", secondsSince(t0)}};
         return result;
     }
 

@@ -60,6 +60,7 @@ struct PlannedStep {
     std::string folder;              ///< "04-insert" (under DIR/steps/)
     std::string key;                 ///< its content key (step.json's "key")
     std::vector<std::size_t> reads;  ///< the earlier steps whose outputs it reads (indices)
+    nlohmann::json values;           ///< its options as the run would set them (valuesJson)
 };
 
 /// @brief The steps of @a pipeline with their content keys: femo's version, the step, its
