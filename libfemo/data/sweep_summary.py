@@ -123,7 +123,7 @@ def main(argv):
     columns += ["mass_g:" + t for t in tissues] + ["seconds", "peak_memory_mb"]
     columns = list(dict.fromkeys(columns))
     with open(csv_path + ".tmp", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
+        w = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore", lineterminator="\n")
         w.writeheader()
         for r in rows:
             w.writerow(r)
