@@ -24,7 +24,9 @@ seconds() { python3 -c "import sys; print(round(float(sys.argv[2]) - float(sys.a
 rm -rf "$work/local"
 "$femo" -q sweep "$spec" --out "$work/local"
 t0=$(now)
-snakemake --cores 2 -s "$work/local/Snakefile" -d "$work/local" -q > "$work/local.log" 2>&1
+# --keep-going: a model that fails does not stop the others (the JSON lists it).
+snakemake --cores 2 -s "$work/local/Snakefile" -d "$work/local" -q --keep-going \
+  > "$work/local.log" 2>&1 || true
 t1=$(now)
 snakemake --cores 2 -s "$work/local/Snakefile" -d "$work/local" -q > "$work/rerun.log" 2>&1
 t2=$(now)
@@ -41,7 +43,7 @@ if [ $slurm = 1 ]; then
   t3=$(now)
   # Snakemake 7 checks its cluster jobs every 10 s, every second with CI=true.
   CI=true snakemake --profile "$root/profiles/slurm" -s "$work/slurm/Snakefile" -d "$work/slurm" \
-    -q > "$work/slurm.log" 2>&1
+    -q > "$work/slurm.log" 2>&1 || true
   t4=$(now)
   slurm_s=$(seconds "$t3" "$t4")
   sacct -X -n -P -o JobID,JobName,State,Elapsed > "$work/sacct.txt" || true
@@ -70,6 +72,8 @@ def memory(d):
     jobs += [("shared/" + x["name"], x["resources"]) for x in m["shared"]]
     worst, over = 0.0, []
     for name, res in jobs:
+        if not os.path.exists(os.path.join(d, "benchmarks", name + ".tsv")):
+            continue  # the job failed
         row = next(csv.DictReader(open(os.path.join(d, "benchmarks", name + ".tsv")), delimiter="\t"))
         rss = float(row["max_rss"])
         worst = max(worst, rss / res["mem_mb"])
@@ -93,7 +97,9 @@ def same_bytes(a, b):
 local = os.path.join(work, "local")
 ran, unique = runs(local)
 jobs, worst, over = memory(local)
-out = {"models": len(json.load(open(os.path.join(local, "sweep.json")))["models"]),
+names = [m["name"] for m in json.load(open(os.path.join(local, "sweep.json")))["models"]]
+failed = [n for n in names if not os.path.exists(os.path.join(local, "models", n, "report.json"))]
+out = {"models": len(names), "failed_models": failed,
        "jobs": jobs, "local_s": local_s, "rerun_s": rerun_s,
        "steps_run": ran, "unique_steps": unique, "every_shared_step_once": ran == unique,
        "local_peak_over_request_max": round(worst, 3), "local_jobs_over_request": over}
