@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # A one-node Slurm cluster in a scratch folder, for the sweep test (tests/test_sweep.cpp) and
-# bench/sweep.sh: munged on its own socket, MariaDB on its own port and socket with slurmdbd
-# over it (so that sacct works), slurmctld and slurmd on their own ports, proctrack/linuxproc,
-# no cgroups. Every daemon runs as root from Debian 12's packages (munge, slurm-wlm, slurmdbd,
+# bench/sweep.sh: munged on its own socket (slurm.conf's AuthInfo; AccountingStoragePass names
+# it for the connections to slurmdbd, which otherwise go to munge's default socket), MariaDB on
+# its own port and socket with slurmdbd over it (so that sacct works), slurmctld and slurmd on
+# their own ports, proctrack/linuxproc, no cgroups. Every daemon runs as root from Debian 12's packages (munge, slurm-wlm, slurmdbd,
 # mariadb-server).
 #
 #   tests/slurm_cluster.sh start DIR PORT   start the daemons (ports PORT .. PORT+3); prints
@@ -54,16 +55,10 @@ start() {
   [ "$(id -u)" = 0 ] || { say "the daemons run as root here; this is uid $(id -u)"; return 1; }
   [ -r /etc/munge/munge.key ] || { say "no /etc/munge/munge.key (munge's package makes it)"; return 1; }
 
-  # munge on its default socket (/run/munge/munge.socket.2): Slurm 22.05's clients reach
-  # slurmdbd through it whatever AuthInfo says. A munged already answering there is used as it
-  # is (and left running); otherwise this one is started and stopped with the others.
-  if ! timeout 5 sh -c 'munge -n | unmunge' >/dev/null 2>&1; then
-    mkdir -p /run/munge
-    munged --force --pid-file="$dir/munged.pid" --log-file="$dir/log/munged.log" \
-      --seed-file="$dir/munge.seed" 2>"$dir/log/munged.err" ||
-      { say "munged did not start: $(tail -1 "$dir/log/munged.err")"; return 1; }
-    wait_for "sh -c 'munge -n | unmunge'" 50 || { say "munge does not answer"; return 1; }
-  fi
+  munged --force --socket="$dir/munge.socket" --pid-file="$dir/munged.pid" \
+    --log-file="$dir/log/munged.log" --seed-file="$dir/munge.seed" 2>"$dir/log/munged.err" ||
+    { say "munged did not start: $(tail -1 "$dir/log/munged.err")"; return 1; }
+  wait_for "munge -S '$dir/munge.socket' -n | unmunge -S '$dir/munge.socket'" 50 || { say "munge does not answer"; return 1; }
 
   local host cpus mem accounting=0
   host=$(hostname -s)
@@ -85,6 +80,7 @@ start() {
           "CREATE USER IF NOT EXISTS 'slurm'@'127.0.0.1'; GRANT ALL ON *.* TO 'slurm'@'127.0.0.1';"
         cat > "$dir/slurmdbd.conf" <<EOF
 AuthType=auth/munge
+AuthInfo=socket=$dir/munge.socket
 DbdHost=localhost
 DbdAddr=127.0.0.1
 DbdPort=$((port + 2))
@@ -113,6 +109,7 @@ EOF
     echo "SlurmUser=root"
     echo "SlurmdUser=root"
     echo "AuthType=auth/munge"
+    echo "AuthInfo=socket=$dir/munge.socket"
     echo "SlurmctldPort=$port"
     echo "SlurmdPort=$((port + 1))"
     echo "StateSaveLocation=$dir/state"
@@ -136,6 +133,7 @@ EOF
       echo "AccountingStorageType=accounting_storage/slurmdbd"
       echo "AccountingStorageHost=127.0.0.1"
       echo "AccountingStoragePort=$((port + 2))"
+      echo "AccountingStoragePass=$dir/munge.socket"
     else
       echo "AccountingStorageType=accounting_storage/none"
     fi
