@@ -472,8 +472,10 @@ std::vector<Prepared> prepareSteps(const Pipeline& pipeline, const std::string& 
 }
 
 /// @brief Make the new folder @a to hold the files of @a from: hard links where the file system
-/// allows, copies elsewhere; the record (step.json) last, so that an interrupted link leaves a
-/// folder without a record, i.e. not done.
+/// allows, copies elsewhere; the record (step.json) copied, last, so that an interrupted link
+/// leaves a folder without a record, i.e. not done. The record is a file of its own in each
+/// folder: its time is when the step was taken, which make-like tools (Snakemake) compare, and
+/// a link would share one time among every folder that holds the step.
 void linkStepFolder(const fs::path& from, const fs::path& to) {
     std::error_code ec;
     fs::create_directories(to, ec);
@@ -482,8 +484,9 @@ void linkStepFolder(const fs::path& from, const fs::path& to) {
         const fs::path t = to / fs::relative(f, from);
         std::error_code lec;
         fs::create_directories(t.parent_path(), lec);
-        fs::create_hard_link(f, t, lec);
-        if (lec && !fs::copy_file(f, t, fs::copy_options::overwrite_existing, lec))
+        if (f.filename() != kRecord) fs::create_hard_link(f, t, lec);
+        if ((lec || f.filename() == kRecord) &&
+            !fs::copy_file(f, t, fs::copy_options::overwrite_existing, lec))
             throw IoError(Subject::file(t.string()),
                           "cannot link or copy " + f.string() + ": " + lec.message());
     };

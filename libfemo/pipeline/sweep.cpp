@@ -559,7 +559,7 @@ Sweep readSweep(const std::string& specPath, const TissueTable& tissues) {
         json steps = json::array();
         for (std::size_t i = implicit; i <= last; ++i) steps.push_back(p["steps"][i - implicit]);
         p["steps"] = steps;
-        p["name"] = "shared steps of " + std::to_string(g.models.size()) + " models: " + g.name;
+        p["name"] = "shared steps: " + g.name;
         g.pipeline = p;
     }
     for (auto& m : sw.models) {
