@@ -393,6 +393,11 @@ struct RepositionRun {
     /// 6, one organ: its posed level set (in posedGrids) and mesh; its report row.
     PosedOrganReport poseOrgan(int id, const openvdb::FloatGrid::Ptr& organ,
                                const TriangleMesh& mesh);
+    /// 6, the envelope's self-contact resolved with the organs inside (self_contact.h): the
+    /// posed envelope's level set and mesh, and the cavity clearance of that mesh.
+    void resolveContact();
+    /// 6, one organ clipped to the posed envelope where it crosses it (reported).
+    void clipOrgan(PosedOrganReport& o);
     /// 7. The UFU around the posed fetus: the cord re-routed, the fluid recomputed.
     void rebuildUfu();
     /// 7, the cord: re-routed from the placenta to the posed umbilicus.
@@ -577,9 +582,11 @@ void RepositionRun::checkEnvelope() {
 void RepositionRun::poseOrgans() {
     const auto t0 = Clock::now();
     unchanged = pose.isIdentity();
-    posedEnvelope =
-        unchanged ? envelope : stampedLike(levelSetFromMesh(posed, xform, 3.f), *envelope);
-    posedGrids = {{kFetalBody, posedEnvelope}};
+    const bool resolve = !unchanged && options.resolveSelfContact;
+    if (unchanged)
+        posedEnvelope = envelope;
+    else if (!resolve)
+        posedEnvelope = stampedLike(levelSetFromMesh(posed, xform, 3.f), *envelope);
     for (const auto& g : ufu) {
         const int id = tissueIdOf(*g);
         if (id <= kFetalBody || id > 28) continue;
@@ -590,6 +597,9 @@ void RepositionRun::poseOrgans() {
         rep.organs.push_back(poseOrgan(id, organ, mesh));
         checkInterrupt(interrupter);
     }
+    if (resolve) resolveContact();
+    posedGrids[kFetalBody] = posedEnvelope;
+    for (PosedOrganReport& o : rep.organs) clipOrgan(o);
     // The volume the model holds: the level set's (a self-overlapping skin counts once there,
     // twice in the mesh's signed volume).
     {
@@ -598,7 +608,32 @@ void RepositionRun::poseOrgans() {
         rep.envelope.levelSetVolumePosedMl = after / 1000.0;
         rep.envelope.levelSetVolumeChangePercent = 100.0 * (after - before) / before;
     }
-    timing.organs = secondsSince(t0);
+    timing.organs = secondsSince(t0) - timing.selfContact;
+}
+
+void RepositionRun::resolveContact() {
+    const auto t0 = Clock::now();
+    std::vector<openvdb::FloatGrid::ConstPtr> organs;
+    for (const PosedOrganReport& o : rep.organs) organs.push_back(posedGrids.at(o.tissueId));
+    SelfContactResult sc =
+        resolveSelfContact(posed, res.restEnvelope, res.weights, G, xform,
+                           levelSetVolume(*envelope), organs, options.selfContact, interrupter);
+    posedEnvelope = stampedLike(sc.levelSet, *envelope);
+    posed = std::move(sc.mesh);
+    rep.envelope.selfContact = sc.report;
+    // The resolved skin moved (the volume offset): the cavity's least clearance is its own.
+    openvdb::Vec3d where;
+    rep.cavity.leastClearanceMm = leastClearance(posed.points, *cavity, &where);
+    rep.cavity.leastClearanceAt = where;
+    rep.cavity.fits = rep.cavity.leastClearanceMm >= rep.cavity.clearanceRequiredMm - 0.5 * voxel;
+    if (!rep.cavity.fits && !options.allowOutside)
+        throw InvalidInput(Subject::object(request.spec.name.empty() ? "pose" : request.spec.name),
+                           "the posed fetus does not fit in the amniotic cavity once its skin's "
+                           "self-contact is resolved (least clearance " +
+                               formatNumber(rep.cavity.leastClearanceMm) + " mm, needs " +
+                               formatNumber(rep.cavity.clearanceRequiredMm) +
+                               " mm); --allow-outside keeps it");
+    timing.selfContact = secondsSince(t0);
 }
 
 PosedOrganReport RepositionRun::poseOrgan(int id, const openvdb::FloatGrid::Ptr& organ,
@@ -624,23 +659,9 @@ PosedOrganReport RepositionRun::poseOrgan(int id, const openvdb::FloatGrid::Ptr&
     } else {
         moved = skinMesh(mesh, w, G, options.skinning);
     }
-    openvdb::FloatGrid::Ptr posedOrgan =
+    posedGrids[id] =
         unchanged ? organ : stampedLike(levelSetFromMesh(moved, organ->transform(), 3.f), *organ);
-    // Where the segmented envelope is fused (a chin on the chest, a thigh on the belly) the
-    // skin folds under a flexion while a rigid organ keeps its shape, and can cross it: the
-    // organ is clipped to the posed envelope, and the clipped volume reported.
-    const std::int64_t crossed = voxelsOutside(*posedOrgan, *posedEnvelope);
-    double clippedMl = 0;
-    if (crossed > 0) {
-        const double before = levelSetVolume(*posedOrgan);
-        posedOrgan = posedOrgan->deepCopy();
-        openvdb::tools::csgIntersection(
-            *posedOrgan, *onTransform(posedEnvelope, posedOrgan->transform())->deepCopy());
-        clippedMl = (before - levelSetVolume(*posedOrgan)) / 1000.0;
-    }
-    const std::int64_t outside = voxelsOutside(*posedOrgan, *posedEnvelope);
     const double vRest = enclosedVolume(mesh), vPosed = enclosedVolume(moved);
-    posedGrids[id] = posedOrgan;
     res.posedOrgans[id] = std::move(moved);
     return {.tissueId = id,
             .name = organ->getName(),
@@ -649,9 +670,25 @@ PosedOrganReport RepositionRun::poseOrgan(int id, const openvdb::FloatGrid::Ptr&
             .dominantShare = share,
             .volumeRestMl = vRest / 1000.0,
             .volumePosedMl = vPosed / 1000.0,
-            .voxelsCrossingEnvelope = crossed,
-            .mlClippedToEnvelope = clippedMl,
-            .voxelsOutsideEnvelope = outside};
+            .levelSetVolumeRestMl = levelSetVolume(*organ) / 1000.0};
+}
+
+void RepositionRun::clipOrgan(PosedOrganReport& o) {
+    openvdb::FloatGrid::Ptr& posedOrgan = posedGrids.at(o.tissueId);
+    // Where the segmented envelope is fused (a chin on the chest, a thigh on the belly) the
+    // skin folds under a flexion while a rigid organ keeps its shape, and can cross it: the
+    // organ is clipped to the posed envelope, and the clipped volume reported. The resolved
+    // self-contact (self_contact.h) holds the organs inside the envelope: nothing to clip.
+    o.voxelsCrossingEnvelope = voxelsOutside(*posedOrgan, *posedEnvelope);
+    if (o.voxelsCrossingEnvelope > 0) {
+        const double before = levelSetVolume(*posedOrgan);
+        posedOrgan = posedOrgan->deepCopy();
+        openvdb::tools::csgIntersection(
+            *posedOrgan, *onTransform(posedEnvelope, posedOrgan->transform())->deepCopy());
+        o.mlClippedToEnvelope = (before - levelSetVolume(*posedOrgan)) / 1000.0;
+    }
+    o.voxelsOutsideEnvelope = voxelsOutside(*posedOrgan, *posedEnvelope);
+    o.levelSetVolumePosedMl = levelSetVolume(*posedOrgan) / 1000.0;
 }
 
 void RepositionRun::rebuildUfu() {
@@ -794,6 +831,32 @@ nlohmann::json cordJson(const CordReport& c) {
             {"volume_after_ml", c.volumeAfterMl}};
 }
 
+nlohmann::json selfContactJson(const SelfContactReport& c) {
+    if (!c.resolved) return {{"resolved", false}};
+    return {{"resolved", true},
+            {"volume_rest_ml", c.volumeRestMl},
+            {"volume_skinned_ml", c.volumeSkinnedMl},
+            {"volume_change_skinned_percent", c.volumeChangeSkinnedPercent},
+            {"volume_ml", c.volumeMl},
+            {"volume_change_percent", c.volumeChangePercent},
+            {"mesh_volume_change_percent", c.meshVolumeChangePercent},
+            {"contact_area_resolved_mm2", c.contactAreaResolvedMm2},
+            {"offset_mm", c.offsetMm},
+            {"max_offset_mm", c.maxOffsetMm},
+            {"uniform_offset_mm", c.uniformOffsetMm},
+            {"organs_added_ml", c.organsAddedMl},
+            {"specks_removed", c.specksRemoved},
+            {"vertices", c.vertices},
+            {"faces", c.faces},
+            {"closed", c.closed},
+            {"components", c.components},
+            {"self_intersecting_pairs", c.selfIntersectingPairs},
+            {"union_seconds", c.unionSeconds},
+            {"mesh_seconds", c.meshSeconds},
+            {"check_seconds", c.checkSeconds},
+            {"seconds", c.seconds}};
+}
+
 nlohmann::json envelopeJson(const PosedEnvelopeReport& e) {
     return {{"vertices", e.vertices},
             {"faces", e.faces},
@@ -808,7 +871,8 @@ nlohmann::json envelopeJson(const PosedEnvelopeReport& e) {
             {"skinning", skinningMethodName(e.skinning)},
             {"level_set_volume_rest_ml", e.levelSetVolumeRestMl},
             {"level_set_volume_posed_ml", e.levelSetVolumePosedMl},
-            {"level_set_volume_change_percent", e.levelSetVolumeChangePercent}};
+            {"level_set_volume_change_percent", e.levelSetVolumeChangePercent},
+            {"self_contact", selfContactJson(e.selfContact)}};
 }
 
 nlohmann::json weightsJson(const WeightsReport& w) {
@@ -839,6 +903,7 @@ nlohmann::json timingJson(const RepositionTiming& t) {
             {"skin_fit_seconds", t.skinFit},
             {"checks_seconds", t.checks},
             {"organs_seconds", t.organs},
+            {"self_contact_seconds", t.selfContact},
             {"ufu_seconds", t.ufu},
             {"total_seconds", t.total}};
 }
@@ -873,7 +938,9 @@ nlohmann::json toJson(const RepositionReport& r) {
                           {"volume_posed_ml", o.volumePosedMl},
                           {"voxels_crossing_envelope", o.voxelsCrossingEnvelope},
                           {"ml_clipped_to_envelope", o.mlClippedToEnvelope},
-                          {"voxels_outside_envelope", o.voxelsOutsideEnvelope}});
+                          {"voxels_outside_envelope", o.voxelsOutsideEnvelope},
+                          {"level_set_volume_rest_ml", o.levelSetVolumeRestMl},
+                          {"level_set_volume_posed_ml", o.levelSetVolumePosedMl}});
     const CavityReport& c = r.cavity;
     const openvdb::Vec3d& at = c.leastClearanceAt;
     return {{"bones", bones},

@@ -35,6 +35,7 @@
 #include "libfemo/fetus/armature.h"
 #include "libfemo/fetus/bone_heat.h"
 #include "libfemo/fetus/pose.h"
+#include "libfemo/fetus/self_contact.h"
 #include "libfemo/fetus/skinning.h"
 #include "libfemo/io/landmarks.h"
 
@@ -61,6 +62,10 @@ struct RepositionOptions {
     int fitIterations = 40;             ///< Gauss-Newton steps of the rigid correction [40]
     double spanShare = 0.1;  ///< a bone nearest this share of an organ's vertices is spanned [0.1]
     int cordSegments = 48;   ///< polyline segments of the re-routed cord [48]
+    /// Resolve the skinned envelope's self-contact on a level set, its volume restored and the
+    /// organs held inside (self_contact.h) [true]
+    bool resolveSelfContact = true;
+    SelfContactOptions selfContact;  ///< its options
 };
 
 /// A bone of the armature and its skin weights (RepositionReport::bones).
@@ -93,7 +98,9 @@ struct CavityReport {
     Eigen::Vector3d uterusAxis = Eigen::Vector3d::Zero();  ///< uterusAxis(), unit
 };
 
-/// The checks of the posed envelope (RepositionReport::envelope).
+/// The checks of the posed envelope (RepositionReport::envelope): vertices to skinning are of
+/// the skinned mesh (before its self-contact is resolved), the level-set volumes of the envelope
+/// the model holds, selfContact of the resolved envelope (its mesh is fetal_body.ply).
 struct PosedEnvelopeReport {
     std::size_t vertices = 0;
     std::size_t faces = 0;
@@ -107,6 +114,7 @@ struct PosedEnvelopeReport {
     double levelSetVolumeRestMl = 0.0;         ///< of the level set (a self-overlap once), ml
     double levelSetVolumePosedMl = 0.0;        ///< ml
     double levelSetVolumeChangePercent = 0.0;  ///< %
+    SelfContactReport selfContact;             ///< the resolution (resolveSelfContact())
 };
 
 /// One posed organ (RepositionReport::organs).
@@ -121,6 +129,8 @@ struct PosedOrganReport {
     std::int64_t voxelsCrossingEnvelope = 0;  ///< before the clipping
     double mlClippedToEnvelope = 0.0;         ///< ml
     std::int64_t voxelsOutsideEnvelope = 0;   ///< after the clipping
+    double levelSetVolumeRestMl = 0.0;        ///< of the organ's level set as segmented, ml
+    double levelSetVolumePosedMl = 0.0;       ///< of its posed level set after the clipping, ml
 };
 
 /// The umbilical cord (RepositionReport::cord).
@@ -147,6 +157,7 @@ struct RepositionTiming {
     double skinFit = 0.0;
     double checks = 0.0;  ///< the envelope checks
     double organs = 0.0;
+    double selfContact = 0.0;  ///< resolveSelfContact() (not in organs)
     double ufu = 0.0;  ///< the cord and the fluid
     double total = 0.0;
 };

@@ -155,7 +155,8 @@ class PoseStep final : public Step {
         return {report,
                 formatted("femo pose: volume %+.2f %%, least clearance %.2f mm, %zu clamped "
                           "joints, %.1f s -> %s",
-                          r.report.envelope.volumeChangePercent, r.report.cavity.leastClearanceMm,
+                          r.report.envelope.levelSetVolumeChangePercent,
+                          r.report.cavity.leastClearanceMm,
                           r.report.jointLimitsClamped.size(), secondsTotal, out_.c_str())};
     }
 
