@@ -564,7 +564,9 @@ TEST(Reposition, BreechTurnsTheFetusKeepsItsVolumeAndTheUfuConsistent) {
 
 // The posed envelope's self-intersections are counted over every pair that can cross anew: a
 // limb that turns rigidly into the trunk included, not only the skinned blends at the joints.
-TEST(Reposition, SelfIntersectionsCountEveryPairThatMovedApart) {
+// Then they are resolved (self_contact.h): the stick fetus is fused (its limbs and trunk one
+// union of capsules), as a real segmentation is.
+TEST(Reposition, SelfIntersectionsCountEveryPairThatMovedApartAndAreResolved) {
     const openvdb::GridPtrVec ufu = stickUfu(stickLandmarks());
     ASSERT_EQ(
         findSelfIntersections(meshFromLevelSet(*openvdb::gridPtrCast<openvdb::FloatGrid>(ufu[4])))
@@ -578,10 +580,42 @@ TEST(Reposition, SelfIntersectionsCountEveryPairThatMovedApart) {
     req.spec.pose.eulerDeg[boneIndex("thigh_l")] = Eigen::Vector3d(120, 0, 0);
     RepositionOptions o;
     o.allowOutside = true;
-    const RepositionResult r = repositionFetus(ufu, stickLandmarks(), req, o);
-    const SelfIntersectionReport whole = findSelfIntersections(r.posedEnvelope);
+    o.resolveSelfContact = false;
+    const RepositionResult skinned = repositionFetus(ufu, stickLandmarks(), req, o);
+    const SelfIntersectionReport whole = findSelfIntersections(skinned.posedEnvelope);
     EXPECT_GT(whole.pairs, 0u);
-    EXPECT_EQ(r.report.envelope.selfIntersections.pairs, whole.pairs);
+    EXPECT_EQ(skinned.report.envelope.selfIntersections.pairs, whole.pairs);
+    EXPECT_FALSE(skinned.report.envelope.selfContact.resolved);
+
+    o.resolveSelfContact = true;
+    const RepositionResult r = repositionFetus(ufu, stickLandmarks(), req, o);
+    const PosedEnvelopeReport& e = r.report.envelope;
+    EXPECT_EQ(e.selfIntersections.pairs, whole.pairs);  // of the skinned mesh, as before
+    const SelfContactReport& c = e.selfContact;
+    ASSERT_TRUE(c.resolved);
+    EXPECT_EQ(findSelfIntersections(r.posedEnvelope, nullptr, 0).pairs, 0u);
+    EXPECT_EQ(c.selfIntersectingPairs, 0u);
+    const MeshReport m = analyzeMesh(r.posedEnvelope);
+    EXPECT_TRUE(m.closed);
+    EXPECT_EQ(m.components, 1);
+    EXPECT_GT(c.contactAreaResolvedMm2, 100.0);  // the arm on the chest, the thigh on the belly
+    EXPECT_LT(std::abs(c.volumeChangePercent), 1.0);
+    EXPECT_LT(std::abs(e.levelSetVolumeChangePercent), 1.0);
+    EXPECT_NEAR(e.levelSetVolumeChangePercent, c.volumeChangePercent, 1e-9);
+    // The model's fetal body is that level set.
+    for (const auto& g : r.grids) {
+        if (tissueIdOf(*g) != 20) continue;
+        EXPECT_NEAR(levelSetVolume(*openvdb::gridPtrCast<openvdb::FloatGrid>(g)),
+                    c.volumeMl * 1000.0, 1e-6 * c.volumeMl * 1000.0);
+    }
+    ASSERT_EQ(r.report.organs.size(), 2u);
+    for (const auto& organ : r.report.organs) {
+        EXPECT_EQ(organ.voxelsOutsideEnvelope, 0) << organ.name;
+        EXPECT_EQ(organ.mlClippedToEnvelope, 0.0) << organ.name;
+        EXPECT_NEAR(organ.levelSetVolumePosedMl, organ.levelSetVolumeRestMl,
+                    0.01 * organ.levelSetVolumeRestMl)
+            << organ.name;
+    }
 }
 
 TEST(PoseCli, WritesTheModelAndRefusesBadInput) {

@@ -582,7 +582,10 @@ void RepositionRun::checkEnvelope() {
 void RepositionRun::poseOrgans() {
     const auto t0 = Clock::now();
     unchanged = pose.isIdentity();
-    const bool resolve = !unchanged && options.resolveSelfContact;
+    // A pose of the root alone moves the skin rigidly: nothing runs into itself.
+    bool rigid = true;
+    for (int j = 1; j < kBoneCount; ++j) rigid = rigid && (G[j].matrix() - G[0].matrix()).norm() < 1e-9;
+    const bool resolve = !unchanged && !rigid && options.resolveSelfContact;
     if (unchanged)
         posedEnvelope = envelope;
     else if (!resolve)

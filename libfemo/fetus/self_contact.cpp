@@ -15,9 +15,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <cstdio>
-#include <ctime>
-#include <cstdlib>
 #include <set>
 
 #include "libfemo/core/error.h"
@@ -124,8 +121,7 @@ std::size_t removeSpecks(TriangleMesh& mesh, openvdb::FloatGrid& phi, double min
     for (std::size_t v = 0; v < nv; ++v) {
         if (!speck[find(std::uint32_t(v))]) continue;
         const openvdb::Coord c = openvdb::Coord::floor(phi.worldToIndex(Vec3d(mesh.points[v])));
-        for (int k = 0; k < 8; ++k)
-            seeds.push_back(c.offsetBy(k & 1, (k >> 1) & 1, (k >> 2) & 1));
+        for (int k = 0; k < 8; ++k) seeds.push_back(c.offsetBy(k & 1, (k >> 1) & 1, (k >> 2) & 1));
     }
     std::sort(seeds.begin(), seeds.end());
     seeds.erase(std::unique(seeds.begin(), seeds.end()), seeds.end());
@@ -208,19 +204,6 @@ SelfContactResult resolveSelfContact(const TriangleMesh& posed, const TriangleMe
     SelfContactResult out;
     SelfContactReport& rep = out.report;
     const double voxel = xform.voxelSize()[0];
-    const bool verbose = std::getenv("FEMO_SC_TIMES") != nullptr;
-    auto lap = Clock::now();
-    std::clock_t cpu = std::clock();
-    const auto tick = [&](const char* what) {
-        if (!verbose) return;
-        const auto now = Clock::now();
-        const std::clock_t c = std::clock();
-        std::fprintf(stderr, "self-contact %s %.3f s wall %.3f s cpu\n", what,
-                     std::chrono::duration<double>(now - lap).count(),
-                     double(c - cpu) / CLOCKS_PER_SEC);
-        lap = now;
-        cpu = c;
-    };
     rep.volumeRestMl = restVolumeMm3 / 1000.0;
 
     // 1. The weight of each vertex by its departure from its dominant bone's rigid motion, and
@@ -229,7 +212,8 @@ SelfContactResult resolveSelfContact(const TriangleMesh& posed, const TriangleMe
     std::vector<double> areas;
     vertexNormals(posed, normals, areas);
     std::vector<double> w(posed.points.size());
-    const double s2 = options.distortionScaleMm * options.distortionScaleMm, f = options.weightFloor;
+    const double s2 = options.distortionScaleMm * options.distortionScaleMm,
+                 f = options.weightFloor;
     tbb::parallel_for(std::size_t(0), posed.points.size(), [&](std::size_t v) {
         const Eigen::Vector3d x(rest.points[v][0], rest.points[v][1], rest.points[v][2]);
         const Eigen::Vector3d rigid = G[weights.dominant(v)] * x;
@@ -260,31 +244,33 @@ SelfContactResult resolveSelfContact(const TriangleMesh& posed, const TriangleMe
         if (t != tPrev && std::abs(vt - vPrev) > 0) slope = (vt - vPrev) / (t - tPrev);
         checkInterrupt(interrupter);
     }
-    tick("offset");
     rep.offsetMm = t;
     rep.maxOffsetMm = std::abs(t) * wMax;
 
     // 2. The union that the offset skin encloses (sign by the exterior flood fill), the organs in.
-    openvdb::FloatGrid::Ptr phi =
-        openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(xform, moved.points, moved.triangles, 3.f);
+    openvdb::FloatGrid::Ptr phi = openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(
+        xform, moved.points, moved.triangles, 3.f);
     checkInterrupt(interrupter);
-    tick("to volume");
     rep.contactAreaResolvedMm2 = buriedArea(moved, *phi, 0.5 * voxel);
     const double vUnion = levelSetVolume(*phi);
-    for (const auto& g : inside) {
-        if (!g) continue;
-        openvdb::FloatGrid::Ptr organ =
-            g->transform() == xform
-                ? g->deepCopy()
-                : openvdb::tools::levelSetRebuild(*g, 0.f, 3.f, 3.f, &xform);
-        openvdb::tools::csgUnion(*phi, *organ);
-    }
-    const double vWithOrgans = levelSetVolume(*phi);
-    tick("organs");
+    std::vector<openvdb::FloatGrid::Ptr> organs;
+    for (const auto& g : inside)
+        if (g)
+            organs.push_back(g->transform() == xform
+                                 ? g->deepCopy()
+                                 : openvdb::tools::levelSetRebuild(*g, 0.f, 3.f, 3.f, &xform));
+    const auto uniteOrgans = [&](openvdb::FloatGrid& into) {
+        for (const auto& organ : organs) openvdb::tools::csgUnion(into, *organ->deepCopy());
+    };
+    openvdb::FloatGrid::Ptr withOrgans = phi->deepCopy();
+    uniteOrgans(*withOrgans);
+    const double vWithOrgans = levelSetVolume(*withOrgans);
+    withOrgans.reset();
     rep.organsAddedMl = (vWithOrgans - vUnion) / 1000.0;
     checkInterrupt(interrupter);
 
-    // 3. The exact volume: a uniform offset delta = (V - V_rest) / A, within a voxel.
+    // 3. The exact volume: a uniform offset delta = (V - V_rest) / A of the skin, within a voxel
+    // (the organs' part barely changes with it); then the organs united with it.
     double area = 0.0;
     for (double a : areas) area += a;
     const double delta = std::clamp((vWithOrgans - restVolumeMm3) / area, -voxel, voxel);
@@ -293,7 +279,9 @@ SelfContactResult resolveSelfContact(const TriangleMesh& posed, const TriangleMe
         const float d = float(delta);
         for (auto it = phi->tree().beginValueOn(); it; ++it) it.setValue(*it + d);
     }
+    uniteOrgans(*phi);
 
+    rep.unionSeconds = std::chrono::duration<double>(Clock::now() - t0).count();
     // 4. Cavities closed: a pocket of the outside enclosed by the posed skin (a hand on the face,
     // a voxel-sized void between two sheets) is inside, as the exterior flood fill has it.
     {
@@ -305,8 +293,6 @@ SelfContactResult resolveSelfContact(const TriangleMesh& posed, const TriangleMe
                 if (*v > 0.f && acc.isValueOn(v.getCoord())) v.setValue(-*v);
         });
     }
-    rep.unionSeconds = std::chrono::duration<double>(Clock::now() - t0).count();
-    tick("enclosed");
     // 5. A signed distance again (Zhao's fast sweeping from the zero crossings, OpenVDB's
     // sdfToSdf): behind a buried sheet the values were the small distances to that sheet.
     out.levelSet = openvdb::tools::sdfToSdf(*phi, 0.f, 1);
@@ -320,24 +306,22 @@ SelfContactResult resolveSelfContact(const TriangleMesh& posed, const TriangleMe
         openvdb::tools::pruneLevelSet(out.levelSet->tree());
         out.levelSet->setGridClass(openvdb::GRID_LEVEL_SET);
     }
-    tick("sweep");
+    // The sweep moves the zero crossing by a fraction of a voxel: the organs again, so that
+    // none of their voxels falls outside.
+    uniteOrgans(*out.levelSet);
     out.mesh = meshFromLevelSet(*out.levelSet);
     checkInterrupt(interrupter);
-    tick("extract");
     rep.specksRemoved = removeSpecks(out.mesh, *out.levelSet, options.speckVolumeMm3, 4096);
-    tick("specks");
     rep.volumeMl = levelSetVolume(*out.levelSet) / 1000.0;
     rep.volumeChangePercent = 100.0 * (rep.volumeMl * 1000.0 - restVolumeMm3) / restVolumeMm3;
     rep.meshSeconds = std::chrono::duration<double>(Clock::now() - t0).count() - rep.unionSeconds;
     const MeshReport m = analyzeMesh(out.mesh);
-    tick("analyze");
     rep.meshVolumeChangePercent = 100.0 * (m.volumeMm3 - restVolumeMm3) / restVolumeMm3;
     rep.vertices = m.vertices;
     rep.faces = m.faces;
     rep.closed = m.closed;
     rep.components = m.components;
     rep.selfIntersectingPairs = findSelfIntersections(out.mesh, nullptr, 1000).pairs;
-    tick("intersections");
     rep.resolved = true;
     rep.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
     rep.checkSeconds = rep.seconds - rep.unionSeconds - rep.meshSeconds;

@@ -19,16 +19,22 @@
 ///    narrow-band level set by OpenVDB's mesh-to-volume, whose sign comes from a flood fill of
 ///    the exterior (Museth, "VDB", ACM TOG 32(3), 2013; OpenVDB tools/MeshToVolume.h): every
 ///    point enclosed by the skin is inside once, so an overlap counts once and a sheet buried in
-///    the body leaves no surface. The posed organs are united with it (min of the level sets,
-///    the CSG union of Museth et al. 2002), so none leaves the body and none is clipped.
-/// 3. Exact volume. The union's volume (femo's levelSetVolume) differs from the mesh's by the
-///    overlaps counted once and the organs' added parts: a uniform level-set offset
-///    delta = (V - V_rest) / A (Osher & Fedkiw, "Level set methods and dynamic implicit
-///    surfaces", 2003, ch. 6: a constant normal speed moves the zero set by delta) makes it the
-///    rest volume, |delta| bounded by a voxel.
-/// 4. Mesh and level set. The envelope mesh is extracted from that level set (volumeToMesh), and
-///    the level set rebuilt from that mesh (a signed distance again, also behind the buried
-///    sheets, whose small values would otherwise count as partial volume).
+///    the body leaves no surface.
+/// 3. Exact volume. The union with the posed organs (the min of the level sets, the CSG union)
+///    differs from the mesh's volume by the overlaps counted once and the organs' parts that
+///    stick out: a uniform level-set offset delta = (V - V_rest) / A of the skin (Osher & Fedkiw,
+///    "Level set methods and dynamic implicit surfaces", 2003, ch. 6: a constant normal speed
+///    moves the zero set by delta), |delta| bounded by a voxel, makes it the rest volume; then
+///    the organs are united with it, so none leaves the body and none is clipped.
+/// 4. Closing. A pocket of the outside that the posed skin encloses is filled (OpenVDB's
+///    extractEnclosedRegion); the level set is made a signed distance again by fast sweeping
+///    from its zero crossings (Zhao, "A fast sweeping method for Eikonal equations", Math. Comp.
+///    74, 2005; OpenVDB's sdfToSdf): behind a buried sheet its values were the small distances
+///    to that sheet. The organs are united again (the sweep moves the crossing a little).
+/// 5. Mesh. The envelope mesh is extracted from that level set (volumeToMesh); components that
+///    enclose less than a voxel-sized speck (the sign of an offset skin folded inside out) are
+///    removed from it and from the level set. The mesh is closed and free of self-intersections
+///    as an iso-surface of one level set is; the report checks both on every face pair.
 #pragma once
 
 #include <openvdb/openvdb.h>
@@ -64,9 +70,9 @@ struct SelfContactOptions {
 
 /// What resolveSelfContact() did (PosedEnvelopeReport::selfContact).
 struct SelfContactReport {
-    bool resolved = false;            ///< ran (false: the identity pose, nothing to resolve)
-    double volumeRestMl = 0.0;        ///< the target: the rest envelope's level-set volume, ml
-    double volumeSkinnedMl = 0.0;     ///< enclosed by the skinned mesh (overlaps twice), ml
+    bool resolved = false;         ///< ran (false: the identity pose, nothing to resolve)
+    double volumeRestMl = 0.0;     ///< the target: the rest envelope's level-set volume, ml
+    double volumeSkinnedMl = 0.0;  ///< enclosed by the skinned mesh (overlaps twice), ml
     double volumeChangeSkinnedPercent = 0.0;  ///< of the skinned mesh against the rest, %
     double volumeMl = 0.0;                    ///< of the resolved level set, ml
     double volumeChangePercent = 0.0;         ///< of the resolved level set against the rest, %
@@ -74,25 +80,25 @@ struct SelfContactReport {
     /// Skin of the skinned mesh buried in the posed body (its faces more than half a voxel inside
     /// the union): the contact resolved, mm^2
     double contactAreaResolvedMm2 = 0.0;
-    double offsetMm = 0.0;        ///< t: the normal offset where the weight is 1, mm
-    double maxOffsetMm = 0.0;     ///< the largest |t w_v|, mm
-    double uniformOffsetMm = 0.0; ///< delta of step 3, mm (positive: inward)
-    double organsAddedMl = 0.0;   ///< volume the organs added to the union (step 2), ml
+    double offsetMm = 0.0;          ///< t: the normal offset where the weight is 1, mm
+    double maxOffsetMm = 0.0;       ///< the largest |t w_v|, mm
+    double uniformOffsetMm = 0.0;   ///< delta of step 3, mm (positive: inward)
+    double organsAddedMl = 0.0;     ///< volume the organs added to the union (step 3), ml
     std::size_t specksRemoved = 0;  ///< components removed (SelfContactOptions::speckVolumeMm3)
-    std::size_t vertices = 0;     ///< of the resolved mesh
+    std::size_t vertices = 0;       ///< of the resolved mesh
     std::size_t faces = 0;
-    bool closed = false;                   ///< the resolved mesh (analyzeMesh)
-    int components = 0;                    ///< its connected components
-    std::size_t selfIntersectingPairs = 0; ///< of the whole resolved mesh (every face pair)
-    double unionSeconds = 0.0;   ///< steps 1-3: the offset, the union, the organs
-    double meshSeconds = 0.0;    ///< step 4: the mesh and the level set rebuilt from it
-    double checkSeconds = 0.0;   ///< the resolved mesh's topology and self-intersections
-    double seconds = 0.0;        ///< wall time
+    bool closed = false;                    ///< the resolved mesh (analyzeMesh)
+    int components = 0;                     ///< its connected components
+    std::size_t selfIntersectingPairs = 0;  ///< of the whole resolved mesh (every face pair)
+    double unionSeconds = 0.0;              ///< steps 1-3: the offset, the union, the organs
+    double meshSeconds = 0.0;               ///< steps 4-5: the closing, the sweep, the mesh
+    double checkSeconds = 0.0;              ///< the resolved mesh's topology and self-intersections
+    double seconds = 0.0;                   ///< wall time
 };
 
 /// The posed envelope after resolveSelfContact().
 struct SelfContactResult {
-    openvdb::FloatGrid::Ptr levelSet;  ///< on the caller's transform, half width 3 voxels
+    openvdb::FloatGrid::Ptr levelSet;  ///< on the caller's transform, the half width 3 voxels
     TriangleMesh mesh;                 ///< extracted from it, outward
     SelfContactReport report;
 };
