@@ -584,7 +584,8 @@ void RepositionRun::poseOrgans() {
     unchanged = pose.isIdentity();
     // A pose of the root alone moves the skin rigidly: nothing runs into itself.
     bool rigid = true;
-    for (int j = 1; j < kBoneCount; ++j) rigid = rigid && (G[j].matrix() - G[0].matrix()).norm() < 1e-9;
+    for (int j = 1; j < kBoneCount; ++j)
+        rigid = rigid && (G[j].matrix() - G[0].matrix()).norm() < 1e-9;
     const bool resolve = !unchanged && !rigid && options.resolveSelfContact;
     if (unchanged)
         posedEnvelope = envelope;

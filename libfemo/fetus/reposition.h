@@ -158,7 +158,7 @@ struct RepositionTiming {
     double checks = 0.0;  ///< the envelope checks
     double organs = 0.0;
     double selfContact = 0.0;  ///< resolveSelfContact() (not in organs)
-    double ufu = 0.0;  ///< the cord and the fluid
+    double ufu = 0.0;          ///< the cord and the fluid
     double total = 0.0;
 };
 

@@ -156,8 +156,8 @@ class PoseStep final : public Step {
                 formatted("femo pose: volume %+.2f %%, least clearance %.2f mm, %zu clamped "
                           "joints, %.1f s -> %s",
                           r.report.envelope.levelSetVolumeChangePercent,
-                          r.report.cavity.leastClearanceMm,
-                          r.report.jointLimitsClamped.size(), secondsTotal, out_.c_str())};
+                          r.report.cavity.leastClearanceMm, r.report.jointLimitsClamped.size(),
+                          secondsTotal, out_.c_str())};
     }
 
   private:
