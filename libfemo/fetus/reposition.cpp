@@ -665,6 +665,22 @@ PosedOrganReport RepositionRun::poseOrgan(int id, const openvdb::FloatGrid::Ptr&
     }
     posedGrids[id] =
         unchanged ? organ : stampedLike(levelSetFromMesh(moved, organ->transform(), 3.f), *organ);
+    if (!unchanged && options.resolveSelfContact) {
+        // The organ's level-set volume back to its segmented one (a skinned spine loses 1 %, a
+        // thin organ's round trip through a mesh up to 0.9 %): a uniform offset
+        // delta = (V - V_rest) / A within a voxel (self_contact.h, step 3).
+        double area = 0.0;
+        for (const auto& t : moved.triangles)
+            area += 0.5 * double((moved.points[t[1]] - moved.points[t[0]])
+                                     .cross(moved.points[t[2]] - moved.points[t[0]])
+                                     .length());
+        const double h = organ->voxelSize()[0];
+        const double delta = std::clamp(
+            (levelSetVolume(*posedGrids[id]) - levelSetVolume(*organ)) / std::max(area, 1e-9), -h,
+            h);
+        const float d = float(delta);
+        for (auto it = posedGrids[id]->tree().beginValueOn(); it; ++it) it.setValue(*it + d);
+    }
     const double vRest = enclosedVolume(mesh), vPosed = enclosedVolume(moved);
     res.posedOrgans[id] = std::move(moved);
     return {.tissueId = id,
