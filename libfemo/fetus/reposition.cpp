@@ -371,11 +371,13 @@ struct RepositionRun {
     void buildCavity();
     /// 3. The pose: bones (limits), presentation, the user's root motion, IK.
     void choosePose();
-    /// 4. Skin the envelope; fit it into the cavity (the correction becomes part of the root);
-    /// where it still does not fit, the uterus yields.
+    /// 4. Skin the envelope; fit it into the cavity (the correction becomes part of the root).
     void skinAndFit();
-    /// 4, the yielding uterus: the wall, the placenta and the cavity deformed around the posed
-    /// fetus (uterus_yield.h).
+    /// 7. The posed fetus in the cavity: its clearance, where it does not fit the yielding
+    /// uterus (uterus_yield.h), and the refusal of a fetus that still does not fit.
+    void settleInCavity();
+    /// The yielding uterus: the wall, the placenta and the cavity deformed around the posed
+    /// fetus.
     void yieldToFetus();
     /// The posed envelope's level set at the UFU's voxels, and its wide-band copy.
     void posedLevelSets();
@@ -423,6 +425,7 @@ struct RepositionRun {
     openvdb::FloatGrid::Ptr posedEnvelope, fetusWide;
     openvdb::FloatGrid::Ptr placenta;  ///< as segmented, or yielded
     double segmentedCavityMl = 0.0;    ///< the cavity's volume as segmented
+    bool mayYieldToFetus = false;      ///< not a rigid uterus, not the identity pose
     std::map<int, openvdb::FloatGrid::Ptr> posedGrids;
 };
 
@@ -521,11 +524,6 @@ void RepositionRun::skinAndFit() {
         finalClearance = leastClearance(posed.points, *cavity, &where);
     }
     timing.skinFit = secondsSince(t0);
-    if (mayYield && finalClearance < wanted - 0.5 * voxel) {
-        yieldToFetus();
-        finalClearance = leastClearance(posed.points, *cavity, &where);
-    }
-    const bool fits = finalClearance >= wanted - 0.5 * voxel;
     const Eigen::Vector3d centroidBefore = armatureCentroid(arm, &G);  // G includes the fit
     const Eigen::Vector3d fitShift = centroidBefore - fit.inverse() * centroidBefore;
     rep.cavity = {.clearanceWantedMm = options.clearanceMm,
@@ -533,24 +531,39 @@ void RepositionRun::skinAndFit() {
                   .clearanceRequiredMm = wanted,
                   .leastClearanceMm = finalClearance,
                   .leastClearanceAt = where,
-                  .fits = fits,
+                  .fits = finalClearance >= wanted - 0.5 * voxel,
                   .fitRotationDeg = Eigen::AngleAxisd(fit.linear()).angle() * 180.0 / M_PI,
                   .fitCentroidShiftMm = fitShift.norm(),
                   .uterusAxis = uAxis};
-    if (!fits && !options.allowOutside) {
+    mayYieldToFetus = mayYield;
+    res.pose = pose;
+    res.bones = G;
+}
+
+void RepositionRun::settleInCavity() {
+    // The posed fetus as the model holds it (its skin's self-contact resolved): where it does not
+    // keep the clearance, the uterus yields to it.
+    const double wanted = rep.cavity.clearanceRequiredMm;
+    openvdb::Vec3d where;
+    double c = leastClearance(posed.points, *cavity, &where);
+    if (mayYieldToFetus && c < wanted - 0.5 * voxel) {
+        yieldToFetus();
+        c = leastClearance(posed.points, *cavity, &where);
+    }
+    rep.cavity.leastClearanceMm = c;
+    rep.cavity.leastClearanceAt = where;
+    rep.cavity.fits = c >= wanted - 0.5 * voxel;
+    if (!rep.cavity.fits && !options.allowOutside) {
         const std::string why = rep.uterus.deformed
-                                    ? " after the uterus yielded (" +
-                                          std::string("its least clearance ") +
+                                    ? " after the uterus yielded (its least clearance " +
                                           formatNumber(rep.uterus.leastClearanceMm) + " mm)"
                                     : "";
         throw InvalidInput(Subject::object(request.spec.name.empty() ? "pose" : request.spec.name),
                            "the posed fetus does not fit in the amniotic cavity (least "
                            "clearance " +
-                               formatNumber(finalClearance) + " mm, needs " + formatNumber(wanted) +
-                               " mm)" + why + "; --allow-outside keeps it");
+                               formatNumber(c) + " mm, needs " + formatNumber(wanted) + " mm)" +
+                               why + "; --allow-outside keeps it");
     }
-    res.pose = pose;
-    res.bones = G;
 }
 
 void RepositionRun::posedLevelSets() {
@@ -673,18 +686,6 @@ void RepositionRun::resolveContact() {
     fetusWide = nullptr;  // the cord's path is routed around the resolved fetus
     posed = std::move(sc.mesh);
     rep.envelope.selfContact = sc.report;
-    // The resolved skin moved (the volume offset): the cavity's least clearance is its own.
-    openvdb::Vec3d where;
-    rep.cavity.leastClearanceMm = leastClearance(posed.points, *cavity, &where);
-    rep.cavity.leastClearanceAt = where;
-    rep.cavity.fits = rep.cavity.leastClearanceMm >= rep.cavity.clearanceRequiredMm - 0.5 * voxel;
-    if (!rep.cavity.fits && !options.allowOutside)
-        throw InvalidInput(Subject::object(request.spec.name.empty() ? "pose" : request.spec.name),
-                           "the posed fetus does not fit in the amniotic cavity once its skin's "
-                           "self-contact is resolved (least clearance " +
-                               formatNumber(rep.cavity.leastClearanceMm) + " mm, needs " +
-                               formatNumber(rep.cavity.clearanceRequiredMm) +
-                               " mm); --allow-outside keeps it");
     timing.selfContact = secondsSince(t0);
 }
 
@@ -880,6 +881,8 @@ RepositionResult repositionFetus(const openvdb::GridPtrVec& ufu, const io::Landm
     run.checkEnvelope();
     checkInterrupt(interrupter);
     run.poseOrgans();
+    checkInterrupt(interrupter);
+    run.settleInCavity();
     run.rebuildUfu();
     run.assemble();
     run.timing.total = secondsSince(tStart);
