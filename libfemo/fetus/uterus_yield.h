@@ -30,9 +30,8 @@
 #include <openvdb/openvdb.h>
 #include <openvdb/util/NullInterrupter.h>
 
-#include <Eigen/Geometry>
+#include <cstddef>
 #include <nlohmann/json.hpp>
-#include <string>
 
 namespace femo::fetus {
 
@@ -44,8 +43,8 @@ struct UterusYieldOptions {
     /// Aimed beyond the clearance, mm [0.6]: the new cavity is resampled from the working voxels
     /// onto the UFU's, and femo pose checks the clearance there
     double safetyMm = 0.6;
-    /// Radius k of the smooth minimum that rounds the bulge's seam, mm [6]: about a wall's
-    /// thickness (7 mm at 30 WG)
+    /// Radius k of the smooth minimum that rounds the bulge's seam, mm [3]: a smaller one leaves
+    /// a crease, a larger one (a wall's 7 mm) lifts the wall wherever the fetus comes near it
     double blendMm = 3.0;
     double workVoxelMm = 1.0;    ///< voxel of the working level sets, mm [1]
     double volumeVoxelMm = 2.0;  ///< lattice of the volumes that fix a, mm [2]
