@@ -24,6 +24,7 @@
 #include "libfemo/core/text.h"
 #include "libfemo/shape/implicit.h"
 #include "libfemo/shape/level_set.h"
+#include "libfemo/sim/contact.h"
 
 namespace femo::fetus {
 
@@ -149,14 +150,6 @@ double rayExit(const Field& field, const Vec3d& x, const Vec3d& dir, double step
     return 0.0;
 }
 
-/// The smoothed Heaviside H_eps(s) = 1/2 + s/(2 eps) + sin(pi s/eps)/(2 pi) (Osher & Fedkiw,
-/// "Level Set Methods and Dynamic Implicit Surfaces", 2003, eq. 1.22; as sim/contact.h).
-double heaviside(double s, double eps) {
-    if (s <= -eps) return 0.0;
-    if (s >= eps) return 1.0;
-    return 0.5 + s / (2.0 * eps) + std::sin(M_PI * s / eps) / (2.0 * M_PI);
-}
-
 void validate(const UterusYieldInputs& in, const UterusYieldOptions& o) {
     if (!in.wall || !in.cavity || !in.fetusWide)
         throw InvalidInput(Subject::object("uterus"),
@@ -196,6 +189,14 @@ struct YieldRun {
         // Beyond the fetus's band its distance is unknown, and far enough not to matter.
         if (fetusPhi >= fetusBand) return cavityPhi + drawIn;
         return shape::smoothMin(cavityPhi + drawIn, fetusPhi - clearance, o.blendMm);
+    }
+    /// How far the cavity's surface moves at @a p, along its normal (followCavity).
+    Vec3d surfaceShift(const Field& far, const Field& fetus, const Vec3d& p) const {
+        const double pc = far.value(p);
+        Vec3d n = far.gradient(p);
+        const double l = n.length();
+        if (l > 0.0) n /= l;
+        return (pc - targetPhi(pc, fetus.value(p))) * n;
     }
     /// The level set of phi_T - @a offsetMm on the UFU's voxels.
     openvdb::FloatGrid::Ptr targetLevelSet(double offsetMm) const;
@@ -266,7 +267,8 @@ void YieldRun::drawInForVolume() {
     const auto volume = [&](bool withFetus) {
         double v = 0.0;
         for (const Sample& q : samples)
-            v += heaviside(withFetus ? -targetPhi(q.cavity, q.fetus) : -(q.cavity + drawIn), h);
+            v += sim::smoothedHeaviside(
+                withFetus ? -targetPhi(q.cavity, q.fetus) : -(q.cavity + drawIn), h);
         return v * h * h * h;
     };
     drawIn = 0.0;
@@ -315,13 +317,6 @@ openvdb::FloatGrid::Ptr YieldRun::followCavity(const openvdb::FloatGrid& tissue)
     // x - delta(x) n(x) of the tissue as it was, n = grad phi_cav (a pullback along the
     // cavity's normal field). The band is found by moving the tissue's surface forward.
     const openvdb::FloatGrid::Ptr source = shape::resampledLevelSet(tissue, o.workVoxelMm);
-    const auto shift = [this](const Field& far, const Field& fetus, const Vec3d& p) {
-        const double pc = far.value(p);
-        Vec3d n = far.gradient(p);
-        const double l = n.length();
-        if (l > 0.0) n /= l;
-        return (pc - targetPhi(pc, fetus.value(p))) * n;
-    };
     std::vector<Vec3d> surface;
     for (auto it = source->cbeginValueOn(); it; ++it)
         if (it.isVoxelValue() && std::abs(*it) <= o.workVoxelMm)
@@ -330,8 +325,8 @@ openvdb::FloatGrid::Ptr YieldRun::followCavity(const openvdb::FloatGrid& tissue)
         const Field far(*cavityFar), fetus(*in.fetusWide);
         for (std::size_t i = r.begin(); i != r.end(); ++i) {
             const Vec3d x = surface[i];
-            Vec3d y = x + shift(far, fetus, x);
-            y = x + shift(far, fetus, y);  // delta where the point lands, once more
+            Vec3d y = x + surfaceShift(far, fetus, x);
+            y = x + surfaceShift(far, fetus, y);  // delta where the point lands, once more
             surface[i] = y;
         }
     });
@@ -340,13 +335,15 @@ openvdb::FloatGrid::Ptr YieldRun::followCavity(const openvdb::FloatGrid& tissue)
         // Fields are built in place: a sampler holds its accessor's address.
         struct Pullback {
             Field far, fetus, old;
-            const decltype(shift)& move;
+            const YieldRun& run;
             Pullback(const openvdb::FloatGrid& a, const openvdb::FloatGrid& b,
-                     const openvdb::FloatGrid& c, const decltype(shift)& m)
-                : far(a), fetus(b), old(c), move(m) {}
-            double operator()(const Vec3d& p) const { return old.value(p - move(far, fetus, p)); }
+                     const openvdb::FloatGrid& c, const YieldRun& r)
+                : far(a), fetus(b), old(c), run(r) {}
+            double operator()(const Vec3d& p) const {
+                return old.value(p - run.surfaceShift(far, fetus, p));
+            }
         };
-        auto f = std::make_shared<Pullback>(*cavityFar, *in.fetusWide, *source, shift);
+        auto f = std::make_shared<Pullback>(*cavityFar, *in.fetusWide, *source, *this);
         return [f](const Vec3d& p) { return (*f)(p); };
     });
 }
@@ -468,10 +465,7 @@ void YieldRun::measureAttachment() {
         const Vec3d p(basal.points[i]);
         if (cavityBefore.value(p) <= 2.0 * v) continue;
         ++count;
-        const double pc = far.value(p);
-        Vec3d n = far.gradient(p);
-        if (n.length() > 0.0) n.normalize();
-        const Vec3d q = p + (pc - targetPhi(pc, fetus.value(p))) * n;
+        const Vec3d q = p + surfaceShift(far, fetus, p);
         attached +=
             placentaAfter.value(q) <= v && uterusAfter.value(q) <= v && cavityAfter.value(q) > 0.0;
     }
