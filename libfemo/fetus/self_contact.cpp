@@ -63,7 +63,8 @@ TriangleMesh offsetMesh(const TriangleMesh& base, const std::vector<Vec3d>& dir,
 
 /// The area of the faces of @a mesh whose centroid lies deeper than @a depth inside @a phi.
 double buriedArea(const TriangleMesh& mesh, const openvdb::FloatGrid& phi, double depth) {
-    return tbb::parallel_reduce(
+    // Deterministic: the sum's grouping must not depend on the thread count (the report's bytes).
+    return tbb::parallel_deterministic_reduce(
         tbb::blocked_range<std::size_t>(0, mesh.triangles.size(), 8192), 0.0,
         [&](const tbb::blocked_range<std::size_t>& r, double sum) {
             const auto acc = phi.getConstAccessor();
