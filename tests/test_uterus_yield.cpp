@@ -91,14 +91,32 @@ TEST(UterusYield, TheCavityTakesTheFetusInAndDrawsInByTheVolumeItAdds) {
     EXPECT_NEAR(y.report.cavityVolumeChangePercent, 0.0, 1.0);
     EXPECT_NEAR(y.report.wallThicknessRestMm, 7.0, 0.3);
     EXPECT_LE(y.report.wallThicknessChangeMedianPercent, 10.0);
-    // Where the fetus lifts it, the wall is at least 0.9 of its thickness beyond the fetus:
-    // the uterus's outer surface at +x is past 45 + c + 0.9 * 7 mm.
-    EXPECT_LT(valueAt(*y.wall, 45.0 + c + 0.9 * 7.0 - 0.5, 0.0, 0.0), 0.0);
+    // Where the fetus lifts it, the wall keeps its thickness beyond the fetus: the uterus's
+    // outer surface at +x is past 45 + c + 7 mm.
+    EXPECT_LT(valueAt(*y.wall, 45.0 + c + 7.0 - 0.5, 0.0, 0.0), 0.0);
     EXPECT_LT(valueAt(*y.cavity, 45.0 + c - 0.3, 0.0, 0.0), 0.0);
     // On the far side the cavity and the uterus drew in by a together: the wall is 7 mm there.
     const double a = y.report.drawInMm;
     EXPECT_NEAR(valueAt(*y.cavity, -(40.0 - a), 0.0, 0.0), 0.0, 0.3);
     EXPECT_NEAR(valueAt(*y.wall, -(47.0 - a), 0.0, 0.0), 0.0, 0.4);
+}
+
+TEST(UterusYield, AWallOfUnevenThicknessKeepsItsLocalThickness) {
+    // The uterus's outer sphere is off centre by 2 mm: the wall is 5 mm thick at +x, 9 mm at -x
+    // and 7 mm at +-y. The fetus lifts the wall at +y; elsewhere the cavity and the uterus draw
+    // in together, each side keeping its own thickness (not the median's).
+    SphericalUterus u(0.f);
+    u.wall = sphere(47.f, Vec3f(-2.f, 0.f, 0.f), 0.5f, 3.f);
+    u.fetus = sphere(20.f, Vec3f(0.f, 25.f, 0.f), 1.f, 22.f);
+    const auto y = yieldUterus(u.inputs());
+    ASSERT_TRUE(y.report.deformed);
+    const double a = y.report.drawInMm, c = 1.0 + 0.6;
+    EXPECT_NEAR(valueAt(*y.cavity, 40.0 - a, 0.0, 0.0), 0.0, 0.3);
+    EXPECT_NEAR(valueAt(*y.wall, 45.0 - a, 0.0, 0.0), 0.0, 0.3);     // 5 mm at +x
+    EXPECT_NEAR(valueAt(*y.wall, -(49.0 - a), 0.0, 0.0), 0.0, 0.3);  // 9 mm at -x
+    EXPECT_LT(valueAt(*y.wall, 0.0, 45.0 + c + 7.0 - 0.5, 0.0), 0.0);  // 7 mm over the fetus
+    EXPECT_GT(valueAt(*y.wall, 0.0, 45.0 + c + 7.0 + 1.0, 0.0), 0.0);
+    EXPECT_LE(y.report.wallThicknessChangeMedianPercent, 5.0);
 }
 
 TEST(UterusYield, APlacentaAwayFromTheFetusMovesInWithTheCavityAndKeepsItsVolume) {

@@ -20,6 +20,7 @@
 #include "libfemo/core/labels.h"
 #include "libfemo/core/level_set_check.h"
 #include "libfemo/core/mesh.h"
+#include "libfemo/core/point_index.h"
 #include "libfemo/core/progress.h"
 #include "libfemo/core/text.h"
 #include "libfemo/shape/implicit.h"
@@ -150,6 +151,29 @@ double rayExit(const Field& field, const Vec3d& x, const Vec3d& dir, double step
     return 0.0;
 }
 
+/// Whether the segment from @a x along @a dir, @a length long, enters @a field's inside (in
+/// steps of @a step).
+bool segmentEnters(const Field& field, const Vec3d& x, const Vec3d& dir, double length,
+                   double step) {
+    for (double d = step; d < length; d += step)
+        if (field.value(x + d * dir) < 0.0) return true;
+    return false;
+}
+
+/// The points of @a g's surface (its mesh's vertices, spaced about a voxel), to measure the
+/// distance from a point inside to the surface.
+std::vector<Vec3d> surfacePoints(const openvdb::FloatGrid& g) {
+    return toVec3d(meshFromLevelSet(g).points);
+}
+
+/// The distance from @a p to the nearest point of @a index.
+double nearestDistance(const PointIndex& index, const Vec3d& p) {
+    std::vector<std::uint32_t> i;
+    std::vector<double> d2;
+    index.knn(p, 1, i, d2);
+    return d2.empty() ? 0.0 : std::sqrt(d2[0]);
+}
+
 void validate(const UterusYieldInputs& in, const UterusYieldOptions& o) {
     if (!in.wall || !in.cavity || !in.fetusWide)
         throw InvalidInput(Subject::object("uterus"),
@@ -190,16 +214,25 @@ struct YieldRun {
         if (fetusPhi >= fetusBand) return cavityPhi + drawIn;
         return shape::smoothMin(cavityPhi + drawIn, fetusPhi - clearance, o.blendMm);
     }
-    /// How far the cavity's surface moves at @a p, along its normal (followCavity).
-    Vec3d surfaceShift(const Field& far, const Field& fetus, const Vec3d& p) const {
-        const double pc = far.value(p);
+    /// The distance d the cavity's surface moves along the normal line through @a q (a point of
+    /// the segmented cavity's surface, @a n its unit normal there): the outermost root of
+    /// f(s) = phi_T(q + s n), phi_cav = s along the line (a distance's normal line).
+    double lineMotion(const Field& fetus, const Vec3d& q, const Vec3d& n) const;
+    /// The cavity's surface motion and the wall's rest thickness on the normal lines near the
+    /// cavity's surface (per voxel).
+    void normalLines();
+    /// How far the point @a p moves: the tissue on a normal line of the cavity moves with the
+    /// line's surface point, as a layer (followCavity).
+    Vec3d surfaceShift(const Field& far, const Field& motionField, const Vec3d& p) const {
         Vec3d n = far.gradient(p);
         const double l = n.length();
-        if (l > 0.0) n /= l;
-        return (pc - targetPhi(pc, fetus.value(p))) * n;
+        if (!(l > 0.0)) return Vec3d(0.0);
+        n /= l;
+        return motionField.value(p - far.value(p) * n) * n;
     }
-    /// The level set of phi_T - @a offsetMm on the UFU's voxels.
-    openvdb::FloatGrid::Ptr targetLevelSet(double offsetMm) const;
+    /// The level set of phi_T on the UFU's voxels, or with @a wallOffset of phi_T less the
+    /// wall's rest thickness on the normal line (times leastThicknessFraction).
+    openvdb::FloatGrid::Ptr targetLevelSet(bool wallOffset) const;
     /// @a tissue (the wall, the placenta) moved with the cavity's surface.
     openvdb::FloatGrid::Ptr followCavity(const openvdb::FloatGrid& tissue) const;
     /// The wall's rest thickness where it bounds the cavity.
@@ -217,15 +250,23 @@ struct YieldRun {
     double clearance = 0.0;              ///< c of phi_T: the clearance and the safety
     double drawIn = 0.0;                 ///< a of phi_T
     double fetusBand = 0.0;              ///< the fetus's exterior band, mm (a little less)
+    static constexpr double deepOutsideMm = 16.0;  ///< cavityDeep's exterior band
     openvdb::FloatGrid::Ptr cavityDeep;  ///< the cavity, banded as deep as it may draw in
     openvdb::FloatGrid::Ptr cavityFar;   ///< and as far out as the placenta reaches
+    openvdb::FloatGrid::Ptr motion;  ///< d of the normal line through each voxel (not a level set)
+    /// The wall's rest thickness t_0 along the normal line through each voxel (0 where the
+    /// placenta bounds the cavity)
+    openvdb::FloatGrid::Ptr restWall;
     std::vector<Vec3d> thicknessAt, thicknessNormal;  ///< the samples' cavity points, normals
     std::vector<double> thicknessRest;                ///< and t_0 there, mm
 };
 
 void YieldRun::setUp() {
     clearance = o.clearanceMm + o.safetyMm;
-    cavityDeep = shape::widenedLevelSet(*in.cavity, o.workVoxelMm, 6.0, o.maxDrawInMm + 6.0);
+    // Out to a thick wall's outer surface (the wall's offset reads it; the sweeping's first-order
+    // error grows with the distance and the voxel, so the far field's is too coarse there).
+    cavityDeep = shape::widenedLevelSet(*in.cavity, o.workVoxelMm, deepOutsideMm,
+                                        o.maxDrawInMm + 6.0);
     // The cavity's normal field as far out as the placenta's basal plate (a placenta is 20-35 mm
     // thick in the third trimester: Hadlock et al., Radiology 1981); its gradient is smooth, so
     // coarser voxels do.
@@ -290,19 +331,106 @@ void YieldRun::drawInForVolume() {
     rep.drawInMm = drawIn;
 }
 
-openvdb::FloatGrid::Ptr YieldRun::targetLevelSet(double offsetMm) const {
-    // phi_T - offset on the cavity's band (deep inside for the cavity itself, far outside for
-    // the wall's least thickness beyond it) and the fetus's band.
-    const openvdb::FloatGrid& cavityGrid = offsetMm > 0.0 ? *cavityFar : *cavityDeep;
+double YieldRun::lineMotion(const Field& fetus, const Vec3d& q, const Vec3d& n) const {
+    const auto f = [&](double s) { return targetPhi(s, fetus.value(q + s * n)); };
+    const auto bisect = [&](double in, double out) {  // f(in) <= 0 < f(out)
+        for (int k = 0; k < 20 && std::abs(out - in) > 1e-3; ++k) {
+            const double m = 0.5 * (in + out);
+            (f(m) > 0.0 ? out : in) = m;
+        }
+        return 0.5 * (in + out);
+    };
+    const double step = 0.5;
+    if (f(0.0) > 0.0) {
+        // Drawn in: smin <= min, so f(-a) <= 0; the first root inward from the surface.
+        for (double s = -step;; s -= step) {
+            if (s <= -drawIn) return bisect(-drawIn, s + step);
+            if (f(s) <= 0.0) return bisect(s, s + step);
+        }
+    }
+    // Pressed out: the first point beyond the fetus and its clearance.
+    const double limit = rep.reachOutsideMm + clearance + o.blendMm + 2.0 * step;
+    for (double s = step; s <= limit; s += step)
+        if (f(s) > 0.0) return bisect(s - step, s);
+    return limit;
+}
+
+void YieldRun::normalLines() {
+    // On the working voxels within two of the segmented cavity's surface, each voxel holds the
+    // values of the normal line through it, sampled trilinearly at a line's surface point.
+    const double band = 2.0 * o.workVoxelMm;
+    motion = openvdb::FloatGrid::create(0.f);
+    motion->setTransform(cavityDeep->transform().copy());
+    motion->tree().topologyUnion(cavityDeep->tree());
+    openvdb::tree::LeafManager<openvdb::FloatTree> leaves(motion->tree());
+    leaves.foreach ([&](openvdb::FloatTree::LeafNodeType& leaf, std::size_t) {
+        const Field cav(*cavityDeep), fetus(*in.fetusWide);
+        for (auto it = leaf.beginValueOn(); it; ++it) {
+            const Vec3d p = motion->indexToWorld(it.getCoord());
+            const double pc = cav.value(p);
+            Vec3d n = cav.gradient(p);
+            const double l = n.length();
+            if (std::abs(pc) > band || !(l > 0.0)) {
+                leaf.setValueOff(it.pos(), 0.f);
+                continue;
+            }
+            n /= l;
+            it.setValue(float(lineMotion(fetus, p - pc * n, n)));
+        }
+    });
+    // t_0 along the same lines: where the ray leaves the uterus (restThickness's rule).
+    restWall = motion->deepCopy();
+    const double v = in.wall->voxelSize()[0];
+    openvdb::tree::LeafManager<openvdb::FloatTree> restLeaves(restWall->tree());
+    restLeaves.foreach ([&](openvdb::FloatTree::LeafNodeType& leaf, std::size_t) {
+        const Field cav(*cavityDeep), wall(*in.wall);
+        std::optional<Field> placenta;
+        if (in.placenta) placenta.emplace(*in.placenta);
+        for (auto it = leaf.beginValueOn(); it; ++it) {
+            const Vec3d p = restWall->indexToWorld(it.getCoord());
+            Vec3d n = cav.gradient(p);
+            n.normalize();
+            const Vec3d q = p - cav.value(p) * n;
+            const Vec3d start = q + v * n;
+            const bool onWall =
+                wall.value(start) < 0.0 && !(placenta && placenta->value(start) < 0.0);
+            it.setValue(onWall ? float(rayExit(wall, q, n, 0.5 * v, 40.0)) : 0.f);
+        }
+    });
+}
+
+openvdb::FloatGrid::Ptr YieldRun::targetLevelSet(bool wallOffset) const {
+    // phi_T on the cavity's band (deep inside for the cavity itself, far outside for the wall
+    // beyond it) and the fetus's band. Less the wall's thickness t_0 of the normal line, phi_T's
+    // zero set is offset by t_0 (phi_T is the distance to the union of the drawn-in cavity and
+    // the grown fetus, to within the blend's k/4): the wall that far beyond the new cavity,
+    // measured along its new normals, where a layer moved along the old ones would thin on the
+    // bulge's flanks (by the cosine of their slope).
+    const openvdb::FloatGrid& cavityGrid = wallOffset ? *cavityFar : *cavityDeep;
     openvdb::FloatGrid::Ptr g = cavityGrid.deepCopy();
     g->tree().topologyUnion(
         shape::resampledLevelSet(*in.fetusWide, cavityGrid.voxelSize()[0])->tree());
+    const double fraction = wallOffset ? o.leastThicknessFraction : 0.0;
     openvdb::tree::LeafManager<openvdb::FloatTree> leaves(g->tree());
     leaves.foreach ([&](openvdb::FloatTree::LeafNodeType& leaf, std::size_t) {
-        const Field cav(cavityGrid), fetus(*in.fetusWide);
+        const Field cav(cavityGrid), deep(*cavityDeep), fetus(*in.fetusWide), far(*cavityFar),
+            rest(*restWall);
         for (auto it = leaf.beginValueOn(); it; ++it) {
             const Vec3d p = g->indexToWorld(it.getCoord());
-            it.setValue(float(targetPhi(cav.value(p), fetus.value(p)) - offsetMm));
+            double offset = 0.0;
+            if (fraction > 0.0) {
+                // The median where the line has none: over the placenta, and far out on a
+                // bulge, where the far field's normal lines no longer lead back to their
+                // surface point.
+                Vec3d n = far.gradient(p);
+                const double l = n.length();
+                const double t0 = l > 0.0 ? rest.value(p - far.value(p) * (n / l)) : 0.0;
+                offset =
+                    fraction * (t0 < 0.5 * rep.wallThicknessRestMm ? rep.wallThicknessRestMm : t0);
+            }
+            const double pc = cav.value(p);
+            const double pd = std::abs(pc) < deepOutsideMm - 1.0 ? deep.value(p) : pc;
+            it.setValue(float(targetPhi(pd, fetus.value(p)) - offset));
         }
     });
     openvdb::tools::signedFloodFill(g->tree());
@@ -322,36 +450,39 @@ openvdb::FloatGrid::Ptr YieldRun::followCavity(const openvdb::FloatGrid& tissue)
         if (it.isVoxelValue() && std::abs(*it) <= o.workVoxelMm)
             surface.push_back(source->indexToWorld(it.getCoord()));
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, surface.size(), 4096), [&](const auto& r) {
-        const Field far(*cavityFar), fetus(*in.fetusWide);
-        for (std::size_t i = r.begin(); i != r.end(); ++i) {
-            const Vec3d x = surface[i];
-            Vec3d y = x + surfaceShift(far, fetus, x);
-            y = x + surfaceShift(far, fetus, y);  // delta where the point lands, once more
-            surface[i] = y;
-        }
+        const Field far(*cavityFar), shift(*motion);
+        for (std::size_t i = r.begin(); i != r.end(); ++i)
+            surface[i] += surfaceShift(far, shift, surface[i]);
     });
-    const double v = in.cavity->voxelSize()[0];
-    return levelSetOn(surface, in.cavity->transform(), int(std::ceil(3.0 / v)), [&] {
-        // Fields are built in place: a sampler holds its accessor's address.
-        struct Pullback {
-            Field far, fetus, old;
-            const YieldRun& run;
-            Pullback(const openvdb::FloatGrid& a, const openvdb::FloatGrid& b,
-                     const openvdb::FloatGrid& c, const YieldRun& r)
-                : far(a), fetus(b), old(c), run(r) {}
-            double operator()(const Vec3d& p) const {
-                return old.value(p - run.surfaceShift(far, fetus, p));
-            }
-        };
-        auto f = std::make_shared<Pullback>(*cavityFar, *in.fetusWide, *source, *this);
-        return [f](const Vec3d& p) { return (*f)(p); };
-    });
+    // On the working voxels (the source's detail), then onto the UFU's.
+    const openvdb::math::Transform::Ptr work =
+        openvdb::math::Transform::createLinearTransform(o.workVoxelMm);
+    const openvdb::FloatGrid::Ptr moved =
+        levelSetOn(surface, *work, int(std::ceil(3.0 / o.workVoxelMm)), [&] {
+            // Fields are built in place: a sampler holds its accessor's address.
+            struct Pullback {
+                Field far, shift, old;
+                const YieldRun& run;
+                Pullback(const openvdb::FloatGrid& a, const openvdb::FloatGrid& b,
+                         const openvdb::FloatGrid& c, const YieldRun& r)
+                    : far(a), shift(b), old(c), run(r) {}
+                double operator()(const Vec3d& p) const {
+                    return old.value(p - run.surfaceShift(far, shift, p));
+                }
+            };
+            auto f = std::make_shared<Pullback>(*cavityFar, *motion, *source, *this);
+            return [f](const Vec3d& p) { return (*f)(p); };
+        });
+    return onVoxelsOf(*moved, in.cavity->transform());
 }
 
 void YieldRun::restThickness() {
-    // Along the cavity's normal from its surface where the wall (not the placenta) bounds it,
-    // the wall's thickness t_0 is where the ray leaves the uterus.
+    // At points of the cavity's surface where the wall (not the placenta) bounds it, the wall's
+    // thickness t_0 is the distance to the uterus's surface: the local thickness, which a ray
+    // along the normal overstates where the wall is not parallel (beside a bulge, in a crease).
     const TriangleMesh mesh = meshFromLevelSet(*cavityDeep);
+    const std::vector<Vec3d> outer = surfacePoints(*in.wall);
+    const PointIndex outerIndex(outer);
     std::vector<Vec3d> points = toVec3d(mesh.points), normals;
     std::vector<double> areas;
     vertexNormalsAndAreas(mesh, points, normals, areas);
@@ -366,23 +497,24 @@ void YieldRun::restThickness() {
         if (wall.value(start) >= 0.0) continue;  // a seam inside the cavity, or the cervix
         if (placenta && placenta->value(start) < 0.0) continue;
         const double t = rayExit(wall, points[i], nrm, 0.25 * v, 40.0);
-        if (t <= 0.0) continue;
+        // The myometrium's thickness: a ray that runs into the placenta (under its rim) measures
+        // the placenta too, and a sub-voxel change of its start changes it by centimetres.
+        if (t <= 0.0 || (placenta && segmentEnters(*placenta, points[i], nrm, t, 0.5 * v)))
+            continue;
         thicknessAt.push_back(points[i]);
         thicknessNormal.push_back(nrm);
-        thicknessRest.push_back(t);
+        thicknessRest.push_back(nearestDistance(outerIndex, points[i]));
     }
     rep.wallThicknessRestMm = percentile(thicknessRest, 0.5);
 }
 
 void YieldRun::outputs() {
     // The cavity is the target. The uterus and the placenta follow its surface; the uterus
-    // reaches at least the wall's rest thickness (its median, times leastThicknessFraction)
-    // beyond the new cavity.
-    res.cavity = targetLevelSet(0.0);
+    // reaches at least the wall's rest thickness of the normal line beyond the new cavity.
+    res.cavity = targetLevelSet(false);
     checkInterrupt(interrupter, 60);
-    const double t = o.leastThicknessFraction * rep.wallThicknessRestMm;
     res.wall = followCavity(*in.wall);
-    openvdb::tools::csgUnion(*res.wall, *targetLevelSet(t));
+    openvdb::tools::csgUnion(*res.wall, *targetLevelSet(true));
     checkInterrupt(interrupter, 80);
     if (in.placenta) {
         res.placenta = followCavity(*in.placenta);
@@ -424,14 +556,18 @@ void YieldRun::outputs() {
 }
 
 void YieldRun::measureThickness() {
-    // After: from the sample's nearest point on the new cavity, along the new cavity's normal,
-    // to where the ray leaves the new uterus.
-    const Field wall(*res.wall), cav(*res.cavity);
+    // After: from where the sample's normal line meets the new cavity (the line's motion d), the
+    // distance to the new uterus's surface (restThickness).
+    const Field wall(*res.wall), cav(*res.cavity), shift(*motion);
+    const std::vector<Vec3d> outer = surfacePoints(*res.wall);
+    const PointIndex outerIndex(outer);
+    std::optional<Field> placenta;
+    if (res.placenta) placenta.emplace(*res.placenta);
     const double step = 0.25 * in.wall->voxelSize()[0];
     std::vector<double> change;
     for (std::size_t k = 0; k < thicknessAt.size(); ++k) {
-        Vec3d y = thicknessAt[k] - drawIn * thicknessNormal[k];
-        for (int it = 0; it < 4; ++it) {  // onto the new cavity's surface
+        Vec3d y = thicknessAt[k] + shift.value(thicknessAt[k]) * thicknessNormal[k];
+        for (int it = 0; it < 4; ++it) {  // onto the new cavity's surface (the resampling)
             const Vec3d g = cav.gradient(y);
             const double l2 = g.lengthSqr();
             if (l2 <= 0.0) break;
@@ -441,8 +577,8 @@ void YieldRun::measureThickness() {
         if (nrm.length() <= 0.0) continue;
         nrm.normalize();
         const double t = rayExit(wall, y, nrm, step, 60.0);
-        if (t <= 0.0) continue;
-        change.push_back(100.0 * std::abs(t / thicknessRest[k] - 1.0));
+        if (t <= 0.0 || (placenta && segmentEnters(*placenta, y, nrm, t, 2.0 * step))) continue;
+        change.push_back(100.0 * std::abs(nearestDistance(outerIndex, y) / thicknessRest[k] - 1.0));
     }
     rep.thicknessSamples = change.size();
     rep.wallThicknessChangeMedianPercent = percentile(change, 0.5);
@@ -457,7 +593,7 @@ void YieldRun::measureAttachment() {
     // normal field); attached, it is still on the new placenta and in the new wall (inside the
     // uterus and outside the cavity), to within a voxel.
     const TriangleMesh basal = meshFromLevelSet(*in.placenta);
-    const Field cavityBefore(*in.cavity), far(*cavityFar), fetus(*in.fetusWide);
+    const Field cavityBefore(*in.cavity), far(*cavityFar), shift(*motion);
     const Field placentaAfter(*res.placenta), uterusAfter(*res.wall), cavityAfter(*res.cavity);
     const double v = in.wall->voxelSize()[0];
     std::size_t count = 0, attached = 0;
@@ -465,7 +601,7 @@ void YieldRun::measureAttachment() {
         const Vec3d p(basal.points[i]);
         if (cavityBefore.value(p) <= 2.0 * v) continue;
         ++count;
-        const Vec3d q = p + surfaceShift(far, fetus, p);
+        const Vec3d q = p + surfaceShift(far, shift, p);
         attached +=
             placentaAfter.value(q) <= v && uterusAfter.value(q) <= v && cavityAfter.value(q) > 0.0;
     }
@@ -493,6 +629,7 @@ YieldedUterus yieldUterus(const UterusYieldInputs& inputs, const UterusYieldOpti
     run.rep.deformed = true;
     checkInterrupt(interrupter, 10);
     run.drawInForVolume();
+    run.normalLines();
     checkInterrupt(interrupter, 30);
     run.restThickness();
     checkInterrupt(interrupter, 40);

@@ -14,14 +14,19 @@
 ///    lattice with the smoothed Heaviside of Osher & Fedkiw 2003, eq. 1.22): the amniotic
 ///    fluid is incompressible over the minutes of a turn, and a tense uterus draws in evenly
 ///    around it.
-///  - Wall. The uterus (the wall's level set is its outer surface) is drawn in by a with the
-///    cavity, and holds at least leastThicknessFraction of the wall's median rest thickness
-///    beyond the new cavity everywhere (where the fetus presses out, the wall is lifted with
-///    it): the outer surface is the union of the two. A uterus that grows outward is handled by
-///    the insertion that follows (femo pose runs before femo insert).
-///  - Placenta. It lies on the cavity and is drawn in with it: a point x of the new placenta is
-///    the point x + a n(x) of the old one, n = grad phi_cav (a pullback along the cavity's
-///    normal field), less the new cavity where the fetus presses into it.
+///  - Normal lines. The segmented cavity's distance field carries each surface point q along
+///    its normal line q + s n; the new surface meets the line at s = d(q), the outermost root
+///    of phi_T(q + s n) (drawn in: d = -a; lifted by the fetus: d > 0).
+///  - Wall. The uterus (the wall's level set is its outer surface) moves with the cavity as a
+///    layer: a point on a normal line moves by the line's d (a pullback along the lines), and
+///    the uterus holds at least its rest thickness t_0 beyond the new cavity, measured along the
+///    new normals: the union with phi_T < leastThicknessFraction t_0(q). A layer moved along the
+///    old normals would thin on a bulge's flanks by the cosine of their slope. Where a line has
+///    no t_0 (over the placenta, far out on a bulge), the median t_0 is used. A uterus that
+///    grows outward is handled by the insertion that follows (femo pose runs before femo
+///    insert).
+///  - Placenta. It lies on the cavity and moves with it as a layer along the normal lines (its
+///    thickness along them kept), less the new cavity.
 /// This is a geometric model of the yield, not a contact solution of the wall's mechanics; the
 /// report gives what says whether it is plausible: the volumes before and after, the wall's
 /// thickness change along the cavity's normals, the placenta's volume and attachment.
@@ -50,9 +55,9 @@ struct UterusYieldOptions {
     double volumeVoxelMm = 2.0;  ///< lattice of the volumes that fix a, mm [2]
     /// The cavity's draw-in a at most, mm [20]: a fetus that needs more is refused
     double maxDrawInMm = 20.0;
-    /// The wall is at least this fraction of its median rest thickness beyond the new cavity
-    /// [0.9]: it keeps its thickness within 10 % where the fetus lifts it
-    double leastThicknessFraction = 0.9;
+    /// The wall is at least this fraction of its local rest thickness beyond the new cavity
+    /// [1]: where a layer moved along the old normals would thin, on a bulge's flanks
+    double leastThicknessFraction = 1.0;
 };
 
 /// What yieldUterus() did (RepositionReport::uterus).
@@ -74,8 +79,8 @@ struct UterusYieldReport {
     /// Of the placenta's basal surface (its side away from the cavity), the share still within a
     /// voxel of the new placenta, percent.
     double placentaAttachedPercent = 0.0;
-    // The wall's thickness along the cavity's normals, where the wall (not the placenta) bounds
-    // the cavity: |t / t_0 - 1| in percent.
+    // The wall's local thickness (the distance from the cavity's surface to the uterus's), where
+    // the wall (not the placenta) bounds the cavity: |t / t_0 - 1| in percent.
     std::size_t thicknessSamples = 0;
     double wallThicknessRestMm = 0.0;  ///< median t_0, mm
     double wallThicknessChangeMedianPercent = 0.0;
