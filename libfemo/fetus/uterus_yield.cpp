@@ -221,20 +221,38 @@ struct YieldRun {
     /// The cavity's surface motion and the wall's rest thickness on the normal lines near the
     /// cavity's surface (per voxel).
     void normalLines();
-    /// How far the point @a p moves: the tissue on a normal line of the cavity moves with the
-    /// line's surface point, as a layer (followCavity).
-    Vec3d surfaceShift(const Field& far, const Field& motionField, const Vec3d& p) const {
+    /// Where the point @a p of a tissue on the cavity goes: it moves with its normal line's
+    /// surface point (by the line's d), as a layer whose thickness along the line is scaled by
+    /// @a scale (followCavity).
+    Vec3d movedPoint(const Field& far, const Field& motionField, const Vec3d& p,
+                     double scale = 1.0) const {
         Vec3d n = far.gradient(p);
         const double l = n.length();
-        if (!(l > 0.0)) return Vec3d(0.0);
+        if (!(l > 0.0)) return p;
         n /= l;
-        return motionField.value(p - far.value(p) * n) * n;
+        const double u = far.value(p);
+        const Vec3d q = p - u * n;
+        return q + (motionField.value(q) + scale * u) * n;
+    }
+    /// The point of the tissue as it was that movedPoint() takes to @a p (a line keeps its
+    /// old distance field's coordinate: the lines are straight).
+    Vec3d restPoint(const Field& far, const Field& motionField, const Vec3d& p,
+                    double scale = 1.0) const {
+        Vec3d n = far.gradient(p);
+        const double l = n.length();
+        if (!(l > 0.0)) return p;
+        n /= l;
+        const double u = far.value(p);
+        const Vec3d q = p - u * n;
+        return q + ((u - motionField.value(q)) / scale) * n;
     }
     /// The level set of phi_T on the UFU's voxels, or with @a wallOffset of phi_T less the
     /// wall's rest thickness on the normal line (times leastThicknessFraction).
     openvdb::FloatGrid::Ptr targetLevelSet(bool wallOffset) const;
-    /// @a tissue (the wall, the placenta) moved with the cavity's surface.
-    openvdb::FloatGrid::Ptr followCavity(const openvdb::FloatGrid& tissue) const;
+    /// @a tissue (the wall, the placenta) moved with the cavity's surface, its thickness along
+    /// the normal lines times @a scale.
+    openvdb::FloatGrid::Ptr followCavity(const openvdb::FloatGrid& tissue,
+                                         double scale = 1.0) const;
     /// The wall's rest thickness where it bounds the cavity.
     void restThickness();
     /// The new cavity, wall and placenta; the figures.
@@ -247,10 +265,11 @@ struct YieldRun {
     openvdb::util::NullInterrupter* interrupter;
     YieldedUterus res;
     UterusYieldReport& rep = res.report;
-    double clearance = 0.0;              ///< c of phi_T: the clearance and the safety
-    double drawIn = 0.0;                 ///< a of phi_T
-    double fetusBand = 0.0;              ///< the fetus's exterior band, mm (a little less)
+    double clearance = 0.0;  ///< c of phi_T: the clearance and the safety
+    double drawIn = 0.0;     ///< a of phi_T
+    double fetusBand = 0.0;  ///< the fetus's exterior band, mm (a little less)
     static constexpr double deepOutsideMm = 16.0;  ///< cavityDeep's exterior band
+    double placentaScale = 1.0;          ///< the placenta's thickness along the lines, times this
     openvdb::FloatGrid::Ptr cavityDeep;  ///< the cavity, banded as deep as it may draw in
     openvdb::FloatGrid::Ptr cavityFar;   ///< and as far out as the placenta reaches
     openvdb::FloatGrid::Ptr motion;  ///< d of the normal line through each voxel (not a level set)
@@ -265,8 +284,8 @@ void YieldRun::setUp() {
     clearance = o.clearanceMm + o.safetyMm;
     // Out to a thick wall's outer surface (the wall's offset reads it; the sweeping's first-order
     // error grows with the distance and the voxel, so the far field's is too coarse there).
-    cavityDeep = shape::widenedLevelSet(*in.cavity, o.workVoxelMm, deepOutsideMm,
-                                        o.maxDrawInMm + 6.0);
+    cavityDeep =
+        shape::widenedLevelSet(*in.cavity, o.workVoxelMm, deepOutsideMm, o.maxDrawInMm + 6.0);
     // The cavity's normal field as far out as the placenta's basal plate (a placenta is 20-35 mm
     // thick in the third trimester: Hadlock et al., Radiology 1981); its gradient is smooth, so
     // coarser voxels do.
@@ -438,12 +457,10 @@ openvdb::FloatGrid::Ptr YieldRun::targetLevelSet(bool wallOffset) const {
     return onVoxelsOf(*g, in.cavity->transform());
 }
 
-openvdb::FloatGrid::Ptr YieldRun::followCavity(const openvdb::FloatGrid& tissue) const {
-    // A tissue on the cavity moves with its surface: the surface moves along its normal by
-    // delta = phi_cav - phi_T (the change of the signed distance: -a where the cavity draws in,
-    // positive where the fetus lifts it), so a point x of the moved tissue is the point
-    // x - delta(x) n(x) of the tissue as it was, n = grad phi_cav (a pullback along the
-    // cavity's normal field). The band is found by moving the tissue's surface forward.
+openvdb::FloatGrid::Ptr YieldRun::followCavity(const openvdb::FloatGrid& tissue,
+                                               double scale) const {
+    // A pullback along the normal lines: a point of the moved tissue is the tissue's value at
+    // its rest point. The band is found by moving the tissue's surface forward.
     const openvdb::FloatGrid::Ptr source = shape::resampledLevelSet(tissue, o.workVoxelMm);
     std::vector<Vec3d> surface;
     for (auto it = source->cbeginValueOn(); it; ++it)
@@ -452,7 +469,7 @@ openvdb::FloatGrid::Ptr YieldRun::followCavity(const openvdb::FloatGrid& tissue)
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, surface.size(), 4096), [&](const auto& r) {
         const Field far(*cavityFar), shift(*motion);
         for (std::size_t i = r.begin(); i != r.end(); ++i)
-            surface[i] += surfaceShift(far, shift, surface[i]);
+            surface[i] = movedPoint(far, shift, surface[i], scale);
     });
     // On the working voxels (the source's detail), then onto the UFU's.
     const openvdb::math::Transform::Ptr work =
@@ -463,14 +480,15 @@ openvdb::FloatGrid::Ptr YieldRun::followCavity(const openvdb::FloatGrid& tissue)
             struct Pullback {
                 Field far, shift, old;
                 const YieldRun& run;
+                double scale;
                 Pullback(const openvdb::FloatGrid& a, const openvdb::FloatGrid& b,
-                         const openvdb::FloatGrid& c, const YieldRun& r)
-                    : far(a), shift(b), old(c), run(r) {}
+                         const openvdb::FloatGrid& c, const YieldRun& r, double k)
+                    : far(a), shift(b), old(c), run(r), scale(k) {}
                 double operator()(const Vec3d& p) const {
-                    return old.value(p - run.surfaceShift(far, shift, p));
+                    return old.value(run.restPoint(far, shift, p, scale));
                 }
             };
-            auto f = std::make_shared<Pullback>(*cavityFar, *motion, *source, *this);
+            auto f = std::make_shared<Pullback>(*cavityFar, *motion, *source, *this, scale);
             return [f](const Vec3d& p) { return (*f)(p); };
         });
     return onVoxelsOf(*moved, in.cavity->transform());
@@ -517,10 +535,26 @@ void YieldRun::outputs() {
     openvdb::tools::csgUnion(*res.wall, *targetLevelSet(true));
     checkInterrupt(interrupter, 80);
     if (in.placenta) {
-        res.placenta = followCavity(*in.placenta);
-        openvdb::tools::csgDifference(*res.placenta, *res.cavity->deepCopy());
+        // The placenta keeps its volume (a blood-filled tissue, incompressible over a turn): its
+        // thickness along the lines is scaled by the inverse of its area's change, found by
+        // fixed-point steps (the volume is about linear in the scale).
+        const double wanted = levelSetVolume(*in.placenta);
+        const auto layer = [&](double scale) {
+            openvdb::FloatGrid::Ptr p = followCavity(*in.placenta, scale);
+            openvdb::tools::csgDifference(*p, *res.cavity->deepCopy());
+            return p;
+        };
+        res.placenta = layer(1.0);
+        for (int step = 0; step < 3; ++step) {
+            const double ratio = levelSetVolume(*res.placenta) / wanted;
+            if (std::abs(ratio - 1.0) < 0.005) break;
+            placentaScale /= ratio;
+            res.placenta = layer(placentaScale);
+        }
+        // The nesting rule: the uterus holds the placenta (a thicker placenta may reach past a
+        // thin wall behind it).
+        openvdb::tools::csgUnion(*res.wall, *res.placenta->deepCopy());
     }
-    checkInterrupt(interrupter, 90);
     rep.cavityVolumeBeforeMl = levelSetVolume(*in.cavity) / 1000.0;
     rep.cavityVolumeAfterMl = levelSetVolume(*res.cavity) / 1000.0;
     rep.cavityVolumeChangePercent =
@@ -537,6 +571,7 @@ void YieldRun::outputs() {
         rep.placentaVolumeAfterMl = placentaMlAfter;
         rep.placentaVolumeChangePercent =
             100.0 * (rep.placentaVolumeAfterMl / rep.placentaVolumeBeforeMl - 1.0);
+        rep.placentaThicknessScale = placentaScale;
         measureAttachment();
     }
     measureThickness();
@@ -589,9 +624,9 @@ void YieldRun::measureThickness() {
 
 void YieldRun::measureAttachment() {
     // The basal plate: the placenta's surface away from the cavity (it faces the myometrium).
-    // Each of its points moves with the cavity's surface (followCavity: by delta along the
-    // normal field); attached, it is still on the new placenta and in the new wall (inside the
-    // uterus and outside the cavity), to within a voxel.
+    // Each of its points moves with its normal line (movedPoint, the placenta's scale);
+    // attached, it is still on the new placenta and in the new wall (inside the uterus and
+    // outside the cavity), to within a voxel.
     const TriangleMesh basal = meshFromLevelSet(*in.placenta);
     const Field cavityBefore(*in.cavity), far(*cavityFar), shift(*motion);
     const Field placentaAfter(*res.placenta), uterusAfter(*res.wall), cavityAfter(*res.cavity);
@@ -601,7 +636,7 @@ void YieldRun::measureAttachment() {
         const Vec3d p(basal.points[i]);
         if (cavityBefore.value(p) <= 2.0 * v) continue;
         ++count;
-        const Vec3d q = p + surfaceShift(far, shift, p);
+        const Vec3d q = movedPoint(far, shift, p, placentaScale);
         attached +=
             placentaAfter.value(q) <= v && uterusAfter.value(q) <= v && cavityAfter.value(q) > 0.0;
     }
@@ -656,6 +691,7 @@ nlohmann::json toJson(const UterusYieldReport& r) {
             {"placenta_volume_after_ml", r.placentaVolumeAfterMl},
             {"placenta_volume_change_percent", r.placentaVolumeChangePercent},
             {"placenta_attached_percent", r.placentaAttachedPercent},
+            {"placenta_thickness_scale", r.placentaThicknessScale},
             {"wall_thickness",
              {{"samples", r.thicknessSamples},
               {"rest_median_mm", r.wallThicknessRestMm},

@@ -25,8 +25,9 @@
 ///    no t_0 (over the placenta, far out on a bulge), the median t_0 is used. A uterus that
 ///    grows outward is handled by the insertion that follows (femo pose runs before femo
 ///    insert).
-///  - Placenta. It lies on the cavity and moves with it as a layer along the normal lines (its
-///    thickness along them kept), less the new cavity.
+///  - Placenta. It lies on the cavity and moves with it as a layer along the normal lines, less
+///    the new cavity. Its thickness along the lines is scaled to keep its volume (incompressible
+///    over a turn: where its bed stretches it thins), and the uterus is made to hold it.
 /// This is a geometric model of the yield, not a contact solution of the wall's mechanics; the
 /// report gives what says whether it is plausible: the volumes before and after, the wall's
 /// thickness change along the cavity's normals, the placenta's volume and attachment.
@@ -79,6 +80,9 @@ struct UterusYieldReport {
     /// Of the placenta's basal surface (its side away from the cavity), the share still within a
     /// voxel of the new placenta, percent.
     double placentaAttachedPercent = 0.0;
+    /// The placenta's thickness along the cavity's normal lines after, over before: the inverse
+    /// of its area's change, which keeps its volume
+    double placentaThicknessScale = 1.0;
     // The wall's local thickness (the distance from the cavity's surface to the uterus's), where
     // the wall (not the placenta) bounds the cavity: |t / t_0 - 1| in percent.
     std::size_t thicknessSamples = 0;
