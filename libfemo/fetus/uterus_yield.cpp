@@ -221,30 +221,34 @@ struct YieldRun {
     /// The cavity's surface motion and the wall's rest thickness on the normal lines near the
     /// cavity's surface (per voxel).
     void normalLines();
+    /// The normal line through @a p: its surface point q, unit direction n, and p's coordinate
+    /// u on it (p = q + u n); n = 0 where the far field has no gradient.
+    struct Line {
+        Vec3d q, n;
+        double u = 0.0;
+    };
+    static Line lineThrough(const Field& far, const Vec3d& p) {
+        Vec3d n = far.gradient(p);
+        const double l = n.length();
+        if (!(l > 0.0)) return {p, Vec3d(0.0), 0.0};
+        n /= l;
+        const double u = far.value(p);
+        return {p - u * n, n, u};
+    }
     /// Where the point @a p of a tissue on the cavity goes: it moves with its normal line's
     /// surface point (by the line's d), as a layer whose thickness along the line is scaled by
     /// @a scale (followCavity).
-    Vec3d movedPoint(const Field& far, const Field& motionField, const Vec3d& p,
-                     double scale = 1.0) const {
-        Vec3d n = far.gradient(p);
-        const double l = n.length();
-        if (!(l > 0.0)) return p;
-        n /= l;
-        const double u = far.value(p);
-        const Vec3d q = p - u * n;
-        return q + (motionField.value(q) + scale * u) * n;
+    static Vec3d movedPoint(const Field& far, const Field& motionField, const Vec3d& p,
+                            double scale = 1.0) {
+        const Line l = lineThrough(far, p);
+        return l.q + (motionField.value(l.q) + scale * l.u) * l.n;
     }
-    /// The point of the tissue as it was that movedPoint() takes to @a p (a line keeps its
-    /// old distance field's coordinate: the lines are straight).
-    Vec3d restPoint(const Field& far, const Field& motionField, const Vec3d& p,
-                    double scale = 1.0) const {
-        Vec3d n = far.gradient(p);
-        const double l = n.length();
-        if (!(l > 0.0)) return p;
-        n /= l;
-        const double u = far.value(p);
-        const Vec3d q = p - u * n;
-        return q + ((u - motionField.value(q)) / scale) * n;
+    /// The point of the tissue as it was that movedPoint() takes to @a p (a point keeps its
+    /// line: the lines are straight).
+    static Vec3d restPoint(const Field& far, const Field& motionField, const Vec3d& p,
+                           double scale = 1.0) {
+        const Line l = lineThrough(far, p);
+        return l.q + ((l.u - motionField.value(l.q)) / scale) * l.n;
     }
     /// The level set of phi_T on the UFU's voxels, or with @a wallOffset of phi_T less the
     /// wall's rest thickness on the normal line (times leastThicknessFraction).
@@ -441,9 +445,8 @@ openvdb::FloatGrid::Ptr YieldRun::targetLevelSet(bool wallOffset) const {
                 // The median where the line has none: over the placenta, and far out on a
                 // bulge, where the far field's normal lines no longer lead back to their
                 // surface point.
-                Vec3d n = far.gradient(p);
-                const double l = n.length();
-                const double t0 = l > 0.0 ? rest.value(p - far.value(p) * (n / l)) : 0.0;
+                const Line line = lineThrough(far, p);
+                const double t0 = line.n.lengthSqr() > 0.0 ? rest.value(line.q) : 0.0;
                 offset =
                     fraction * (t0 < 0.5 * rep.wallThicknessRestMm ? rep.wallThicknessRestMm : t0);
             }
