@@ -401,23 +401,20 @@ void YieldRun::normalLines() {
             it.setValue(float(lineMotion(fetus, p - pc * n, n)));
         }
     });
-    // t_0 along the same lines: where the ray leaves the uterus (restThickness's rule).
+    // t_0 along the same lines: where the ray leaves the uterus, through the placenta where it
+    // lies on the cavity (0 on a seam inside the cavity or at the cervix).
     restWall = motion->deepCopy();
     const double v = in.wall->voxelSize()[0];
     openvdb::tree::LeafManager<openvdb::FloatTree> restLeaves(restWall->tree());
     restLeaves.foreach ([&](openvdb::FloatTree::LeafNodeType& leaf, std::size_t) {
         const Field cav(*cavityDeep), wall(*in.wall);
-        std::optional<Field> placenta;
-        if (in.placenta) placenta.emplace(*in.placenta);
         for (auto it = leaf.beginValueOn(); it; ++it) {
             const Vec3d p = restWall->indexToWorld(it.getCoord());
             Vec3d n = cav.gradient(p);
             n.normalize();
             const Vec3d q = p - cav.value(p) * n;
-            const Vec3d start = q + v * n;
-            const bool onWall =
-                wall.value(start) < 0.0 && !(placenta && placenta->value(start) < 0.0);
-            it.setValue(onWall ? float(rayExit(wall, q, n, 0.5 * v, 40.0)) : 0.f);
+            const bool inWall = wall.value(q + v * n) < 0.0;
+            it.setValue(inWall ? float(rayExit(wall, q, n, 0.5 * v, 60.0)) : 0.f);
         }
     });
 }
@@ -442,9 +439,8 @@ openvdb::FloatGrid::Ptr YieldRun::targetLevelSet(bool wallOffset) const {
             const Vec3d p = g->indexToWorld(it.getCoord());
             double offset = 0.0;
             if (fraction > 0.0) {
-                // The median where the line has none: over the placenta, and far out on a
-                // bulge, where the far field's normal lines no longer lead back to their
-                // surface point.
+                // The median where the line has none: on a seam, and far out on a bulge, where
+                // the far field's normal lines no longer lead back to their surface point.
                 const Line line = lineThrough(far, p);
                 const double t0 = line.n.lengthSqr() > 0.0 ? rest.value(line.q) : 0.0;
                 offset =
@@ -530,12 +526,11 @@ void YieldRun::restThickness() {
 }
 
 void YieldRun::outputs() {
-    // The cavity is the target. The uterus and the placenta follow its surface; the uterus
-    // reaches at least the wall's rest thickness of the normal line beyond the new cavity.
+    // The cavity is the target. The uterus's surface lies each line's rest thickness beyond it;
+    // the placenta follows the cavity's surface as a layer.
     res.cavity = targetLevelSet(false);
     checkInterrupt(interrupter, 60);
-    res.wall = followCavity(*in.wall);
-    openvdb::tools::csgUnion(*res.wall, *targetLevelSet(true));
+    res.wall = targetLevelSet(true);
     checkInterrupt(interrupter, 80);
     if (in.placenta) {
         // The placenta keeps its volume (a blood-filled tissue, incompressible over a turn): its

@@ -17,14 +17,15 @@
 ///  - Normal lines. The segmented cavity's distance field carries each surface point q along
 ///    its normal line q + s n; the new surface meets the line at s = d(q), the outermost root
 ///    of phi_T(q + s n) (drawn in: d = -a; lifted by the fetus: d > 0).
-///  - Wall. The uterus (the wall's level set is its outer surface) moves with the cavity as a
-///    layer: a point on a normal line moves by the line's d (a pullback along the lines), and
-///    the uterus holds at least its rest thickness t_0 beyond the new cavity, measured along the
-///    new normals: the union with phi_T < leastThicknessFraction t_0(q). A layer moved along the
-///    old normals would thin on a bulge's flanks by the cosine of their slope. Where a line has
-///    no t_0 (over the placenta, far out on a bulge), the median t_0 is used. A uterus that
-///    grows outward is handled by the insertion that follows (femo pose runs before femo
-///    insert).
+///  - Wall. The uterus (the wall's level set is its outer surface) lies the rest thickness t_0
+///    of each normal line (the uterus's thickness along it, the placenta's included where it
+///    lies on the cavity) beyond the new cavity, measured along the new normals:
+///    phi_T < leastThicknessFraction t_0(q), phi_T being the distance to the new cavity to within
+///    the blend's k/4. So the wall keeps its local thickness where the fetus lifts it, and on a
+///    bulge's flanks, where a layer moved along the old normals would thin by the cosine of
+///    their slope (and streak where the lines meet). Where a line has no t_0 (on a seam, far out
+///    on a bulge), the median is used. A uterus that grows outward is handled by the insertion
+///    that follows (femo pose runs before femo insert).
 ///  - Placenta. It lies on the cavity and moves with it as a layer along the normal lines, less
 ///    the new cavity. Its thickness along the lines is scaled to keep its volume (incompressible
 ///    over a turn: where its bed stretches it thins), and the uterus is made to hold it.
@@ -56,8 +57,8 @@ struct UterusYieldOptions {
     double volumeVoxelMm = 2.0;  ///< lattice of the volumes that fix a, mm [2]
     /// The cavity's draw-in a at most, mm [20]: a fetus that needs more is refused
     double maxDrawInMm = 20.0;
-    /// The wall is at least this fraction of its local rest thickness beyond the new cavity
-    /// [1]: where a layer moved along the old normals would thin, on a bulge's flanks
+    /// The uterus's surface lies this fraction of its local rest thickness beyond the new
+    /// cavity [1]
     double leastThicknessFraction = 1.0;
 };
 
