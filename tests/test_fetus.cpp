@@ -178,6 +178,39 @@ TEST(Armature, EulerRoundTripAndForwardKinematicsMovesOnlyTheSubtree) {
     EXPECT_NEAR((knee - a.bones[thigh].joint).norm(), a.bones[thigh].length(), 1e-9);
 }
 
+TEST(Armature, PlusXFlexesAThighAndAForearmFlexedPastNinetyDegreesAtRest) {
+    // The segmented fetus holds its thighs flexed about 135 degrees (the knees by the chest) and
+    // its forearms about 120: +X must still flex them (the knee and the wrist swing on
+    // cranially), not extend them back toward caudal.
+    io::Landmarks lm = stickLandmarks();
+    lm.points["knee_l"] = lm.at("femoral_head_l") + Vec3d(4, -30, 30);  // ventral is -y
+    lm.points["ankle_l"] = lm.at("knee_l") + Vec3d(2, -6, -40);         // the shank hangs
+    lm.points["metatarsus_l"] = lm.at("ankle_l") + Vec3d(0, -12, -4);
+    lm.points["wrist_l"] = lm.at("elbow_l") + Vec3d(-6, -20, 14);
+    lm.points["metacarpus_l"] = lm.at("wrist_l") + Vec3d(-2, -6, 4);
+    const Armature a = buildArmature(lm, nullptr, readJointLimits());
+    for (const char* name : {"thigh_l", "forearm_l"}) {
+        const int j = boneIndex(name);
+        const Eigen::Vector3d rest = a.bones[j].end - a.bones[j].joint;
+        for (const double deg : {20.0, -20.0}) {
+            Pose pose;
+            pose.eulerDeg[j] = Eigen::Vector3d(deg, 0, 0);
+            const Eigen::Vector3d moved = forwardKinematics(a, pose)[j] * a.bones[j].end;
+            // Flexion turns the bone from caudal through ventral to cranial: its end rises.
+            if (deg > 0)
+                EXPECT_GT(moved[2], a.bones[j].end[2] + 0.1 * rest.norm()) << name;
+            else
+                EXPECT_LT(moved[2], a.bones[j].end[2] - 0.1 * rest.norm()) << name;
+        }
+    }
+    // A limb pointing caudally keeps the trunk's rule: the same frame as before.
+    const Armature s = stick().armature;
+    const int leg = boneIndex("leg_r");
+    const Eigen::Vector3d y = (s.bones[leg].end - s.bones[leg].joint).normalized();
+    Eigen::Vector3d z = s.ventral - s.ventral.dot(y) * y;
+    EXPECT_NEAR((s.bones[leg].frame.col(2) - z.normalized()).norm(), 0.0, 1e-9);
+}
+
 TEST(Armature, JointLimitsClampAndReport) {
     const Armature& a = stick().armature;
     Pose pose;

@@ -90,11 +90,15 @@ std::array<JointLimit, kBoneCount> readJointLimits(const std::string& path) {
 
 namespace {
 
-/// Rest frame of a bone along @a y: z = @a ventral made orthogonal to y (or @a cranial when
-/// the bone points ventrally), x = y cross z (docs in armature.h).
+/// Rest frame of a bone along @a y (docs in armature.h). A trunk bone's z is @a ventral made
+/// orthogonal to y (or @a cranial when the bone points ventrally). A limb's z is the way its end
+/// swings in flexion, from caudal through ventral to cranial: right x y, so that +X flexes a hip
+/// or an elbow whatever its rest flexion (the ventral direction made orthogonal to a thigh flexed
+/// past 90 degrees points caudally, and +X would extend it).
 Eigen::Matrix3d restFrame(const Eigen::Vector3d& y, const Eigen::Vector3d& ventral,
-                          const Eigen::Vector3d& cranial) {
-    Eigen::Vector3d z = ventral - ventral.dot(y) * y;
+                          const Eigen::Vector3d& cranial, const Eigen::Vector3d& left, bool limb) {
+    Eigen::Vector3d z = limb ? Eigen::Vector3d((-left).cross(y)) : Eigen::Vector3d::Zero();
+    if (z.norm() < 0.3) z = ventral - ventral.dot(y) * y;
     if (z.norm() < 0.3) z = cranial - cranial.dot(y) * y;
     z.normalize();
     Eigen::Matrix3d B;
@@ -102,6 +106,13 @@ Eigen::Matrix3d restFrame(const Eigen::Vector3d& y, const Eigen::Vector3d& ventr
     B.col(1) = y;
     B.col(2) = z;
     return B;
+}
+
+/// The bones of the arms and legs (their frames follow flexion: restFrame).
+bool isLimb(const std::string& name) {
+    for (const char* prefix : {"arm_", "forearm_", "hand_", "thigh_", "leg_", "foot_"})
+        if (name.rfind(prefix, 0) == 0) return true;
+    return false;
 }
 
 }  // namespace
@@ -152,7 +163,8 @@ Armature buildArmature(const io::Landmarks& landmarks, const openvdb::FloatGrid*
             throw InvalidInput(Subject::object(kBones[j].end),
                                std::string("bone ") + kBones[j].name + " has zero length (" +
                                    kBones[j].joint + " and " + kBones[j].end + " coincide)");
-        b.frame = restFrame((b.end - b.joint).normalized(), a.ventral, a.cranial);
+        b.frame = restFrame((b.end - b.joint).normalized(), a.ventral, a.cranial, a.left,
+                            isLimb(kBones[j].name));
     }
     return a;
 }

@@ -5,8 +5,11 @@
 ///
 /// Conventions. Each bone pivots about its *joint* landmark, the end it shares with its parent
 /// (the abdomen about the sacrum, the thigh about the femoral head, ...), and points to its *end*
-/// landmark. Its rest frame B = [x y z] has y along the bone (joint -> end), z the fetal ventral
-/// direction made orthogonal to y (the cranial one when the bone points ventrally), x = y cross z.
+/// landmark. Its rest frame B = [x y z] has y along the bone (joint -> end) and x = y cross z.
+/// A trunk bone's z is the fetal ventral direction made orthogonal to y (the cranial one when the
+/// bone points ventrally); a limb's z is where its end swings in flexion (caudal -> ventral ->
+/// cranial): right cross y, the same as the trunk's rule for a limb pointing caudally, and still
+/// flexion for a thigh or a forearm flexed past 90 degrees at rest.
 /// A bone's pose is a rotation R in that frame (intrinsic X-Y-Z Euler angles: R = Rx Ry Rz), so
 /// +X swings the bone's end toward its z (ventral: flexion of the trunk, neck, head, shoulders,
 /// hips and elbows; the knee flexes with -X), Y twists it about itself and Z abducts it.
