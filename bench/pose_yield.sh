@@ -44,7 +44,12 @@ if os.path.exists(report):
         "wall_thickness_change_median_percent": round(u["wall_thickness"]["change_median_percent"], 1),
         "wall_thickness_change_p95_percent": round(u["wall_thickness"]["change_p95_percent"], 1),
         "uterus_seconds": round(u["seconds"], 1),
-        "fetal_volume_change_percent": round(r["envelope"]["volume_change_percent"], 2)})
+        "placenta_thickness_scale": round(u.get("placenta_thickness_scale", 1.0), 4),
+        # The skinned envelope, then the envelope femo pose keeps (self-contact resolved).
+        "fetal_volume_skinned_change_percent": round(r["envelope"]["volume_change_percent"], 2),
+        "fetal_volume_change_percent": round(
+            r["envelope"].get("self_contact", {}).get(
+                "volume_change_percent", r["envelope"]["volume_change_percent"]), 2)})
 else:
     line["error"] = open(err).read().strip().splitlines()[-1] if os.path.getsize(err) else ""
 print(json.dumps(line))
