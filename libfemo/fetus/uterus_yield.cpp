@@ -545,7 +545,8 @@ void YieldRun::outputs() {
         res.placenta = layer(1.0);
         for (int step = 0; step < 3; ++step) {
             const double ratio = levelSetVolume(*res.placenta) / wanted;
-            if (std::abs(ratio - 1.0) < 0.005) break;
+            // A placenta the new cavity took most of is reported, not thickened without bound.
+            if (std::abs(ratio - 1.0) < 0.005 || !(ratio > 0.5)) break;
             placentaScale /= ratio;
             res.placenta = layer(placentaScale);
         }
