@@ -112,8 +112,8 @@ TEST(UterusYield, AWallOfUnevenThicknessKeepsItsLocalThickness) {
     ASSERT_TRUE(y.report.deformed);
     const double a = y.report.drawInMm, c = 1.0 + 0.6;
     EXPECT_NEAR(valueAt(*y.cavity, 40.0 - a, 0.0, 0.0), 0.0, 0.3);
-    EXPECT_NEAR(valueAt(*y.wall, 45.0 - a, 0.0, 0.0), 0.0, 0.3);     // 5 mm at +x
-    EXPECT_NEAR(valueAt(*y.wall, -(49.0 - a), 0.0, 0.0), 0.0, 0.3);  // 9 mm at -x
+    EXPECT_NEAR(valueAt(*y.wall, 45.0 - a, 0.0, 0.0), 0.0, 0.3);       // 5 mm at +x
+    EXPECT_NEAR(valueAt(*y.wall, -(49.0 - a), 0.0, 0.0), 0.0, 0.3);    // 9 mm at -x
     EXPECT_LT(valueAt(*y.wall, 0.0, 45.0 + c + 7.0 - 0.5, 0.0), 0.0);  // 7 mm over the fetus
     EXPECT_GT(valueAt(*y.wall, 0.0, 45.0 + c + 7.0 + 1.0, 0.0), 0.0);
     EXPECT_LE(y.report.wallThicknessChangeMedianPercent, 5.0);
