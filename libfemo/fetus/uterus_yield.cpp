@@ -532,6 +532,7 @@ void YieldRun::outputs() {
     checkInterrupt(interrupter, 60);
     res.wall = targetLevelSet(true);
     checkInterrupt(interrupter, 80);
+    double placentaMlBefore = 0.0, placentaMlAfter = 0.0;
     if (in.placenta) {
         // The placenta keeps its volume (a blood-filled tissue, incompressible over a turn): its
         // thickness along the lines is scaled by the inverse of its area's change, found by
@@ -543,13 +544,17 @@ void YieldRun::outputs() {
             return p;
         };
         res.placenta = layer(1.0);
+        double volume = levelSetVolume(*res.placenta);
         for (int step = 0; step < 3; ++step) {
-            const double ratio = levelSetVolume(*res.placenta) / wanted;
+            const double ratio = volume / wanted;
             // A placenta the new cavity took most of is reported, not thickened without bound.
             if (std::abs(ratio - 1.0) < 0.005 || !(ratio > 0.5)) break;
             placentaScale /= ratio;
             res.placenta = layer(placentaScale);
+            volume = levelSetVolume(*res.placenta);
         }
+        placentaMlBefore = wanted / 1000.0;
+        placentaMlAfter = volume / 1000.0;
         // The nesting rule: the uterus holds the placenta (a thicker placenta may reach past a
         // thin wall behind it).
         openvdb::tools::csgUnion(*res.wall, *res.placenta->deepCopy());
@@ -558,8 +563,6 @@ void YieldRun::outputs() {
     rep.cavityVolumeAfterMl = levelSetVolume(*res.cavity) / 1000.0;
     rep.cavityVolumeChangePercent =
         100.0 * (rep.cavityVolumeAfterMl / rep.cavityVolumeBeforeMl - 1.0);
-    const double placentaMlBefore = in.placenta ? levelSetVolume(*in.placenta) / 1000.0 : 0.0;
-    const double placentaMlAfter = res.placenta ? levelSetVolume(*res.placenta) / 1000.0 : 0.0;
     // The wall's own tissue: the uterus less the cavity and the placenta.
     rep.wallVolumeBeforeMl =
         levelSetVolume(*in.wall) / 1000.0 - rep.cavityVolumeBeforeMl - placentaMlBefore;
