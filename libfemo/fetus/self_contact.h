@@ -59,8 +59,10 @@ struct SelfContactOptions {
     /// Offset weight of the skin that moved rigidly, in [0, 1] [0.1]: the offset is spread a
     /// little over all the skin, not only where skinning distorted it
     double weightFloor = 0.1;
-    /// Largest normal offset of a vertex, mm, > 0 [4]: t is bounded so that t w_v stays below it
-    double maxOffsetMm = 4.0;
+    /// Largest normal offset of a vertex, mm, > 0 [8]: t is bounded so that t w_v stays below
+    /// it. The crushed joints of femo's 33 WG phantom under the flexed preset (-18 % of the
+    /// volume skinned) take about 5 mm
+    double maxOffsetMm = 8.0;
     /// Newton steps of t on the mesh volume at most [8]
     int newtonSteps = 8;
     /// A component of the resolved mesh enclosing less than this (besides the largest) is a speck
