@@ -712,8 +712,18 @@ PosedOrganReport RepositionRun::poseOrgan(int id, const openvdb::FloatGrid::Ptr&
     } else {
         moved = skinMesh(mesh, w, G, options.skinning);
     }
-    posedGrids[id] =
-        unchanged ? organ : stampedLike(levelSetFromMesh(moved, organ->transform(), 3.f), *organ);
+    if (unchanged) {
+        posedGrids[id] = organ;
+    } else if (rigid) {
+        // OpenVDB's row vectors: x' = [x 1] M with R^T in the upper 3x3, t in the last row.
+        openvdb::Mat4d m = openvdb::Mat4d::identity();
+        for (int i = 0; i < 3; ++i)
+            for (int j = 0; j < 3; ++j) m(i, j) = G[dominant].linear()(j, i);
+        m.setTranslation(toVdb(Eigen::Vector3d(G[dominant].translation())));
+        posedGrids[id] = stampedLike(shape::rigidlyMovedLevelSet(*organ, m), *organ);
+    } else {
+        posedGrids[id] = stampedLike(levelSetFromMesh(moved, organ->transform(), 3.f), *organ);
+    }
     if (!unchanged && options.resolveSelfContact) {
         // The organ's level-set volume back to its segmented one (a skinned spine loses 1 %, a
         // thin organ's round trip through a mesh up to 0.9 %): a uniform offset

@@ -6,14 +6,14 @@
 ///
 /// Organs. The organs of the head and trunk follow the *axial* bones (pelvis, abdomen, thorax,
 /// neck, head) only. An organ is rigid with the bone nearest most of its vertices (shape and
-/// volume kept exactly) unless three or more bones are each nearest to at least `spanShare`
-/// (10 %) of its vertices: the spine, which is then skinned with weights by its distance to
-/// each bone (inverse fourth power, Shepard 1968) so that it bends with the trunk. Why not
-/// blend the compact organs: two bones' motions differ by millimetres across a heart-sized
-/// organ, and a blend spreads that over it and changes its volume (the skin weights of its
-/// nearest envelope vertices also carry a fused chin's and arms' motion into it). Where the
-/// skinned envelope folds away from a rigid organ,
-/// the organ is clipped to it (reported).
+/// volume kept exactly: its level set moved rigidly, shape::rigidlyMovedLevelSet) unless three or
+/// more bones are each nearest to at least `spanShare` (10 %) of its vertices: the spine, which is
+/// then skinned with weights by its distance to each bone (inverse fourth power, Shepard 1968) so
+/// that it bends with the trunk. Why not blend the compact organs: two bones' motions differ by
+/// millimetres across a heart-sized organ, and a blend spreads that over it and changes its volume
+/// (the skin weights of its nearest envelope vertices also carry a fused chin's and arms' motion
+/// into it). Where the skinned envelope folds away from a rigid organ, the organ is clipped to it
+/// (reported).
 ///
 /// Cavity. The amniotic cavity is the uterine wall's interior minus the placenta, i.e. the union
 /// of the fluid, the fetus (with its organs) and the cord as segmented. The posed fetus must keep

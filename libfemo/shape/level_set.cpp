@@ -12,6 +12,7 @@
 #include <cmath>
 #include <vector>
 
+#include "libfemo/core/error.h"
 #include "libfemo/core/progress.h"
 #include "libfemo/core/transform.h"
 
@@ -169,6 +170,47 @@ openvdb::FloatGrid::Ptr resampledLevelSet(const openvdb::FloatGrid& fine, double
     openvdb::tools::signedFloodFill(out->tree());
     out->insertMeta(fine);
     out->setName(fine.getName());
+    return out;
+}
+
+openvdb::FloatGrid::Ptr rigidlyMovedLevelSet(const openvdb::FloatGrid& g,
+                                             const openvdb::Mat4d& motion) {
+    if (g.getGridClass() != openvdb::GRID_LEVEL_SET)
+        throw InvalidInput(Subject::object(g.getName()), "not a level set");
+    // Row vectors: OpenVDB's Mat4d maps p as p * M, the rotation in the upper 3x3.
+    const openvdb::Mat3d r = motion.getMat3();
+    if (!(r * r.transpose()).eq(openvdb::Mat3d::identity(), 1e-6) || !(r.det() > 0.0))
+        throw InvalidInput(Subject::object(g.getName()), "the motion is not rigid");
+    const openvdb::Mat4d inverse = motion.inverse();
+    const openvdb::math::Transform& xf = g.transform();
+    const float bg = g.background();
+    openvdb::FloatGrid::Ptr out = openvdb::FloatGrid::create(bg);
+    out->setTransform(xf.copy());
+    {
+        auto acc = out->getAccessor();
+        for (auto v = g.cbeginValueOn(); v; ++v) {
+            if (!v.isVoxelValue()) continue;
+            const Vec3d q = motion.transform(g.indexToWorld(v.getCoord()));
+            acc.setValueOn(openvdb::Coord::round(xf.worldToIndex(q)), 0.0f);
+        }
+    }
+    // A rotated lattice's images leave gaps between them: one voxel closes them.
+    openvdb::tools::dilateActiveValues(out->tree(), 1, openvdb::tools::NN_FACE_EDGE_VERTEX);
+    out->tree().voxelizeActiveTiles();
+    openvdb::tree::LeafManager<openvdb::FloatTree> leaves(out->tree());
+    leaves.foreach ([&](openvdb::FloatTree::LeafNodeType& leaf, std::size_t) {
+        const openvdb::FloatGrid::ConstAccessor acc = g.getConstAccessor();
+        openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler>
+            sampler(acc, xf);
+        for (auto v = leaf.beginValueOn(); v; ++v) {
+            const Vec3d p = inverse.transform(xf.indexToWorld(v.getCoord()));
+            v.setValue(std::clamp(float(sampler.wsSample(p)), -bg, bg));
+        }
+    });
+    openvdb::tools::signedFloodFill(out->tree());
+    out->setGridClass(openvdb::GRID_LEVEL_SET);
+    out->insertMeta(g);
+    out->setName(g.getName());
     return out;
 }
 

@@ -36,6 +36,16 @@ openvdb::FloatGrid::Ptr resampledLevelSet(const openvdb::FloatGrid& fine, double
 openvdb::FloatGrid::Ptr widenedLevelSet(const openvdb::FloatGrid& g, double voxelMm,
                                         double outsideMm, double insideMm);
 
+/// @brief The level set @a g moved rigidly by @a motion (world to world, a rotation and a
+/// translation), on @a g's own voxels: a signed distance stays one under a rigid motion, so each
+/// voxel of the moved band takes @a g's value at its preimage (trilinear), at a fraction of the
+/// cost of moving a mesh of the surface and converting it. The band is @a g's: the images of its
+/// voxels, dilated by one voxel to close it; the interior is signed by flood fill. Name, class
+/// and metadata are @a g's. TBB-parallel; deterministic.
+/// @throw femo::InvalidInput when @a motion is not rigid (to 1e-6) or @a g is not a level set
+openvdb::FloatGrid::Ptr rigidlyMovedLevelSet(const openvdb::FloatGrid& g,
+                                             const openvdb::Mat4d& motion);
+
 /// @brief Number of 8^3 blocks the narrow band of @a shape touches at @a voxelMm (cheap).
 std::int64_t narrowBandBlocks(const Shape& shape, double voxelMm, float halfWidthVoxels);
 
