@@ -14,6 +14,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <optional>
 
 #include "libfemo/core/error.h"
@@ -217,7 +218,7 @@ struct YieldRun {
     /// The distance d the cavity's surface moves along the normal line through @a q (a point of
     /// the segmented cavity's surface, @a n its unit normal there): the outermost root of
     /// f(s) = phi_T(q + s n), phi_cav = s along the line (a distance's normal line).
-    double lineMotion(const Field& fetus, const Vec3d& q, const Vec3d& n) const;
+    double lineMotion(const Field& fetusField, const Vec3d& q, const Vec3d& n) const;
     /// The cavity's surface motion and the wall's rest thickness on the normal lines near the
     /// cavity's surface (per voxel).
     void normalLines();
@@ -280,6 +281,8 @@ struct YieldRun {
     /// The wall's rest thickness t_0 along the normal line through each voxel (0 where the
     /// placenta bounds the cavity)
     openvdb::FloatGrid::Ptr restWall;
+    std::vector<Vec3d> outerRestPoints;               ///< the uterus's surface points as segmented
+    std::unique_ptr<PointIndex> outerRest;            ///< and their index (it refers to them)
     std::vector<Vec3d> thicknessAt, thicknessNormal;  ///< the samples' cavity points, normals
     std::vector<double> thicknessRest;                ///< and t_0 there, mm
 };
@@ -354,8 +357,8 @@ void YieldRun::drawInForVolume() {
     rep.drawInMm = drawIn;
 }
 
-double YieldRun::lineMotion(const Field& fetus, const Vec3d& q, const Vec3d& n) const {
-    const auto f = [&](double s) { return targetPhi(s, fetus.value(q + s * n)); };
+double YieldRun::lineMotion(const Field& fetusField, const Vec3d& q, const Vec3d& n) const {
+    const auto f = [&](double s) { return targetPhi(s, fetusField.value(q + s * n)); };
     const auto bisect = [&](double in, double out) {  // f(in) <= 0 < f(out)
         for (int k = 0; k < 20 && std::abs(out - in) > 1e-3; ++k) {
             const double m = 0.5 * (in + out);
@@ -387,7 +390,7 @@ void YieldRun::normalLines() {
     motion->tree().topologyUnion(cavityDeep->tree());
     openvdb::tree::LeafManager<openvdb::FloatTree> leaves(motion->tree());
     leaves.foreach ([&](openvdb::FloatTree::LeafNodeType& leaf, std::size_t) {
-        const Field cav(*cavityDeep), fetus(*in.fetusWide);
+        const Field cav(*cavityDeep), fetusField(*in.fetusWide);
         for (auto it = leaf.beginValueOn(); it; ++it) {
             const Vec3d p = motion->indexToWorld(it.getCoord());
             const double pc = cav.value(p);
@@ -398,12 +401,17 @@ void YieldRun::normalLines() {
                 continue;
             }
             n /= l;
-            it.setValue(float(lineMotion(fetus, p - pc * n, n)));
+            it.setValue(float(lineMotion(fetusField, p - pc * n, n)));
         }
     });
-    // t_0 along the same lines: where the ray leaves the uterus, through the placenta where it
-    // lies on the cavity (0 on a seam inside the cavity or at the cervix).
+    // t_0 of the same lines: the distance from the line's surface point to the uterus's surface
+    // (through the placenta where it lies on the cavity; 0 on a seam inside the cavity or at the
+    // cervix). The nearest distance, not the ray's exit: the offset of the new cavity by t_0
+    // puts the uterus's surface t_0 from it, nearest, and a ray overstates the thickness where
+    // the wall is not parallel to the cavity (the thickness measured, restThickness).
     restWall = motion->deepCopy();
+    outerRestPoints = surfacePoints(*in.wall);
+    outerRest = std::make_unique<PointIndex>(outerRestPoints);
     const double v = in.wall->voxelSize()[0];
     openvdb::tree::LeafManager<openvdb::FloatTree> restLeaves(restWall->tree());
     restLeaves.foreach ([&](openvdb::FloatTree::LeafNodeType& leaf, std::size_t) {
@@ -414,7 +422,7 @@ void YieldRun::normalLines() {
             n.normalize();
             const Vec3d q = p - cav.value(p) * n;
             const bool inWall = wall.value(q + v * n) < 0.0;
-            it.setValue(inWall ? float(rayExit(wall, q, n, 0.5 * v, 60.0)) : 0.f);
+            it.setValue(inWall ? float(nearestDistance(*outerRest, q)) : 0.f);
         }
     });
 }
@@ -433,7 +441,7 @@ openvdb::FloatGrid::Ptr YieldRun::targetLevelSet(bool wallOffset) const {
     const double fraction = wallOffset ? o.leastThicknessFraction : 0.0;
     openvdb::tree::LeafManager<openvdb::FloatTree> leaves(g->tree());
     leaves.foreach ([&](openvdb::FloatTree::LeafNodeType& leaf, std::size_t) {
-        const Field cav(cavityGrid), deep(*cavityDeep), fetus(*in.fetusWide), far(*cavityFar),
+        const Field cav(cavityGrid), deep(*cavityDeep), fetusField(*in.fetusWide), far(*cavityFar),
             rest(*restWall);
         for (auto it = leaf.beginValueOn(); it; ++it) {
             const Vec3d p = g->indexToWorld(it.getCoord());
@@ -448,7 +456,7 @@ openvdb::FloatGrid::Ptr YieldRun::targetLevelSet(bool wallOffset) const {
             }
             const double pc = cav.value(p);
             const double pd = std::abs(pc) < deepOutsideMm - 1.0 ? deep.value(p) : pc;
-            it.setValue(float(targetPhi(pd, fetus.value(p)) - offset));
+            it.setValue(float(targetPhi(pd, fetusField.value(p)) - offset));
         }
     });
     openvdb::tools::signedFloodFill(g->tree());
@@ -498,8 +506,7 @@ void YieldRun::restThickness() {
     // thickness t_0 is the distance to the uterus's surface: the local thickness, which a ray
     // along the normal overstates where the wall is not parallel (beside a bulge, in a crease).
     const TriangleMesh mesh = meshFromLevelSet(*cavityDeep);
-    const std::vector<Vec3d> outer = surfacePoints(*in.wall);
-    const PointIndex outerIndex(outer);
+    const PointIndex& outerIndex = *outerRest;
     std::vector<Vec3d> points = toVec3d(mesh.points), normals;
     std::vector<double> areas;
     vertexNormalsAndAreas(mesh, points, normals, areas);
@@ -582,11 +589,11 @@ void YieldRun::outputs() {
     // The pressed area: the new cavity's surface within the clearance and half a millimetre of
     // the fetus.
     const TriangleMesh after = meshFromLevelSet(*res.cavity);
-    const Field fetus(*in.fetusWide);
+    const Field posedFetus(*in.fetusWide);
     double pressed = 0.0;
     for (const auto& tri : after.triangles) {
         const Vec3d a(after.points[tri[0]]), b(after.points[tri[1]]), c(after.points[tri[2]]);
-        if (fetus.value((a + b + c) / 3.0) < clearance + 0.5)
+        if (posedFetus.value((a + b + c) / 3.0) < clearance + 0.5)
             pressed += 0.5 * (b - a).cross(c - a).length();
     }
     rep.contactAreaMm2 = pressed;

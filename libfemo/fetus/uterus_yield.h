@@ -18,8 +18,9 @@
 ///    its normal line q + s n; the new surface meets the line at s = d(q), the outermost root
 ///    of phi_T(q + s n) (drawn in: d = -a; lifted by the fetus: d > 0).
 ///  - Wall. The uterus (the wall's level set is its outer surface) lies the rest thickness t_0
-///    of each normal line (the uterus's thickness along it, the placenta's included where it
-///    lies on the cavity) beyond the new cavity, measured along the new normals:
+///    of each normal line (the distance from its surface point to the uterus's surface, the
+///    placenta's included where it lies on the cavity) beyond the new cavity, measured along the
+///    new normals:
 ///    phi_T < leastThicknessFraction t_0(q), phi_T being the distance to the new cavity to within
 ///    the blend's k/4. So the wall keeps its local thickness where the fetus lifts it, and on a
 ///    bulge's flanks, where a layer moved along the old normals would thin by the cosine of
