@@ -307,13 +307,21 @@ TEST(LabelImage, BadInputsGiveOneLineErrors) {
         "\nDimSize = 6 5 4\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n";
     writeText(dir.file("negdims.mha"), "ObjectType = Image\nNDims = -3" + metaTail);
     writeText(dir.file("elevendims.mhd"), "ObjectType = Image\nNDims = 11" + metaTail);
+    // Compressed data without its size: ITK's MetaIO inflated it for minutes (a fuzz finding).
+    writeText(dir.file("nosize.mha"),
+              "ObjectType = Image\nNDims = 3\nBinaryData = True\nCompressedData = True\n"
+              "DimSize = 6 5 4\nElementType = MET_SHORT\nElementDataFile = LOCAL\n"
+              "not a deflate stream");
     const std::pair<std::string, std::string> cases[] = {
         {"missing.nii", "no such file"},
         {"trunc.nii.gz", "not an image femo can read (NIfTI, NRRD, MetaImage)"},
         {"empty.nrrd", "label map has no labels (every voxel is 0)"},
         {"garbage.mha", "not an image femo can read (NIfTI, NRRD, MetaImage)"},
         {"negdims.mha", "the MetaImage header's NDims '-3' is not 1 to 10"},
-        {"elevendims.mhd", "the MetaImage header's NDims '11' is not 1 to 10"}};
+        {"elevendims.mhd", "the MetaImage header's NDims '11' is not 1 to 10"},
+        {"nosize.mha",
+         "the MetaImage data is compressed (CompressedData = True) but the header gives no "
+         "CompressedDataSize"}};
     for (const auto& [name, reason] : cases) {
         const std::string path = dir.file(name);
         const auto r = runFemo("slice " + path + " --axis axial --out " + dir.file("v.png"));

@@ -291,6 +291,13 @@ void checkMeta(const std::string& path, std::uint64_t imageBytes) {
         where = dataFileOf(path, dataFile, "MetaImage");
         offset = 0;
     }
+    // ITK 5.2's MetaIO inflates data whose compressed size the header does not give in a loop
+    // that can run for minutes on a corrupt stream (a libFuzzer finding): femo asks for the
+    // size, which every MetaIO writer gives.
+    if (compressed && compressedSize == 0)
+        throw IoError(Subject::file(path),
+                      "the MetaImage data is compressed (CompressedData = True) but the header "
+                      "gives no CompressedDataSize");
     if (compressed && compressedSize > 0) {
         const std::uint64_t stored = payloadBytes(where, offset, false);
         if (stored < compressedSize)
