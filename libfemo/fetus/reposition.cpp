@@ -725,8 +725,8 @@ PosedOrganReport RepositionRun::poseOrgan(int id, const openvdb::FloatGrid::Ptr&
         posedGrids[id] = stampedLike(levelSetFromMesh(moved, organ->transform(), 3.f), *organ);
     }
     if (!unchanged && options.resolveSelfContact) {
-        // The organ's level-set volume back to its segmented one (a skinned spine loses 1 %, a
-        // thin organ's round trip through a mesh up to 0.9 %): a uniform offset
+        // The organ's level-set volume back to its segmented one (a skinned spine loses 1 %; a
+        // rigid organ's resampling changes it by up to 0.2 %, the eyes): a uniform offset
         // delta = (V - V_rest) / A within a voxel (self_contact.h, step 3).
         double area = 0.0;
         for (const auto& t : moved.triangles)

@@ -292,19 +292,59 @@ JobResources estimateStep(const std::string& step, const json& values, double ga
     return {s, mb, 0, 0};
 }
 
-Sweep readSweep(const std::string& specPath, const TissueTable& tissues) {
-    io::requireFile(specPath);
-    const json spec = io::readJson(specPath);
-    const std::string& sp = specPath;
+namespace {
+
+/// readSweep() phase by phase, in order; each phase reads what the earlier ones set.
+struct SweepReader {
+    struct Axis {
+        std::string name;
+        KeyTarget target;
+        json values;
+    };
+    SweepReader(const std::string& specPath, const TissueTable& tissues)
+        : sp(specPath), tissues(tissues), spec(io::readJson(specPath)) {}
+
+    /// The spec's own keys: version, name, threads.
+    void header();
+    /// The base pipeline (a file or inline), checked, and the fixed changes of "set".
+    void basePipeline();
+    /// The axes: names, keys, values.
+    void readAxes();
+    /// The product of the "sweep" entries (an axis, or a zip of axes of equal lengths).
+    void product();
+    /// One pipeline per model, checked as femo run checks it.
+    void expandModels();
+    /// The steps that several models share, grouped by the models that hold them.
+    void groupSharedSteps();
+    /// Each group's steps and its name from the axes its models share.
+    void nameGroups();
+    /// Each job's needs and its requested time and memory.
+    void estimateResources();
+
+    const std::string& sp;
+    const TissueTable& tissues;
+    const json spec;
+    Sweep sw;
+    fs::path specDir;
+    json base;
+    std::string basePath;
+    json fixed;  ///< the base with the fixed changes
+    std::vector<Axis> axes;
+    std::map<std::string, std::size_t> axisIndex;
+    std::vector<std::vector<std::size_t>> entries;  ///< the product's entries: axis indices
+    std::size_t total = 1;                          ///< models
+    std::map<std::string, std::size_t> groupOfKey;  ///< step key -> group
+};
+
+void SweepReader::header() {
     if (!spec.is_object()) refuse(sp, "a sweep spec is a JSON object");
     io::requireKnownKeys(
         spec, {"femo_sweep", "name", "description", "base", "set", "axes", "sweep", "threads"}, sp,
         "");
     if (spec.contains("femo_sweep") && spec["femo_sweep"] != 1)
         refuse(sp, "femo_sweep: this femo reads version 1");
-    Sweep sw;
     sw.spec = fs::absolute(sp).lexically_normal().string();
-    const fs::path specDir = fs::path(sw.spec).parent_path();
+    specDir = fs::path(sw.spec).parent_path();
     sw.name = spec.value("name", json("")).is_string() ? spec.value("name", std::string()) : "";
     if (spec.contains("threads")) {
         if (!spec["threads"].is_number_integer() || spec["threads"].get<int>() < 1 ||
@@ -312,12 +352,12 @@ Sweep readSweep(const std::string& specPath, const TissueTable& tissues) {
             refuse(sp, "threads: expected an integer 1-1024");
         sw.threads = spec["threads"].get<int>();
     }
+}
 
+void SweepReader::basePipeline() {
     // The base pipeline: a file (relative to the spec) or inline; its paths relative to the
     // file's folder, or to the spec's for an inline one.
     if (!spec.contains("base")) refuse(sp, "base: give the base pipeline (a file or inline)");
-    json base;
-    std::string basePath;
     if (spec["base"].is_string()) {
         fs::path b(spec["base"].get<std::string>());
         if (b.is_relative()) b = specDir / b;
@@ -336,21 +376,17 @@ Sweep readSweep(const std::string& specPath, const TissueTable& tissues) {
     parsePipeline(base, basePath);
 
     // Fixed changes, then the axes.
-    json fixed = base;
+    fixed = base;
     if (spec.contains("set")) {
         if (!spec["set"].is_object()) refuse(sp, "set: expected {\"STEP.KEY\": value, ...}");
         for (const auto& [k, v] : spec["set"].items())
             setKey(fixed, resolveKey(sp, base, k, "set"), v);
     }
+}
+
+void SweepReader::readAxes() {
     if (!spec.contains("axes") || !spec["axes"].is_array() || spec["axes"].empty())
         refuse(sp, "axes: give a list of axes ({\"name\", \"key\", \"values\" or \"range\"})");
-    struct Axis {
-        std::string name;
-        KeyTarget target;
-        json values;
-    };
-    std::vector<Axis> axes;
-    std::map<std::string, std::size_t> axisIndex;
     for (std::size_t i = 0; i < spec["axes"].size(); ++i) {
         const json& a = spec["axes"][i];
         std::string at = "axes[" + std::to_string(i) + "]";
@@ -373,14 +409,15 @@ Sweep readSweep(const std::string& specPath, const TissueTable& tissues) {
         axisIndex[axis.name] = axes.size();
         axes.push_back(std::move(axis));
     }
+}
 
+void SweepReader::product() {
     // The sweep: a product of entries, each an axis or a zip of axes of equal lengths.
     json order = spec.value("sweep", json::array());
     if (!spec.contains("sweep"))
         for (const auto& a : axes) order.push_back(a.name);
     if (!order.is_array() || order.empty())
         refuse(sp, "sweep: expected a list of axis names and {\"zip\": [names]}");
-    std::vector<std::vector<std::size_t>> entries;
     std::set<std::size_t> used;
     for (std::size_t i = 0; i < order.size(); ++i) {
         const std::string at = "sweep[" + std::to_string(i) + "]";
@@ -416,7 +453,6 @@ Sweep readSweep(const std::string& specPath, const TissueTable& tissues) {
     }
     for (std::size_t a = 0; a < axes.size(); ++a)
         if (!used.count(a)) refuse(sp, "sweep: axis " + axes[a].name + " is not swept");
-    std::size_t total = 1;
     for (const auto& e : entries) {
         total *= axes[e.front()].values.size();
         if (total > 100000) refuse(sp, "sweep: more than 100000 models");
@@ -425,7 +461,9 @@ Sweep readSweep(const std::string& specPath, const TissueTable& tissues) {
         sw.axes.push_back({{"name", a.name},
                            {"key", spec["axes"][axisIndex[a.name]]["key"]},
                            {"values", a.values}});
+}
 
+void SweepReader::expandModels() {
     // The models, the first entry varying slowest.
     std::map<std::string, std::size_t> names;
     const std::string modelsDir = "models";
@@ -488,14 +526,15 @@ Sweep readSweep(const std::string& specPath, const TissueTable& tissues) {
         model.steps = planPipeline(parsed, tissues);
         sw.models.push_back(std::move(model));
     }
+}
 
+void SweepReader::groupSharedSteps() {
     // The shared steps: a key that several models' plans hold; grouped by the set of models
     // that hold it, each group one job.
     std::map<std::string, std::set<std::size_t>> holders;
     for (std::size_t m = 0; m < sw.models.size(); ++m)
         for (const auto& st : sw.models[m].steps) holders[st.key].insert(m);
     std::map<std::set<std::size_t>, std::size_t> groupOf;  // model set -> group index
-    std::map<std::string, std::size_t> groupOfKey;
     for (std::size_t m = 0; m < sw.models.size(); ++m) {
         for (std::size_t i = 0; i < sw.models[m].steps.size(); ++i) {
             const auto& st = sw.models[m].steps[i];
@@ -512,6 +551,9 @@ Sweep readSweep(const std::string& specPath, const TissueTable& tissues) {
             groupOfKey[st.key] = g->second;
         }
     }
+}
+
+void SweepReader::nameGroups() {
     // Each group's steps in its representative, its name from the axes its models share.
     std::set<std::string> groupNames;
     for (std::size_t gi = 0; gi < sw.groups.size(); ++gi) {
@@ -535,6 +577,9 @@ Sweep readSweep(const std::string& specPath, const TissueTable& tissues) {
         groupNames.insert(name);
         g.name = name;
     }
+}
+
+void SweepReader::estimateResources() {
     for (auto& g : sw.groups) {
         const SweepModel& rep = sw.models[g.representative];
         std::set<std::string> needs;
@@ -580,7 +625,22 @@ Sweep readSweep(const std::string& specPath, const TissueTable& tissues) {
         m.groups.assign(groups.begin(), groups.end());
         m.resources = request(seconds + a.estimateSeconds, std::max(mb, a.estimateMb));
     }
-    return sw;
+}
+
+}  // namespace
+
+Sweep readSweep(const std::string& specPath, const TissueTable& tissues) {
+    io::requireFile(specPath);
+    SweepReader r(specPath, tissues);
+    r.header();
+    r.basePipeline();
+    r.readAxes();
+    r.product();
+    r.expandModels();
+    r.groupSharedSteps();
+    r.nameGroups();
+    r.estimateResources();
+    return std::move(r.sw);
 }
 
 SweepWritten writeSweep(const Sweep& sw, const std::string& outArg, const std::string& femoExe) {
